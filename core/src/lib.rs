@@ -1,0 +1,10 @@
+//! hemoflux-core: the numerics of hemoflux.
+//!
+//! - [`theory`]: the flux-balance ("Boltzmann") theory of Qi & Shaqfeh (2017) that turns a lift law and
+//!   pair-collision displacement tables into RBC, platelet and sphere concentration profiles.
+//!
+//! This crate does no I/O beyond (de)serializing its own input and output types; the service, the CLI and
+//! the workers live in `hemoflux-server` and `hemoflux-worker`.
+#![warn(missing_docs)]
+
+pub mod theory;
