@@ -109,3 +109,24 @@ pub fn platelet() -> Trace {
         brownian: true,
     }
 }
+
+/// The inputs shipped under `examples/`, by file name: both flow kinds and both trace kinds.
+pub fn examples() -> Vec<(&'static str, TheoryInput)> {
+    let mut platelets = input(17.73, FlowKind::Poiseuille, Some(platelet()));
+    platelets.ht = Some(0.1);
+    let mut spheres = input(
+        17.73,
+        FlowKind::Poiseuille,
+        Some(Trace::Sphere { diameter_um: 1.0 }),
+    );
+    spheres.ht = Some(0.1);
+    vec![
+        (
+            "theory-poiseuille.json",
+            input(12.0, FlowKind::Poiseuille, None),
+        ),
+        ("theory-shear.json", input(12.0, FlowKind::Shear, None)),
+        ("theory-platelets.json", platelets),
+        ("theory-spheres.json", spheres),
+    ]
+}

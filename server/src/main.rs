@@ -1,0 +1,159 @@
+//! `hemoflux`: the user's command line.
+//!
+//! - `hemoflux profile INPUT.json --out DIR`: solve the flux-balance theory for RBC (and trace) profiles.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use hemoflux_core::theory::{
+    input::validate_ht, Prediction, PreparedTheory, TheoryError, TheoryInput,
+};
+
+mod profile_output;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "hemoflux",
+    version,
+    about = "Predict RBC, platelet and sphere distributions across a microchannel"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Solve the flux-balance theory (Qi & Shaqfeh 2017) for the profiles of one input file.
+    Profile {
+        /// Theory input (JSON; see docs/theory-input.md).
+        input: PathBuf,
+        /// Directory for profile.csv and summary.json (created if missing; written only on success).
+        #[arg(long)]
+        out: PathBuf,
+        /// Hematocrits to solve for, comma-separated; overrides the input's `ht`.
+        #[arg(long, value_delimiter = ',')]
+        ht: Option<Vec<f64>>,
+        /// Fit D̄ so that the cell-free layer is this thick (in units of a), at every hematocrit.
+        #[arg(long)]
+        fit_d_bar: Option<f64>,
+        /// Print the summary to stdout as JSON (an array when several hematocrits are solved).
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// A failure, with the exit code it maps to: 2 for bad input, 1 for a solve that did not succeed.
+struct Failure {
+    code: u8,
+    message: String,
+}
+
+impl From<TheoryError> for Failure {
+    fn from(e: TheoryError) -> Self {
+        let code = if matches!(e, TheoryError::InvalidInput { .. }) {
+            2
+        } else {
+            1
+        };
+        Failure {
+            code,
+            message: e.to_string(),
+        }
+    }
+}
+
+fn io_failure(path: &Path, e: std::io::Error) -> Failure {
+    Failure {
+        code: 1,
+        message: format!("{}: {e}", path.display()),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Profile {
+            input,
+            out,
+            ht,
+            fit_d_bar,
+            json,
+        } => run_profile(&input, &out, ht, fit_d_bar, json),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("error: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}
+
+fn run_profile(
+    path: &Path,
+    out: &Path,
+    ht: Option<Vec<f64>>,
+    fit_d_bar: Option<f64>,
+    json: bool,
+) -> Result<(), Failure> {
+    let text = std::fs::read_to_string(path).map_err(|e| Failure {
+        code: 2,
+        message: format!("{}: {e}", path.display()),
+    })?;
+    let input = TheoryInput::from_json(&text)?;
+    input.validate()?;
+    let hts = match ht {
+        Some(list) => {
+            if list.is_empty() {
+                return Err(TheoryError::invalid("ht", "the --ht list is empty").into());
+            }
+            for &h in &list {
+                validate_ht(h)?;
+            }
+            list
+        }
+        None => vec![input.hematocrit(None)?],
+    };
+    if let Some(l) = fit_d_bar {
+        if !(l.is_finite() && l > 0.0) {
+            return Err(TheoryError::invalid(
+                "fit_d_bar",
+                format!("must be > 0 (units of a), got {l}"),
+            )
+            .into());
+        }
+    }
+    let start = Instant::now();
+    let prepared = PreparedTheory::new(&input)?;
+    let assembly_seconds = start.elapsed().as_secs_f64();
+    let mut predictions: Vec<Prediction> = Vec::with_capacity(hts.len());
+    for &h in &hts {
+        let p = match fit_d_bar {
+            Some(l) => prepared.fit_d_bar(h, l)?,
+            None => prepared.predict(h, input.d_bar)?,
+        };
+        predictions.push(p);
+    }
+    let summaries = profile_output::summaries_json(&predictions, assembly_seconds);
+    profile_output::write_atomically(out, &prepared, &predictions, &summaries)
+        .map_err(|e| io_failure(out, e))?;
+    if json {
+        println!("{summaries}");
+    } else {
+        for p in &predictions {
+            let s = &p.summary;
+            println!(
+                "Ht {:.3}: cell-free layer {:.3} a ({:.2} µm), centerline φ {:.4}, D̄ {:.4}, {} Newton iterations",
+                s.ht, s.cfl_thickness_a, s.cfl_thickness_um, s.centerline_phi, s.d_bar, s.newton_iterations
+            );
+            if let (Some(z), Some(w)) = (s.trace_peak_z_a, s.trace_wall_ratio) {
+                println!("         trace peak at {z:.3} a, near-wall (200 nm) concentration {w:.3} × mean");
+            }
+        }
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,233 @@
+//! `hemoflux profile` end to end: the real binary on the shipped examples, its outputs, and its refusal
+//! of bad input (exit code 2, one line naming the field, nothing written).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_hemoflux")
+}
+
+fn example(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples")
+        .join(name)
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("profile_cli")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(bin())
+        .args(args)
+        .output()
+        .expect("hemoflux runs")
+}
+
+#[test]
+fn profile_writes_csv_and_summary_and_prints_json() {
+    let dir = scratch("ok");
+    let out = dir.join("result");
+    let o = run(&[
+        "profile",
+        example("theory-poiseuille.json").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        o.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: Value = serde_json::from_slice(&o.stdout).expect("stdout is one JSON object");
+    for key in [
+        "cfl_thickness_a",
+        "cfl_thickness_um",
+        "centerline_phi",
+        "newton_iterations",
+        "residual",
+        "seconds",
+    ] {
+        assert!(v[key].is_number(), "missing {key} in {v}");
+    }
+    let l = v["cfl_thickness_a"].as_f64().unwrap();
+    assert!((v["cfl_thickness_um"].as_f64().unwrap() - 2.82 * l).abs() < 1e-9);
+    assert!(v["residual"].as_f64().unwrap() <= 1e-10);
+    let csv = std::fs::read_to_string(out.join("profile.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("ht,z_a,phi_c"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    // Full channel, nodes of a/16: 2 · 96 + 1 rows from z = 0 to z = 12, symmetric.
+    assert_eq!(rows.len(), 193);
+    assert_eq!(rows[0][1], 0.0);
+    assert!((rows[192][1] - 12.0).abs() < 1e-9);
+    assert!((rows[10][2] - rows[182][2]).abs() < 1e-15);
+    // The channel mean of φ is the hematocrit.
+    let mean: f64 = rows
+        .windows(2)
+        .map(|w| 0.5 * (w[0][2] + w[1][2]) * (w[1][1] - w[0][1]))
+        .sum::<f64>()
+        / 12.0;
+    assert!((mean - 0.2).abs() < 1e-9, "mean {mean}");
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["cfl_thickness_a"], v["cfl_thickness_a"]);
+}
+
+#[test]
+fn a_hematocrit_scan_gives_an_array_and_a_thinning_cell_free_layer() {
+    let dir = scratch("scan");
+    let o = run(&[
+        "profile",
+        example("theory-poiseuille.json").to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--ht",
+        "0.1,0.2,0.3",
+        "--json",
+    ]);
+    assert!(
+        o.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let l: Vec<f64> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["cfl_thickness_a"].as_f64().unwrap())
+        .collect();
+    assert_eq!(l.len(), 3);
+    assert!(l[0] > l[1] && l[1] > l[2], "cell-free layer {l:?}");
+}
+
+#[test]
+fn trace_species_report_their_peak_and_wall_enrichment() {
+    for name in ["theory-platelets.json", "theory-spheres.json"] {
+        let dir = scratch(name);
+        let o = run(&[
+            "profile",
+            example(name).to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert!(
+            v["trace_peak_z_a"].is_number() && v["trace_wall_ratio"].as_f64().unwrap() > 1.0,
+            "{v}"
+        );
+        let header = std::fs::read_to_string(dir.join("profile.csv")).unwrap();
+        assert!(header.starts_with("ht,z_a,phi_c,trace\n"));
+    }
+}
+
+/// Each bad input: exit code 2, one line on stderr naming `field`, and no output directory.
+fn assert_refused(name: &str, input: &Value, extra: &[&str], field: &str) {
+    let dir = scratch(&format!("bad-{name}"));
+    let path = dir.join("input.json");
+    std::fs::write(&path, serde_json::to_string(input).unwrap()).unwrap();
+    refused_file(name, &path, extra, field);
+}
+
+fn refused_file(name: &str, path: &Path, extra: &[&str], field: &str) {
+    let out = path.parent().unwrap().join("out");
+    let mut args = vec![
+        "profile",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let o = run(&args);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{name}: exit {:?}, stderr {stderr}",
+        o.status.code()
+    );
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{name}: {stderr}");
+    assert!(
+        stderr.contains(field),
+        "{name}: '{stderr}' does not name {field}"
+    );
+    assert!(!out.exists(), "{name}: wrote {}", out.display());
+}
+
+#[test]
+fn bad_input_is_refused_naming_the_field_and_writes_nothing() {
+    let base: Value =
+        serde_json::from_str(&std::fs::read_to_string(example("theory-poiseuille.json")).unwrap())
+            .unwrap();
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut v = base.clone();
+        f(&mut v);
+        v
+    };
+    assert_refused(
+        "missing",
+        &with(&|v| drop(v.as_object_mut().unwrap().remove("lz"))),
+        &[],
+        "lz",
+    );
+    assert_refused("ht-zero", &with(&|v| v["ht"] = 0.0.into()), &[], "ht");
+    assert_refused("ht-one", &with(&|v| v["ht"] = 1.0.into()), &[], "ht");
+    assert_refused("ht-flag", &base, &["--ht", "0.2,-0.1"], "ht");
+    assert_refused(
+        "empty-axis",
+        &with(&|v| v["tables"]["cc"]["dy"] = Value::Array(vec![])),
+        &[],
+        "tables.cc.dy",
+    );
+    assert_refused(
+        "non-increasing",
+        &with(&|v| v["tables"]["cc"]["dz"][3] = 0.1.into()),
+        &[],
+        "tables.cc.dz[3]",
+    );
+    assert_refused(
+        "kappa",
+        &with(&|v| v["kappa"] = (-0.5).into()),
+        &[],
+        "kappa",
+    );
+    assert_refused(
+        "unknown",
+        &with(&|v| v["tables"]["cc"]["colour"] = "red".into()),
+        &[],
+        "colour",
+    );
+    assert_refused(
+        "cp-missing",
+        &with(&|v| v["trace"] = serde_json::json!({"species": "sphere", "diameter_um": 1.0})),
+        &[],
+        "tables.cp",
+    );
+    // A NaN as Python's json module writes it.
+    let dir = scratch("bad-nan");
+    let path = dir.join("input.json");
+    let text = serde_json::to_string(&with(&|v| {
+        v["tables"]["cc"]["near_wall"][2][1][4] = 12345.5.into()
+    }))
+    .unwrap();
+    std::fs::write(&path, text.replace("12345.5", "NaN")).unwrap();
+    refused_file("nan", &path, &[], "tables.cc.near_wall[2][1][4]");
+}
