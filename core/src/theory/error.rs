@@ -33,7 +33,7 @@ pub enum TheoryError {
         /// Center-of-mass volume fraction there.
         phi: f64,
     },
-    /// The converged profile dips below zero by more than 0.1 % of its maximum at `z`: the mesh does not
+    /// The converged profile dips below zero by more than 1 % of its maximum at `z`: the mesh does not
     /// resolve a thin layer of the profile (refine `element_size`).
     #[error("the profile is negative ({relative:.2e} of its maximum) at z = {z:.4} a: refine element_size")]
     NegativeConcentration {

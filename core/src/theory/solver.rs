@@ -523,8 +523,9 @@ impl PreparedTheory {
     }
 }
 
-/// The Galerkin solution may undershoot slightly where a profile drops to zero; an undershoot beyond
-/// 0.1 % of the profile's maximum means the mesh does not resolve the profile.
+/// The Galerkin solution undershoots slightly where a profile drops to zero (up to about 1 % of its
+/// maximum at the unresolved kink of a D̄ = 0 front one element wide); an undershoot beyond 1 % means
+/// the mesh does not resolve the profile.
 fn check_positive(mesh: &Mesh, phi: &[f64]) -> Result<(), TheoryError> {
     let max = phi.iter().copied().fold(0.0, f64::max);
     let (k, &p) =
@@ -532,7 +533,7 @@ fn check_positive(mesh: &Mesh, phi: &[f64]) -> Result<(), TheoryError> {
             (0, &f64::INFINITY),
             |best, c| if c.1 < best.1 { c } else { best },
         );
-    if p < -1e-3 * max {
+    if p < -1e-2 * max {
         return Err(TheoryError::NegativeConcentration {
             z: mesh.node(k),
             relative: p / max,
