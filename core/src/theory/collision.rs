@@ -85,6 +85,9 @@ impl PairKernel<'_> {
         let mut dz_edges = Vec::new();
         graded_edges(r, fine, self.step, &mut dz_edges);
         let mut deltas = vec![0.0; ny];
+        let stencils: Vec<_> = (0..ny)
+            .map(|ky| self.table.dy_stencil((ky as f64 + 0.5) * ddy))
+            .collect();
         let mut b_edges = Vec::new();
         let mut node_w: Vec<f64> = Vec::new();
         for cell in dz_edges.windows(2) {
@@ -103,30 +106,40 @@ impl PairKernel<'_> {
                 (Role::NearCenter, lz - z)
             };
             for (sign, (role, zl)) in [(1.0, up), (-1.0, down)] {
-                let mut dmax: f64 = 0.0;
-                for (ky, d) in deltas.iter_mut().enumerate() {
-                    *d = self.table.delta(role, zl, (ky as f64 + 0.5) * ddy, dz);
-                    dmax = dmax.max(*d);
-                }
+                self.table.delta_row(role, zl, dz, &stencils, &mut deltas);
+                let dmax = deltas.iter().copied().fold(0.0, f64::max);
                 if dmax <= 0.0 {
                     continue;
                 }
                 graded_edges(dmax, fine, self.step, &mut b_edges);
                 node_w.clear();
                 node_w.resize(b_edges.len(), 0.0);
+                // Sweep the b-cells upward with the displacements sorted: a sample covers every cell
+                // below its Δ fully and the one containing Δ partly.
+                if deltas.windows(2).all(|w| w[0] >= w[1]) {
+                    // Δ usually falls with δy: already sorted, backwards.
+                    deltas.reverse();
+                } else {
+                    deltas.sort_unstable_by(|a, b| a.total_cmp(b));
+                }
+                let mut next = deltas.partition_point(|&d| d <= 0.0);
                 // Both signs of δy: Δ is even in δy.
                 let wy = 2.0 * ddy;
                 for (c, be) in b_edges.windows(2).enumerate() {
-                    let db = be[1] - be[0];
-                    let (mut w1, mut w2) = (0.0, 0.0);
-                    for &d in &deltas {
-                        let cov = (d - be[0]).clamp(0.0, db);
-                        w1 += cov;
-                        w2 += cov * cov;
-                    }
-                    if w1 == 0.0 {
+                    if next == ny {
                         break;
                     }
+                    let db = be[1] - be[0];
+                    let (mut w1, mut w2) = (0.0, 0.0);
+                    while next < ny && deltas[next] < be[1] {
+                        let cov = deltas[next] - be[0];
+                        w1 += cov;
+                        w2 += cov * cov;
+                        next += 1;
+                    }
+                    let full = (ny - next) as f64;
+                    w1 += full * db;
+                    w2 += full * db * db;
                     w2 /= 2.0 * db;
                     node_w[c] += wy * (w1 - w2);
                     node_w[c + 1] += wy * w2;
@@ -187,48 +200,57 @@ impl CollisionTensor {
             TestSpace::Hats => ns,
             TestSpace::Elements => mesh_s.n,
         };
-        // Dense accumulator for the two test rows of one element, with a list of touched slots.
+        // Dense accumulator for the two test rows of one element; the box of touched (j, m) is scanned
+        // and cleared after each element.
         let mut acc = vec![0.0f64; 2 * ns * nq];
-        let mut touched: Vec<usize> = Vec::new();
         let mut entries: Vec<(u32, u32, u32, f64)> = Vec::new();
         for e in 0..mesh_s.n {
+            let (mut j_lo, mut j_hi, mut m_lo, mut m_hi) = (usize::MAX, 0usize, usize::MAX, 0usize);
             for (zq, wq) in mesh_s.element_rule(e, OUTER_GAUSS, false) {
                 let t = (zq - mesh_s.node(e)) / mesh_s.size(e);
                 let test_values = match tests {
                     TestSpace::Hats => [1.0 - t, t],
                     TestSpace::Elements => [1.0, 0.0],
                 };
-                kernel.for_each_sample(zq, mesh_s.h.min(mesh_q.h), |w, zc, zp| {
+                let w_scale = wq / partner_volume;
+                kernel.for_each_sample(zq, kernel.step, |w, zc, zp| {
                     let (Some((kc, tc)), Some((kp, tp))) = (mesh_s.locate(zc), mesh_q.locate(zp))
                     else {
                         return;
                     };
-                    let w = wq * w / partner_volume;
+                    j_lo = j_lo.min(kc);
+                    j_hi = j_hi.max(kc + 1);
+                    m_lo = m_lo.min(kp);
+                    m_hi = m_hi.max(kp + 1);
+                    let w = w_scale * w;
+                    let pj = [1.0 - tc, tc];
+                    let pm = [1.0 - tp, tp];
                     for (li, &ti) in test_values.iter().enumerate() {
-                        for (j, pj) in [(kc, 1.0 - tc), (kc + 1, tc)] {
-                            for (m, pm) in [(kp, 1.0 - tp), (kp + 1, tp)] {
-                                let v = w * ti * pj * pm;
-                                if v == 0.0 {
-                                    continue;
-                                }
-                                let slot = (li * ns + j) * nq + m;
-                                if acc[slot] == 0.0 {
-                                    touched.push(slot);
-                                }
-                                acc[slot] += v;
-                            }
+                        let wt = w * ti;
+                        for (dj, &vj) in pj.iter().enumerate() {
+                            let base = (li * ns + kc + dj) * nq + kp;
+                            let wj = wt * vj;
+                            acc[base] += wj * pm[0];
+                            acc[base + 1] += wj * pm[1];
                         }
                     }
                 });
             }
-            for &slot in &touched {
-                let li = slot / (ns * nq);
-                let j = (slot / nq) % ns;
-                let m = slot % nq;
-                entries.push(((e + li) as u32, j as u32, m as u32, acc[slot]));
-                acc[slot] = 0.0;
+            if j_lo == usize::MAX {
+                continue;
             }
-            touched.clear();
+            for li in 0..2 {
+                for j in j_lo..=j_hi {
+                    let row = (li * ns + j) * nq;
+                    for m in m_lo..=m_hi {
+                        let v = acc[row + m];
+                        if v != 0.0 {
+                            entries.push(((e + li) as u32, j as u32, m as u32, v));
+                            acc[row + m] = 0.0;
+                        }
+                    }
+                }
+            }
         }
         entries.sort_unstable_by_key(|&(i, j, m, _)| (i, j, m));
         let mut merged: Vec<(u32, u32, u32, f64)> = Vec::with_capacity(entries.len());

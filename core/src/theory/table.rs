@@ -197,6 +197,48 @@ impl Interpolator {
         self.max_delta
     }
 
+    /// The δy bracket of `dy` (lower index, upper index, weight of the upper), for [`Self::delta_row`].
+    pub fn dy_stencil(&self, dy: f64) -> (usize, usize, f64) {
+        let (iy, ty) = locate(&self.dy, dy.abs());
+        (iy, (iy + 1).min(self.dy.len() - 1), ty)
+    }
+
+    /// |Δ| at (`z`, `dz`) for every δy of `stencils` (from [`Self::dy_stencil`], all within the cutoff):
+    /// the same values as [`Self::delta`], with the z and δz brackets found once.
+    pub fn delta_row(
+        &self,
+        role: Role,
+        z: f64,
+        dz: f64,
+        stencils: &[(usize, usize, f64)],
+        out: &mut [f64],
+    ) {
+        if dz > self.cutoff || dz < 0.0 {
+            out.iter_mut().for_each(|v| *v = 0.0);
+            return;
+        }
+        let values = match role {
+            Role::NearCenter => &self.near_center,
+            Role::NearWall => &self.near_wall,
+        };
+        let (nz, ny, nd) = (self.z.len(), self.dy.len(), self.dz.len());
+        let (iz, tz) = locate(&self.z, z);
+        let (id, td) = locate(&self.dz, dz);
+        let jz = (iz + 1).min(nz - 1);
+        let jd = (id + 1).min(nd - 1);
+        // Interpolate in z and δz first: one value per tabulated δy.
+        let plane = |a: usize, b: usize| {
+            let lo = values[(a * ny + b) * nd + id];
+            let hi = values[(a * ny + b) * nd + jd];
+            lo + (hi - lo) * td
+        };
+        for (o, &(iy, jy, ty)) in out.iter_mut().zip(stencils) {
+            let c0 = plane(iz, iy) + (plane(jz, iy) - plane(iz, iy)) * tz;
+            let c1 = plane(iz, jy) + (plane(jz, jy) - plane(iz, jy)) * tz;
+            *o = c0 + (c1 - c0) * ty;
+        }
+    }
+
     /// Trilinear interpolation of |Δ| for `role` at final position `z`, separations `dy` (sign ignored)
     /// and `dz` ≥ 0.
     pub fn delta(&self, role: Role, z: f64, dy: f64, dz: f64) -> f64 {
@@ -255,6 +297,20 @@ mod tests {
             let want = 0.1 + 0.2 * z + 0.3 * y + 0.05 * d;
             assert!((t.delta(Role::NearCenter, z, y, d) - want).abs() < 1e-14);
             assert!((t.delta(Role::NearWall, z, -y, d) - (2.0 * z + 1.0)).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn rows_agree_with_pointwise_interpolation() {
+        let t = Interpolator::new(&linear_table(), 3.0);
+        let dys = [0.1, 0.4, 0.9, 1.7, 2.6];
+        let st: Vec<_> = dys.iter().map(|&d| t.dy_stencil(d)).collect();
+        let mut row = [0.0; 5];
+        for role in [Role::NearCenter, Role::NearWall] {
+            t.delta_row(role, 1.7, 0.8, &st, &mut row);
+            for (k, &d) in dys.iter().enumerate() {
+                assert!((row[k] - t.delta(role, 1.7, d, 0.8)).abs() < 1e-14);
+            }
         }
     }
 
