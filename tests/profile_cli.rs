@@ -59,6 +59,12 @@ fn profile_writes_csv_and_summary_and_prints_json() {
     ] {
         assert!(v[key].is_number(), "missing {key} in {v}");
     }
+    let history = v["newton_history"].as_array().expect("Newton history");
+    assert_eq!(
+        history.len() as u64,
+        v["newton_iterations"].as_u64().unwrap()
+    );
+    assert!(history.last().unwrap()["residual"].as_f64().unwrap() <= 1e-10);
     let l = v["cfl_thickness_a"].as_f64().unwrap();
     assert!((v["cfl_thickness_um"].as_f64().unwrap() - 2.82 * l).abs() < 1e-9);
     assert!(v["residual"].as_f64().unwrap() <= 1e-10);

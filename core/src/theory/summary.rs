@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::TheoryError;
 use super::input::defaults;
+use super::newton::NewtonStep;
 use super::solver::{PreparedTheory, RbcSolution, TraceSolution};
 
 /// Scalar outputs of one prediction. Every number is finite.
@@ -35,6 +36,8 @@ pub struct Summary {
     pub newton_iterations: usize,
     /// Final scaled residual of the RBC solve.
     pub residual: f64,
+    /// The RBC solve's Newton history: residual and step length per iteration.
+    pub newton_history: Vec<NewtonStep>,
     /// Wall-clock seconds of the solves (assembly excluded).
     pub seconds: f64,
     /// Trace species: position of its concentration peak, in a.
@@ -152,6 +155,7 @@ impl PreparedTheory {
             min_phi: rbc.phi.iter().copied().fold(f64::INFINITY, f64::min),
             newton_iterations: rbc.history.len(),
             residual: rbc.residual,
+            newton_history: rbc.history.clone(),
             seconds,
             trace_peak_z_a: t_peak,
             trace_peak_relative: t_rel,
