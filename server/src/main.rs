@@ -1,6 +1,8 @@
 //! `hemoflux`: the user's command line.
 //!
 //! - `hemoflux profile INPUT.json --out DIR`: solve the flux-balance theory for RBC (and trace) profiles.
+//! - `hemoflux serve`: the sweep coordinator; `submit`, `status`, `results`: its client.
+//! - `hemoflux run`: run one job in this process.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -11,6 +13,7 @@ use hemoflux_core::theory::{
     input::validate_ht, Prediction, PreparedTheory, TheoryError, TheoryInput,
 };
 
+mod client;
 mod profile_output;
 
 #[derive(Debug, Parser)]
@@ -43,12 +46,75 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run the sweep coordinator on a SQLite file.
+    Serve {
+        /// Database file (created with its migrations if missing).
+        #[arg(long, default_value = "hemoflux.sqlite")]
+        db: PathBuf,
+        /// Address to listen on; loopback unless told otherwise. Port 0 picks a free port.
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        bind: String,
+        /// Bearer token required on submissions and the worker protocol.
+        #[arg(long, env = "HEMOFLUX_TOKEN")]
+        token: Option<String>,
+        /// Lease duration in seconds (workers heartbeat at a third of it).
+        #[arg(long, default_value_t = 30.0)]
+        lease_seconds: f64,
+        /// Attempts before a job that keeps failing or crashing fails for good.
+        #[arg(long, default_value_t = 3)]
+        max_attempts: i64,
+    },
+    /// Submit a sweep (JSON, see docs/api.md).
+    Submit {
+        /// Sweep request file.
+        file: PathBuf,
+        #[command(flatten)]
+        server: client::ServerArgs,
+    },
+    /// Progress of a sweep.
+    Status {
+        /// Sweep id.
+        id: i64,
+        /// Follow it with a progress bar until it completes.
+        #[arg(long)]
+        watch: bool,
+        #[command(flatten)]
+        server: client::ServerArgs,
+    },
+    /// Results of a sweep.
+    Results {
+        /// Sweep id.
+        id: i64,
+        /// Output format.
+        #[arg(long, default_value = "json")]
+        format: String,
+        #[command(flatten)]
+        server: client::ServerArgs,
+    },
+    /// Run one job in this process and print its output as JSON (the worker's code path).
+    Run {
+        #[command(subcommand)]
+        job: RunCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum RunCommand {
+    /// The diagnostic probe job.
+    Probe {
+        /// Millions of recurrence steps.
+        #[arg(long)]
+        work: f64,
+        /// Start value.
+        #[arg(long)]
+        seed: f64,
+    },
 }
 
 /// A failure, with the exit code it maps to: 2 for bad input, 1 for a solve that did not succeed.
-struct Failure {
-    code: u8,
-    message: String,
+pub(crate) struct Failure {
+    pub(crate) code: u8,
+    pub(crate) message: String,
 }
 
 impl From<TheoryError> for Failure {
@@ -82,6 +148,23 @@ fn main() -> ExitCode {
             fit_d_bar,
             json,
         } => run_profile(&input, &out, ht, fit_d_bar, json),
+        Command::Serve {
+            db,
+            bind,
+            token,
+            lease_seconds,
+            max_attempts,
+        } => client::serve(&db, &bind, token, lease_seconds, max_attempts),
+        Command::Submit { file, server } => client::submit(&file, &server),
+        Command::Status { id, watch, server } => client::status(id, watch, &server),
+        Command::Results { id, format, server } => client::results(id, &format, &server),
+        Command::Run {
+            job: RunCommand::Probe { work, seed },
+        } => client::run_job(&hemoflux_server::jobs::JobSpec::Probe {
+            work,
+            seed,
+            crash: false,
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -391,8 +391,8 @@ impl TheoryInput {
                 inner.clone()
             };
             let field = match (path.as_str(), field_of_serde_error(&inner)) {
-                (".", Some(f)) => f,
-                (".", None) => "input".to_string(),
+                ("." | "?", Some(f)) => f,
+                ("." | "?", None) => "input".to_string(),
                 (p, Some(f)) if inner.starts_with("missing field") => format!("{p}.{f}"),
                 (p, _) => p.to_string(),
             };

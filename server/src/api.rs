@@ -1,0 +1,335 @@
+//! The HTTP API v1 (axum): sweeps, the worker protocol, health and metrics. Handlers are thin: they
+//! parse (naming the bad field), call the store, and map its answer to a status.
+
+use std::sync::Arc;
+
+use axum::body::Bytes;
+use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
+use axum::http::{header, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::de::DeserializeOwned;
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use crate::error::{ApiError, FieldError};
+use crate::jobs::SweepRequest;
+use crate::store::{Completion, Provenance, Store};
+
+/// Largest request body, bytes.
+pub const BODY_LIMIT: usize = 1 << 20;
+
+/// Shared state of the handlers.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    /// The store.
+    pub store: Store,
+    /// Bearer token required on submissions and the worker protocol, if set.
+    pub token: Option<Arc<str>>,
+    /// Lease duration handed to workers, ms.
+    pub lease_ms: i64,
+}
+
+/// Parses a JSON body, naming the offending field by its path.
+fn parse<T: DeserializeOwned>(body: &Bytes) -> Result<T, ApiError> {
+    if body.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
+        return Err(ApiError::BadRequest(FieldError::new(
+            "body",
+            "must be a JSON object",
+        )));
+    }
+    let de = &mut serde_json::Deserializer::from_slice(body);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        // A syntax error has no path ("?"); a missing or unknown field at the top level names itself in
+        // backquotes.
+        let root = path == "." || path == "?";
+        let named = inner
+            .find('`')
+            .and_then(|s| inner[s + 1..].split('`').next())
+            .map(str::to_string);
+        let field = match (root, named) {
+            (true, Some(f)) if !inner.starts_with("expected") && !inner.contains("EOF") => f,
+            (true, _) => "body".to_string(),
+            (false, _) => path,
+        };
+        ApiError::BadRequest(FieldError::new(field, inner))
+    })
+}
+
+async fn require_token(
+    State(state): State<AppState>,
+    req: Request,
+    next: Next,
+) -> Result<Response, ApiError> {
+    if let Some(token) = &state.token {
+        let ok = req
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .is_some_and(|t| t.as_bytes() == token.as_bytes());
+        if !ok {
+            return Err(ApiError::Unauthorized);
+        }
+    }
+    Ok(next.run(req).await)
+}
+
+/// The router of API v1.
+pub fn router(state: AppState) -> Router {
+    let protected = Router::new()
+        .route("/v1/sweeps", post(submit_sweep))
+        .route("/v1/sweeps/{id}/cancel", post(cancel_sweep))
+        .route("/v1/sweeps/{id}/retry", post(retry_sweep))
+        .route("/v1/worker/lease", post(lease))
+        .route("/v1/worker/heartbeat", post(heartbeat))
+        .route("/v1/worker/complete", post(complete))
+        .route("/v1/worker/fail", post(fail))
+        .route("/v1/worker/release", post(release))
+        .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
+    Router::new()
+        .route("/healthz", get(|| async { "ok\n" }))
+        .route("/metrics", get(metrics))
+        .route("/v1/openapi.json", get(openapi))
+        .route("/v1/sweeps/{id}", get(sweep_status))
+        .route("/v1/sweeps/{id}/results", get(sweep_results))
+        .merge(protected)
+        .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .with_state(state)
+}
+
+fn sweep_id(raw: &str) -> Result<i64, ApiError> {
+    raw.parse()
+        .map_err(|_| ApiError::BadRequest(FieldError::new("id", format!("not a sweep id: {raw}"))))
+}
+
+async fn submit_sweep(
+    State(s): State<AppState>,
+    body: Bytes,
+) -> Result<(StatusCode, Json<Value>), ApiError> {
+    let request = SweepRequest::from_json(&body)?;
+    let jobs = request.expand()?;
+    let created = s.store.submit(&request, &jobs).await?;
+    Ok((
+        StatusCode::CREATED,
+        Json(serde_json::to_value(created).map_err(anyhow::Error::from)?),
+    ))
+}
+
+async fn sweep_status(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let id = sweep_id(&id)?;
+    if !s.store.sweep_exists(id).await? {
+        return Err(ApiError::NotFound(format!("sweep {id}")));
+    }
+    s.store.expire_leases().await?;
+    let counts = s.store.sweep_counts(id).await?;
+    let mean = s.store.sweep_mean_seconds(id).await?;
+    let remaining = counts.queued + counts.leased;
+    let eta = mean.map(|m| m * remaining as f64);
+    Ok(Json(json!({
+        "id": id,
+        "total": counts.total(),
+        "counts": counts,
+        "complete": remaining == 0,
+        "eta_seconds": eta,
+    })))
+}
+
+#[derive(Debug, Deserialize)]
+struct ResultsQuery {
+    format: Option<String>,
+}
+
+async fn sweep_results(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<ResultsQuery>,
+) -> Result<Response, ApiError> {
+    let id = sweep_id(&id)?;
+    if !s.store.sweep_exists(id).await? {
+        return Err(ApiError::NotFound(format!("sweep {id}")));
+    }
+    let rows = s.store.sweep_results(id).await?;
+    match q.format.as_deref().unwrap_or("json") {
+        "json" => Ok(Json(json!({ "id": id, "results": rows })).into_response()),
+        "csv" => {
+            let mut out = String::from("job_id,state,spec,output,worker,cpu_seconds\n");
+            let quote = |v: &str| format!("\"{}\"", v.replace('"', "\"\""));
+            for r in rows {
+                out.push_str(&format!(
+                    "{},{},{},{},{},{}\n",
+                    r.job_id,
+                    r.state,
+                    quote(&r.spec.to_string()),
+                    quote(&r.output.map(|o| o.to_string()).unwrap_or_default()),
+                    r.worker.unwrap_or_default(),
+                    r.cpu_seconds.map(|c| c.to_string()).unwrap_or_default()
+                ));
+            }
+            Ok(([(header::CONTENT_TYPE, "text/csv")], out).into_response())
+        }
+        other => Err(ApiError::BadRequest(FieldError::new(
+            "format",
+            format!("expected json or csv, got {other}"),
+        ))),
+    }
+}
+
+async fn cancel_sweep(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let id = sweep_id(&id)?;
+    if !s.store.sweep_exists(id).await? {
+        return Err(ApiError::NotFound(format!("sweep {id}")));
+    }
+    Ok(Json(
+        json!({ "id": id, "cancelled_jobs": s.store.cancel_sweep(id).await? }),
+    ))
+}
+
+async fn retry_sweep(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let id = sweep_id(&id)?;
+    if !s.store.sweep_exists(id).await? {
+        return Err(ApiError::NotFound(format!("sweep {id}")));
+    }
+    Ok(Json(
+        json!({ "id": id, "requeued_jobs": s.store.retry_sweep(id).await? }),
+    ))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LeaseRequest {
+    worker: String,
+    host: String,
+}
+
+fn non_empty(field: &str, v: &str) -> Result<(), ApiError> {
+    if v.is_empty() || v.len() > 200 {
+        return Err(ApiError::BadRequest(FieldError::new(
+            field,
+            "must be 1 to 200 characters",
+        )));
+    }
+    Ok(())
+}
+
+async fn lease(State(s): State<AppState>, body: Bytes) -> Result<Response, ApiError> {
+    let req: LeaseRequest = parse(&body)?;
+    non_empty("worker", &req.worker)?;
+    non_empty("host", &req.host)?;
+    match s.store.lease(&req.worker, &req.host, s.lease_ms).await? {
+        Some(lease) => Ok(Json(lease).into_response()),
+        None => Ok(StatusCode::NO_CONTENT.into_response()),
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LeaseRef {
+    job_id: String,
+    lease_token: String,
+}
+
+async fn heartbeat(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
+    let req: LeaseRef = parse(&body)?;
+    if s.store
+        .heartbeat(&req.job_id, &req.lease_token, s.lease_ms)
+        .await?
+    {
+        Ok(Json(json!({ "lease_ms": s.lease_ms })))
+    } else {
+        Err(ApiError::Conflict("the lease is no longer yours".into()))
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CompleteRequest {
+    job_id: String,
+    lease_token: String,
+    output: Value,
+    provenance: Provenance,
+}
+
+async fn complete(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
+    let req: CompleteRequest = parse(&body)?;
+    match s
+        .store
+        .complete(&req.job_id, &req.lease_token, &req.output, &req.provenance)
+        .await?
+    {
+        Completion::Accepted => Ok(Json(json!({ "accepted": true }))),
+        Completion::AlreadyDone => Err(ApiError::Conflict("the job already has a result".into())),
+        Completion::Rejected => Err(ApiError::Conflict("no such lease for this job".into())),
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FailRequest {
+    job_id: String,
+    lease_token: String,
+    message: String,
+    retryable: bool,
+}
+
+async fn fail(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
+    let req: FailRequest = parse(&body)?;
+    if s.store
+        .fail(&req.job_id, &req.lease_token, &req.message, req.retryable)
+        .await?
+    {
+        Ok(Json(json!({ "recorded": true })))
+    } else {
+        Err(ApiError::Conflict("the lease is no longer yours".into()))
+    }
+}
+
+async fn release(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
+    let req: LeaseRef = parse(&body)?;
+    if s.store.release(&req.job_id, &req.lease_token).await? {
+        Ok(Json(json!({ "released": true })))
+    } else {
+        Err(ApiError::Conflict("the lease is no longer yours".into()))
+    }
+}
+
+async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
+    let (c, results, crashes) = s.store.totals().await?;
+    let mut out = String::from(
+        "# HELP hemoflux_jobs Jobs in the store by state.\n# TYPE hemoflux_jobs gauge\n",
+    );
+    for (state, n) in [
+        ("queued", c.queued),
+        ("leased", c.leased),
+        ("done", c.done),
+        ("failed", c.failed),
+        ("cancelled", c.cancelled),
+    ] {
+        out.push_str(&format!("hemoflux_jobs{{state=\"{state}\"}} {n}\n"));
+    }
+    out.push_str(&format!(
+        "# HELP hemoflux_results_total Accepted results.\n# TYPE hemoflux_results_total counter\nhemoflux_results_total {results}\n\
+         # HELP hemoflux_crashes_total Leases that expired.\n# TYPE hemoflux_crashes_total counter\nhemoflux_crashes_total {crashes}\n"
+    ));
+    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
+}
+
+async fn openapi() -> Json<Value> {
+    Json(
+        serde_json::from_str(include_str!("openapi.json"))
+            .expect("the bundled OpenAPI document is valid JSON"),
+    )
+}

@@ -1,0 +1,87 @@
+//! Errors of the service: a bad field in a request, and the one error type of the HTTP surface.
+
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde_json::json;
+
+/// A request field that is missing, malformed or out of range, by its path (`z0[3]`, `dx`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct FieldError {
+    /// Dotted path of the field.
+    pub field: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl FieldError {
+    /// A field error.
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        FieldError {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Everything an HTTP handler can answer other than success. Internal errors are logged and answered
+/// with a generic message: their details never reach the client.
+#[derive(Debug, thiserror::Error)]
+pub enum ApiError {
+    /// 400/422: a bad request, naming the field.
+    #[error("{0}")]
+    BadRequest(FieldError),
+    /// 401: missing or wrong bearer token.
+    #[error("unauthorized")]
+    Unauthorized,
+    /// 404: no such sweep.
+    #[error("{0} not found")]
+    NotFound(String),
+    /// 409: the lease is no longer this worker's, or the result is already in.
+    #[error("{0}")]
+    Conflict(String),
+    /// 500: logged, never shown.
+    #[error("internal error")]
+    Internal(#[from] anyhow::Error),
+}
+
+impl From<FieldError> for ApiError {
+    fn from(e: FieldError) -> Self {
+        ApiError::BadRequest(e)
+    }
+}
+
+impl From<sqlx::Error> for ApiError {
+    fn from(e: sqlx::Error) -> Self {
+        ApiError::Internal(e.into())
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let (status, body) = match &self {
+            ApiError::BadRequest(f) => (
+                StatusCode::UNPROCESSABLE_ENTITY,
+                json!({ "error": f.to_string(), "field": f.field }),
+            ),
+            ApiError::Unauthorized => (
+                StatusCode::UNAUTHORIZED,
+                json!({ "error": "missing or wrong bearer token" }),
+            ),
+            ApiError::NotFound(what) => (
+                StatusCode::NOT_FOUND,
+                json!({ "error": format!("{what} not found") }),
+            ),
+            ApiError::Conflict(msg) => (StatusCode::CONFLICT, json!({ "error": msg })),
+            ApiError::Internal(e) => {
+                tracing::error!(error = %e, "internal error");
+                (
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    json!({ "error": "internal error" }),
+                )
+            }
+        };
+        (status, Json(body)).into_response()
+    }
+}

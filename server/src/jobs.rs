@@ -1,0 +1,619 @@
+//! Job specs, sweep requests and their expansion into jobs, and job identity.
+//!
+//! A job's identity is the SHA-256 of its canonical JSON (keys sorted, numbers normalized to ten
+//! significant digits, −0 as 0) followed by the solver version: the same point is the same job in every
+//! sweep of every user, and a new solver version computes it anew.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use sha2::{Digest, Sha256};
+
+use crate::error::FieldError;
+
+/// Version of the numerics that produce results; part of every job's identity.
+pub const SOLVER_VERSION: &str = concat!("hemoflux-core ", env!("CARGO_PKG_VERSION"));
+
+/// Largest number of jobs one sweep may expand to.
+pub const MAX_SWEEP_JOBS: usize = 20_000;
+
+/// Pair kinds of a collision job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pair {
+    /// Two RBCs.
+    Cc,
+    /// An RBC and a platelet.
+    Cp,
+    /// Two platelets.
+    Pp,
+    /// An RBC and a rigid sphere (`sphere_diameter_um`).
+    Cs,
+}
+
+/// Fidelity tier of a simulation job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fidelity {
+    /// Coarsest meshes and loosest tolerances.
+    Draft,
+    /// The default tier.
+    Standard,
+    /// The reference tier.
+    Fine,
+}
+
+/// One unit of work. Lengths in a, Ca dimensionless.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum JobSpec {
+    /// A diagnostic job: `work` rounds of a fixed-point recurrence from `seed`. It exercises the sweep
+    /// machinery (leases, crashes, retries, caching) with a deterministic, checkable output.
+    Probe {
+        /// Millions of recurrence steps.
+        work: f64,
+        /// Start value.
+        seed: f64,
+        /// Abort the worker process instead (a job that always kills its worker, for exercising crash
+        /// handling). Default false.
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        crash: bool,
+    },
+    /// One RBC released at z0 in Poiseuille flow.
+    Lift {
+        /// Channel height.
+        lz: f64,
+        /// Capillary number.
+        ca: f64,
+        /// Release height.
+        z0: f64,
+        /// Fidelity tier.
+        fidelity: Fidelity,
+    },
+    /// Two bodies passing each other in Poiseuille flow.
+    Collision {
+        /// Pair kind.
+        pair: Pair,
+        /// Channel height.
+        lz: f64,
+        /// Capillary number.
+        ca: f64,
+        /// Height of the near-center body.
+        z0: f64,
+        /// Spanwise offset of the near-wall body.
+        dy: f64,
+        /// Wall-normal offset of the near-wall body (it starts at z0 − dz).
+        dz: f64,
+        /// Streamwise start offset of the near-wall body.
+        dx: f64,
+        /// Sphere diameter in µm (pair `cs` only).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        sphere_diameter_um: Option<f64>,
+        /// Fidelity tier.
+        fidelity: Fidelity,
+    },
+}
+
+/// Default streamwise start offset of a collision's near-wall body, in a: a quarter of the 32 a box.
+pub const DEFAULT_DX: f64 = 8.0;
+
+/// Streamwise length of the periodic box, in a (DESIGN.md §2).
+pub const BOX_LX: f64 = 32.0;
+
+fn default_dx() -> f64 {
+    DEFAULT_DX
+}
+
+impl JobSpec {
+    /// The kind's name as stored.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            JobSpec::Probe { .. } => "probe",
+            JobSpec::Lift { .. } => "lift",
+            JobSpec::Collision { .. } => "collision",
+        }
+    }
+
+    /// Canonical JSON text of the spec.
+    pub fn canonical_json(&self) -> String {
+        let v = serde_json::to_value(self).expect("job specs serialize");
+        normalize(&v).to_string()
+    }
+
+    /// The job's identity: hex SHA-256 of the canonical JSON and the solver version.
+    pub fn id(&self) -> String {
+        let mut h = Sha256::new();
+        h.update(self.canonical_json().as_bytes());
+        h.update(b"\n");
+        h.update(SOLVER_VERSION.as_bytes());
+        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// The fidelity tier, for provenance.
+    pub fn fidelity(&self) -> Option<Fidelity> {
+        match self {
+            JobSpec::Probe { .. } => None,
+            JobSpec::Lift { fidelity, .. } | JobSpec::Collision { fidelity, .. } => Some(*fidelity),
+        }
+    }
+}
+
+/// Keys sorted (serde_json's map is ordered), floats rounded to ten significant digits, −0 → 0.
+fn normalize(v: &Value) -> Value {
+    match v {
+        Value::Number(n) => match n.as_f64() {
+            Some(x) if n.is_f64() => {
+                let r: f64 = format!("{x:.9e}").parse().unwrap_or(x);
+                let r = if r == 0.0 { 0.0 } else { r };
+                serde_json::Number::from_f64(r).map_or(Value::Null, Value::Number)
+            }
+            _ => v.clone(),
+        },
+        Value::Array(a) => Value::Array(a.iter().map(normalize).collect()),
+        Value::Object(m) => {
+            Value::Object(m.iter().map(|(k, x)| (k.clone(), normalize(x))).collect())
+        }
+        other => other.clone(),
+    }
+}
+
+/// Values of one sweep axis: a list, or an inclusive range `{ "from", "to", "step" }`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Axis {
+    /// Explicit values.
+    List(Vec<f64>),
+    /// from, from + step, … up to and including `to` (within 1e-9 of a step).
+    Range {
+        /// First value.
+        from: f64,
+        /// Last value.
+        to: f64,
+        /// Spacing, > 0.
+        step: f64,
+    },
+}
+
+impl Axis {
+    /// The values, checked: finite, non-empty, and a sane range.
+    pub fn values(&self, field: &str) -> Result<Vec<f64>, FieldError> {
+        let v = match self {
+            Axis::List(v) => v.clone(),
+            Axis::Range { from, to, step } => {
+                if !(from.is_finite() && to.is_finite() && step.is_finite()) {
+                    return Err(FieldError::new(
+                        field,
+                        "range bounds and step must be finite numbers",
+                    ));
+                }
+                if *step <= 0.0 {
+                    return Err(FieldError::new(format!("{field}.step"), "must be > 0"));
+                }
+                if to < from {
+                    return Err(FieldError::new(format!("{field}.to"), "must be ≥ from"));
+                }
+                let n = ((to - from) / step + 1e-9).floor();
+                if n > MAX_SWEEP_JOBS as f64 {
+                    return Err(FieldError::new(
+                        field,
+                        format!("range has more than {MAX_SWEEP_JOBS} values"),
+                    ));
+                }
+                (0..=n as usize).map(|k| from + k as f64 * step).collect()
+            }
+        };
+        if v.is_empty() {
+            return Err(FieldError::new(field, "must not be empty"));
+        }
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(FieldError::new(
+                format!("{field}[{k}]"),
+                "must be a finite number",
+            ));
+        }
+        Ok(v)
+    }
+}
+
+/// A sweep: the cartesian product of its axes, one job per point. Parse it with
+/// [`SweepRequest::from_json`], which names a bad field by its path.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum SweepRequest {
+    /// Diagnostic probe jobs.
+    Probe(ProbeSweep),
+    /// RBC lift jobs.
+    Lift(LiftSweep),
+    /// Pair-collision jobs.
+    Collision(CollisionSweep),
+}
+
+/// `"kind": "probe"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeSweep {
+    /// Millions of steps per job.
+    pub work: Axis,
+    /// Seeds.
+    pub seed: Axis,
+    /// Make every job abort its worker (see [`JobSpec::Probe`]). Default false.
+    #[serde(default)]
+    pub crash: bool,
+    /// Higher runs first. Default 0.
+    #[serde(default)]
+    pub priority: i64,
+}
+
+/// `"kind": "lift"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LiftSweep {
+    /// Channel height.
+    pub lz: f64,
+    /// Capillary numbers.
+    pub ca: Axis,
+    /// Release heights.
+    pub z0: Axis,
+    /// Fidelity tier.
+    pub fidelity: Fidelity,
+    /// Higher runs first. Default 0.
+    #[serde(default)]
+    pub priority: i64,
+}
+
+/// `"kind": "collision"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollisionSweep {
+    /// Pair kind.
+    pub pair: Pair,
+    /// Channel height.
+    pub lz: f64,
+    /// Capillary numbers.
+    pub ca: Axis,
+    /// Heights of the near-center body.
+    pub z0: Axis,
+    /// Spanwise offsets.
+    pub dy: Axis,
+    /// Wall-normal offsets.
+    pub dz: Axis,
+    /// Streamwise start offset of the near-wall body. Default 8.
+    #[serde(default = "default_dx")]
+    pub dx: f64,
+    /// Sphere diameter in µm (pair `cs` only).
+    #[serde(default)]
+    pub sphere_diameter_um: Option<f64>,
+    /// Fidelity tier.
+    pub fidelity: Fidelity,
+    /// Higher runs first. Default 0.
+    #[serde(default)]
+    pub priority: i64,
+}
+
+fn typed<T: serde::de::DeserializeOwned>(v: Value) -> Result<T, FieldError> {
+    serde_path_to_error::deserialize(v).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        let field = if path == "." || path == "?" {
+            inner
+                .find('`')
+                .and_then(|s| inner[s + 1..].split('`').next())
+                .unwrap_or("body")
+                .to_string()
+        } else {
+            path
+        };
+        FieldError::new(field, inner)
+    })
+}
+
+/// Half-extents (x, y, z) in a of the bodies of a pair, for start-overlap and wall checks: the RBC's
+/// rest shape is 7.82 µm across and 2.57 µm thick; the platelet 2.8 × 0.7 µm.
+fn half_extents(pair: Pair, sphere_diameter_um: Option<f64>) -> ([f64; 3], [f64; 3]) {
+    let rbc = [3.91 / 2.82, 3.91 / 2.82, 1.285 / 2.82];
+    let platelet = [1.4 / 2.82, 1.4 / 2.82, 0.35 / 2.82];
+    let sphere = {
+        let r = 0.5 * sphere_diameter_um.unwrap_or(1.0) / 2.82;
+        [r, r, r]
+    };
+    match pair {
+        Pair::Cc => (rbc, rbc),
+        Pair::Cp => (platelet, rbc),
+        Pair::Pp => (platelet, platelet),
+        Pair::Cs => (sphere, rbc),
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), FieldError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            field,
+            format!("must be a finite number > 0, got {v}"),
+        ))
+    }
+}
+
+fn check_count(n: usize) -> Result<(), FieldError> {
+    if n > MAX_SWEEP_JOBS {
+        return Err(FieldError::new(
+            "grid",
+            format!("expands to {n} jobs, more than the cap of {MAX_SWEEP_JOBS}"),
+        ));
+    }
+    Ok(())
+}
+
+impl SweepRequest {
+    /// Parses a request body: a JSON object whose `kind` selects the sweep type.
+    pub fn from_json(body: &[u8]) -> Result<Self, FieldError> {
+        let mut v: Value = serde_json::from_slice(body)
+            .map_err(|e| FieldError::new("body", format!("not valid JSON: {e}")))?;
+        let obj = v
+            .as_object_mut()
+            .ok_or_else(|| FieldError::new("body", "must be a JSON object"))?;
+        let kind = obj
+            .remove("kind")
+            .ok_or_else(|| FieldError::new("kind", "missing field `kind`"))?;
+        match kind.as_str() {
+            Some("probe") => Ok(SweepRequest::Probe(typed(v)?)),
+            Some("lift") => Ok(SweepRequest::Lift(typed(v)?)),
+            Some("collision") => Ok(SweepRequest::Collision(typed(v)?)),
+            _ => Err(FieldError::new(
+                "kind",
+                format!("expected \"probe\", \"lift\" or \"collision\", got {kind}"),
+            )),
+        }
+    }
+
+    /// The sweep's priority.
+    pub fn priority(&self) -> i64 {
+        match self {
+            SweepRequest::Probe(s) => s.priority,
+            SweepRequest::Lift(s) => s.priority,
+            SweepRequest::Collision(s) => s.priority,
+        }
+    }
+
+    /// Validates every field and expands the grid, in axis order.
+    pub fn expand(&self) -> Result<Vec<JobSpec>, FieldError> {
+        match self {
+            SweepRequest::Probe(ProbeSweep {
+                work, seed, crash, ..
+            }) => {
+                let (w, s) = (work.values("work")?, seed.values("seed")?);
+                check_count(w.len() * s.len())?;
+                for (k, &x) in w.iter().enumerate() {
+                    if !(x > 0.0 && x <= 1e4) {
+                        return Err(FieldError::new(
+                            format!("work[{k}]"),
+                            "must lie in (0, 10000] million steps",
+                        ));
+                    }
+                }
+                Ok(w.iter()
+                    .flat_map(|&work| {
+                        s.iter().map(move |&seed| JobSpec::Probe {
+                            work,
+                            seed,
+                            crash: *crash,
+                        })
+                    })
+                    .collect())
+            }
+            SweepRequest::Lift(LiftSweep {
+                lz,
+                ca,
+                z0,
+                fidelity,
+                ..
+            }) => {
+                positive("lz", *lz)?;
+                let (cas, z0s) = (ca.values("ca")?, z0.values("z0")?);
+                check_count(cas.len() * z0s.len())?;
+                for (k, &c) in cas.iter().enumerate() {
+                    positive(&format!("ca[{k}]"), c)?;
+                }
+                let hz = half_extents(Pair::Cc, None).0[2];
+                for (k, &z) in z0s.iter().enumerate() {
+                    if z < hz || z > 0.5 * lz {
+                        return Err(FieldError::new(
+                            format!("z0[{k}]"),
+                            format!("{z} puts the cell inside the wall or past the centerline: need {hz:.3} ≤ z0 ≤ Lz/2"),
+                        ));
+                    }
+                }
+                Ok(cas
+                    .iter()
+                    .flat_map(|&ca| {
+                        z0s.iter().map(move |&z0| JobSpec::Lift {
+                            lz: *lz,
+                            ca,
+                            z0,
+                            fidelity: *fidelity,
+                        })
+                    })
+                    .collect())
+            }
+            SweepRequest::Collision(CollisionSweep {
+                pair,
+                lz,
+                ca,
+                z0,
+                dy,
+                dz,
+                dx,
+                sphere_diameter_um,
+                fidelity,
+                ..
+            }) => {
+                positive("lz", *lz)?;
+                if !(dx.is_finite() && dx.abs() <= 0.5 * BOX_LX) {
+                    return Err(FieldError::new(
+                        "dx",
+                        format!(
+                            "must be a finite number within ±{} (half the box), got {dx}",
+                            0.5 * BOX_LX
+                        ),
+                    ));
+                }
+                match (pair, sphere_diameter_um) {
+                    (Pair::Cs, Some(d)) => positive("sphere_diameter_um", *d)?,
+                    (Pair::Cs, None) => {
+                        return Err(FieldError::new(
+                            "sphere_diameter_um",
+                            "required with pair cs",
+                        ))
+                    }
+                    (_, Some(_)) => {
+                        return Err(FieldError::new("sphere_diameter_um", "only with pair cs"))
+                    }
+                    (_, None) => {}
+                }
+                let (cas, z0s, dys, dzs) = (
+                    ca.values("ca")?,
+                    z0.values("z0")?,
+                    dy.values("dy")?,
+                    dz.values("dz")?,
+                );
+                check_count(cas.len() * z0s.len() * dys.len() * dzs.len())?;
+                for (k, &c) in cas.iter().enumerate() {
+                    positive(&format!("ca[{k}]"), c)?;
+                }
+                let (near_center, near_wall) = half_extents(*pair, *sphere_diameter_um);
+                for (k, &z) in z0s.iter().enumerate() {
+                    if z < near_center[2] || z > lz - near_center[2] {
+                        return Err(FieldError::new(
+                            format!("z0[{k}]"),
+                            format!("{z} puts the near-center body inside a wall"),
+                        ));
+                    }
+                    for (j, &d) in dzs.iter().enumerate() {
+                        let zw = z - d;
+                        if zw < near_wall[2] || zw > lz - near_wall[2] {
+                            return Err(FieldError::new(
+                                format!("dz[{j}]"),
+                                format!("z0 − dz = {zw:.3} puts the near-wall body inside a wall (z0[{k}] = {z})"),
+                            ));
+                        }
+                    }
+                }
+                for (j, &d) in dzs.iter().enumerate() {
+                    for (i, &y) in dys.iter().enumerate() {
+                        // The bodies' bounding boxes intersect: they would start inside each other.
+                        let apart = [dx.abs(), y.abs(), d.abs()];
+                        if (0..3).all(|c| apart[c] < near_center[c] + near_wall[c]) {
+                            return Err(FieldError::new(
+                                format!("dz[{j}]"),
+                                format!("dx = {dx}, dy[{i}] = {y}, dz = {d}: the bodies start overlapping"),
+                            ));
+                        }
+                    }
+                }
+                let mut jobs = Vec::with_capacity(cas.len() * z0s.len() * dys.len() * dzs.len());
+                for &ca in &cas {
+                    for &z0 in &z0s {
+                        for &dy in &dys {
+                            for &dz in &dzs {
+                                jobs.push(JobSpec::Collision {
+                                    pair: *pair,
+                                    lz: *lz,
+                                    ca,
+                                    z0,
+                                    dy,
+                                    dz,
+                                    dx: *dx,
+                                    sphere_diameter_um: *sphere_diameter_um,
+                                    fidelity: *fidelity,
+                                });
+                            }
+                        }
+                    }
+                }
+                Ok(jobs)
+            }
+        }
+    }
+}
+
+/// Why a job did not produce a result.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct JobFailure {
+    /// Whether another attempt may succeed.
+    pub retryable: bool,
+    /// What happened.
+    pub message: String,
+}
+
+/// Runs a job in this process: the one code path shared by `hemoflux run` and the worker.
+pub fn execute(spec: &JobSpec) -> Result<Value, JobFailure> {
+    match spec {
+        JobSpec::Probe { crash: true, .. } => {
+            eprintln!("probe job with crash = true: aborting this process");
+            std::process::abort()
+        }
+        JobSpec::Probe { work, seed, .. } => {
+            // x ← frac(x·φ + seed·1e-3): a fixed-point recurrence; its end value is deterministic.
+            let steps = (work * 1e6).round() as u64;
+            let golden = 0.5 * (1.0 + 5f64.sqrt());
+            let mut x = (seed.abs() * 1e-3).fract();
+            let mut sum = 0.0;
+            for _ in 0..steps {
+                x = (x * golden + seed.abs() * 1e-3 + 0.1).fract();
+                sum += x;
+            }
+            Ok(
+                serde_json::json!({ "value": x, "mean": if steps > 0 { sum / steps as f64 } else { 0.0 }, "steps": steps }),
+            )
+        }
+        JobSpec::Lift { .. } | JobSpec::Collision { .. } => Err(JobFailure {
+            retryable: false,
+            message: "the boundary-integral scenes are not available in this build of hemoflux"
+                .into(),
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identity_ignores_formatting_and_key_order() {
+        let a: JobSpec =
+            serde_json::from_str(r#"{"kind":"probe","work":1,"seed":0.30000000000000004}"#)
+                .unwrap();
+        let b: JobSpec = serde_json::from_str(r#"{"seed":0.3,"work":1.0,"kind":"probe"}"#).unwrap();
+        assert_eq!(a.id(), b.id());
+        let c: JobSpec = serde_json::from_str(r#"{"kind":"probe","work":1,"seed":0.31}"#).unwrap();
+        assert_ne!(a.id(), c.id());
+        assert_eq!(a.id().len(), 64);
+    }
+
+    #[test]
+    fn ranges_expand_inclusively() {
+        let axis = Axis::Range {
+            from: 1.0,
+            to: 2.0,
+            step: 0.25,
+        };
+        assert_eq!(axis.values("z0").unwrap(), vec![1.0, 1.25, 1.5, 1.75, 2.0]);
+        assert!(Axis::Range {
+            from: 1.0,
+            to: 2.0,
+            step: 0.0
+        }
+        .values("z0")
+        .is_err());
+    }
+
+    #[test]
+    fn probe_is_deterministic() {
+        let s = JobSpec::Probe {
+            work: 0.01,
+            seed: 3.0,
+            crash: false,
+        };
+        assert_eq!(execute(&s).unwrap(), execute(&s).unwrap());
+    }
+}

@@ -1,0 +1,620 @@
+//! The SQLite store of the sweep service, through sqlx with the migrations under `migrations/`.
+//!
+//! One connection does all the work (SQLite has one writer anyway), in WAL mode with a busy timeout, so
+//! every operation below is one transaction and the database is the only truth: a coordinator that dies
+//! and restarts on the same file loses nothing.
+
+use std::path::Path;
+use std::str::FromStr;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
+};
+use sqlx::Row;
+
+use crate::jobs::{JobSpec, SweepRequest, SOLVER_VERSION};
+use crate::transitions::{self, CompleteDecision, JobState};
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}
+
+/// Random-enough lease token: 128 bits from the clock, the process and a counter, hashed.
+fn new_token() -> String {
+    use sha2::{Digest, Sha256};
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let t = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let mut h = Sha256::new();
+    h.update(format!("{t}:{}:{n}:{:p}", std::process::id(), &COUNTER).as_bytes());
+    h.finalize()
+        .iter()
+        .take(16)
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// The store.
+#[derive(Debug, Clone)]
+pub struct Store {
+    pool: SqlitePool,
+    /// Attempts after which a job that keeps crashing or failing is failed for good.
+    pub max_attempts: i64,
+}
+
+/// A leased job, as handed to a worker.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Lease {
+    /// Job id.
+    pub job_id: String,
+    /// The job.
+    pub spec: JobSpec,
+    /// Fences heartbeats and the result.
+    pub lease_token: String,
+    /// Attempt number, 1-based.
+    pub attempt: i64,
+    /// The lease lasts this long without a heartbeat.
+    pub lease_ms: i64,
+}
+
+/// Provenance a worker reports with a result.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// Worker name.
+    pub worker: String,
+    /// Host name.
+    pub host: String,
+    /// Start, ms since the epoch.
+    pub started_ms: i64,
+    /// End, ms since the epoch.
+    pub ended_ms: i64,
+    /// CPU seconds used.
+    pub cpu_seconds: f64,
+}
+
+/// Counts of a sweep's jobs per state.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct SweepCounts {
+    /// Waiting.
+    pub queued: i64,
+    /// Running.
+    pub leased: i64,
+    /// Finished with a result.
+    pub done: i64,
+    /// Failed for good.
+    pub failed: i64,
+    /// Cancelled.
+    pub cancelled: i64,
+}
+
+impl SweepCounts {
+    /// From rows of (state, count).
+    fn from_rows(rows: Vec<sqlx::sqlite::SqliteRow>) -> Self {
+        let mut c = SweepCounts::default();
+        for r in rows {
+            let n: i64 = r.get(1);
+            match r.get::<String, _>(0).as_str() {
+                "queued" => c.queued = n,
+                "leased" => c.leased = n,
+                "done" => c.done = n,
+                "failed" => c.failed = n,
+                _ => c.cancelled = n,
+            }
+        }
+        c
+    }
+
+    /// All jobs.
+    pub fn total(&self) -> i64 {
+        self.queued + self.leased + self.done + self.failed + self.cancelled
+    }
+}
+
+/// A result row of a sweep.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ResultRow {
+    /// Job id.
+    pub job_id: String,
+    /// The job.
+    pub spec: serde_json::Value,
+    /// State.
+    pub state: String,
+    /// Output, when done.
+    pub output: Option<serde_json::Value>,
+    /// Worker that produced it.
+    pub worker: Option<String>,
+    /// CPU seconds.
+    pub cpu_seconds: Option<f64>,
+}
+
+/// What happened to a submitted sweep.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SweepCreated {
+    /// Sweep id.
+    pub id: i64,
+    /// Jobs in the sweep.
+    pub jobs: usize,
+    /// Jobs created by this submission.
+    pub new_jobs: usize,
+    /// Jobs that already existed (done, running or queued by an earlier sweep).
+    pub cached_jobs: usize,
+}
+
+/// Outcome of a completion report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Completion {
+    /// The result was stored.
+    Accepted,
+    /// The job already had a result; this one was not stored.
+    AlreadyDone,
+    /// The token was never issued for this job.
+    Rejected,
+}
+
+impl Store {
+    /// Opens (creating if needed) the database at `path` and applies the migrations.
+    pub async fn open(path: &Path) -> anyhow::Result<Self> {
+        let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))?
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .busy_timeout(Duration::from_secs(10))
+            .foreign_keys(true);
+        let pool = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(opts)
+            .await
+            .context("opening the database")?;
+        sqlx::migrate!("../migrations")
+            .run(&pool)
+            .await
+            .context("applying migrations")?;
+        Ok(Store {
+            pool,
+            max_attempts: 3,
+        })
+    }
+
+    /// Creates a sweep and its jobs; a job that exists already (same identity) is linked, not added.
+    pub async fn submit(
+        &self,
+        request: &SweepRequest,
+        jobs: &[JobSpec],
+    ) -> anyhow::Result<SweepCreated> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let id: i64 = sqlx::query(
+            "INSERT INTO sweeps (request, priority, created_ms) VALUES (?, ?, ?) RETURNING id",
+        )
+        .bind(serde_json::to_string(request)?)
+        .bind(request.priority())
+        .bind(now)
+        .fetch_one(&mut *tx)
+        .await?
+        .get(0);
+        let mut new_jobs = 0;
+        for (position, job) in jobs.iter().enumerate() {
+            let job_id = job.id();
+            let inserted = sqlx::query(
+                "INSERT INTO jobs (id, kind, spec, state, priority, max_attempts, created_ms, updated_ms)
+                 VALUES (?, ?, ?, 'queued', ?, ?, ?, ?) ON CONFLICT (id) DO NOTHING",
+            )
+            .bind(&job_id)
+            .bind(job.kind())
+            .bind(job.canonical_json())
+            .bind(request.priority())
+            .bind(self.max_attempts)
+            .bind(now)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+            new_jobs += inserted as usize;
+            sqlx::query("INSERT INTO sweep_jobs (sweep_id, job_id, position) VALUES (?, ?, ?) ON CONFLICT DO NOTHING")
+                .bind(id)
+                .bind(&job_id)
+                .bind(position as i64)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
+        Ok(SweepCreated {
+            id,
+            jobs: jobs.len(),
+            new_jobs,
+            cached_jobs: jobs.len() - new_jobs,
+        })
+    }
+
+    /// Returns expired leases to the queue (or fails the job after `max_attempts`), counting a crash.
+    pub async fn expire_leases(&self) -> anyhow::Result<u64> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        sqlx::query(
+            "UPDATE attempts SET outcome = 'expired', ended_ms = ?, message = 'lease expired'
+             WHERE outcome IS NULL AND token IN
+               (SELECT lease_token FROM jobs WHERE state = 'leased' AND lease_expires_ms < ?)",
+        )
+        .bind(now)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+        let n = sqlx::query(
+            "UPDATE jobs SET crashes = crashes + 1,
+                 state = CASE WHEN attempts >= max_attempts THEN 'failed' ELSE 'queued' END,
+                 lease_token = NULL, lease_worker = NULL, lease_expires_ms = NULL, updated_ms = ?
+             WHERE state = 'leased' AND lease_expires_ms < ?",
+        )
+        .bind(now)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        tx.commit().await?;
+        Ok(n)
+    }
+
+    /// Claims the highest-priority queued job for `worker` with one UPDATE … RETURNING.
+    pub async fn lease(
+        &self,
+        worker: &str,
+        host: &str,
+        lease_ms: i64,
+    ) -> anyhow::Result<Option<Lease>> {
+        self.expire_leases().await?;
+        let now = now_ms();
+        let token = new_token();
+        let mut tx = self.pool.begin().await?;
+        let row = sqlx::query(
+            "UPDATE jobs SET state = 'leased', lease_token = ?, lease_worker = ?, lease_expires_ms = ?,
+                 attempts = attempts + 1, updated_ms = ?
+             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY priority DESC, created_ms, id LIMIT 1)
+             RETURNING id, spec, attempts",
+        )
+        .bind(&token)
+        .bind(worker)
+        .bind(now + lease_ms)
+        .bind(now)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(row) = row else {
+            tx.commit().await?;
+            return Ok(None);
+        };
+        let job_id: String = row.get(0);
+        let spec: String = row.get(1);
+        let attempt: i64 = row.get(2);
+        sqlx::query("INSERT INTO attempts (job_id, attempt, token, worker, host, started_ms) VALUES (?, ?, ?, ?, ?, ?)")
+            .bind(&job_id)
+            .bind(attempt)
+            .bind(&token)
+            .bind(worker)
+            .bind(host)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(Some(Lease {
+            job_id,
+            spec: serde_json::from_str(&spec)?,
+            lease_token: token,
+            attempt,
+            lease_ms,
+        }))
+    }
+
+    /// Extends a live lease; `false` if the lease is no longer the caller's.
+    pub async fn heartbeat(
+        &self,
+        job_id: &str,
+        token: &str,
+        lease_ms: i64,
+    ) -> anyhow::Result<bool> {
+        let now = now_ms();
+        let n = sqlx::query(
+            "UPDATE jobs SET lease_expires_ms = ?, updated_ms = ?
+             WHERE id = ? AND state = 'leased' AND lease_token = ? AND lease_expires_ms >= ?",
+        )
+        .bind(now + lease_ms)
+        .bind(now)
+        .bind(job_id)
+        .bind(token)
+        .bind(now)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(n == 1)
+    }
+
+    /// Stores a result, at most once per job, fenced by the lease token (see
+    /// [`transitions::on_complete`]).
+    pub async fn complete(
+        &self,
+        job_id: &str,
+        token: &str,
+        output: &serde_json::Value,
+        prov: &Provenance,
+    ) -> anyhow::Result<Completion> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let issued = sqlx::query("SELECT 1 FROM attempts WHERE job_id = ? AND token = ?")
+            .bind(job_id)
+            .bind(token)
+            .fetch_optional(&mut *tx)
+            .await?
+            .is_some();
+        let job = sqlx::query("SELECT state, lease_token, spec FROM jobs WHERE id = ?")
+            .bind(job_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let Some(job) = job else {
+            return Ok(Completion::Rejected);
+        };
+        let state: JobState = job.get::<String, _>(0).parse()?;
+        let current: Option<String> = job.get(1);
+        let spec: JobSpec = serde_json::from_str(&job.get::<String, _>(2))?;
+        let decision = transitions::on_complete(state, issued, current.as_deref() == Some(token));
+        let outcome = match decision {
+            CompleteDecision::Reject => Completion::Rejected,
+            CompleteDecision::AlreadyDone => {
+                sqlx::query("UPDATE attempts SET outcome = 'rejected', ended_ms = ?, message = 'result already in' WHERE token = ? AND outcome IS NULL")
+                    .bind(now)
+                    .bind(token)
+                    .execute(&mut *tx)
+                    .await?;
+                Completion::AlreadyDone
+            }
+            CompleteDecision::Accept { late } => {
+                sqlx::query(
+                    "INSERT INTO results (job_id, output, solver_version, fidelity, worker, host, started_ms, ended_ms, cpu_seconds, lease_token)
+                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                )
+                .bind(job_id)
+                .bind(output.to_string())
+                .bind(SOLVER_VERSION)
+                .bind(spec.fidelity().map(|f| serde_json::to_value(f).map(|v| v.as_str().unwrap_or_default().to_string())).transpose()?)
+                .bind(&prov.worker)
+                .bind(&prov.host)
+                .bind(prov.started_ms)
+                .bind(prov.ended_ms)
+                .bind(prov.cpu_seconds)
+                .bind(token)
+                .execute(&mut *tx)
+                .await?;
+                sqlx::query("UPDATE jobs SET state = 'done', lease_token = NULL, lease_worker = NULL, lease_expires_ms = NULL, updated_ms = ? WHERE id = ?")
+                    .bind(now)
+                    .bind(job_id)
+                    .execute(&mut *tx)
+                    .await?;
+                sqlx::query("UPDATE attempts SET outcome = ?, ended_ms = ? WHERE token = ?")
+                    .bind(if late { "late" } else { "done" })
+                    .bind(now)
+                    .bind(token)
+                    .execute(&mut *tx)
+                    .await?;
+                Completion::Accepted
+            }
+        };
+        tx.commit().await?;
+        Ok(outcome)
+    }
+
+    /// Records a failed attempt: requeued if `retryable` and attempts remain, failed otherwise.
+    /// `false` if the lease is not the caller's.
+    pub async fn fail(
+        &self,
+        job_id: &str,
+        token: &str,
+        message: &str,
+        retryable: bool,
+    ) -> anyhow::Result<bool> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let n = sqlx::query(
+            "UPDATE jobs SET state = CASE WHEN ? AND attempts < max_attempts THEN 'queued' ELSE 'failed' END,
+                 lease_token = NULL, lease_worker = NULL, lease_expires_ms = NULL, updated_ms = ?
+             WHERE id = ? AND state = 'leased' AND lease_token = ?",
+        )
+        .bind(retryable)
+        .bind(now)
+        .bind(job_id)
+        .bind(token)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if n == 1 {
+            sqlx::query(
+                "UPDATE attempts SET outcome = 'failed', ended_ms = ?, message = ? WHERE token = ?",
+            )
+            .bind(now)
+            .bind(message)
+            .bind(token)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(n == 1)
+    }
+
+    /// Hands a lease back untouched (a worker told to stop): the job is queued again and the attempt does
+    /// not count.
+    pub async fn release(&self, job_id: &str, token: &str) -> anyhow::Result<bool> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let n = sqlx::query(
+            "UPDATE jobs SET state = 'queued', attempts = attempts - 1, lease_token = NULL, lease_worker = NULL,
+                 lease_expires_ms = NULL, updated_ms = ?
+             WHERE id = ? AND state = 'leased' AND lease_token = ?",
+        )
+        .bind(now)
+        .bind(job_id)
+        .bind(token)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if n == 1 {
+            sqlx::query("UPDATE attempts SET outcome = 'released', ended_ms = ? WHERE token = ?")
+                .bind(now)
+                .bind(token)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
+        Ok(n == 1)
+    }
+
+    /// Whether a sweep exists.
+    pub async fn sweep_exists(&self, id: i64) -> anyhow::Result<bool> {
+        Ok(sqlx::query("SELECT 1 FROM sweeps WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?
+            .is_some())
+    }
+
+    /// Job counts per state of a sweep.
+    pub async fn sweep_counts(&self, id: i64) -> anyhow::Result<SweepCounts> {
+        let rows = sqlx::query(
+            "SELECT j.state, COUNT(*) FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id WHERE s.sweep_id = ? GROUP BY j.state",
+        )
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(SweepCounts::from_rows(rows))
+    }
+
+    /// Mean CPU seconds of the sweep's finished jobs (for an ETA), if any finished.
+    pub async fn sweep_mean_seconds(&self, id: i64) -> anyhow::Result<Option<f64>> {
+        let v: Option<f64> = sqlx::query(
+            "SELECT AVG((r.ended_ms - r.started_ms) / 1000.0) FROM sweep_jobs s JOIN results r ON r.job_id = s.job_id WHERE s.sweep_id = ?",
+        )
+        .bind(id)
+        .fetch_one(&self.pool)
+        .await?
+        .get(0);
+        Ok(v)
+    }
+
+    /// The sweep's jobs in submission order with their results.
+    pub async fn sweep_results(&self, id: i64) -> anyhow::Result<Vec<ResultRow>> {
+        let rows = sqlx::query(
+            "SELECT j.id, j.spec, j.state, r.output, r.worker, r.cpu_seconds
+             FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id LEFT JOIN results r ON r.job_id = j.id
+             WHERE s.sweep_id = ? ORDER BY s.position",
+        )
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.into_iter()
+            .map(|r| {
+                let output: Option<String> = r.get(3);
+                Ok(ResultRow {
+                    job_id: r.get(0),
+                    spec: serde_json::from_str(&r.get::<String, _>(1))?,
+                    state: r.get(2),
+                    output: output.map(|o| serde_json::from_str(&o)).transpose()?,
+                    worker: r.get(4),
+                    cpu_seconds: r.get(5),
+                })
+            })
+            .collect()
+    }
+
+    /// Cancels the sweep's queued jobs that no other live sweep needs.
+    pub async fn cancel_sweep(&self, id: i64) -> anyhow::Result<u64> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        sqlx::query("UPDATE sweeps SET cancelled = 1 WHERE id = ?")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        let n = sqlx::query(
+            "UPDATE jobs SET state = 'cancelled', updated_ms = ?
+             WHERE state = 'queued' AND id IN (SELECT job_id FROM sweep_jobs WHERE sweep_id = ?)
+               AND id NOT IN (SELECT s.job_id FROM sweep_jobs s JOIN sweeps w ON w.id = s.sweep_id
+                              WHERE w.cancelled = 0 AND w.id != ?)",
+        )
+        .bind(now)
+        .bind(id)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        tx.commit().await?;
+        Ok(n)
+    }
+
+    /// Queues the sweep's failed and cancelled jobs again with a fresh attempt budget.
+    pub async fn retry_sweep(&self, id: i64) -> anyhow::Result<u64> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        sqlx::query("UPDATE sweeps SET cancelled = 0 WHERE id = ?")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        let n = sqlx::query(
+            "UPDATE jobs SET state = 'queued', max_attempts = attempts + ?, updated_ms = ?
+             WHERE state IN ('failed', 'cancelled') AND id IN (SELECT job_id FROM sweep_jobs WHERE sweep_id = ?)",
+        )
+        .bind(self.max_attempts)
+        .bind(now)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        tx.commit().await?;
+        Ok(n)
+    }
+
+    /// The attempt history of a job: (attempt, worker, outcome, message).
+    pub async fn attempts(
+        &self,
+        job_id: &str,
+    ) -> anyhow::Result<Vec<(i64, String, Option<String>, Option<String>)>> {
+        let rows = sqlx::query("SELECT attempt, worker, outcome, message FROM attempts WHERE job_id = ? ORDER BY attempt")
+            .bind(job_id)
+            .fetch_all(&self.pool)
+            .await?;
+        Ok(rows
+            .into_iter()
+            .map(|r| (r.get(0), r.get(1), r.get(2), r.get(3)))
+            .collect())
+    }
+
+    /// Counts for the metrics endpoint: jobs per state over the whole store, and results.
+    pub async fn totals(&self) -> anyhow::Result<(SweepCounts, i64, i64)> {
+        let rows = sqlx::query("SELECT state, COUNT(*) FROM jobs GROUP BY state")
+            .fetch_all(&self.pool)
+            .await?;
+        let c = SweepCounts::from_rows(rows);
+        let results: i64 = sqlx::query("SELECT COUNT(*) FROM results")
+            .fetch_one(&self.pool)
+            .await?
+            .get(0);
+        let crashes: i64 = sqlx::query("SELECT COALESCE(SUM(crashes), 0) FROM jobs")
+            .fetch_one(&self.pool)
+            .await?
+            .get(0);
+        Ok((c, results, crashes))
+    }
+
+    /// A job's crash count and state, for tests and diagnostics.
+    pub async fn job_state(&self, job_id: &str) -> anyhow::Result<Option<(String, i64, i64)>> {
+        let r = sqlx::query("SELECT state, attempts, crashes FROM jobs WHERE id = ?")
+            .bind(job_id)
+            .fetch_optional(&self.pool)
+            .await?;
+        Ok(r.map(|r| (r.get(0), r.get(1), r.get(2))))
+    }
+}

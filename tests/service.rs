@@ -1,0 +1,401 @@
+//! The sweep service end to end with real processes on loopback: a `hemoflux serve` coordinator on a
+//! SQLite file, `hemoflux-worker` processes, and HTTP from the test.
+
+use std::io::{BufRead, BufReader};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+fn worker_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_hemoflux-worker"))
+}
+
+fn hemoflux_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_hemoflux"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("service")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A child process killed (SIGKILL) when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    fn kill9(&mut self) {
+        self.0.kill().unwrap();
+        self.0.wait().unwrap();
+    }
+}
+
+fn coordinator(db: &Path, port: u16, extra: &[&str]) -> (Proc, String) {
+    let mut child = Command::new(hemoflux_bin())
+        .args([
+            "serve",
+            "--db",
+            db.to_str().unwrap(),
+            "--bind",
+            &format!("127.0.0.1:{port}"),
+        ])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .trim()
+        .strip_prefix("listening on ")
+        .unwrap_or_else(|| panic!("coordinator said {line:?}"))
+        .to_string();
+    (Proc(child), url)
+}
+
+fn worker(url: &str, name: &str, extra: &[&str]) -> Proc {
+    Proc(
+        Command::new(worker_bin())
+            .args(["--server", url, "--name", name])
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    )
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+async fn post(url: &str, path: &str, body: &Value) -> (u16, Value) {
+    let r = reqwest::Client::new()
+        .post(format!("{url}{path}"))
+        .json(body)
+        .send()
+        .await
+        .unwrap();
+    let status = r.status().as_u16();
+    (status, r.json().await.unwrap_or(Value::Null))
+}
+
+async fn get(url: &str, path: &str) -> Value {
+    reqwest::get(format!("{url}{path}"))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap()
+}
+
+async fn metric(url: &str, name: &str) -> f64 {
+    let text = reqwest::get(format!("{url}/metrics"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    text.lines()
+        .find_map(|l| l.strip_prefix(name).and_then(|v| v.trim().parse().ok()))
+        .unwrap_or_else(|| panic!("{name} not in {text}"))
+}
+
+/// Polls the sweep until `done` holds or the deadline passes.
+async fn wait_for(url: &str, sweep: i64, secs: f64, done: impl Fn(&Value) -> bool) -> Value {
+    let deadline = Instant::now() + Duration::from_secs_f64(secs);
+    loop {
+        if let Ok(r) = reqwest::get(format!("{url}/v1/sweeps/{sweep}")).await {
+            if let Ok(v) = r.json::<Value>().await {
+                if done(&v) {
+                    return v;
+                }
+            }
+        }
+        assert!(
+            Instant::now() < deadline,
+            "sweep {sweep} did not get there in {secs} s"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+fn run_locally(work: f64, seed: f64) -> Value {
+    let out = Command::new(hemoflux_bin())
+        .args([
+            "run",
+            "probe",
+            "--work",
+            &work.to_string(),
+            "--seed",
+            &seed.to_string(),
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn two_workers_complete_a_sweep_with_the_results_of_local_runs() {
+    let dir = scratch("two-workers");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let (status, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [3, 6], "seed": {"from": 1, "to": 4, "step": 1}}),
+        )
+        .await;
+        assert_eq!(status, 201, "{created}");
+        assert_eq!(created["new_jobs"], 8);
+        let id = created["id"].as_i64().unwrap();
+        let _w1 = worker(&url, "w1", &["--max-idle", "5"]);
+        let _w2 = worker(&url, "w2", &["--max-idle", "5"]);
+        let status = wait_for(&url, id, 60.0, |v| v["complete"] == true).await;
+        assert_eq!(status["counts"]["done"], 8, "{status}");
+        let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
+        for r in results["results"].as_array().unwrap() {
+            let (work, seed) = (
+                r["spec"]["work"].as_f64().unwrap(),
+                r["spec"]["seed"].as_f64().unwrap(),
+            );
+            assert_eq!(r["output"], run_locally(work, seed), "job {work}, {seed}");
+        }
+    });
+}
+
+#[test]
+fn a_killed_worker_loses_its_lease_and_another_finishes_the_job() {
+    let dir = scratch("kill-worker");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &["--lease-seconds", "1"]);
+    rt().block_on(async {
+        let (_, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [400], "seed": [7]}),
+        )
+        .await;
+        let id = created["id"].as_i64().unwrap();
+        let mut doomed = worker(&url, "doomed", &[]);
+        wait_for(&url, id, 30.0, |v| v["counts"]["leased"] == 1).await;
+        doomed.kill9();
+        let _rescuer = worker(&url, "rescuer", &["--max-idle", "10"]);
+        wait_for(&url, id, 120.0, |v| v["complete"] == true).await;
+        let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
+        let rows = results["results"].as_array().unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0]["state"], "done");
+        assert_eq!(rows[0]["worker"], "rescuer");
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 1.0);
+        assert!(
+            metric(&url, "hemoflux_crashes_total").await >= 1.0,
+            "the crash was not counted"
+        );
+    });
+}
+
+#[test]
+fn a_restarted_coordinator_loses_and_duplicates_nothing() {
+    let dir = scratch("kill-coordinator");
+    let db = dir.join("db.sqlite");
+    let port = free_port();
+    let (mut c, url) = coordinator(&db, port, &["--lease-seconds", "2"]);
+    rt().block_on(async {
+        let (_, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [60], "seed": {"from": 1, "to": 12, "step": 1}}),
+        )
+        .await;
+        let id = created["id"].as_i64().unwrap();
+        let _w1 = worker(&url, "w1", &["--max-idle", "20"]);
+        let _w2 = worker(&url, "w2", &["--max-idle", "20"]);
+        wait_for(&url, id, 60.0, |v| {
+            v["counts"]["done"].as_i64().unwrap_or(0) >= 2
+        })
+        .await;
+        c.kill9();
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let (_c2, url2) = coordinator(&db, port, &["--lease-seconds", "2"]);
+        assert_eq!(url, url2);
+        let status = wait_for(&url, id, 120.0, |v| v["complete"] == true).await;
+        assert_eq!(status["counts"]["done"], 12, "{status}");
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 12.0);
+        let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
+        let mut ids: Vec<&str> = results["results"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["job_id"].as_str().unwrap())
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        assert_eq!(ids.len(), 12);
+    });
+}
+
+#[test]
+fn a_repeated_sweep_is_served_from_the_cache() {
+    let dir = scratch("cache");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let sweep = json!({"kind": "probe", "work": [1], "seed": {"from": 0, "to": 0.5, "step": 0.1}});
+        let (_, first) = post(&url, "/v1/sweeps", &sweep).await;
+        assert_eq!(first["new_jobs"], 6);
+        let _w = worker(&url, "w", &["--max-idle", "3"]);
+        wait_for(&url, first["id"].as_i64().unwrap(), 30.0, |v| v["complete"] == true).await;
+        // The same points, written differently (a list instead of a range, another key order).
+        let again = json!({"seed": [0, 0.1, 0.2, 0.30000000000000004, 0.4, 0.5], "work": [1.0], "kind": "probe"});
+        let (status, second) = post(&url, "/v1/sweeps", &again).await;
+        assert_eq!(status, 201);
+        assert_eq!(second["new_jobs"], 0, "{second}");
+        assert_eq!(second["cached_jobs"], 6);
+        let v = get(&url, &format!("/v1/sweeps/{}", second["id"])).await;
+        assert_eq!(v["complete"], true);
+        assert_eq!(v["counts"]["done"], 6);
+    });
+}
+
+#[test]
+fn a_job_that_kills_its_worker_fails_after_the_maximum_attempts() {
+    let dir = scratch("poison");
+    let (_c, url) = coordinator(
+        &dir.join("db.sqlite"),
+        0,
+        &["--lease-seconds", "0.5", "--max-attempts", "3"],
+    );
+    rt().block_on(async {
+        let (_, poison) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [1], "seed": [1], "crash": true}),
+        )
+        .await;
+        let (_, good) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [1], "seed": [2, 3]}),
+        )
+        .await;
+        let (pid, gid) = (poison["id"].as_i64().unwrap(), good["id"].as_i64().unwrap());
+        // Workers die on the poison job; keep starting new ones, as a scheduler would.
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let mut spawned = 0;
+        loop {
+            let p = get(&url, &format!("/v1/sweeps/{pid}")).await;
+            let g = get(&url, &format!("/v1/sweeps/{gid}")).await;
+            if p["complete"] == true && g["complete"] == true {
+                assert_eq!(p["counts"]["failed"], 1, "{p}");
+                assert_eq!(g["counts"]["done"], 2, "{g}");
+                break;
+            }
+            assert!(Instant::now() < deadline, "not finished: {p} {g}");
+            let mut w = worker(&url, &format!("w{spawned}"), &["--max-idle", "1"]);
+            spawned += 1;
+            let _ = w.0.wait();
+        }
+        assert_eq!(metric(&url, "hemoflux_crashes_total").await, 3.0);
+    });
+}
+
+#[test]
+fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
+    let dir = scratch("bad");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &["--token", "s3cret"]);
+    rt().block_on(async {
+        let client = reqwest::Client::new();
+        let send = |body: String, token: Option<&str>| {
+            let mut r = client.post(format!("{url}/v1/sweeps")).header("content-type", "application/json").body(body);
+            if let Some(t) = token {
+                r = r.bearer_auth(t);
+            }
+            r.send()
+        };
+        let collision = |patch: Value| {
+            let mut v = json!({"kind": "collision", "pair": "cc", "lz": 12, "ca": [1], "z0": [4], "dy": [0, 0.5], "dz": [1, 2], "fidelity": "draft"});
+            for (k, x) in patch.as_object().unwrap() {
+                v[k] = x.clone();
+            }
+            v.to_string()
+        };
+        let cases: Vec<(&str, String, Option<&str>, u16, &str)> = vec![
+            ("malformed JSON", "{\"kind\": \"probe\", ".into(), Some("s3cret"), 422, "body"),
+            ("not an object", "[1, 2]".into(), Some("s3cret"), 422, "body"),
+            ("unknown kind", json!({"kind": "teleport"}).to_string(), Some("s3cret"), 422, "kind"),
+            ("missing kind", json!({"work": [1]}).to_string(), Some("s3cret"), 422, "kind"),
+            ("unknown field", collision(json!({"colour": "red"})), Some("s3cret"), 422, "colour"),
+            ("missing field", json!({"kind": "lift", "lz": 12, "ca": [1], "fidelity": "draft"}).to_string(), Some("s3cret"), 422, "z0"),
+            ("negative lz", collision(json!({"lz": -12})), Some("s3cret"), 422, "lz"),
+            ("zero lz", collision(json!({"lz": 0})), Some("s3cret"), 422, "lz"),
+            ("NaN as a string", collision(json!({"lz": "NaN"})), Some("s3cret"), 422, "lz"),
+            ("NaN token", collision(json!({})).replace("\"lz\":12", "\"lz\":NaN"), Some("s3cret"), 422, "body"),
+            ("negative Ca", collision(json!({"ca": [1, -0.5]})), Some("s3cret"), 422, "ca[1]"),
+            ("empty axis", collision(json!({"dy": []})), Some("s3cret"), 422, "dy"),
+            ("zero range step", collision(json!({"dz": {"from": 1, "to": 2, "step": 0}})), Some("s3cret"), 422, "dz.step"),
+            ("z0 inside the wall", collision(json!({"z0": [0.2]})), Some("s3cret"), 422, "z0[0]"),
+            ("near-wall body inside the wall", collision(json!({"dz": [3.9]})), Some("s3cret"), 422, "dz[0]"),
+            ("pair overlapping at start", collision(json!({"dx": 0.5, "dy": [0], "dz": [0.3]})), Some("s3cret"), 422, "dz[0]"),
+            ("dx beyond the box", collision(json!({"dx": 40})), Some("s3cret"), 422, "dx"),
+            ("grid over the cap", collision(json!({"ca": {"from": 0.1, "to": 5, "step": 0.01}, "z0": {"from": 2, "to": 5, "step": 0.1}})), Some("s3cret"), 422, "grid"),
+            ("unknown pair", collision(json!({"pair": "cx"})), Some("s3cret"), 422, "pair"),
+            ("unknown fidelity", collision(json!({"fidelity": "ultra"})), Some("s3cret"), 422, "fidelity"),
+            ("sphere diameter on cc", collision(json!({"sphere_diameter_um": 1.0})), Some("s3cret"), 422, "sphere_diameter_um"),
+            ("cs without a diameter", collision(json!({"pair": "cs"})), Some("s3cret"), 422, "sphere_diameter_um"),
+            ("lift z0 past the centerline", json!({"kind": "lift", "lz": 12, "ca": [1], "z0": [7], "fidelity": "draft"}).to_string(), Some("s3cret"), 422, "z0[0]"),
+            ("probe work out of range", json!({"kind": "probe", "work": [0], "seed": [1]}).to_string(), Some("s3cret"), 422, "work[0]"),
+            ("no token", collision(json!({})), None, 401, "token"),
+            ("wrong token", collision(json!({})), Some("guess"), 401, "token"),
+            ("oversized body", format!("{{\"kind\": \"probe\", \"work\": [1], \"seed\": [{}1]}}", "0, ".repeat(400_000)), Some("s3cret"), 413, ""),
+        ];
+        assert!(cases.len() >= 20);
+        for (name, body, token, want, field) in cases {
+            let r = send(body, token).await.unwrap();
+            let status = r.status().as_u16();
+            let text = r.text().await.unwrap();
+            assert_eq!(status, want, "{name}: {text}");
+            if !field.is_empty() {
+                assert!(text.contains(field), "{name}: '{text}' does not name {field}");
+            }
+            if status == 422 {
+                let v: Value = serde_json::from_str(&text).unwrap();
+                assert!(v["field"].as_str().is_some_and(|f| f.contains(field) || field == "body"), "{name}: {v}");
+            }
+        }
+        // Nothing was stored: no sweep, no job.
+        assert_eq!(reqwest::get(format!("{url}/v1/sweeps/1")).await.unwrap().status().as_u16(), 404);
+        for state in ["queued", "leased", "done", "failed", "cancelled"] {
+            assert_eq!(metric(&url, &format!("hemoflux_jobs{{state=\"{state}\"}}")).await, 0.0);
+        }
+        // The worker protocol wants the token as well.
+        let (status, _) = post(&url, "/v1/worker/lease", &json!({"worker": "w", "host": "h"})).await;
+        assert_eq!(status, 401);
+    });
+}
