@@ -12,6 +12,7 @@ CREATE TABLE jobs (
     max_attempts     INTEGER NOT NULL,
     lease_token      TEXT,
     lease_worker     TEXT,
+    lease_host       TEXT,
     lease_expires_ms INTEGER,
     created_ms       INTEGER NOT NULL,
     updated_ms       INTEGER NOT NULL
@@ -62,3 +63,24 @@ CREATE TABLE sweep_jobs (
     PRIMARY KEY (sweep_id, job_id)
 );
 CREATE INDEX sweep_jobs_job ON sweep_jobs (job_id);
+
+-- A lease handed out (state becomes 'leased' with a new token) opens its attempt row in the same
+-- statement, so that claiming a job is one UPDATE.
+CREATE TRIGGER jobs_lease_opens_attempt AFTER UPDATE OF lease_token ON jobs
+WHEN NEW.state = 'leased' AND NEW.lease_token IS NOT NULL
+BEGIN
+    INSERT INTO attempts (job_id, attempt, token, worker, host, started_ms)
+    VALUES (NEW.id, NEW.attempts, NEW.lease_token, NEW.lease_worker, NEW.lease_host, NEW.updated_ms);
+END;
+
+-- An accepted result closes the job and its attempt ('late' when the lease was no longer current).
+CREATE TRIGGER results_close_job AFTER INSERT ON results
+BEGIN
+    UPDATE attempts SET ended_ms = NEW.ended_ms,
+        outcome = CASE WHEN (SELECT lease_token FROM jobs WHERE id = NEW.job_id) = NEW.lease_token
+                       THEN 'done' ELSE 'late' END
+    WHERE token = NEW.lease_token;
+    UPDATE jobs SET state = 'done', lease_token = NULL, lease_worker = NULL, lease_host = NULL,
+        lease_expires_ms = NULL, updated_ms = NEW.ended_ms
+    WHERE id = NEW.job_id;
+END;

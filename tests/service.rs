@@ -399,3 +399,65 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
         assert_eq!(status, 401);
     });
 }
+
+#[test]
+fn the_worker_protocol_survives_load_without_duplicates_or_loss() {
+    let dir = scratch("load");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let (status, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [1e-6], "seed": {"from": 0, "to": 4999, "step": 1}}),
+        )
+        .await;
+        assert_eq!(status, 201, "{created}");
+        assert_eq!(created["new_jobs"], 5000);
+        let report = hemoflux_server::load::drive(&url, None, 8).await.unwrap();
+        let mut ids = report.job_ids.clone();
+        ids.sort_unstable();
+        ids.dedup();
+        assert_eq!(report.cycles, 5000, "lost cycles");
+        assert_eq!(ids.len(), 5000, "a job was handed out twice");
+        let v = get(&url, &format!("/v1/sweeps/{}", created["id"])).await;
+        assert_eq!(v["counts"]["done"], 5000, "{v}");
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 5000.0);
+        eprintln!(
+            "load: {} cycles in {:.2} s: {:.0} cycles/s, p50 {:.2} ms, p99 {:.2} ms (debug build)",
+            report.cycles,
+            report.seconds,
+            report.throughput(),
+            1e3 * report.quantile(0.5),
+            1e3 * report.quantile(0.99)
+        );
+    });
+}
+
+#[test]
+fn sigterm_lets_the_running_job_finish_under_heartbeats() {
+    let dir = scratch("sigterm");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &["--lease-seconds", "1"]);
+    rt().block_on(async {
+        // About 3 s of work against a 1 s lease: only heartbeats keep it alive.
+        let (_, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [300], "seed": [5]}),
+        )
+        .await;
+        let id = created["id"].as_i64().unwrap();
+        let mut w = worker(&url, "draining", &[]);
+        wait_for(&url, id, 30.0, |v| v["counts"]["leased"] == 1).await;
+        let pid = w.0.id().to_string();
+        assert!(Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success());
+        let status = w.0.wait().unwrap();
+        assert!(status.success(), "worker exited with {status}");
+        let v = get(&url, &format!("/v1/sweeps/{id}")).await;
+        assert_eq!(v["counts"]["done"], 1, "{v}");
+        assert_eq!(metric(&url, "hemoflux_crashes_total").await, 0.0);
+    });
+}

@@ -207,3 +207,45 @@ pub fn run_job(spec: &JobSpec) -> Result<(), Failure> {
         Err(e) => Err(fail(1, e.message)),
     }
 }
+
+/// `hemoflux bench protocol`: coordinator and clients in this process, talking HTTP over loopback.
+pub fn bench_protocol(cycles: usize, connections: usize) -> Result<(), Failure> {
+    if cycles == 0 || cycles > jobs::MAX_SWEEP_JOBS || connections == 0 {
+        return Err(fail(
+            2,
+            format!("cycles: 1 to {}, connections ≥ 1", jobs::MAX_SWEEP_JOBS),
+        ));
+    }
+    runtime()?.block_on(async {
+        let dir = std::env::temp_dir().join(format!("hemoflux-bench-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).map_err(|e| fail(1, e))?;
+        let db = dir.join("bench.sqlite");
+        let store = Store::open(&db).await.map_err(|e| fail(1, format!("{e:#}")))?;
+        let request = jobs::SweepRequest::from_json(
+            serde_json::json!({"kind": "probe", "work": [1e-6], "seed": {"from": 0, "to": cycles - 1, "step": 1}}).to_string().as_bytes(),
+        )
+        .map_err(|e| fail(1, e))?;
+        let specs = request.expand().map_err(|e| fail(1, e))?;
+        store.submit(&request, &specs).await.map_err(|e| fail(1, e))?;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.map_err(|e| fail(1, e))?;
+        let url = format!("http://{}", listener.local_addr().map_err(|e| fail(1, e))?);
+        let state = AppState { store, token: None, lease_ms: 30_000 };
+        tokio::spawn(hemoflux_server::serve(listener, state));
+        let report = hemoflux_server::load::drive(&url, None, connections).await.map_err(|e| fail(1, e))?;
+        let _ = std::fs::remove_dir_all(&dir);
+        println!("| cycles | connections | seconds | cycles/s | p50 ms | p99 ms |");
+        println!("|---|---|---|---|---|---|");
+        println!(
+            "| {} | {connections} | {:.2} | {:.0} | {:.2} | {:.2} |",
+            report.cycles,
+            report.seconds,
+            report.throughput(),
+            1e3 * report.quantile(0.5),
+            1e3 * report.quantile(0.99)
+        );
+        if report.cycles != cycles {
+            return Err(fail(1, format!("{} of {cycles} cycles completed", report.cycles)));
+        }
+        Ok(())
+    })
+}

@@ -6,6 +6,7 @@
 pub mod api;
 pub mod error;
 pub mod jobs;
+pub mod load;
 pub mod store;
 pub mod transitions;
 

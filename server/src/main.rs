@@ -91,10 +91,28 @@ enum Command {
         #[command(flatten)]
         server: client::ServerArgs,
     },
+    /// Benchmarks (speed belongs here, not in tests).
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
     /// Run one job in this process and print its output as JSON (the worker's code path).
     Run {
         #[command(subcommand)]
         job: RunCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// Lease + complete cycles against an in-process coordinator on a fresh SQLite file.
+    Protocol {
+        /// Jobs to lease and complete.
+        #[arg(long, default_value_t = 5000)]
+        cycles: usize,
+        /// Concurrent client connections.
+        #[arg(long, default_value_t = 8)]
+        connections: usize,
     },
 }
 
@@ -158,6 +176,13 @@ fn main() -> ExitCode {
         Command::Submit { file, server } => client::submit(&file, &server),
         Command::Status { id, watch, server } => client::status(id, watch, &server),
         Command::Results { id, format, server } => client::results(id, &format, &server),
+        Command::Bench {
+            what:
+                BenchCommand::Protocol {
+                    cycles,
+                    connections,
+                },
+        } => client::bench_protocol(cycles, connections),
         Command::Run {
             job: RunCommand::Probe { work, seed },
         } => client::run_job(&hemoflux_server::jobs::JobSpec::Probe {

@@ -6,6 +6,8 @@
 
 use std::path::Path;
 use std::str::FromStr;
+use std::sync::atomic::{AtomicI64, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
@@ -28,7 +30,7 @@ pub fn now_ms() -> i64 {
 /// Random-enough lease token: 128 bits from the clock, the process and a counter, hashed.
 fn new_token() -> String {
     use sha2::{Digest, Sha256};
-    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::atomic::AtomicU64;
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
     let t = SystemTime::now()
@@ -47,6 +49,7 @@ fn new_token() -> String {
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
+    last_expiry: Arc<AtomicI64>,
     /// Attempts after which a job that keeps crashing or failing is failed for good.
     pub max_attempts: i64,
 }
@@ -182,6 +185,7 @@ impl Store {
             .context("applying migrations")?;
         Ok(Store {
             pool,
+            last_expiry: Arc::new(AtomicI64::new(0)),
             max_attempts: 3,
         })
     }
@@ -253,7 +257,7 @@ impl Store {
         let n = sqlx::query(
             "UPDATE jobs SET crashes = crashes + 1,
                  state = CASE WHEN attempts >= max_attempts THEN 'failed' ELSE 'queued' END,
-                 lease_token = NULL, lease_worker = NULL, lease_expires_ms = NULL, updated_ms = ?
+                 lease_token = NULL, lease_worker = NULL, lease_host = NULL, lease_expires_ms = NULL, updated_ms = ?
              WHERE state = 'leased' AND lease_expires_ms < ?",
         )
         .bind(now)
@@ -265,46 +269,39 @@ impl Store {
         Ok(n)
     }
 
-    /// Claims the highest-priority queued job for `worker` with one UPDATE … RETURNING.
+    /// Claims the highest-priority queued job for `worker` with one UPDATE … RETURNING (a trigger opens
+    /// the attempt row in the same statement). Expired leases are returned first, at most every 200 ms.
     pub async fn lease(
         &self,
         worker: &str,
         host: &str,
         lease_ms: i64,
     ) -> anyhow::Result<Option<Lease>> {
-        self.expire_leases().await?;
         let now = now_ms();
+        if now - self.last_expiry.load(Ordering::Relaxed) >= 200 {
+            self.last_expiry.store(now, Ordering::Relaxed);
+            self.expire_leases().await?;
+        }
         let token = new_token();
-        let mut tx = self.pool.begin().await?;
         let row = sqlx::query(
-            "UPDATE jobs SET state = 'leased', lease_token = ?, lease_worker = ?, lease_expires_ms = ?,
+            "UPDATE jobs SET state = 'leased', lease_token = ?, lease_worker = ?, lease_host = ?, lease_expires_ms = ?,
                  attempts = attempts + 1, updated_ms = ?
              WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY priority DESC, created_ms, id LIMIT 1)
              RETURNING id, spec, attempts",
         )
         .bind(&token)
         .bind(worker)
+        .bind(host)
         .bind(now + lease_ms)
         .bind(now)
-        .fetch_optional(&mut *tx)
+        .fetch_optional(&self.pool)
         .await?;
         let Some(row) = row else {
-            tx.commit().await?;
             return Ok(None);
         };
         let job_id: String = row.get(0);
         let spec: String = row.get(1);
         let attempt: i64 = row.get(2);
-        sqlx::query("INSERT INTO attempts (job_id, attempt, token, worker, host, started_ms) VALUES (?, ?, ?, ?, ?, ?)")
-            .bind(&job_id)
-            .bind(attempt)
-            .bind(&token)
-            .bind(worker)
-            .bind(host)
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
-        tx.commit().await?;
         Ok(Some(Lease {
             job_id,
             spec: serde_json::from_str(&spec)?,
@@ -338,7 +335,7 @@ impl Store {
     }
 
     /// Stores a result, at most once per job, fenced by the lease token (see
-    /// [`transitions::on_complete`]).
+    /// [`transitions::on_complete`]); a trigger closes the job and its attempt.
     pub async fn complete(
         &self,
         job_id: &str,
@@ -348,24 +345,25 @@ impl Store {
     ) -> anyhow::Result<Completion> {
         let now = now_ms();
         let mut tx = self.pool.begin().await?;
-        let issued = sqlx::query("SELECT 1 FROM attempts WHERE job_id = ? AND token = ?")
-            .bind(job_id)
-            .bind(token)
-            .fetch_optional(&mut *tx)
-            .await?
-            .is_some();
-        let job = sqlx::query("SELECT state, lease_token, spec FROM jobs WHERE id = ?")
-            .bind(job_id)
-            .fetch_optional(&mut *tx)
-            .await?;
+        let job = sqlx::query(
+            "SELECT j.state, j.lease_token, j.kind, j.spec, EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id AND a.token = ?)
+             FROM jobs j WHERE j.id = ?",
+        )
+        .bind(token)
+        .bind(job_id)
+        .fetch_optional(&mut *tx)
+        .await?;
         let Some(job) = job else {
             return Ok(Completion::Rejected);
         };
         let state: JobState = job.get::<String, _>(0).parse()?;
         let current: Option<String> = job.get(1);
-        let spec: JobSpec = serde_json::from_str(&job.get::<String, _>(2))?;
-        let decision = transitions::on_complete(state, issued, current.as_deref() == Some(token));
-        let outcome = match decision {
+        let issued: bool = job.get(4);
+        let outcome = match transitions::on_complete(
+            state,
+            issued,
+            current.as_deref() == Some(token),
+        ) {
             CompleteDecision::Reject => Completion::Rejected,
             CompleteDecision::AlreadyDone => {
                 sqlx::query("UPDATE attempts SET outcome = 'rejected', ended_ms = ?, message = 'result already in' WHERE token = ? AND outcome IS NULL")
@@ -375,7 +373,15 @@ impl Store {
                     .await?;
                 Completion::AlreadyDone
             }
-            CompleteDecision::Accept { late } => {
+            CompleteDecision::Accept { .. } => {
+                let fidelity = if job.get::<String, _>(2) == "probe" {
+                    None
+                } else {
+                    serde_json::from_str::<serde_json::Value>(&job.get::<String, _>(3))?
+                        .get("fidelity")
+                        .and_then(|f| f.as_str())
+                        .map(str::to_string)
+                };
                 sqlx::query(
                     "INSERT INTO results (job_id, output, solver_version, fidelity, worker, host, started_ms, ended_ms, cpu_seconds, lease_token)
                      VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -383,26 +389,15 @@ impl Store {
                 .bind(job_id)
                 .bind(output.to_string())
                 .bind(SOLVER_VERSION)
-                .bind(spec.fidelity().map(|f| serde_json::to_value(f).map(|v| v.as_str().unwrap_or_default().to_string())).transpose()?)
+                .bind(fidelity)
                 .bind(&prov.worker)
                 .bind(&prov.host)
                 .bind(prov.started_ms)
-                .bind(prov.ended_ms)
+                .bind(prov.ended_ms.max(now))
                 .bind(prov.cpu_seconds)
                 .bind(token)
                 .execute(&mut *tx)
                 .await?;
-                sqlx::query("UPDATE jobs SET state = 'done', lease_token = NULL, lease_worker = NULL, lease_expires_ms = NULL, updated_ms = ? WHERE id = ?")
-                    .bind(now)
-                    .bind(job_id)
-                    .execute(&mut *tx)
-                    .await?;
-                sqlx::query("UPDATE attempts SET outcome = ?, ended_ms = ? WHERE token = ?")
-                    .bind(if late { "late" } else { "done" })
-                    .bind(now)
-                    .bind(token)
-                    .execute(&mut *tx)
-                    .await?;
                 Completion::Accepted
             }
         };
@@ -423,7 +418,7 @@ impl Store {
         let mut tx = self.pool.begin().await?;
         let n = sqlx::query(
             "UPDATE jobs SET state = CASE WHEN ? AND attempts < max_attempts THEN 'queued' ELSE 'failed' END,
-                 lease_token = NULL, lease_worker = NULL, lease_expires_ms = NULL, updated_ms = ?
+                 lease_token = NULL, lease_worker = NULL, lease_host = NULL, lease_expires_ms = NULL, updated_ms = ?
              WHERE id = ? AND state = 'leased' AND lease_token = ?",
         )
         .bind(retryable)
@@ -448,12 +443,12 @@ impl Store {
     }
 
     /// Hands a lease back untouched (a worker told to stop): the job is queued again and the attempt does
-    /// not count.
+    /// not count against its budget.
     pub async fn release(&self, job_id: &str, token: &str) -> anyhow::Result<bool> {
         let now = now_ms();
         let mut tx = self.pool.begin().await?;
         let n = sqlx::query(
-            "UPDATE jobs SET state = 'queued', attempts = attempts - 1, lease_token = NULL, lease_worker = NULL,
+            "UPDATE jobs SET state = 'queued', max_attempts = max_attempts + 1, lease_token = NULL, lease_worker = NULL,
                  lease_expires_ms = NULL, updated_ms = ?
              WHERE id = ? AND state = 'leased' AND lease_token = ?",
         )
