@@ -335,74 +335,61 @@ impl Store {
     }
 
     /// Stores a result, at most once per job, fenced by the lease token (see
-    /// [`transitions::on_complete`]); a trigger closes the job and its attempt.
-    pub async fn complete(
-        &self,
-        job_id: &str,
-        token: &str,
-        output: &serde_json::Value,
-        prov: &Provenance,
-    ) -> anyhow::Result<Completion> {
+    /// [`transitions::on_complete`]): one INSERT … SELECT that only inserts when the token was issued
+    /// for this job and the job has no result yet; a trigger then closes the job and its attempt. Only a
+    /// refused result costs a second query, to say why.
+    pub async fn complete(&self, job_id: &str, token: &str, output: &serde_json::Value, prov: &Provenance) -> anyhow::Result<Completion> {
         let now = now_ms();
-        let mut tx = self.pool.begin().await?;
-        let job = sqlx::query(
-            "SELECT j.state, j.lease_token, j.kind, j.spec, EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id AND a.token = ?)
+        let inserted = sqlx::query(
+            "INSERT INTO results (job_id, output, solver_version, fidelity, worker, host, started_ms, ended_ms, cpu_seconds, lease_token)
+             SELECT j.id, ?, ?, CASE WHEN j.kind = 'probe' THEN NULL ELSE json_extract(j.spec, '$.fidelity') END,
+                    ?, ?, ?, ?, ?, ?
+             FROM jobs j
+             WHERE j.id = ? AND j.state != 'done'
+               AND EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id AND a.token = ?)
+             ON CONFLICT (job_id) DO NOTHING",
+        )
+        .bind(output.to_string())
+        .bind(SOLVER_VERSION)
+        .bind(&prov.worker)
+        .bind(&prov.host)
+        .bind(prov.started_ms)
+        .bind(prov.ended_ms.max(prov.started_ms))
+        .bind(prov.cpu_seconds)
+        .bind(token)
+        .bind(job_id)
+        .bind(token)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        if inserted == 1 {
+            return Ok(Completion::Accepted);
+        }
+        let row = sqlx::query(
+            "SELECT j.state, j.lease_token, EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id AND a.token = ?)
              FROM jobs j WHERE j.id = ?",
         )
         .bind(token)
         .bind(job_id)
-        .fetch_optional(&mut *tx)
+        .fetch_optional(&self.pool)
         .await?;
-        let Some(job) = job else {
+        let Some(row) = row else {
             return Ok(Completion::Rejected);
         };
-        let state: JobState = job.get::<String, _>(0).parse()?;
-        let current: Option<String> = job.get(1);
-        let issued: bool = job.get(4);
-        let outcome = match transitions::on_complete(
-            state,
-            issued,
-            current.as_deref() == Some(token),
-        ) {
-            CompleteDecision::Reject => Completion::Rejected,
+        let state: JobState = row.get::<String, _>(0).parse()?;
+        let current: Option<String> = row.get(1);
+        match transitions::on_complete(state, row.get(2), current.as_deref() == Some(token)) {
             CompleteDecision::AlreadyDone => {
                 sqlx::query("UPDATE attempts SET outcome = 'rejected', ended_ms = ?, message = 'result already in' WHERE token = ? AND outcome IS NULL")
                     .bind(now)
                     .bind(token)
-                    .execute(&mut *tx)
+                    .execute(&self.pool)
                     .await?;
-                Completion::AlreadyDone
+                Ok(Completion::AlreadyDone)
             }
-            CompleteDecision::Accept { .. } => {
-                let fidelity = if job.get::<String, _>(2) == "probe" {
-                    None
-                } else {
-                    serde_json::from_str::<serde_json::Value>(&job.get::<String, _>(3))?
-                        .get("fidelity")
-                        .and_then(|f| f.as_str())
-                        .map(str::to_string)
-                };
-                sqlx::query(
-                    "INSERT INTO results (job_id, output, solver_version, fidelity, worker, host, started_ms, ended_ms, cpu_seconds, lease_token)
-                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                )
-                .bind(job_id)
-                .bind(output.to_string())
-                .bind(SOLVER_VERSION)
-                .bind(fidelity)
-                .bind(&prov.worker)
-                .bind(&prov.host)
-                .bind(prov.started_ms)
-                .bind(prov.ended_ms.max(now))
-                .bind(prov.cpu_seconds)
-                .bind(token)
-                .execute(&mut *tx)
-                .await?;
-                Completion::Accepted
-            }
-        };
-        tx.commit().await?;
-        Ok(outcome)
+            CompleteDecision::Reject => Ok(Completion::Rejected),
+            CompleteDecision::Accept { .. } => anyhow::bail!("result for job {job_id} neither stored nor refused"),
+        }
     }
 
     /// Records a failed attempt: requeued if `retryable` and attempts remain, failed otherwise.
