@@ -1,5 +1,7 @@
 //! hemoflux-core: the numerics of hemoflux.
 //!
+//! - [`geometry`]: closed triangle meshes of the bodies (icosphere, sphere, ellipsoid, platelet,
+//!   Evans–Fung RBC) with their normals, areas, volume, centroid and quality measures.
 //! - [`theory`]: the flux-balance ("Boltzmann") theory of Qi & Shaqfeh (2017) that turns a lift law and
 //!   pair-collision displacement tables into RBC, platelet and sphere concentration profiles.
 //!
@@ -7,4 +9,5 @@
 //! the workers live in `hemoflux-server` and `hemoflux-worker`.
 #![warn(missing_docs)]
 
+pub mod geometry;
 pub mod theory;
