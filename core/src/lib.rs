@@ -2,6 +2,8 @@
 //!
 //! - [`geometry`]: closed triangle meshes of the bodies (icosphere, sphere, ellipsoid, platelet,
 //!   Evans–Fung RBC) with their normals, areas, volume, centroid and quality measures.
+//! - [`stokes`]: free-space Stokeslet and stresslet, and the Hasimoto–Ewald triply periodic Stokeslet
+//!   sum (direct reference implementation).
 //! - [`theory`]: the flux-balance ("Boltzmann") theory of Qi & Shaqfeh (2017) that turns a lift law and
 //!   pair-collision displacement tables into RBC, platelet and sphere concentration profiles.
 //!
@@ -10,4 +12,5 @@
 #![warn(missing_docs)]
 
 pub mod geometry;
+pub mod stokes;
 pub mod theory;
