@@ -1,10 +1,18 @@
 //! Stokes-flow kernels and their periodic sums, with µ = 1 (velocities in force/(µa)).
 //!
-//! Owns: the free-space Stokeslet and stresslet as pointwise functions ([`kernels`]) and the special
-//! functions the periodic sums need ([`special`]). Must not touch meshes or quadrature: callers pass
-//! plain points and forces.
+//! Owns: the free-space Stokeslet and stresslet as pointwise functions ([`kernels`]), the Hasimoto
+//! split of the triply periodic Stokeslet and its direct Ewald reference sum ([`ewald`]), and the
+//! special functions they need ([`special`]). Must not touch meshes or quadrature: callers pass plain
+//! points and forces.
 
+pub mod error;
+pub mod ewald;
 pub mod kernels;
 pub mod special;
 
+pub use error::StokesError;
+pub use ewald::{DirectEwald, EwaldParams, PeriodicBox};
 pub use kernels::{stokeslet, stokeslet_apply, stresslet, stresslet_apply};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,499 @@
+//! The triply periodic Stokeslet by Hasimoto's (1959) Ewald split, summed directly: real-space images
+//! within a cutoff plus an explicit sum over wave vectors. This is the slow, obvious reference the fast
+//! particle-mesh sum is tested against (DESIGN.md §3 "Sums"); it costs O(N²·images + N·waves).
+//!
+//! With µ = 1 and S = I/r + rr/r³, the velocity at x_m of point forces f_n in a box of volume V is
+//! 8π u(x_m) = Σ_n Σ_images S_R(r)·f_n + (1/V) Σ_{k≠0} Ŝ_F(k)·f̂(k) e^{ik·x_m} − (4ξ/√π) f_m
+//! (VALIDATION.md, "Periodic Stokeslet"), where the image sum skips the point itself, f̂(k) =
+//! Σ_n f_n e^{−ik·x_n}, and the k = 0 term is excluded: the cell-mean velocity is zero.
+
+use std::f64::consts::PI;
+
+use super::error::StokesError;
+use super::special::erfc;
+use crate::geometry::vec3::{add, dot, norm, Vec3};
+
+/// Most wave vectors (half space) [`DirectEwald::new`] accepts: 2·10⁶ (48 MB of tables).
+pub const MAX_WAVE_VECTORS: usize = 2_000_000;
+/// Most real-space image shifts [`DirectEwald::new`] accepts.
+pub const MAX_IMAGES: usize = 100_000;
+
+/// An orthorhombic periodic box [0, Lx) × [0, Ly) × [0, Lz); points outside are wrapped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeriodicBox {
+    lengths: Vec3,
+}
+
+impl PeriodicBox {
+    /// A box with sides (Lx, Ly, Lz), in units of a.
+    ///
+    /// # Errors
+    /// [`StokesError::InvalidBox`] if a side is not positive and finite.
+    pub fn new(lengths: Vec3) -> Result<Self, StokesError> {
+        for (axis, &length) in lengths.iter().enumerate() {
+            if !(length.is_finite() && length > 0.0) {
+                return Err(StokesError::InvalidBox { axis, length });
+            }
+        }
+        Ok(PeriodicBox { lengths })
+    }
+
+    /// Side lengths (Lx, Ly, Lz), in units of a.
+    pub fn lengths(&self) -> Vec3 {
+        self.lengths
+    }
+
+    /// Volume Lx·Ly·Lz, in a³.
+    pub fn volume(&self) -> f64 {
+        self.lengths.iter().product()
+    }
+
+    /// The image of the separation `d` with every component in [−L/2, L/2].
+    pub fn minimum_image(&self, d: Vec3) -> Vec3 {
+        let mut r = d;
+        for (ri, l) in r.iter_mut().zip(self.lengths) {
+            *ri -= l * (*ri / l).round();
+        }
+        r
+    }
+}
+
+/// Hasimoto-split parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EwaldParams {
+    /// Splitting parameter ξ, in 1/a: the real-space kernel decays like e^{−ξ²r²}.
+    pub xi: f64,
+    /// Real-space cutoff r_c, in a: images farther than r_c are dropped.
+    pub r_cut: f64,
+    /// Fourier cutoff k_max, in 1/a: wave vectors with |k| > k_max are dropped.
+    pub k_max: f64,
+}
+
+impl EwaldParams {
+    /// Cutoffs for a given ξ that make both error estimates e^{−ξ²r_c²} and e^{−k_max²/4ξ²} equal to
+    /// `tolerance`: r_c = s/ξ, k_max = 2ξs with s = √(−ln tolerance).
+    ///
+    /// # Errors
+    /// `tolerance` outside (1e-16, 1), or `xi` not positive and finite.
+    pub fn from_tolerance(tolerance: f64, xi: f64) -> Result<Self, StokesError> {
+        if !(tolerance > 1e-16 && tolerance < 1.0) {
+            return Err(StokesError::InvalidTolerance { tolerance });
+        }
+        if !(xi.is_finite() && xi > 0.0) {
+            return Err(StokesError::InvalidParameter {
+                name: "xi",
+                value: xi,
+            });
+        }
+        let s = (-tolerance.ln()).sqrt();
+        Ok(EwaldParams {
+            xi,
+            r_cut: s / xi,
+            k_max: 2.0 * xi * s,
+        })
+    }
+
+    /// Parameters for `n_points` points in `bx` at `tolerance`, with ξ = √π (N/V²)^{1/6}, the classical
+    /// choice that balances the O(N²r_c³/V) real-space and O(N k_max³ V) Fourier costs of a direct
+    /// Ewald sum (both cutoffs scale with s = √(−ln tolerance), so the balance does not depend on it).
+    ///
+    /// # Errors
+    /// As [`EwaldParams::from_tolerance`].
+    pub fn balanced(
+        tolerance: f64,
+        bx: &PeriodicBox,
+        n_points: usize,
+    ) -> Result<Self, StokesError> {
+        let n = n_points.max(1) as f64;
+        let xi = PI.sqrt() * (n / (bx.volume() * bx.volume())).powf(1.0 / 6.0);
+        Self::from_tolerance(tolerance, xi)
+    }
+
+    /// The real-space truncation estimate e^{−ξ²r_c²}.
+    pub fn real_space_error_estimate(&self) -> f64 {
+        (-(self.xi * self.r_cut).powi(2)).exp()
+    }
+
+    /// The Fourier truncation estimate e^{−k_max²/4ξ²}.
+    pub fn fourier_error_estimate(&self) -> f64 {
+        (-(self.k_max / (2.0 * self.xi)).powi(2)).exp()
+    }
+
+    fn validate(&self) -> Result<(), StokesError> {
+        for (name, value) in [
+            ("xi", self.xi),
+            ("r_cut", self.r_cut),
+            ("k_max", self.k_max),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(StokesError::InvalidParameter { name, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The Hasimoto real-space Stokeslet applied to f:
+/// S_R·f = [erfc(ξr) − (2ξr/√π)e^{−ξ²r²}] f/r + [erfc(ξr) + (2ξr/√π)e^{−ξ²r²}] r(r·f)/r³,
+/// in 1/a times the units of f (VALIDATION.md; Hasimoto 1959). Singular at r = 0 like S.
+pub fn hasimoto_real_apply(r: Vec3, xi: f64, f: Vec3) -> Vec3 {
+    let r2 = dot(r, r);
+    let rn = r2.sqrt();
+    let e = erfc(xi * rn);
+    let g = std::f64::consts::FRAC_2_SQRT_PI * xi * rn * (-xi * xi * r2).exp();
+    let a = (e - g) / rn;
+    let b = (e + g) * dot(r, f) / (rn * r2);
+    [
+        a * f[0] + b * r[0],
+        a * f[1] + b * r[1],
+        a * f[2] + b * r[2],
+    ]
+}
+
+/// The scalar of the Hasimoto Fourier kernel, (8π/k⁴)(1 + k²/4ξ²)e^{−k²/4ξ²}, in a⁴ for k² in 1/a²;
+/// the tensor is this times (k²I − kk).
+pub fn hasimoto_fourier_scalar(k2: f64, xi: f64) -> f64 {
+    let x = k2 / (4.0 * xi * xi);
+    8.0 * PI / (k2 * k2) * (1.0 + x) * (-x).exp()
+}
+
+/// The self-term coefficient −4ξ/√π (the limit r → 0 of S_R − S), in 1/a.
+pub fn hasimoto_self_coefficient(xi: f64) -> f64 {
+    -2.0 * std::f64::consts::FRAC_2_SQRT_PI * xi
+}
+
+/// A complex number (re, im); private arithmetic for the explicit wave sum.
+#[derive(Debug, Clone, Copy)]
+struct C(f64, f64);
+
+impl C {
+    #[inline]
+    fn mul(self, o: C) -> C {
+        C(self.0 * o.0 - self.1 * o.1, self.0 * o.1 + self.1 * o.0)
+    }
+    #[inline]
+    fn conj(self) -> C {
+        C(self.0, -self.1)
+    }
+}
+
+/// One half-space wave vector: integer indices, k (1/a), and the scalar Ŝ_F(|k|)/V (a).
+#[derive(Debug, Clone, Copy)]
+struct Wave {
+    n: [i64; 3],
+    k: Vec3,
+    scalar: f64,
+}
+
+/// The direct Ewald sum for one box and one parameter set, with its image shifts and wave vectors
+/// precomputed.
+#[derive(Debug, Clone)]
+pub struct DirectEwald {
+    bx: PeriodicBox,
+    params: EwaldParams,
+    /// Lattice shifts n·L that can bring a minimum-image separation within r_c.
+    images: Vec<Vec3>,
+    /// Half of the wave vectors 0 < |k| ≤ k_max (k and −k contribute complex conjugates).
+    waves: Vec<Wave>,
+    /// Largest |n_i| among the waves, per axis.
+    n_max: [usize; 3],
+}
+
+impl DirectEwald {
+    /// Precomputes the image shifts and wave vectors; O(images + waves) time and memory.
+    ///
+    /// # Errors
+    /// Invalid parameters, or more than [`MAX_IMAGES`] images or [`MAX_WAVE_VECTORS`] waves.
+    pub fn new(bx: PeriodicBox, params: EwaldParams) -> Result<Self, StokesError> {
+        params.validate()?;
+        let l = bx.lengths();
+        // A minimum-image separation has |d_i| ≤ L_i/2, so r = d + n·L lies within r_c only if
+        // |n_i| L_i ≤ r_c + L_i/2.
+        let m: Vec<i64> = l
+            .iter()
+            .map(|&li| (params.r_cut / li + 0.5).floor() as i64)
+            .collect();
+        let count = m.iter().map(|&mi| (2 * mi + 1) as usize).product::<usize>();
+        if count > MAX_IMAGES {
+            return Err(StokesError::TooExpensive {
+                what: "real-space images",
+                count,
+                limit: MAX_IMAGES,
+            });
+        }
+        let mut images = Vec::with_capacity(count);
+        for i in -m[0]..=m[0] {
+            for j in -m[1]..=m[1] {
+                for k in -m[2]..=m[2] {
+                    let v = [i as f64 * l[0], j as f64 * l[1], k as f64 * l[2]];
+                    // Drop shifts whose nearest possible point is beyond r_c.
+                    let gap: f64 = v
+                        .iter()
+                        .zip(l)
+                        .map(|(vi, li)| (vi.abs() - 0.5 * li).max(0.0).powi(2))
+                        .sum();
+                    if gap < params.r_cut * params.r_cut {
+                        images.push(v);
+                    }
+                }
+            }
+        }
+        let dk = l.map(|li| 2.0 * PI / li);
+        let n_max = dk.map(|d| (params.k_max / d).floor() as usize);
+        let estimate = (2 * n_max[0] + 1) * (2 * n_max[1] + 1) * (2 * n_max[2] + 1) / 2;
+        if estimate > 2 * MAX_WAVE_VECTORS {
+            return Err(StokesError::TooExpensive {
+                what: "wave vectors",
+                count: estimate,
+                limit: MAX_WAVE_VECTORS,
+            });
+        }
+        let vol = bx.volume();
+        let k2_max = params.k_max * params.k_max;
+        let mut waves = Vec::new();
+        let [n0, n1, n2] = n_max.map(|n| n as i64);
+        for a in 0..=n0 {
+            for b in -n1..=n1 {
+                for c in -n2..=n2 {
+                    // Half space: the first nonzero index is positive.
+                    if !(a > 0 || (a == 0 && (b > 0 || (b == 0 && c > 0)))) {
+                        continue;
+                    }
+                    let k = [a as f64 * dk[0], b as f64 * dk[1], c as f64 * dk[2]];
+                    let k2 = dot(k, k);
+                    if k2 > k2_max {
+                        continue;
+                    }
+                    waves.push(Wave {
+                        n: [a, b, c],
+                        k,
+                        scalar: hasimoto_fourier_scalar(k2, params.xi) / vol,
+                    });
+                }
+            }
+        }
+        if waves.len() > MAX_WAVE_VECTORS {
+            return Err(StokesError::TooExpensive {
+                what: "wave vectors",
+                count: waves.len(),
+                limit: MAX_WAVE_VECTORS,
+            });
+        }
+        Ok(DirectEwald {
+            bx,
+            params,
+            images,
+            waves,
+            n_max,
+        })
+    }
+
+    /// The box.
+    pub fn periodic_box(&self) -> &PeriodicBox {
+        &self.bx
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &EwaldParams {
+        &self.params
+    }
+
+    /// Number of half-space wave vectors in the explicit sum.
+    pub fn n_waves(&self) -> usize {
+        self.waves.len()
+    }
+
+    /// Number of real-space image shifts tried per pair.
+    pub fn n_images(&self) -> usize {
+        self.images.len()
+    }
+
+    /// Velocities at the forcing points themselves: `velocities[m]` = u(x_m) from all forces (every
+    /// periodic image, the point's own images included, its own singular term excluded), with µ = 1:
+    /// u in units of force/(µa).
+    ///
+    /// # Errors
+    /// A non-finite point or force, or two points that coincide modulo the box.
+    ///
+    /// # Panics
+    /// If the three slices differ in length.
+    #[track_caller]
+    pub fn apply(
+        &self,
+        points: &[Vec3],
+        forces: &[Vec3],
+        velocities: &mut [Vec3],
+    ) -> Result<(), StokesError> {
+        assert_eq!(points.len(), forces.len(), "one force per point");
+        assert_eq!(points.len(), velocities.len(), "one velocity per point");
+        self.sum(points, forces, points, true, velocities)
+    }
+
+    /// Velocities at `targets` (none of which may coincide with a source modulo the box) from point
+    /// forces at `sources`, µ = 1.
+    ///
+    /// # Errors
+    /// A non-finite coordinate or force, or a target on a source.
+    ///
+    /// # Panics
+    /// If `sources` and `forces`, or `targets` and `velocities`, differ in length.
+    #[track_caller]
+    pub fn evaluate(
+        &self,
+        sources: &[Vec3],
+        forces: &[Vec3],
+        targets: &[Vec3],
+        velocities: &mut [Vec3],
+    ) -> Result<(), StokesError> {
+        assert_eq!(sources.len(), forces.len(), "one force per source");
+        assert_eq!(targets.len(), velocities.len(), "one velocity per target");
+        self.sum(sources, forces, targets, false, velocities)
+    }
+
+    fn sum(
+        &self,
+        sources: &[Vec3],
+        forces: &[Vec3],
+        targets: &[Vec3],
+        self_pairs: bool,
+        velocities: &mut [Vec3],
+    ) -> Result<(), StokesError> {
+        for (what, set) in [("point", sources), ("force", forces), ("target", targets)] {
+            if let Some(index) = set.iter().position(|x| x.iter().any(|c| !c.is_finite())) {
+                return Err(StokesError::NonFinite { what, index });
+            }
+        }
+        let xi = self.params.xi;
+        let rc2 = self.params.r_cut * self.params.r_cut;
+        let lmin = self
+            .bx
+            .lengths()
+            .iter()
+            .fold(f64::INFINITY, |a, &b| a.min(b));
+        let tiny2 = (1e-12 * lmin).powi(2);
+        // 8π u, accumulated; divided by 8π at the end.
+        let mut u = vec![[0.0; 3]; targets.len()];
+
+        // Real space: minimum image, then every shift that can lie within r_c.
+        for (t, (xt, ut)) in targets.iter().zip(u.iter_mut()).enumerate() {
+            for (s, (xs, fs)) in sources.iter().zip(forces).enumerate() {
+                let d = self
+                    .bx
+                    .minimum_image([xt[0] - xs[0], xt[1] - xs[1], xt[2] - xs[2]]);
+                for v in &self.images {
+                    let r = add(d, *v);
+                    let r2 = dot(r, r);
+                    if r2 >= rc2 {
+                        continue;
+                    }
+                    if r2 <= tiny2 {
+                        if self_pairs && s == t {
+                            continue;
+                        }
+                        return Err(StokesError::Coincident {
+                            target_index: t,
+                            source_index: s,
+                            distance: norm(r),
+                        });
+                    }
+                    *ut = add(*ut, hasimoto_real_apply(r, xi, *fs));
+                }
+            }
+        }
+
+        // Fourier space: per-axis phase tables e^{i n (2π/L) x}, n = 0..=n_max, per point.
+        let tables = |pts: &[Vec3]| -> Vec<[Vec<C>; 3]> {
+            let l = self.bx.lengths();
+            pts.iter()
+                .map(|x| {
+                    std::array::from_fn(|axis| {
+                        let theta = 2.0 * PI * x[axis] / l[axis];
+                        let step = C(theta.cos(), theta.sin());
+                        let mut row = Vec::with_capacity(self.n_max[axis] + 1);
+                        let mut p = C(1.0, 0.0);
+                        for _ in 0..=self.n_max[axis] {
+                            row.push(p);
+                            p = p.mul(step);
+                        }
+                        row
+                    })
+                })
+                .collect()
+        };
+        let phase = |tab: &[Vec<C>; 3], n: [i64; 3]| -> C {
+            let pick = |axis: usize| {
+                let z = tab[axis][n[axis].unsigned_abs() as usize];
+                if n[axis] < 0 {
+                    z.conj()
+                } else {
+                    z
+                }
+            };
+            pick(0).mul(pick(1)).mul(pick(2))
+        };
+        let src_tab = tables(sources);
+        let tgt_tab = if self_pairs {
+            None
+        } else {
+            Some(tables(targets))
+        };
+        let mut src_phase = vec![C(0.0, 0.0); sources.len()];
+        for w in &self.waves {
+            // f̂(k) = Σ_n f_n e^{−ik·x_n}
+            let mut fh = [C(0.0, 0.0); 3];
+            for ((tab, f), ph) in src_tab.iter().zip(forces).zip(src_phase.iter_mut()) {
+                *ph = phase(tab, w.n);
+                let e = ph.conj();
+                for i in 0..3 {
+                    fh[i].0 += f[i] * e.0;
+                    fh[i].1 += f[i] * e.1;
+                }
+            }
+            // g = Ŝ_F(k)/V · (k² f̂ − k (k·f̂)); the ±k pair gives 2 Re(g e^{ik·x}).
+            let k = w.k;
+            let k2 = dot(k, k);
+            let kf = C(
+                k[0] * fh[0].0 + k[1] * fh[1].0 + k[2] * fh[2].0,
+                k[0] * fh[0].1 + k[1] * fh[1].1 + k[2] * fh[2].1,
+            );
+            let g: [C; 3] = std::array::from_fn(|i| {
+                C(
+                    2.0 * w.scalar * (k2 * fh[i].0 - k[i] * kf.0),
+                    2.0 * w.scalar * (k2 * fh[i].1 - k[i] * kf.1),
+                )
+            });
+            let add_wave = |ut: &mut Vec3, e: C| {
+                for i in 0..3 {
+                    ut[i] += g[i].0 * e.0 - g[i].1 * e.1;
+                }
+            };
+            match &tgt_tab {
+                None => {
+                    for (ut, ph) in u.iter_mut().zip(&src_phase) {
+                        add_wave(ut, *ph);
+                    }
+                }
+                Some(tt) => {
+                    for (ut, tab) in u.iter_mut().zip(tt) {
+                        add_wave(ut, phase(tab, w.n));
+                    }
+                }
+            }
+        }
+
+        // Self term −(4ξ/√π) f_m for a point's own singular contribution.
+        if self_pairs {
+            let c = hasimoto_self_coefficient(xi);
+            for (ut, f) in u.iter_mut().zip(forces) {
+                for i in 0..3 {
+                    ut[i] += c * f[i];
+                }
+            }
+        }
+        let inv_8pi = 1.0 / (8.0 * PI);
+        for (v, ut) in velocities.iter_mut().zip(u) {
+            *v = ut.map(|c| c * inv_8pi);
+        }
+        Ok(())
+    }
+}
