@@ -1,9 +1,10 @@
 //! Criterion benchmark of the direct Hasimoto–Ewald sum (`stokes::DirectEwald::apply`) for 300, 1000
 //! and 3000 random point forces (zero net force) in the default channel box 32 × 9 × 12 a, at a
-//! requested tolerance of 1e-6 with the balanced ξ. Before timing, each size prints its parameters and
-//! its max-norm velocity error relative to |u|max against a 1e-12 run, so speed sits next to error.
+//! requested tolerance of 1e-6 with the balanced ξ, sequential and on two threads. Before timing, each
+//! size prints its parameters and its max-norm velocity error relative to |u|max against a 1e-12 run,
+//! so speed sits next to error.
 use criterion::{criterion_group, criterion_main, Criterion};
-use hemoflux_core::stokes::{DirectEwald, EwaldParams, PeriodicBox};
+use hemoflux_core::stokes::{DirectEwald, EwaldParams, Parallelism, PeriodicBox};
 
 /// Deterministic uniform numbers in [0, 1) (xorshift64*).
 fn uniform(state: &mut u64) -> f64 {
@@ -60,7 +61,8 @@ fn bench(c: &mut Criterion) {
             let p = EwaldParams::balanced(tol, &bx, n).expect("params");
             let ew = DirectEwald::new(bx, p).expect("ewald");
             let mut u = vec![[0.0; 3]; n];
-            ew.apply(&x, &f, &mut u).expect("apply");
+            ew.apply(&x, &f, Parallelism::Sequential, &mut u)
+                .expect("apply");
             (ew, u)
         };
         let (ew, u) = run(1e-6);
@@ -88,12 +90,15 @@ fn bench(c: &mut Criterion) {
             ew.n_images()
         );
         let mut out = vec![[0.0; 3]; n];
-        group.bench_function(format!("N = {n}"), |b| {
-            b.iter(|| {
-                ew.apply(&x, &f, &mut out).expect("apply");
-                out[0][0]
-            })
-        });
+        let two = Parallelism::Threads(std::num::NonZeroUsize::new(2).expect("nonzero"));
+        for (name, par) in [("sequential", Parallelism::Sequential), ("2 threads", two)] {
+            group.bench_function(format!("N = {n}, {name}"), |b| {
+                b.iter(|| {
+                    ew.apply(&x, &f, par, &mut out).expect("apply");
+                    out[0][0]
+                })
+            });
+        }
     }
     group.finish();
 }

@@ -18,6 +18,17 @@ pub const MAX_WAVE_VECTORS: usize = 2_000_000;
 /// Most real-space image shifts [`DirectEwald::new`] accepts.
 pub const MAX_IMAGES: usize = 100_000;
 
+/// How a sum spreads over threads. Results are bitwise identical for every choice: each velocity
+/// and each Fourier coefficient is summed by one thread in a fixed order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Parallelism {
+    /// One thread (the caller's). Default.
+    #[default]
+    Sequential,
+    /// This many scoped threads, each taking a contiguous block of targets (and of wave vectors).
+    Threads(std::num::NonZeroUsize),
+}
+
 /// An orthorhombic periodic box [0, Lx) × [0, Ly) × [0, Lz); points outside are wrapped.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PeriodicBox {
@@ -310,7 +321,7 @@ impl DirectEwald {
 
     /// Velocities at the forcing points themselves: `velocities[m]` = u(x_m) from all forces (every
     /// periodic image, the point's own images included, its own singular term excluded), with µ = 1:
-    /// u in units of force/(µa).
+    /// u in units of force/(µa). Cost O(N²·images + N·waves); `par` spreads it over threads.
     ///
     /// # Errors
     /// A non-finite point or force, or two points that coincide modulo the box.
@@ -322,15 +333,16 @@ impl DirectEwald {
         &self,
         points: &[Vec3],
         forces: &[Vec3],
+        par: Parallelism,
         velocities: &mut [Vec3],
     ) -> Result<(), StokesError> {
         assert_eq!(points.len(), forces.len(), "one force per point");
         assert_eq!(points.len(), velocities.len(), "one velocity per point");
-        self.sum(points, forces, points, true, velocities)
+        self.sum(points, forces, points, true, par, velocities)
     }
 
     /// Velocities at `targets` (none of which may coincide with a source modulo the box) from point
-    /// forces at `sources`, µ = 1.
+    /// forces at `sources`, µ = 1. Cost O(N_s·N_t·images + (N_s + N_t)·waves).
     ///
     /// # Errors
     /// A non-finite coordinate or force, or a target on a source.
@@ -343,11 +355,12 @@ impl DirectEwald {
         sources: &[Vec3],
         forces: &[Vec3],
         targets: &[Vec3],
+        par: Parallelism,
         velocities: &mut [Vec3],
     ) -> Result<(), StokesError> {
         assert_eq!(sources.len(), forces.len(), "one force per source");
         assert_eq!(targets.len(), velocities.len(), "one velocity per target");
-        self.sum(sources, forces, targets, false, velocities)
+        self.sum(sources, forces, targets, false, par, velocities)
     }
 
     fn sum(
@@ -356,6 +369,7 @@ impl DirectEwald {
         forces: &[Vec3],
         targets: &[Vec3],
         self_pairs: bool,
+        par: Parallelism,
         velocities: &mut [Vec3],
     ) -> Result<(), StokesError> {
         for (what, set) in [("point", sources), ("force", forces), ("target", targets)] {
@@ -363,6 +377,38 @@ impl DirectEwald {
                 return Err(StokesError::NonFinite { what, index });
             }
         }
+        // Fourier space, first pass: g(k) = 2 Ŝ_F(k)/V · (k² f̂ − k (k·f̂)) for every half-space k, with
+        // f̂(k) = Σ_n f_n e^{−ik·x_n}; the ±k pair then contributes 2 Re(… e^{ik·x}) (the 2 is in g).
+        let src_tab: Vec<[Vec<C>; 3]> = sources.iter().map(|x| self.phase_table(*x)).collect();
+        let mut g = vec![[C(0.0, 0.0); 3]; self.waves.len()];
+        for_chunks(par, &mut g, |offset, chunk| {
+            for (w, gw) in self.waves[offset..].iter().zip(chunk.iter_mut()) {
+                let mut fh = [C(0.0, 0.0); 3];
+                for (tab, f) in src_tab.iter().zip(forces) {
+                    let e = phase(tab, w.n).conj();
+                    for i in 0..3 {
+                        fh[i].0 += f[i] * e.0;
+                        fh[i].1 += f[i] * e.1;
+                    }
+                }
+                let k = w.k;
+                let k2 = dot(k, k);
+                let kf = C(
+                    k[0] * fh[0].0 + k[1] * fh[1].0 + k[2] * fh[2].0,
+                    k[0] * fh[0].1 + k[1] * fh[1].1 + k[2] * fh[2].1,
+                );
+                *gw = std::array::from_fn(|i| {
+                    C(
+                        2.0 * w.scalar * (k2 * fh[i].0 - k[i] * kf.0),
+                        2.0 * w.scalar * (k2 * fh[i].1 - k[i] * kf.1),
+                    )
+                });
+            }
+            Ok(())
+        })?;
+
+        // Second pass, one target at a time (so the result does not depend on the thread count):
+        // real-space images, the wave sum, the self term; 8π u divided by 8π at the end.
         let xi = self.params.xi;
         let rc2 = self.params.r_cut * self.params.r_cut;
         let lmin = self
@@ -371,129 +417,115 @@ impl DirectEwald {
             .iter()
             .fold(f64::INFINITY, |a, &b| a.min(b));
         let tiny2 = (1e-12 * lmin).powi(2);
-        // 8π u, accumulated; divided by 8π at the end.
-        let mut u = vec![[0.0; 3]; targets.len()];
-
-        // Real space: minimum image, then every shift that can lie within r_c.
-        for (t, (xt, ut)) in targets.iter().zip(u.iter_mut()).enumerate() {
-            for (s, (xs, fs)) in sources.iter().zip(forces).enumerate() {
-                let d = self
-                    .bx
-                    .minimum_image([xt[0] - xs[0], xt[1] - xs[1], xt[2] - xs[2]]);
-                for v in &self.images {
-                    let r = add(d, *v);
-                    let r2 = dot(r, r);
-                    if r2 >= rc2 {
-                        continue;
-                    }
-                    if r2 <= tiny2 {
-                        if self_pairs && s == t {
+        let self_coefficient = hasimoto_self_coefficient(xi);
+        let inv_8pi = 1.0 / (8.0 * PI);
+        for_chunks(par, velocities, |offset, chunk| {
+            for (dt, vt) in chunk.iter_mut().enumerate() {
+                let t = offset + dt;
+                let xt = targets[t];
+                let mut ut = [0.0; 3];
+                for (s, (xs, fs)) in sources.iter().zip(forces).enumerate() {
+                    let d = self
+                        .bx
+                        .minimum_image([xt[0] - xs[0], xt[1] - xs[1], xt[2] - xs[2]]);
+                    for v in &self.images {
+                        let r = add(d, *v);
+                        let r2 = dot(r, r);
+                        if r2 >= rc2 {
                             continue;
                         }
-                        return Err(StokesError::Coincident {
-                            target_index: t,
-                            source_index: s,
-                            distance: norm(r),
-                        });
-                    }
-                    *ut = add(*ut, hasimoto_real_apply(r, xi, *fs));
-                }
-            }
-        }
-
-        // Fourier space: per-axis phase tables e^{i n (2π/L) x}, n = 0..=n_max, per point.
-        let tables = |pts: &[Vec3]| -> Vec<[Vec<C>; 3]> {
-            let l = self.bx.lengths();
-            pts.iter()
-                .map(|x| {
-                    std::array::from_fn(|axis| {
-                        let theta = 2.0 * PI * x[axis] / l[axis];
-                        let step = C(theta.cos(), theta.sin());
-                        let mut row = Vec::with_capacity(self.n_max[axis] + 1);
-                        let mut p = C(1.0, 0.0);
-                        for _ in 0..=self.n_max[axis] {
-                            row.push(p);
-                            p = p.mul(step);
+                        if r2 <= tiny2 {
+                            if self_pairs && s == t {
+                                continue;
+                            }
+                            return Err(StokesError::Coincident {
+                                target_index: t,
+                                source_index: s,
+                                distance: norm(r),
+                            });
                         }
-                        row
-                    })
-                })
-                .collect()
-        };
-        let phase = |tab: &[Vec<C>; 3], n: [i64; 3]| -> C {
-            let pick = |axis: usize| {
-                let z = tab[axis][n[axis].unsigned_abs() as usize];
-                if n[axis] < 0 {
-                    z.conj()
-                } else {
-                    z
-                }
-            };
-            pick(0).mul(pick(1)).mul(pick(2))
-        };
-        let src_tab = tables(sources);
-        let tgt_tab = if self_pairs {
-            None
-        } else {
-            Some(tables(targets))
-        };
-        let mut src_phase = vec![C(0.0, 0.0); sources.len()];
-        for w in &self.waves {
-            // f̂(k) = Σ_n f_n e^{−ik·x_n}
-            let mut fh = [C(0.0, 0.0); 3];
-            for ((tab, f), ph) in src_tab.iter().zip(forces).zip(src_phase.iter_mut()) {
-                *ph = phase(tab, w.n);
-                let e = ph.conj();
-                for i in 0..3 {
-                    fh[i].0 += f[i] * e.0;
-                    fh[i].1 += f[i] * e.1;
-                }
-            }
-            // g = Ŝ_F(k)/V · (k² f̂ − k (k·f̂)); the ±k pair gives 2 Re(g e^{ik·x}).
-            let k = w.k;
-            let k2 = dot(k, k);
-            let kf = C(
-                k[0] * fh[0].0 + k[1] * fh[1].0 + k[2] * fh[2].0,
-                k[0] * fh[0].1 + k[1] * fh[1].1 + k[2] * fh[2].1,
-            );
-            let g: [C; 3] = std::array::from_fn(|i| {
-                C(
-                    2.0 * w.scalar * (k2 * fh[i].0 - k[i] * kf.0),
-                    2.0 * w.scalar * (k2 * fh[i].1 - k[i] * kf.1),
-                )
-            });
-            let add_wave = |ut: &mut Vec3, e: C| {
-                for i in 0..3 {
-                    ut[i] += g[i].0 * e.0 - g[i].1 * e.1;
-                }
-            };
-            match &tgt_tab {
-                None => {
-                    for (ut, ph) in u.iter_mut().zip(&src_phase) {
-                        add_wave(ut, *ph);
+                        ut = add(ut, hasimoto_real_apply(r, xi, *fs));
                     }
                 }
-                Some(tt) => {
-                    for (ut, tab) in u.iter_mut().zip(tt) {
-                        add_wave(ut, phase(tab, w.n));
+                let tab = self.phase_table(xt);
+                for (w, gw) in self.waves.iter().zip(&g) {
+                    let e = phase(&tab, w.n);
+                    for i in 0..3 {
+                        ut[i] += gw[i].0 * e.0 - gw[i].1 * e.1;
                     }
                 }
-            }
-        }
-
-        // Self term −(4ξ/√π) f_m for a point's own singular contribution.
-        if self_pairs {
-            let c = hasimoto_self_coefficient(xi);
-            for (ut, f) in u.iter_mut().zip(forces) {
-                for i in 0..3 {
-                    ut[i] += c * f[i];
+                if self_pairs {
+                    for i in 0..3 {
+                        ut[i] += self_coefficient * forces[t][i];
+                    }
                 }
+                *vt = ut.map(|c| c * inv_8pi);
             }
-        }
-        let inv_8pi = 1.0 / (8.0 * PI);
-        for (v, ut) in velocities.iter_mut().zip(u) {
-            *v = ut.map(|c| c * inv_8pi);
-        }
-        Ok(())
+            Ok(())
+        })
     }
+
+    /// Per-axis phase table e^{i n (2π/L) x}, n = 0..=n_max, of one point.
+    fn phase_table(&self, x: Vec3) -> [Vec<C>; 3] {
+        let l = self.bx.lengths();
+        std::array::from_fn(|axis| {
+            let theta = 2.0 * PI * x[axis] / l[axis];
+            let step = C(theta.cos(), theta.sin());
+            let mut row = Vec::with_capacity(self.n_max[axis] + 1);
+            let mut p = C(1.0, 0.0);
+            for _ in 0..=self.n_max[axis] {
+                row.push(p);
+                p = p.mul(step);
+            }
+            row
+        })
+    }
+}
+
+/// e^{ik·x} for k with integer indices `n`, from a point's phase table (negative indices by conjugation).
+#[inline]
+fn phase(tab: &[Vec<C>; 3], n: [i64; 3]) -> C {
+    let pick = |axis: usize| {
+        let z = tab[axis][n[axis].unsigned_abs() as usize];
+        if n[axis] < 0 {
+            z.conj()
+        } else {
+            z
+        }
+    };
+    pick(0).mul(pick(1)).mul(pick(2))
+}
+
+/// Runs `work(offset, chunk)` on contiguous chunks of `out`, one per thread (scoped threads), or on
+/// all of it at once for [`Parallelism::Sequential`]. The first error by chunk order is returned.
+fn for_chunks<T: Send>(
+    par: Parallelism,
+    out: &mut [T],
+    work: impl Fn(usize, &mut [T]) -> Result<(), StokesError> + Sync,
+) -> Result<(), StokesError> {
+    let threads = match par {
+        Parallelism::Sequential => 1,
+        Parallelism::Threads(n) => n.get(),
+    };
+    if threads == 1 || out.len() < 2 {
+        return work(0, out);
+    }
+    let chunk = out.len().div_ceil(threads);
+    let work = &work;
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = out
+            .chunks_mut(chunk)
+            .enumerate()
+            .map(|(c, part)| scope.spawn(move || work(c * chunk, part)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| match h.join() {
+                Ok(r) => r,
+                // A panic in a worker is a bug in this module: pass it on unchanged.
+                Err(payload) => std::panic::resume_unwind(payload),
+            })
+            .collect::<Result<Vec<()>, StokesError>>()
+            .map(|_| ())
+    })
 }

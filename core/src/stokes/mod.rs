@@ -11,7 +11,7 @@ pub mod kernels;
 pub mod special;
 
 pub use error::StokesError;
-pub use ewald::{DirectEwald, EwaldParams, PeriodicBox};
+pub use ewald::{DirectEwald, EwaldParams, Parallelism, PeriodicBox};
 pub use kernels::{stokeslet, stokeslet_apply, stresslet, stresslet_apply};
 
 #[cfg(test)]

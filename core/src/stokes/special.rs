@@ -1,12 +1,14 @@
 //! The complementary error function, which the Hasimoto real-space kernel needs and `std` does not
-//! provide (stable). Absolute error below 1e-15 on the real line, relative error below 1e-13.
+//! provide (stable). Absolute error below 1e-15 on the real line, relative error below 1e-13 where
+//! erfc(x) is a normal number (x < 26.5).
 
 /// erfc(x) = (2/√π)∫ₓ^∞ e^{−t²} dt.
 ///
 /// For 0 ≤ x < 2 it uses erf(x) = (2/√π) e^{−x²} Σₙ 2ⁿ x^{2n+1}/(1·3···(2n+1)) (all terms positive, so
 /// no cancellation inside the sum; Abramowitz & Stegun 7.1.6); for x ≥ 2 the continued fraction
 /// erfc(x) = e^{−x²}/√π · 1/(x + (1/2)/(x + 1/(x + (3/2)/(x + …)))) (A&S 7.1.14), evaluated backward
-/// from 60 levels; erfc(−x) = 2 − erfc(x). NaN maps to NaN.
+/// from 10 + ⌈190/x²⌉ levels (57 at x = 2, 22 at x = 4: the depth that reaches rounding, found by
+/// comparing with a 400-level evaluation); erfc(−x) = 2 − erfc(x). NaN maps to NaN.
 pub fn erfc(x: f64) -> f64 {
     if x.is_nan() {
         return f64::NAN;
@@ -27,8 +29,9 @@ pub fn erfc(x: f64) -> f64 {
         }
         1.0 - frac_2_sqrt_pi * (-x2).exp() * sum
     } else if x < 27.3 {
+        let depth = 10 + (190.0 / (x * x)).ceil() as usize;
         let mut t = x;
-        for n in (1..=60).rev() {
+        for n in (1..=depth).rev() {
             t = x + 0.5 * n as f64 / t;
         }
         0.5 * frac_2_sqrt_pi * (-x * x).exp() / t
@@ -58,6 +61,9 @@ mod tests {
             (5.0, 1.537_459_794_428_035_1e-12),
             (6.0, 2.151_973_671_249_891_6e-17),
             (8.0, 1.122_429_717_298_292_8e-29),
+            (2.2, 0.001_862_846_297_981_889_4),
+            (3.3, 3.057_709_796_438_165_4e-6),
+            (4.7, 2.995_259_786_379_655_5e-11),
         ];
         for (x, want) in table {
             let got = erfc(x);

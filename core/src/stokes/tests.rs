@@ -6,7 +6,7 @@
 
 use std::f64::consts::PI;
 
-use super::ewald::{hasimoto_real_apply, DirectEwald, EwaldParams, PeriodicBox};
+use super::ewald::{hasimoto_real_apply, DirectEwald, EwaldParams, Parallelism, PeriodicBox};
 use super::kernels::stokeslet_apply;
 use super::StokesError;
 use crate::geometry::vec3::{add, norm, scale, sub, Vec3};
@@ -57,7 +57,8 @@ fn max_diff(u: &[Vec3], v: &[Vec3]) -> f64 {
 fn apply(l: Vec3, params: EwaldParams, x: &[Vec3], f: &[Vec3]) -> Vec<Vec3> {
     let ew = DirectEwald::new(PeriodicBox::new(l).expect("box"), params).expect("ewald");
     let mut u = vec![[0.0; 3]; x.len()];
-    ew.apply(x, f, &mut u).expect("apply");
+    ew.apply(x, f, Parallelism::Sequential, &mut u)
+        .expect("apply");
     u
 }
 
@@ -192,7 +193,7 @@ fn matches_brute_force_lattice_sum() {
 /// The periodic Green's function column G(d)·e_j: velocity at d from a unit force at the origin.
 fn green(ew: &DirectEwald, d: Vec3, f: Vec3) -> Vec3 {
     let mut u = [[0.0; 3]];
-    ew.evaluate(&[[0.0; 3]], &[f], &[d], &mut u)
+    ew.evaluate(&[[0.0; 3]], &[f], &[d], Parallelism::Sequential, &mut u)
         .expect("evaluate");
     u[0]
 }
@@ -226,7 +227,7 @@ fn periodic_green_function_symmetries() {
         // Translate source and target together (across the box boundary).
         let t = [2.9, 1.7, -0.4];
         let mut u = [[0.0; 3]];
-        ew.evaluate(&[t], &[e(j)], &[add(t, d)], &mut u)
+        ew.evaluate(&[t], &[e(j)], &[add(t, d)], Parallelism::Sequential, &mut u)
             .expect("evaluate");
         worst = worst.max(norm(sub(u[0], g[j])));
         // Reflect x: G(Rd) = R G(d) R with R = diag(−1, 1, 1).
@@ -308,7 +309,7 @@ fn velocity_field_has_zero_cell_mean() {
             }
         }
         let mut u = vec![[0.0; 3]; targets.len()];
-        ew.evaluate(&sources, &forces, &targets, &mut u)
+        ew.evaluate(&sources, &forces, &targets, Parallelism::Sequential, &mut u)
             .expect("evaluate");
         let mean = scale(
             1.0 / u.len() as f64,
@@ -338,11 +339,13 @@ fn self_term_is_the_regular_part_at_the_point() {
     let bx = PeriodicBox::new(BOX).expect("box");
     let ew = DirectEwald::new(bx, EwaldParams::balanced(1e-14, &bx, 6).expect("p")).expect("ewald");
     let mut u = vec![[0.0; 3]; x.len()];
-    ew.apply(&x, &f, &mut u).expect("apply");
+    ew.apply(&x, &f, Parallelism::Sequential, &mut u)
+        .expect("apply");
     let eps = [1e-5, -0.6e-5, 0.3e-5];
     let targets: Vec<Vec3> = x.iter().map(|&xi| add(xi, eps)).collect();
     let mut v = vec![[0.0; 3]; x.len()];
-    ew.evaluate(&x, &f, &targets, &mut v).expect("evaluate");
+    ew.evaluate(&x, &f, &targets, Parallelism::Sequential, &mut v)
+        .expect("evaluate");
     let mut worst: f64 = 0.0;
     for m in 0..x.len() {
         let own = scale(1.0 / (8.0 * PI), stokeslet_apply(eps, f[m]));
@@ -429,15 +432,47 @@ fn bad_input_is_a_typed_error() {
     let x = [[0.5, 0.5, 0.5], [0.5 + BOX[0], 0.5, 0.5]];
     let f = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]];
     assert!(matches!(
-        ew.apply(&x, &f, &mut u),
+        ew.apply(&x, &f, Parallelism::Sequential, &mut u),
         Err(StokesError::Coincident { .. })
     ));
     let x = [[0.5, 0.5, 0.5], [1.0, f64::INFINITY, 0.5]];
     assert!(matches!(
-        ew.apply(&x, &f, &mut u),
+        ew.apply(&x, &f, Parallelism::Sequential, &mut u),
         Err(StokesError::NonFinite {
             what: "point",
             index: 1
         })
     ));
+}
+
+/// Parallelism is a parameter (STYLE.md item 4): sequential and threaded sums agree bitwise, for
+/// `apply` and `evaluate`, and the threaded sum reports the same typed error.
+#[test]
+fn threads_agree_with_sequential_bitwise() {
+    let (x, f) = random_config(37, BOX, true, 5);
+    let bx = PeriodicBox::new(BOX).expect("box");
+    let ew = DirectEwald::new(bx, EwaldParams::balanced(1e-10, &bx, x.len()).expect("p"))
+        .expect("ewald");
+    let targets: Vec<Vec3> = random_config(23, BOX, false, 9).0;
+    let run = |par: Parallelism| {
+        let mut u = vec![[0.0; 3]; x.len()];
+        ew.apply(&x, &f, par, &mut u).expect("apply");
+        let mut v = vec![[0.0; 3]; targets.len()];
+        ew.evaluate(&x, &f, &targets, par, &mut v)
+            .expect("evaluate");
+        (u, v)
+    };
+    let serial = run(Parallelism::Sequential);
+    for n in [1, 2, 3, 8] {
+        let threads = Parallelism::Threads(std::num::NonZeroUsize::new(n).expect("nonzero"));
+        assert_eq!(run(threads), serial, "{n} threads");
+    }
+    let mut bad = x.clone();
+    bad[30] = add(bad[4], [0.0, BOX[1], 0.0]);
+    let mut u = vec![[0.0; 3]; x.len()];
+    let two = Parallelism::Threads(std::num::NonZeroUsize::new(2).expect("nonzero"));
+    let e1 = ew.apply(&bad, &f, Parallelism::Sequential, &mut u);
+    let e2 = ew.apply(&bad, &f, two, &mut u);
+    assert!(matches!(e1, Err(StokesError::Coincident { .. })));
+    assert_eq!(e1, e2);
 }
