@@ -121,6 +121,10 @@ impl EvansFung {
     /// Surface area in µm², A = 2·∫₀^{π/2} 2π r(θ) |(r′, z′)(θ)| dθ, by composite Gauss–Legendre
     /// quadrature (the integrand is smooth in θ; 64 panels of 5 points reach rounding).
     pub fn area(&self) -> f64 {
+        self.area_with_panels(64)
+    }
+
+    fn area_with_panels(&self, panels: usize) -> f64 {
         // 5-point Gauss–Legendre nodes and weights on [−1, 1].
         const X: [f64; 5] = [
             0.0,
@@ -136,7 +140,6 @@ impl EvansFung {
             0.236_926_885_056_189_1,
             0.236_926_885_056_189_1,
         ];
-        let panels = 64;
         let h = 0.5 * PI / panels as f64;
         let mut sum = 0.0;
         for p in 0..panels {
@@ -204,4 +207,22 @@ impl EvansFung {
 /// `level` out of range.
 pub fn rbc(level: u32) -> Result<TriMesh, GeometryError> {
     EvansFung::default().mesh(level)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 1-D area quadrature has converged: 64 panels (the default) against 16 and 256 agree to
+    /// 1e-13 relative (Gauss–Legendre on a smooth periodic-free integrand converges like h¹⁰).
+    #[test]
+    fn evans_fung_area_quadrature_is_converged() {
+        let ef = EvansFung::default();
+        let a64 = ef.area_with_panels(64);
+        let a256 = ef.area_with_panels(256);
+        let a16 = ef.area_with_panels(16);
+        eprintln!("area 16/64/256 panels: {a16:.15} {a64:.15} {a256:.15}");
+        assert!((a64 - a256).abs() < 1e-13 * a256);
+        assert!((a16 - a256).abs() < 1e-10 * a256);
+    }
 }

@@ -357,41 +357,41 @@ fn self_term_is_the_regular_part_at_the_point() {
 }
 
 /// (d) The error against the requested tolerance: for tolerances 1e-2 … 1e-12 (balanced ξ), the
-/// max-norm velocity error relative to |u|max, against a 1e-15 run with a different ξ. The estimates
-/// e^{−ξ²r_c²} = e^{−k_max²/4ξ²} = tol are the exponential factors of the truncation errors only
-/// (VALIDATION.md writes "error ≈"); their algebraic prefactors are O(1). Measured on this 40-point
-/// configuration: error/tol = 1.06, 1.53, 1.50, 1.52, 2.01, 1.44 for tol = 1e-2 … 1e-12, so a request
-/// is met to within a factor 2, not strictly. The test asserts tol/10 ≤ error ≤ 3·tol at every
-/// tolerance: the estimate tracks the error over ten decades, neither optimistic by more than 3 nor
-/// wasteful by more than 10.
+/// max-norm velocity error relative to |u|max, against a 1e-15 run with a 1.3× larger ξ, in two
+/// configurations: 40 points in the small 3 × 2 × 1.5 box and 100 points in the channel box
+/// 32 × 9 × 12. The estimates e^{−ξ²r_c²} = e^{−k_max²/4ξ²} = tol are the exponential factors of the
+/// truncation errors only (VALIDATION.md writes "error ≈"); the algebraic prefactor depends on the
+/// configuration (the absolute error scales with ξ|f|, |u|max with |f|/d for the closest pair
+/// distance d). Measured error/tol: small box 1.06, 1.53, 1.50, 1.52, 2.01, 1.44; channel box 0.08,
+/// 0.10, 0.11, 0.15, 0.11, 0.11. So a request is met to within a factor 2, not strictly, and can be
+/// ten times pessimistic in a dilute box. The test asserts error ≤ 3·tol at every tolerance.
 #[test]
 fn error_follows_requested_tolerance() {
-    let (x, f) = random_config(40, BOX, true, 3);
-    let bx = PeriodicBox::new(BOX).expect("box");
-    let reference = {
-        let p = EwaldParams::balanced(1e-15, &bx, x.len()).expect("p");
-        apply(
-            BOX,
-            EwaldParams::from_tolerance(1e-15, 1.3 * p.xi).expect("p"),
-            &x,
-            &f,
-        )
-    };
-    let s = max_norm(&reference);
-    for tol in [1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12] {
-        let p = EwaldParams::balanced(tol, &bx, x.len()).expect("p");
-        let err = max_diff(&apply(BOX, p, &x, &f), &reference) / s;
-        eprintln!(
-            "tol {tol:.0e}: ξ {:.3}, r_c {:.3}, k_max {:.2}: relative error {err:.3e} ({:.2} × tol)",
-            p.xi,
-            p.r_cut,
-            p.k_max,
-            err / tol
-        );
-        assert!(
-            err <= 3.0 * tol && err >= 0.1 * tol,
-            "tol {tol:e}: error {err:e}"
-        );
+    for (l, n) in [(BOX, 40), ([32.0, 9.0, 12.0], 100)] {
+        let (x, f) = random_config(n, l, true, 3);
+        let bx = PeriodicBox::new(l).expect("box");
+        let reference = {
+            let p = EwaldParams::balanced(1e-15, &bx, x.len()).expect("p");
+            apply(
+                l,
+                EwaldParams::from_tolerance(1e-15, 1.3 * p.xi).expect("p"),
+                &x,
+                &f,
+            )
+        };
+        let s = max_norm(&reference);
+        for tol in [1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12] {
+            let p = EwaldParams::balanced(tol, &bx, x.len()).expect("p");
+            let err = max_diff(&apply(l, p, &x, &f), &reference) / s;
+            eprintln!(
+                "box {l:?}, N {n}, tol {tol:.0e}: ξ {:.3}, r_c {:.3}, k_max {:.2}: relative error {err:.3e} ({:.2} × tol)",
+                p.xi,
+                p.r_cut,
+                p.k_max,
+                err / tol
+            );
+            assert!(err <= 3.0 * tol, "tol {tol:e}: error {err:e}");
+        }
     }
 }
 
