@@ -220,18 +220,21 @@ impl DirectEwald {
         let l = bx.lengths();
         // A minimum-image separation has |d_i| ≤ L_i/2, so r = d + n·L lies within r_c only if
         // |n_i| L_i ≤ r_c + L_i/2.
-        let m: Vec<i64> = l
+        // Counts are formed in f64 first so that absurd cutoffs give an error, not an overflow.
+        let m_f: Vec<f64> = l
             .iter()
-            .map(|&li| (params.r_cut / li + 0.5).floor() as i64)
+            .map(|&li| (params.r_cut / li + 0.5).floor())
             .collect();
-        let count = m.iter().map(|&mi| (2 * mi + 1) as usize).product::<usize>();
-        if count > MAX_IMAGES {
+        let count_f: f64 = m_f.iter().map(|mi| 2.0 * mi + 1.0).product();
+        if count_f > MAX_IMAGES as f64 {
             return Err(StokesError::TooExpensive {
                 what: "real-space images",
-                count,
+                count: count_f.min(usize::MAX as f64) as usize,
                 limit: MAX_IMAGES,
             });
         }
+        let m: Vec<i64> = m_f.iter().map(|&mi| mi as i64).collect();
+        let count = count_f as usize;
         let mut images = Vec::with_capacity(count);
         for i in -m[0]..=m[0] {
             for j in -m[1]..=m[1] {
@@ -250,15 +253,16 @@ impl DirectEwald {
             }
         }
         let dk = l.map(|li| 2.0 * PI / li);
-        let n_max = dk.map(|d| (params.k_max / d).floor() as usize);
-        let estimate = (2 * n_max[0] + 1) * (2 * n_max[1] + 1) * (2 * n_max[2] + 1) / 2;
-        if estimate > 2 * MAX_WAVE_VECTORS {
+        let n_max_f = dk.map(|d| (params.k_max / d).floor());
+        let estimate: f64 = n_max_f.iter().map(|n| 2.0 * n + 1.0).product::<f64>() / 2.0;
+        if estimate > 2.0 * MAX_WAVE_VECTORS as f64 {
             return Err(StokesError::TooExpensive {
                 what: "wave vectors",
-                count: estimate,
+                count: estimate.min(usize::MAX as f64) as usize,
                 limit: MAX_WAVE_VECTORS,
             });
         }
+        let n_max = n_max_f.map(|n| n as usize);
         let vol = bx.volume();
         let k2_max = params.k_max * params.k_max;
         let mut waves = Vec::new();
@@ -469,7 +473,8 @@ impl DirectEwald {
     fn phase_table(&self, x: Vec3) -> [Vec<C>; 3] {
         let l = self.bx.lengths();
         std::array::from_fn(|axis| {
-            let theta = 2.0 * PI * x[axis] / l[axis];
+            // Wrap into [0, L) first so that far-away images keep full phase accuracy.
+            let theta = 2.0 * PI * (x[axis] / l[axis]).rem_euclid(1.0);
             let step = C(theta.cos(), theta.sin());
             let mut row = Vec::with_capacity(self.n_max[axis] + 1);
             let mut p = C(1.0, 0.0);

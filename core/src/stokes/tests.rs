@@ -201,7 +201,8 @@ fn green(ew: &DirectEwald, d: Vec3, f: Vec3) -> Vec3 {
 /// (c) Symmetries of the periodic Green's function: G(d) is a symmetric matrix, even in d,
 /// periodic in every box vector, invariant under translating source and target together, and
 /// reflecting one axis of an orthorhombic box maps G to R·G·R. Bound: 1e-12 of |G| (rounding of the
-/// sums at tolerance 1e-14).
+/// sums at tolerance 1e-14); 1e-10 for a target 1000 boxes away, whose coordinates carry ~5e-13 of
+/// rounding.
 #[test]
 fn periodic_green_function_symmetries() {
     let bx = PeriodicBox::new(BOX).expect("box");
@@ -216,6 +217,7 @@ fn periodic_green_function_symmetries() {
     let gmax = g.iter().map(|c| norm(*c)).fold(0.0, f64::max);
     let tol = 1e-12 * gmax;
     let mut worst: f64 = 0.0;
+    let mut far_worst: f64 = 0.0;
     for j in 0..3 {
         for i in 0..3 {
             worst = worst.max((g[j][i] - g[i][j]).abs());
@@ -224,6 +226,9 @@ fn periodic_green_function_symmetries() {
         worst = worst.max(norm(sub(minus, g[j])));
         let shifted = green(&ew, add(d, [BOX[0], -2.0 * BOX[1], BOX[2]]), e(j));
         worst = worst.max(norm(sub(shifted, g[j])));
+        // Far images: a target 1000 boxes away (rounding of the coordinate itself is ~1e-13).
+        let far = green(&ew, add(d, [1000.0 * BOX[0], 0.0, -1000.0 * BOX[2]]), e(j));
+        far_worst = far_worst.max(norm(sub(far, g[j])));
         // Translate source and target together (across the box boundary).
         let t = [2.9, 1.7, -0.4];
         let mut u = [[0.0; 3]];
@@ -238,8 +243,12 @@ fn periodic_green_function_symmetries() {
             worst = worst.max((gr[i] - sign(i) * sign(j) * g[j][i]).abs());
         }
     }
-    eprintln!("Green's function symmetries: worst deviation {worst:.3e} (|G| {gmax:.3e})");
+    eprintln!(
+        "Green's function symmetries: worst deviation {worst:.3e}, 1000 boxes away {far_worst:.3e} (|G| {gmax:.3e})"
+    );
     assert!(worst < tol);
+    // 1000 boxes shift coordinates by ~3e3, whose rounding (~5e-13) moves G by |∇G|·5e-13.
+    assert!(far_worst < 1e-10 * gmax);
 }
 
 /// The Hasimoto real-space kernel has zero volume integral, ∫ S_R dV = 4π∫₀^∞ r(A + B/3) dr · I = 0
@@ -426,6 +435,18 @@ fn bad_input_is_a_typed_error() {
         DirectEwald::new(bx, huge),
         Err(StokesError::TooExpensive { .. })
     ));
+    // Absurd cutoffs are an error, not an integer overflow.
+    for (r_cut, k_max) in [(1e300, 1.0), (1.0, 1e300), (f64::MAX, f64::MAX)] {
+        let p = EwaldParams {
+            xi: 1.0,
+            r_cut,
+            k_max,
+        };
+        assert!(matches!(
+            DirectEwald::new(bx, p),
+            Err(StokesError::TooExpensive { .. })
+        ));
+    }
     let ew = DirectEwald::new(bx, EwaldParams::balanced(1e-6, &bx, 2).expect("p")).expect("ewald");
     let mut u = vec![[0.0; 3]; 2];
     // The second point is the first shifted by a box vector: coincident modulo the box.
