@@ -17,7 +17,7 @@ CREATE TABLE jobs (
     created_ms       INTEGER NOT NULL,
     updated_ms       INTEGER NOT NULL
 );
-CREATE INDEX jobs_claim ON jobs (state, priority DESC, created_ms);
+CREATE INDEX jobs_claim ON jobs (state, priority DESC, created_ms, id);
 CREATE INDEX jobs_lease ON jobs (state, lease_expires_ms);
 
 -- One row per lease handed out; its token fences results and heartbeats.

@@ -338,7 +338,13 @@ impl Store {
     /// [`transitions::on_complete`]): one INSERT … SELECT that only inserts when the token was issued
     /// for this job and the job has no result yet; a trigger then closes the job and its attempt. Only a
     /// refused result costs a second query, to say why.
-    pub async fn complete(&self, job_id: &str, token: &str, output: &serde_json::Value, prov: &Provenance) -> anyhow::Result<Completion> {
+    pub async fn complete(
+        &self,
+        job_id: &str,
+        token: &str,
+        output: &serde_json::Value,
+        prov: &Provenance,
+    ) -> anyhow::Result<Completion> {
         let now = now_ms();
         let inserted = sqlx::query(
             "INSERT INTO results (job_id, output, solver_version, fidelity, worker, host, started_ms, ended_ms, cpu_seconds, lease_token)
@@ -388,7 +394,9 @@ impl Store {
                 Ok(Completion::AlreadyDone)
             }
             CompleteDecision::Reject => Ok(Completion::Rejected),
-            CompleteDecision::Accept { .. } => anyhow::bail!("result for job {job_id} neither stored nor refused"),
+            CompleteDecision::Accept { .. } => {
+                anyhow::bail!("result for job {job_id} neither stored nor refused")
+            }
         }
     }
 
