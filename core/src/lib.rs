@@ -4,6 +4,9 @@
 //!   Evans–Fung RBC) with their normals, areas, volume, centroid and quality measures.
 //! - [`stokes`]: free-space Stokeslet and stresslet, and the Hasimoto–Ewald triply periodic Stokeslet
 //!   sum (direct reference implementation).
+//! - [`bim`]: boundary-integral operators on meshes: quadrature rules (regular, near-singular,
+//!   singular) and the single-layer operator.
+//! - [`linalg`]: a small dense matrix with an LU solve.
 //! - [`theory`]: the flux-balance ("Boltzmann") theory of Qi & Shaqfeh (2017) that turns a lift law and
 //!   pair-collision displacement tables into RBC, platelet and sphere concentration profiles.
 //!
@@ -11,6 +14,8 @@
 //! the workers live in `hemoflux-server` and `hemoflux-worker`.
 #![warn(missing_docs)]
 
+pub mod bim;
 pub mod geometry;
+pub mod linalg;
 pub mod stokes;
 pub mod theory;

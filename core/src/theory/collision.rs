@@ -19,9 +19,9 @@
 //! resolved (see [`PairKernel::for_each_sample`]).
 
 use super::channel::Channel;
-use super::linalg::Dense;
 use super::mesh::Mesh;
 use super::table::{Interpolator, Role};
+use crate::linalg::Dense;
 
 /// Gauss points per element for the outer (test-function) integral.
 const OUTER_GAUSS: usize = 2;

@@ -15,7 +15,7 @@ pub mod channel;
 pub mod collision;
 pub mod error;
 pub mod input;
-pub mod linalg;
+
 pub mod mesh;
 pub mod newton;
 pub mod solver;

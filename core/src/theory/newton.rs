@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::TheoryError;
 use super::input::NewtonOptions;
-use super::linalg::Dense;
+use crate::linalg::Dense;
 
 /// One Newton iteration, for the solve's history.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -25,10 +25,10 @@ use super::channel::Channel;
 use super::collision::{CollisionTensor, PairKernel, TestSpace};
 use super::error::TheoryError;
 use super::input::{defaults, validate_ht, TheoryInput, Trace};
-use super::linalg::Dense;
 use super::mesh::Mesh;
 use super::newton::{self, NewtonStep};
 use super::table::Interpolator;
+use crate::linalg::Dense;
 
 /// The trace mesh's first element is this many times smaller than the element size: a trace species
 /// without lift collects in a thin layer at the wall (nothing below it can kick it back up), whose

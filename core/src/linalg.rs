@@ -1,5 +1,5 @@
-//! A small dense matrix and an LU solve with partial pivoting: the theory's Newton systems have a few
-//! hundred unknowns at most.
+//! A small dense matrix and an LU solve with partial pivoting, for systems of a few thousand unknowns at
+//! most (the theory's Newton systems, small boundary-integral systems).
 
 use std::ops::{Index, IndexMut};
 

@@ -1,0 +1,11 @@
+//! Boundary-integral operators on closed triangle meshes (seed §II.C; DESIGN.md §3).
+//!
+//! Owns: quadrature over flat triangles (regular, near-singular, singular) and the free-space
+//! single-layer operator with piecewise-linear densities collocated at the vertices. Kernels come from
+//! [`crate::stokes`], meshes from [`crate::geometry`]; nothing here knows about scenes or the theory.
+
+pub mod quadrature;
+pub mod single_layer;
+
+#[cfg(test)]
+mod tests;
