@@ -94,6 +94,85 @@ impl Dense {
     }
 }
 
+/// An LU factorization with partial pivoting, for many right-hand sides.
+#[derive(Debug, Clone)]
+pub struct Lu {
+    n: usize,
+    lu: Vec<f64>,
+    perm: Vec<usize>,
+}
+
+impl Dense {
+    /// Factorizes a square matrix once (O(n³)); `None` if a pivot is zero or not finite.
+    ///
+    /// # Panics
+    /// If the matrix is not square.
+    #[track_caller]
+    pub fn lu(mut self) -> Option<Lu> {
+        let n = self.rows;
+        assert_eq!(n, self.cols, "lu: matrix is not square");
+        let mut perm: Vec<usize> = (0..n).collect();
+        for k in 0..n {
+            let (p, pivot) = (k..n)
+                .map(|i| (i, self.data[i * n + k].abs()))
+                .fold((k, -1.0), |best, c| if c.1 > best.1 { c } else { best });
+            if !(pivot > 0.0 && pivot.is_finite()) {
+                return None;
+            }
+            if p != k {
+                for c in 0..n {
+                    self.data.swap(k * n + c, p * n + c);
+                }
+                perm.swap(k, p);
+            }
+            let akk = self.data[k * n + k];
+            let (top, rest) = self.data.split_at_mut((k + 1) * n);
+            let row_k = &top[k * n..(k + 1) * n];
+            for i in 0..n - k - 1 {
+                let row_i = &mut rest[i * n..(i + 1) * n];
+                let f = row_i[k] / akk;
+                row_i[k] = f;
+                if f != 0.0 {
+                    for c in k + 1..n {
+                        row_i[c] -= f * row_k[c];
+                    }
+                }
+            }
+        }
+        Some(Lu {
+            n,
+            lu: self.data,
+            perm,
+        })
+    }
+}
+
+impl Lu {
+    /// Solves A x = b with the factorization.
+    ///
+    /// # Panics
+    /// If b has the wrong length.
+    #[track_caller]
+    pub fn solve(&self, b: &[f64]) -> Vec<f64> {
+        let n = self.n;
+        assert_eq!(
+            b.len(),
+            n,
+            "Lu::solve: right-hand side has the wrong length"
+        );
+        let mut x: Vec<f64> = self.perm.iter().map(|&p| b[p]).collect();
+        for i in 0..n {
+            let s: f64 = (0..i).map(|c| self.lu[i * n + c] * x[c]).sum();
+            x[i] -= s;
+        }
+        for i in (0..n).rev() {
+            let s: f64 = (i + 1..n).map(|c| self.lu[i * n + c] * x[c]).sum();
+            x[i] = (x[i] - s) / self.lu[i * n + i];
+        }
+        x
+    }
+}
+
 impl Index<(usize, usize)> for Dense {
     type Output = f64;
     #[inline]
@@ -125,10 +204,14 @@ mod tests {
         let x_true = [1.0, -2.0, 0.5];
         let mut b = vec![0.0; 3];
         a.mul_add(&x_true, &mut b);
-        let x = a.solve(&b).unwrap();
+        let x = a.clone().solve(&b).unwrap();
         for (u, v) in x.iter().zip(x_true) {
             assert!((u - v).abs() < 1e-14);
         }
         assert!(Dense::zeros(2, 2).solve(&[1.0, 1.0]).is_none());
+        let lu = a.clone().lu().unwrap();
+        for (u, v) in lu.solve(&b).iter().zip(x_true) {
+            assert!((u - v).abs() < 1e-14);
+        }
     }
 }

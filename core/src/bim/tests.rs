@@ -90,3 +90,92 @@ fn resistance_of_a_sphere_from_the_single_layer() {
         assert!(*r > 1.5, "{e_f:?} {e_t:?}");
     }
 }
+
+#[test]
+fn completed_double_layer_gives_the_mobility_of_a_sphere() {
+    use super::rigid::{assemble as assemble_dl, mobility};
+    let pi = std::f64::consts::PI;
+    let (mut e_u, mut e_w) = (Vec::new(), Vec::new());
+    for level in 1..=3 {
+        let mesh = sphere(level, 1.0).unwrap();
+        let op = assemble_dl(&mesh, [0.0; 3]).lu().unwrap();
+        let (u, w) = mobility(&mesh, [0.0; 3], &op, [1.0, 0.0, 0.0], [0.0; 3]);
+        e_u.push(norm(sub(u, [1.0 / (6.0 * pi), 0.0, 0.0])) * 6.0 * pi);
+        assert!(norm(w) < 1e-10, "a force alone rotates the sphere: {w:?}");
+        let (u, w) = mobility(&mesh, [0.0; 3], &op, [0.0; 3], [0.0, 0.0, 1.0]);
+        e_w.push(norm(sub(w, [0.0, 0.0, 1.0 / (8.0 * pi)])) * 8.0 * pi);
+        assert!(
+            norm(u) < 1e-10,
+            "a torque alone translates the sphere: {u:?}"
+        );
+    }
+    eprintln!("completed double layer: translation errors {e_u:?} (rates {:.2?}), rotation errors {e_w:?} (rates {:.2?})", rates(&e_u), rates(&e_w));
+    assert!(e_u[2] < 0.01 && e_w[2] < 0.01);
+}
+
+/// Oberbeck's ellipsoid integrals χ0 = ∫ dλ/Δ and α_i = ∫ dλ/((a_i² + λ)Δ), Δ² = Π(a_j² + λ), by
+/// composite Gauss–Legendre after λ = L v/(1 − v).
+fn oberbeck(a: [f64; 3]) -> (f64, [f64; 3]) {
+    let l = a.iter().fold(0.0f64, |m, x| m.max(x * x));
+    let nodes = [
+        (-0.906_179_845_938_664, 0.236_926_885_056_189),
+        (-0.538_469_310_105_683, 0.478_628_670_499_366),
+        (0.0, 0.568_888_888_888_889),
+        (0.538_469_310_105_683, 0.478_628_670_499_366),
+        (0.906_179_845_938_664, 0.236_926_885_056_189),
+    ];
+    let m = 4000;
+    let (mut chi, mut alpha) = (0.0, [0.0; 3]);
+    for s in 0..m {
+        for (x, w) in nodes {
+            let v = (s as f64 + 0.5 * (x + 1.0)) / m as f64;
+            let dv = 0.5 * w / m as f64;
+            let lam = l * v / (1.0 - v);
+            let jac = l / ((1.0 - v) * (1.0 - v));
+            let delta = ((a[0] * a[0] + lam) * (a[1] * a[1] + lam) * (a[2] * a[2] + lam)).sqrt();
+            chi += dv * jac / delta;
+            for i in 0..3 {
+                alpha[i] += dv * jac / ((a[i] * a[i] + lam) * delta);
+            }
+        }
+    }
+    (chi, alpha)
+}
+
+#[test]
+fn platelet_resistance_matches_the_ellipsoid_closed_forms() {
+    use crate::geometry::shapes::{platelet, platelet_semi_axes};
+    let pi = std::f64::consts::PI;
+    let a = platelet_semi_axes();
+    let (chi, alpha) = oberbeck(a);
+    // Oberbeck: F_i = 16π U_i/(χ0 + α_i a_i²); Jeffery: T_i = 16π (a_j² + a_k²) Ω_i/(3(a_j² α_j + a_k² α_k)).
+    let drag = |i: usize| 16.0 * pi / (chi + alpha[i] * a[i] * a[i]);
+    let torque = |i: usize| {
+        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+        16.0 * pi * (a[j] * a[j] + a[k] * a[k])
+            / (3.0 * (a[j] * a[j] * alpha[j] + a[k] * a[k] * alpha[k]))
+    };
+    let mut rows = Vec::new();
+    for level in 2..=3 {
+        let mesh = platelet(level).unwrap();
+        let r = super::rigid::resistance(&mesh, [0.0; 3]).unwrap();
+        let err = |got: f64, want: f64| (got / want - 1.0).abs();
+        let e = [
+            err(r[0][0], drag(0)),
+            err(r[2][2], drag(2)),
+            err(r[3][3], torque(0)),
+            err(r[5][5], torque(2)),
+        ];
+        eprintln!("platelet level {level}: drag across {:.4} (exact {:.4}), along the axis {:.4} ({:.4}); torque about x {:.4} ({:.4}), about the axis {:.4} ({:.4}); errors {e:?}", r[0][0], drag(0), r[2][2], drag(2), r[3][3], torque(0), r[5][5], torque(2));
+        rows.push(e);
+    }
+    // Measured at level 3: edgewise drag 0.47 %, broadside drag 3.4 %, torques 3.8 % and 0.77 %. The
+    // mapped icosphere resolves the 4:1 rim poorly (its slivers, min angle 15°); the errors fall at
+    // second order, so level 4 would bring the broadside drag near 1 %, at a cost a dense solve of 7686
+    // unknowns does not afford in a test.
+    assert!(rows[1][0] < 0.01, "edgewise drag {rows:?}");
+    for c in 0..4 {
+        let rate = (rows[0][c] / rows[1][c]).log2();
+        assert!(rate > 1.5, "component {c}: rate {rate} ({rows:?})");
+    }
+}
