@@ -89,6 +89,45 @@ fn nonlocal_flux_converges_to_its_local_limit() {
     );
 }
 
+/// Oracle: the same limit in Poiseuille flow, where γ̇ varies: F → −K1(γ̇n²)′ − K2 γ̇ n n′.
+#[test]
+fn nonlocal_flux_converges_to_its_local_limit_in_poiseuille_flow() {
+    let n = |z: f64| 0.2 + 0.1 * (z / 3.0).sin();
+    let dn = |z: f64| 0.1 / 3.0 * (z / 3.0).cos();
+    let mut errors = Vec::new();
+    for &s in &[0.4, 0.2, 0.1] {
+        let r = 3.0 * s;
+        let mut input = synthetic::input(12.0, FlowKind::Poiseuille, None);
+        input.tables = Tables {
+            cc: gaussian_table(0.3 * s, r),
+            cp: None,
+            pp: None,
+        };
+        input.cutoff = r;
+        let channel = Channel::new(&input);
+        let table = Interpolator::new(&input.tables.cc, r);
+        let (k1, k2) = moments(&table, r);
+        let kernel = PairKernel {
+            channel: &channel,
+            table: &table,
+            step: 0.05 * s,
+        };
+        let z = 3.0;
+        let g = channel.gamma(z);
+        let dg = -2.0 / 12.0;
+        let f = kernel.flux(z, 0.0625 * s, n, n, 1.0);
+        let local = -k1 * (dg * n(z) * n(z) + 2.0 * g * n(z) * dn(z)) - k2 * g * n(z) * dn(z);
+        let err = (f / local - 1.0).abs();
+        eprintln!("local limit, Poiseuille: s = {s}: F = {f:.6e}, local {local:.6e}, relative error {err:.3e}");
+        errors.push(err);
+    }
+    let rate = (errors[1] / errors[2]).log2();
+    assert!(
+        errors[2] < 0.01 && errors[0] > errors[1] && errors[1] > errors[2] && rate > 0.8,
+        "errors {errors:?}, rate {rate}"
+    );
+}
+
 /// The local-limit profile in wall-bounded shear with the two walls' lifts: φ′ = u/K where φ > 0, with
 /// φ = 0 below the front l fixed by the hematocrit.
 fn local_shear_profile(xi: f64, alpha: f64, lz: f64, k: f64, l: f64, z: f64) -> f64 {

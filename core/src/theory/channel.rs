@@ -80,10 +80,31 @@ impl Channel {
         }
     }
 
-    /// Relative velocity δu = |u(z1) − u(z2)| + κ δz/2 of two bodies a distance δz apart (seed §II.B).
+    /// Local shear rate |du/dz| of the body velocity profile at z: γ̇0(z) for the undisturbed flows, the
+    /// slope of the interpolated samples for a tabulated one.
     #[inline]
-    pub fn relative_velocity(&self, z1: f64, z2: f64, dz: f64) -> f64 {
-        (self.velocity(z1) - self.velocity(z2)).abs() + 0.5 * self.kappa * dz
+    pub fn velocity_shear(&self, z: f64) -> f64 {
+        match &self.velocity {
+            None => self.gamma0(z),
+            Some(v) => {
+                let zw = self.wall_distance(z);
+                let n = v.z.len();
+                if n < 2 {
+                    return 0.0;
+                }
+                let hi = v.z.partition_point(|&a| a <= zw).clamp(1, n - 1);
+                ((v.u[hi] - v.u[hi - 1]) / (v.z[hi] - v.z[hi - 1])).abs()
+            }
+        }
+    }
+
+    /// Relative velocity of a pair a distance δz apart whose displaced body starts at `z`:
+    /// δu = δu0 + κ δz/2 with δu0 = |du/dz|(z) δz, the center-of-mass velocity difference to first order
+    /// in δz taken at the displaced body (seed §II.B). This is the form whose small-Δ limit is
+    /// VALIDATION.md's F ≈ −K1(γ̇ n_A n_B)′ − K2 γ̇ n_A n_B′ in any shear profile.
+    #[inline]
+    pub fn relative_velocity(&self, z: f64, dz: f64) -> f64 {
+        (self.velocity_shear(z) + 0.5 * self.kappa) * dz
     }
 
     /// RBC lift velocity at z on the lower half (0, L]; positive, away from the wall at z = 0.
@@ -113,7 +134,8 @@ mod tests {
         // u' = γ̇0 for the parabola.
         let d = (c.velocity(2.0 + 1e-6) - c.velocity(2.0 - 1e-6)) / 2e-6;
         assert!((d - c.gamma0(2.0)).abs() < 1e-8);
-        // Symmetric pair across the centerline moves together: only the κ part remains.
-        assert!((c.relative_velocity(5.5, 6.5, 1.0) - 0.5 * c.kappa).abs() < 1e-14);
+        // At the centerline only the κ part remains.
+        assert!((c.relative_velocity(6.0, 1.0) - 0.5 * c.kappa).abs() < 1e-14);
+        assert!((c.relative_velocity(3.0, 2.0) - 2.0 * c.gamma(3.0)).abs() < 1e-14);
     }
 }

@@ -9,9 +9,9 @@
 //! the first term the upper body of a pair displaced up across z, the second the lower body displaced
 //! down. Which of the two is the near-center body follows from the side of the centerline the pair's
 //! middle lies on, so the flux is exactly antisymmetric about the centerline for a symmetric profile.
-//! Δ is looked up at the plane z (the body's final position lies within Δ of it), δu is the relative
-//! velocity of the pair at its initial positions plus the nonlocal part κδz/2 (see
-//! [`Channel::relative_velocity`]). With profiles as volume fractions φ = nV, the flux of φ_S carries a
+//! Δ is looked up at the plane z (the body's final position lies within Δ of it), δu = γ̇(z_c) δz is the
+//! relative velocity of the pair with the shear rate (nonlocal part κ/2 included) at the displaced
+//! body's start z_c (see [`Channel::relative_velocity`]). With profiles as volume fractions φ = nV, the flux of φ_S carries a
 //! factor 1/V_Q.
 //!
 //! The integrals use steps no larger than the input's integration step (seed §II.B: 0.05 a), refined
@@ -150,7 +150,7 @@ impl PairKernel<'_> {
                     }
                     let zc = z - sign * b;
                     let zp = zc - sign * dz;
-                    let du = self.channel.relative_velocity(zc, zp, dz);
+                    let du = self.channel.relative_velocity(zc, dz);
                     visit(sign * ddz * wb * du, zc, zp);
                 }
             }
