@@ -91,6 +91,11 @@ enum Command {
         #[command(flatten)]
         server: client::ServerArgs,
     },
+    /// Run reference cases of the boundary-integral solver and print computed against reference.
+    Validate {
+        #[command(subcommand)]
+        what: ValidateCommand,
+    },
     /// Benchmarks (speed belongs here, not in tests).
     Bench {
         #[command(subcommand)]
@@ -100,6 +105,19 @@ enum Command {
     Run {
         #[command(subcommand)]
         job: RunCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum ValidateCommand {
+    /// Rigid bodies: sphere and platelet spheroid in free space (drag and torque).
+    Rigid {
+        /// Icosphere level of the meshes.
+        #[arg(long, default_value_t = 3)]
+        level: u32,
+        /// Print the table as JSON.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -176,6 +194,9 @@ fn main() -> ExitCode {
         Command::Submit { file, server } => client::submit(&file, &server),
         Command::Status { id, watch, server } => client::status(id, watch, &server),
         Command::Results { id, format, server } => client::results(id, &format, &server),
+        Command::Validate {
+            what: ValidateCommand::Rigid { level, json },
+        } => validate_rigid(level, json),
         Command::Bench {
             what:
                 BenchCommand::Protocol {
@@ -262,6 +283,38 @@ fn run_profile(
             }
         }
         println!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+fn validate_rigid(level: u32, json: bool) -> Result<(), Failure> {
+    if !(1..=4).contains(&level) {
+        return Err(Failure {
+            code: 2,
+            message: format!("level: must lie in 1..=4, got {level}"),
+        });
+    }
+    let cases = hemoflux_core::bim::reference::rigid_cases(level).map_err(|e| Failure {
+        code: 1,
+        message: e.to_string(),
+    })?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(&cases).map_err(|e| Failure {
+                code: 1,
+                message: e.to_string()
+            })?
+        );
+        return Ok(());
+    }
+    println!("| case | reference | computed | relative error | level | seconds |");
+    println!("|---|---|---|---|---|---|");
+    for c in &cases {
+        println!(
+            "| {} | {:.6} | {:.6} | {:.2e} | {} | {:.2} |",
+            c.case, c.reference, c.computed, c.relative_error, c.level, c.seconds
+        );
     }
     Ok(())
 }

@@ -5,6 +5,7 @@
 //! [`crate::stokes`], meshes from [`crate::geometry`]; nothing here knows about scenes or the theory.
 
 pub mod quadrature;
+pub mod reference;
 pub mod rigid;
 pub mod single_layer;
 

@@ -113,48 +113,12 @@ fn completed_double_layer_gives_the_mobility_of_a_sphere() {
     assert!(e_u[2] < 0.01 && e_w[2] < 0.01);
 }
 
-/// Oberbeck's ellipsoid integrals χ0 = ∫ dλ/Δ and α_i = ∫ dλ/((a_i² + λ)Δ), Δ² = Π(a_j² + λ), by
-/// composite Gauss–Legendre after λ = L v/(1 − v).
-fn oberbeck(a: [f64; 3]) -> (f64, [f64; 3]) {
-    let l = a.iter().fold(0.0f64, |m, x| m.max(x * x));
-    let nodes = [
-        (-0.906_179_845_938_664, 0.236_926_885_056_189),
-        (-0.538_469_310_105_683, 0.478_628_670_499_366),
-        (0.0, 0.568_888_888_888_889),
-        (0.538_469_310_105_683, 0.478_628_670_499_366),
-        (0.906_179_845_938_664, 0.236_926_885_056_189),
-    ];
-    let m = 4000;
-    let (mut chi, mut alpha) = (0.0, [0.0; 3]);
-    for s in 0..m {
-        for (x, w) in nodes {
-            let v = (s as f64 + 0.5 * (x + 1.0)) / m as f64;
-            let dv = 0.5 * w / m as f64;
-            let lam = l * v / (1.0 - v);
-            let jac = l / ((1.0 - v) * (1.0 - v));
-            let delta = ((a[0] * a[0] + lam) * (a[1] * a[1] + lam) * (a[2] * a[2] + lam)).sqrt();
-            chi += dv * jac / delta;
-            for i in 0..3 {
-                alpha[i] += dv * jac / ((a[i] * a[i] + lam) * delta);
-            }
-        }
-    }
-    (chi, alpha)
-}
-
 #[test]
 fn platelet_resistance_matches_the_ellipsoid_closed_forms() {
     use crate::geometry::shapes::{platelet, platelet_semi_axes};
-    let pi = std::f64::consts::PI;
     let a = platelet_semi_axes();
-    let (chi, alpha) = oberbeck(a);
-    // Oberbeck: F_i = 16π U_i/(χ0 + α_i a_i²); Jeffery: T_i = 16π (a_j² + a_k²) Ω_i/(3(a_j² α_j + a_k² α_k)).
-    let drag = |i: usize| 16.0 * pi / (chi + alpha[i] * a[i] * a[i]);
-    let torque = |i: usize| {
-        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
-        16.0 * pi * (a[j] * a[j] + a[k] * a[k])
-            / (3.0 * (a[j] * a[j] * alpha[j] + a[k] * a[k] * alpha[k]))
-    };
+    let drag = |i: usize| super::reference::ellipsoid_drag(a, i);
+    let torque = |i: usize| super::reference::ellipsoid_torque(a, i);
     let mut rows = Vec::new();
     for level in 2..=3 {
         let mesh = platelet(level).unwrap();
@@ -177,5 +141,32 @@ fn platelet_resistance_matches_the_ellipsoid_closed_forms() {
     for c in 0..4 {
         let rate = (rows[0][c] / rows[1][c]).log2();
         assert!(rate > 1.5, "component {c}: rate {rate} ({rows:?})");
+    }
+}
+
+#[test]
+fn closed_forms_reduce_to_the_sphere() {
+    use super::reference::{ellipsoid_drag, ellipsoid_torque};
+    let pi = std::f64::consts::PI;
+    for i in 0..3 {
+        assert!((ellipsoid_drag([1.0; 3], i) / (6.0 * pi) - 1.0).abs() < 1e-10);
+        assert!((ellipsoid_torque([1.0; 3], i) / (8.0 * pi) - 1.0).abs() < 1e-10);
+    }
+    // Oblate spheroids (Happel & Brenner 1965, with e² = 1 − c²/a²): broadside
+    // F = 8πa e³/(e√(1−e²) − (1 − 2e²) asin e), edgewise F = 16πa e³/((2e² + 1) asin e − e√(1−e²)).
+    for c in [0.8, 0.25, 0.1] {
+        let e = (1.0f64 - c * c).sqrt();
+        let broadside =
+            8.0 * pi * e.powi(3) / (e * (1.0 - e * e).sqrt() - (1.0 - 2.0 * e * e) * e.asin());
+        let edgewise =
+            16.0 * pi * e.powi(3) / ((2.0 * e * e + 1.0) * e.asin() - e * (1.0 - e * e).sqrt());
+        assert!(
+            (ellipsoid_drag([1.0, 1.0, c], 2) / broadside - 1.0).abs() < 1e-9,
+            "c = {c}"
+        );
+        assert!(
+            (ellipsoid_drag([1.0, 1.0, c], 0) / edgewise - 1.0).abs() < 1e-9,
+            "c = {c}"
+        );
     }
 }

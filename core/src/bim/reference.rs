@@ -1,0 +1,108 @@
+//! Closed-form resistances of rigid bodies in unbounded Stokes flow (µ = 1), the references of
+//! `hemoflux validate rigid`, and the table of those reference cases.
+
+use std::f64::consts::PI;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::geometry::error::GeometryError;
+use crate::geometry::shapes::{platelet, platelet_semi_axes, sphere};
+
+/// Oberbeck's ellipsoid integrals χ0 = ∫₀^∞ dλ/Δ and α_i = ∫₀^∞ dλ/((a_i² + λ)Δ),
+/// Δ² = Π_j (a_j² + λ), by composite 5-point Gauss–Legendre after λ = L ((1 − v)⁻² − 1), which makes
+/// the integrands smooth on [0, 1] (L the largest a_j²).
+pub fn oberbeck(a: [f64; 3]) -> (f64, [f64; 3]) {
+    let l = a.iter().fold(0.0f64, |m, x| m.max(x * x));
+    let nodes = [
+        (-0.906_179_845_938_664, 0.236_926_885_056_189),
+        (-0.538_469_310_105_683, 0.478_628_670_499_366),
+        (0.0, 0.568_888_888_888_889),
+        (0.538_469_310_105_683, 0.478_628_670_499_366),
+        (0.906_179_845_938_664, 0.236_926_885_056_189),
+    ];
+    let m = 400;
+    let (mut chi, mut alpha) = (0.0, [0.0; 3]);
+    for s in 0..m {
+        for (x, w) in nodes {
+            let v = (s as f64 + 0.5 * (x + 1.0)) / m as f64;
+            let dv = 0.5 * w / m as f64;
+            let lam = l * (1.0 / ((1.0 - v) * (1.0 - v)) - 1.0);
+            let jac = 2.0 * l / ((1.0 - v) * (1.0 - v) * (1.0 - v));
+            let delta = ((a[0] * a[0] + lam) * (a[1] * a[1] + lam) * (a[2] * a[2] + lam)).sqrt();
+            chi += dv * jac / delta;
+            for i in 0..3 {
+                alpha[i] += dv * jac / ((a[i] * a[i] + lam) * delta);
+            }
+        }
+    }
+    (chi, alpha)
+}
+
+/// Drag per unit velocity of an ellipsoid with semi-axes `a` translating along axis `i` (Oberbeck 1876):
+/// F = 16π U/(χ0 + α_i a_i²). 6π for the unit sphere.
+pub fn ellipsoid_drag(a: [f64; 3], i: usize) -> f64 {
+    let (chi, alpha) = oberbeck(a);
+    16.0 * PI / (chi + alpha[i] * a[i] * a[i])
+}
+
+/// Torque per unit angular velocity of an ellipsoid rotating about axis `i` (Jeffery 1922):
+/// T = 16π (a_j² + a_k²)/(3 (a_j² α_j + a_k² α_k)). 8π for the unit sphere.
+pub fn ellipsoid_torque(a: [f64; 3], i: usize) -> f64 {
+    let (_, alpha) = oberbeck(a);
+    let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+    16.0 * PI * (a[j] * a[j] + a[k] * a[k])
+        / (3.0 * (a[j] * a[j] * alpha[j] + a[k] * a[k] * alpha[k]))
+}
+
+/// One row of the validation table.
+#[derive(Debug, Clone, Serialize)]
+pub struct Case {
+    /// What is computed.
+    pub case: String,
+    /// The reference value.
+    pub reference: f64,
+    /// The computed value.
+    pub computed: f64,
+    /// |computed/reference − 1|.
+    pub relative_error: f64,
+    /// Icosphere level of the mesh.
+    pub level: u32,
+    /// Seconds spent (assembly, factorization and solves).
+    pub seconds: f64,
+}
+
+/// The free-space rigid-body cases: unit sphere and platelet spheroid, drag and torque from the
+/// completed double layer, at mesh `level`.
+pub fn rigid_cases(level: u32) -> Result<Vec<Case>, GeometryError> {
+    let mut out = Vec::new();
+    let bodies = [
+        ("sphere", sphere(level, 1.0)?, [1.0, 1.0, 1.0]),
+        ("platelet", platelet(level)?, platelet_semi_axes()),
+    ];
+    for (name, mesh, axes) in bodies {
+        let t0 = Instant::now();
+        let Some(r) = super::rigid::resistance(&mesh, [0.0; 3]) else {
+            continue;
+        };
+        let seconds = t0.elapsed().as_secs_f64();
+        let rows: [(&str, usize, f64); 4] = [
+            ("drag across the axis", 0, ellipsoid_drag(axes, 0)),
+            ("drag along the axis", 2, ellipsoid_drag(axes, 2)),
+            ("torque across the axis", 3, ellipsoid_torque(axes, 0)),
+            ("torque about the axis", 5, ellipsoid_torque(axes, 2)),
+        ];
+        for (what, k, reference) in rows {
+            let computed = r[k][k];
+            out.push(Case {
+                case: format!("{name} in free space: {what}"),
+                reference,
+                computed,
+                relative_error: (computed / reference - 1.0).abs(),
+                level,
+                seconds,
+            });
+        }
+    }
+    Ok(out)
+}
