@@ -215,3 +215,147 @@ mod tests {
         }
     }
 }
+
+/// Why GMRES stopped without reaching its tolerance.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("GMRES did not converge in {iterations} iterations (relative residual {residual:.3e})")]
+pub struct GmresError {
+    /// Iterations done.
+    pub iterations: usize,
+    /// Relative residual reached.
+    pub residual: f64,
+}
+
+/// Restarted GMRES(m) for A x = b with A given by its action `apply(x, out)` (out = A x), from x = 0.
+/// Stops when ‖b − A x‖ ≤ `tol` ‖b‖; returns x and the iterations used. Arnoldi with modified
+/// Gram–Schmidt and Givens rotations (Saad & Schultz 1986).
+pub fn gmres(
+    apply: impl Fn(&[f64], &mut [f64]),
+    b: &[f64],
+    tol: f64,
+    restart: usize,
+    max_iterations: usize,
+) -> Result<(Vec<f64>, usize), GmresError> {
+    let n = b.len();
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let b_norm = norm(b);
+    let mut x = vec![0.0; n];
+    if b_norm == 0.0 {
+        return Ok((x, 0));
+    }
+    let m = restart.max(1);
+    let mut iterations = 0;
+    let mut r = vec![0.0; n];
+    let mut ax = vec![0.0; n];
+    loop {
+        apply(&x, &mut ax);
+        for i in 0..n {
+            r[i] = b[i] - ax[i];
+        }
+        let beta = norm(&r);
+        if beta <= tol * b_norm {
+            return Ok((x, iterations));
+        }
+        if iterations >= max_iterations {
+            return Err(GmresError {
+                iterations,
+                residual: beta / b_norm,
+            });
+        }
+        let mut v: Vec<Vec<f64>> = vec![r.iter().map(|ri| ri / beta).collect()];
+        let mut h = vec![vec![0.0; m]; m + 1];
+        let (mut cs, mut sn) = (vec![0.0; m], vec![0.0; m]);
+        let mut g = vec![0.0; m + 1];
+        g[0] = beta;
+        let mut k_used = 0;
+        for k in 0..m {
+            let mut w = vec![0.0; n];
+            apply(&v[k], &mut w);
+            iterations += 1;
+            for (j, vj) in v.iter().enumerate() {
+                let hjk: f64 = w.iter().zip(vj).map(|(a, b)| a * b).sum();
+                h[j][k] = hjk;
+                for (wi, vji) in w.iter_mut().zip(vj) {
+                    *wi -= hjk * vji;
+                }
+            }
+            let hk1 = norm(&w);
+            h[k + 1][k] = hk1;
+            for j in 0..k {
+                let t = cs[j] * h[j][k] + sn[j] * h[j + 1][k];
+                h[j + 1][k] = -sn[j] * h[j][k] + cs[j] * h[j + 1][k];
+                h[j][k] = t;
+            }
+            let d = (h[k][k] * h[k][k] + h[k + 1][k] * h[k + 1][k]).sqrt();
+            let (c, s) = if d == 0.0 {
+                (1.0, 0.0)
+            } else {
+                (h[k][k] / d, h[k + 1][k] / d)
+            };
+            cs[k] = c;
+            sn[k] = s;
+            h[k][k] = d;
+            h[k + 1][k] = 0.0;
+            g[k + 1] = -s * g[k];
+            g[k] *= c;
+            k_used = k + 1;
+            if g[k + 1].abs() <= tol * b_norm || hk1 == 0.0 || iterations >= max_iterations {
+                break;
+            }
+            v.push(w.iter().map(|wi| wi / hk1).collect());
+        }
+        // Back substitution for the Krylov coefficients, then the update.
+        let mut y = vec![0.0; k_used];
+        for i in (0..k_used).rev() {
+            let s: f64 = (i + 1..k_used).map(|j| h[i][j] * y[j]).sum();
+            y[i] = (g[i] - s) / h[i][i];
+        }
+        for (j, yj) in y.iter().enumerate() {
+            for (xi, vji) in x.iter_mut().zip(&v[j]) {
+                *xi += yj * vji;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod gmres_tests {
+    use super::*;
+
+    #[test]
+    fn gmres_solves_a_nonsymmetric_second_kind_system() {
+        // A = I + K with a smooth nonsymmetric K: well conditioned, like a second-kind integral operator.
+        let n = 60;
+        let k =
+            |i: usize, j: usize| 0.5 * ((i as f64 - 2.0 * j as f64) / n as f64).sin() / n as f64;
+        let mut a = Dense::zeros(n, n);
+        for i in 0..n {
+            for j in 0..n {
+                a[(i, j)] = k(i, j) + if i == j { 1.0 } else { 0.0 };
+            }
+        }
+        let x_true: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).cos()).collect();
+        let mut b = vec![0.0; n];
+        a.mul_add(&x_true, &mut b);
+        let apply = |x: &[f64], out: &mut [f64]| {
+            out.iter_mut().for_each(|o| *o = 0.0);
+            a.mul_add(x, out);
+        };
+        let (x, its) = gmres(apply, &b, 1e-12, 20, 200).unwrap();
+        let err = x
+            .iter()
+            .zip(&x_true)
+            .map(|(u, v)| (u - v).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-10 && its < 20, "error {err}, {its} iterations");
+        // Restarts still converge.
+        let (x, _) = gmres(apply, &b, 1e-12, 3, 500).unwrap();
+        let err = x
+            .iter()
+            .zip(&x_true)
+            .map(|(u, v)| (u - v).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-10, "restarted: error {err}");
+        assert!(gmres(apply, &b, 1e-14, 2, 3).is_err());
+    }
+}

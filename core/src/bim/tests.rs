@@ -170,3 +170,32 @@ fn closed_forms_reduce_to_the_sphere() {
         );
     }
 }
+
+#[test]
+fn completed_double_layer_is_second_kind_for_gmres() {
+    use super::rigid::assemble as assemble_dl;
+    use crate::linalg::gmres;
+    let mesh = sphere(3, 1.0).unwrap();
+    let op = assemble_dl(&mesh, [0.0; 3]);
+    let b: Vec<f64> = mesh
+        .vertices()
+        .iter()
+        .flat_map(|x| [x[1], -0.5 * x[0], 0.2 + x[2] * x[2]])
+        .collect();
+    let apply = |x: &[f64], out: &mut [f64]| {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        op.mul_add(x, out);
+    };
+    let (x, its) = gmres(apply, &b, 1e-10, 50, 200).unwrap();
+    let direct = op.clone().lu().unwrap().solve(&b);
+    let err = x
+        .iter()
+        .zip(&direct)
+        .map(|(u, v)| (u - v).abs())
+        .fold(0.0, f64::max);
+    eprintln!("GMRES on the completed double layer, level 3 (1926 unknowns): {its} iterations, max difference from LU {err:.2e}");
+    assert!(
+        its <= 30 && err < 1e-8,
+        "{its} iterations, difference {err}"
+    );
+}
