@@ -94,8 +94,7 @@ pub struct VelocityProfile {
 }
 
 /// The nonlocal shear-rate correction κ of seed §II.B: γ̇ = γ̇0 + κγ̇c/2.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[serde(untagged)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Kappa {
     /// ε = 2a/H (the seed's choice).
     Epsilon,
@@ -103,6 +102,16 @@ pub enum Kappa {
     EpsilonSquared,
     /// A number ≥ 0.
     Value(f64),
+}
+
+impl Serialize for Kappa {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Kappa::Epsilon => s.serialize_str("epsilon"),
+            Kappa::EpsilonSquared => s.serialize_str("epsilon_squared"),
+            Kappa::Value(v) => s.serialize_f64(*v),
+        }
+    }
 }
 
 impl<'de> Deserialize<'de> for Kappa {
@@ -599,4 +608,41 @@ fn field_of_serde_error(msg: &str) -> Option<String> {
     let start = msg.find('`')?;
     let len = msg[start + 1..].find('`')?;
     Some(msg[start + 1..start + 1 + len].to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::theory::synthetic;
+
+    #[test]
+    fn inputs_round_trip_through_json() {
+        for kappa in [
+            Some(Kappa::Epsilon),
+            Some(Kappa::EpsilonSquared),
+            Some(Kappa::Value(0.3)),
+            None,
+        ] {
+            let mut input = synthetic::input(12.0, FlowKind::Shear, Some(synthetic::platelet()));
+            input.kappa = kappa;
+            let text = serde_json::to_string(&input).unwrap();
+            let back = TheoryInput::from_json(&text).unwrap();
+            assert_eq!(back, input);
+            assert_eq!(back.kappa_value(), input.kappa_value());
+        }
+    }
+
+    #[test]
+    fn parse_errors_name_the_field() {
+        let e = TheoryInput::from_json("{\"lz\": 12, \"lift\": ").unwrap_err();
+        assert!(
+            matches!(e, TheoryError::InvalidInput { ref field, .. } if field == "lift"),
+            "{e}"
+        );
+        let e = TheoryInput::from_json(r#"{"lz": 12, "kappa": "epsilon_cubed"}"#).unwrap_err();
+        assert!(
+            matches!(e, TheoryError::InvalidInput { ref field, .. } if field == "kappa"),
+            "{e}"
+        );
+    }
 }
