@@ -28,10 +28,26 @@ pub enum StokesError {
         /// The value given.
         value: f64,
     },
+    /// A particle-mesh B-spline order outside the even orders 4..=16.
+    #[error("B-spline order {order}: must be even and in 4..=16")]
+    InvalidSplineOrder {
+        /// The order given.
+        order: usize,
+    },
+    /// A particle-mesh grid too coarse for its B-spline stencil (fewer than 2p points on an axis).
+    #[error("grid axis {axis} has {size} points: at least {min} needed")]
+    InvalidGrid {
+        /// 0, 1, 2 for x, y, z.
+        axis: usize,
+        /// The points given.
+        size: usize,
+        /// The least accepted (twice the spline order).
+        min: usize,
+    },
     /// The parameters ask for more wave vectors or real-space images than the direct sum allows.
     #[error("{what}: {count} exceeds the direct-sum limit {limit}")]
     TooExpensive {
-        /// `wave vectors` or `real-space images`.
+        /// `wave vectors`, `real-space images`, `grid points`, `cells` or `table intervals`.
         what: &'static str,
         /// How many the parameters need.
         count: usize,

@@ -12,25 +12,30 @@ use super::StokesError;
 use crate::geometry::vec3::{add, norm, scale, sub, Vec3};
 
 /// Deterministic uniform numbers in [0, 1) (xorshift64*), so the tests need no dependency.
-struct Rng(u64);
+pub(super) struct Rng(u64);
 
 impl Rng {
-    fn next(&mut self) -> f64 {
+    pub(super) fn next(&mut self) -> f64 {
         self.0 ^= self.0 >> 12;
         self.0 ^= self.0 << 25;
         self.0 ^= self.0 >> 27;
         (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
     }
-    fn point(&mut self, l: Vec3) -> Vec3 {
+    pub(super) fn point(&mut self, l: Vec3) -> Vec3 {
         [self.next() * l[0], self.next() * l[1], self.next() * l[2]]
     }
-    fn force(&mut self) -> Vec3 {
+    pub(super) fn force(&mut self) -> Vec3 {
         [self.next() - 0.5, self.next() - 0.5, self.next() - 0.5]
     }
 }
 
 /// `n` random points in the box with random forces; the mean force is removed when `zero_net`.
-fn random_config(n: usize, l: Vec3, zero_net: bool, seed: u64) -> (Vec<Vec3>, Vec<Vec3>) {
+pub(super) fn random_config(
+    n: usize,
+    l: Vec3,
+    zero_net: bool,
+    seed: u64,
+) -> (Vec<Vec3>, Vec<Vec3>) {
     let mut rng = Rng(seed);
     let x: Vec<Vec3> = (0..n).map(|_| rng.point(l)).collect();
     let mut f: Vec<Vec3> = (0..n).map(|_| rng.force()).collect();
@@ -43,11 +48,11 @@ fn random_config(n: usize, l: Vec3, zero_net: bool, seed: u64) -> (Vec<Vec3>, Ve
     (x, f)
 }
 
-fn max_norm(u: &[Vec3]) -> f64 {
+pub(super) fn max_norm(u: &[Vec3]) -> f64 {
     u.iter().map(|v| norm(*v)).fold(0.0, f64::max)
 }
 
-fn max_diff(u: &[Vec3], v: &[Vec3]) -> f64 {
+pub(super) fn max_diff(u: &[Vec3], v: &[Vec3]) -> f64 {
     u.iter()
         .zip(v)
         .map(|(a, b)| norm(sub(*a, *b)))
