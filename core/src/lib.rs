@@ -3,10 +3,11 @@
 //! - [`geometry`]: closed triangle meshes of the bodies (icosphere, sphere, ellipsoid, platelet,
 //!   Evans–Fung RBC) with their normals, areas, volume, centroid and quality measures.
 //! - [`stokes`]: free-space Stokeslet and stresslet, and the Hasimoto–Ewald triply periodic Stokeslet
-//!   sum (direct reference implementation).
+//!   sum, as a direct reference and as smooth particle-mesh Ewald.
 //! - [`bim`]: boundary-integral operators on meshes: quadrature rules (regular, near-singular,
-//!   singular) and the single-layer operator.
-//! - [`linalg`]: a small dense matrix with an LU solve.
+//!   singular), the free-space single-layer operator, rigid bodies by the completed double layer, and
+//!   closed-form references.
+//! - [`linalg`]: a dense matrix with LU, and restarted GMRES.
 //! - [`theory`]: the flux-balance ("Boltzmann") theory of Qi & Shaqfeh (2017) that turns a lift law and
 //!   pair-collision displacement tables into RBC, platelet and sphere concentration profiles.
 //!
