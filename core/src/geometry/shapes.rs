@@ -57,13 +57,27 @@ pub fn platelet_semi_axes() -> Vec3 {
 }
 
 /// The platelet: an oblate spheroid with symmetry axis z and the semi-axes of
-/// [`platelet_semi_axes`], in units of a.
+/// [`platelet_semi_axes`], in units of a. The icosphere's points are first moved toward its poles,
+/// z' = sin(πz/2) on the unit sphere (a smooth, odd map), then stretched: the flat faces get finer
+/// triangles and the 4:1 stretch leaves no slivers. Chosen by measurement against the plain stretch:
+/// smallest angle 15° → 23°; level-3 errors of the free-space resistance
+/// (`bim::reference::rigid_cases`) 3.5 % → 2.1 % broadside drag, 3.8 % → 2.6 % torque across the axis,
+/// 0.54 % → 0.14 % edgewise drag; volume still converges at second order.
 ///
 /// # Errors
 /// `level` out of range.
 pub fn platelet(level: u32) -> Result<TriMesh, GeometryError> {
     let [a, b, c] = platelet_semi_axes();
-    ellipsoid(level, a, b, c)
+    icosphere(level)?.mapped(|[x, y, z]| {
+        let zg = (0.5 * std::f64::consts::PI * z).sin();
+        let rho = (x * x + y * y).sqrt();
+        let s = if rho > 0.0 {
+            (1.0 - zg * zg).max(0.0).sqrt() / rho
+        } else {
+            0.0
+        };
+        [a * x * s, b * y * s, c * zg]
+    })
 }
 
 /// The Evans–Fung (1972) biconcave rest shape of a red blood cell: the surface of revolution

@@ -103,6 +103,22 @@ fn ellipsoid_and_platelet_volume() {
     let m = platelet(3).expect("platelet");
     let zmax = m.vertices().iter().map(|x| x[2]).fold(f64::MIN, f64::max);
     assert!((zmax - c).abs() < 1e-14);
+    // The graded platelet mesh converges to the spheroid's volume at second order too.
+    let volume = 4.0 * PI * a * a * c / 3.0;
+    let rows: Vec<(f64, f64)> = (2..=5)
+        .map(|l| {
+            let m = platelet(l).expect("platelet");
+            (m.quality().mean_edge, (m.volume() - volume).abs() / volume)
+        })
+        .collect();
+    for w in rows.windows(2) {
+        let p = rate((w[0].1, w[1].1), (w[0].0, w[1].0));
+        eprintln!(
+            "graded platelet volume error {:.3e} → {:.3e}, rate {p:.3}",
+            w[0].1, w[1].1
+        );
+        assert!((p - 2.0).abs() < 0.1, "graded platelet volume rate {p}");
+    }
 }
 
 /// Exact Evans–Fung quantities against VALIDATION.md (stated there to the digits given: V = 94.1 µm³,
@@ -254,9 +270,8 @@ fn centroid_follows_translation() {
 
 /// Quality bounds. Icosphere: the projected midpoint refinement keeps every angle within
 /// [0.3π, 0.4π] rad and the aspect ratio below 1.3 at every level. Spheroid and RBC are stretched
-/// icospheres: their bounds record the measured values (platelet: min angle 14.8°, aspect 3.17; RBC:
-/// 31.4°, 1.65, both at level 5) with a 10 % margin. The platelet's 4:1 stretch makes slivers near its
-/// rim; a platelet-specific mesh would do better if the BIM needs it.
+/// icospheres: their bounds record the measured values (RBC: 31.4°, 1.65 at level 5) with a 10 % margin;
+/// the platelet, graded toward its poles, measured 23.5° and 2.10 at level 4, bounded likewise.
 #[test]
 fn quality_bounds() {
     for level in 0..=5 {
@@ -282,7 +297,7 @@ fn quality_bounds() {
             qr.min_angle.to_degrees(),
             qr.max_aspect_ratio
         );
-        assert!(qp.min_angle.to_degrees() > 13.0 && qp.max_aspect_ratio < 3.5);
+        assert!(qp.min_angle.to_degrees() > 21.0 && qp.max_aspect_ratio < 2.5);
         assert!(qr.min_angle.to_degrees() > 28.0 && qr.max_aspect_ratio < 1.85);
     }
 }
