@@ -461,3 +461,95 @@ fn sigterm_lets_the_running_job_finish_under_heartbeats() {
         assert_eq!(metric(&url, "hemoflux_crashes_total").await, 0.0);
     });
 }
+
+#[test]
+fn a_late_result_is_kept_only_while_the_point_is_not_done() {
+    let dir = scratch("late");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &["--lease-seconds", "0.3"]);
+    rt().block_on(async {
+        let (_, created) = post(&url, "/v1/sweeps", &json!({"kind": "probe", "work": [1], "seed": [9]})).await;
+        let id = created["id"].as_i64().unwrap();
+        let lease = |w: &'static str| {
+            let url = url.clone();
+            async move {
+                let (status, l) = post(&url, "/v1/worker/lease", &json!({"worker": w, "host": "test"})).await;
+                assert_eq!(status, 200, "{l}");
+                l
+            }
+        };
+        let complete = |l: &Value, w: &str| {
+            let body = json!({
+                "job_id": l["job_id"], "lease_token": l["lease_token"], "output": {"by": w},
+                "provenance": {"worker": w, "host": "test", "started_ms": 0, "ended_ms": 1, "cpu_seconds": 0.0},
+            });
+            let url = url.clone();
+            async move { post(&url, "/v1/worker/complete", &body).await }
+        };
+        let first = lease("slow").await;
+        tokio::time::sleep(Duration::from_millis(600)).await;
+        // The first lease expired: its heartbeat is refused and the job goes to another worker.
+        let (hb, _) = post(&url, "/v1/worker/heartbeat", &json!({"job_id": first["job_id"], "lease_token": first["lease_token"]})).await;
+        assert_eq!(hb, 409);
+        let second = lease("fast").await;
+        assert_eq!(second["job_id"], first["job_id"]);
+        assert_eq!(second["attempt"], 2);
+        // The presumed-dead worker reports first: the point is not done, so its result is kept.
+        let (s1, _) = complete(&first, "slow").await;
+        assert_eq!(s1, 200);
+        // The current lease's result comes second and is refused: the point is done.
+        let (s2, body) = complete(&second, "fast").await;
+        assert_eq!(s2, 409, "{body}");
+        // A token never issued for this job is refused too.
+        let forged = json!({"job_id": first["job_id"], "lease_token": "0123456789abcdef0123456789abcdef"});
+        let (s3, _) = complete(&forged, "forger").await;
+        assert_eq!(s3, 409);
+        let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
+        assert_eq!(results["results"][0]["output"]["by"], "slow");
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 1.0);
+        assert_eq!(metric(&url, "hemoflux_crashes_total").await, 1.0);
+    });
+}
+
+#[test]
+fn cancel_and_retry_move_a_sweeps_jobs() {
+    let dir = scratch("cancel");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let (_, a) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [1], "seed": [1, 2, 3]}),
+        )
+        .await;
+        // A second sweep shares seed 3: cancelling the first must not cancel that job.
+        let (_, b) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [1], "seed": [3, 4]}),
+        )
+        .await;
+        let (ida, idb) = (a["id"].as_i64().unwrap(), b["id"].as_i64().unwrap());
+        let (status, cancelled) = post(&url, &format!("/v1/sweeps/{ida}/cancel"), &json!({})).await;
+        assert_eq!(status, 200);
+        assert_eq!(cancelled["cancelled_jobs"], 2, "{cancelled}");
+        let v = get(&url, &format!("/v1/sweeps/{ida}")).await;
+        assert_eq!(v["counts"]["cancelled"], 2);
+        assert_eq!(v["counts"]["queued"], 1);
+        let _w = worker(&url, "w", &["--max-idle", "2"]);
+        wait_for(&url, idb, 30.0, |v| v["complete"] == true).await;
+        let (status, retried) = post(&url, &format!("/v1/sweeps/{ida}/retry"), &json!({})).await;
+        assert_eq!(status, 200);
+        assert_eq!(retried["requeued_jobs"], 2);
+        let _w2 = worker(&url, "w2", &["--max-idle", "2"]);
+        let v = wait_for(&url, ida, 30.0, |v| v["complete"] == true).await;
+        assert_eq!(v["counts"]["done"], 3, "{v}");
+        assert_eq!(
+            reqwest::get(format!("{url}/v1/sweeps/99"))
+                .await
+                .unwrap()
+                .status()
+                .as_u16(),
+            404
+        );
+    });
+}
