@@ -57,39 +57,13 @@ impl Dense {
     /// # Panics
     /// If A is not square or b has the wrong length.
     #[track_caller]
-    pub fn solve(mut self, b: &[f64]) -> Option<Vec<f64>> {
-        let n = self.rows;
-        assert_eq!(n, self.cols, "solve: matrix is not square");
-        assert_eq!(n, b.len(), "solve: right-hand side has the wrong length");
-        let mut x = b.to_vec();
-        for k in 0..n {
-            let (p, pivot) = (k..n)
-                .map(|i| (i, self.data[i * n + k].abs()))
-                .fold((k, -1.0), |best, c| if c.1 > best.1 { c } else { best });
-            if !(pivot > 0.0 && pivot.is_finite()) {
-                return None;
-            }
-            if p != k {
-                for c in 0..n {
-                    self.data.swap(k * n + c, p * n + c);
-                }
-                x.swap(k, p);
-            }
-            let akk = self.data[k * n + k];
-            for i in k + 1..n {
-                let f = self.data[i * n + k] / akk;
-                if f != 0.0 {
-                    for c in k + 1..n {
-                        self.data[i * n + c] -= f * self.data[k * n + c];
-                    }
-                    x[i] -= f * x[k];
-                }
-            }
-        }
-        for k in (0..n).rev() {
-            let s: f64 = (k + 1..n).map(|c| self.data[k * n + c] * x[c]).sum();
-            x[k] = (x[k] - s) / self.data[k * n + k];
-        }
+    pub fn solve(self, b: &[f64]) -> Option<Vec<f64>> {
+        assert_eq!(
+            self.rows,
+            b.len(),
+            "solve: right-hand side has the wrong length"
+        );
+        let x = self.lu()?.solve(b);
         x.iter().all(|v| v.is_finite()).then_some(x)
     }
 }

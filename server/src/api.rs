@@ -41,23 +41,8 @@ fn parse<T: DeserializeOwned>(body: &Bytes) -> Result<T, ApiError> {
         )));
     }
     let de = &mut serde_json::Deserializer::from_slice(body);
-    serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner().to_string();
-        // A syntax error has no path ("?"); a missing or unknown field at the top level names itself in
-        // backquotes.
-        let root = path == "." || path == "?";
-        let named = inner
-            .find('`')
-            .and_then(|s| inner[s + 1..].split('`').next())
-            .map(str::to_string);
-        let field = match (root, named) {
-            (true, Some(f)) if !inner.starts_with("expected") && !inner.contains("EOF") => f,
-            (true, _) => "body".to_string(),
-            (false, _) => path,
-        };
-        ApiError::BadRequest(FieldError::new(field, inner))
-    })
+    serde_path_to_error::deserialize(de)
+        .map_err(|e| ApiError::BadRequest(FieldError::from_path_error(e)))
 }
 
 async fn require_token(
@@ -102,6 +87,15 @@ pub fn router(state: AppState) -> Router {
         .with_state(state)
 }
 
+/// The id of an existing sweep, or 422 for a malformed id and 404 for an unknown one.
+async fn existing_sweep(s: &AppState, raw: &str) -> Result<i64, ApiError> {
+    let id = sweep_id(raw)?;
+    if !s.store.sweep_exists(id).await? {
+        return Err(ApiError::NotFound(format!("sweep {id}")));
+    }
+    Ok(id)
+}
+
 fn sweep_id(raw: &str) -> Result<i64, ApiError> {
     raw.parse()
         .map_err(|_| ApiError::BadRequest(FieldError::new("id", format!("not a sweep id: {raw}"))))
@@ -124,10 +118,7 @@ async fn sweep_status(
     State(s): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
-    let id = sweep_id(&id)?;
-    if !s.store.sweep_exists(id).await? {
-        return Err(ApiError::NotFound(format!("sweep {id}")));
-    }
+    let id = existing_sweep(&s, &id).await?;
     s.store.expire_leases().await?;
     let counts = s.store.sweep_counts(id).await?;
     let mean = s.store.sweep_mean_seconds(id).await?;
@@ -152,10 +143,7 @@ async fn sweep_results(
     Path(id): Path<String>,
     Query(q): Query<ResultsQuery>,
 ) -> Result<Response, ApiError> {
-    let id = sweep_id(&id)?;
-    if !s.store.sweep_exists(id).await? {
-        return Err(ApiError::NotFound(format!("sweep {id}")));
-    }
+    let id = existing_sweep(&s, &id).await?;
     let rows = s.store.sweep_results(id).await?;
     match q.format.as_deref().unwrap_or("json") {
         "json" => Ok(Json(json!({ "id": id, "results": rows })).into_response()),
@@ -186,10 +174,7 @@ async fn cancel_sweep(
     State(s): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
-    let id = sweep_id(&id)?;
-    if !s.store.sweep_exists(id).await? {
-        return Err(ApiError::NotFound(format!("sweep {id}")));
-    }
+    let id = existing_sweep(&s, &id).await?;
     Ok(Json(
         json!({ "id": id, "cancelled_jobs": s.store.cancel_sweep(id).await? }),
     ))
@@ -199,10 +184,7 @@ async fn retry_sweep(
     State(s): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
-    let id = sweep_id(&id)?;
-    if !s.store.sweep_exists(id).await? {
-        return Err(ApiError::NotFound(format!("sweep {id}")));
-    }
+    let id = existing_sweep(&s, &id).await?;
     Ok(Json(
         json!({ "id": id, "requeued_jobs": s.store.retry_sweep(id).await? }),
     ))

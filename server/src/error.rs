@@ -23,6 +23,24 @@ impl FieldError {
             reason: reason.into(),
         }
     }
+
+    /// The field a serde error points at: its path, or at the top level the field a "missing field"
+    /// or "unknown field" message names in backquotes; `body` for a syntax error (path "?").
+    pub fn from_path_error<E: std::fmt::Display>(e: serde_path_to_error::Error<E>) -> Self {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        let root = path == "." || path == "?";
+        let named = inner
+            .find('`')
+            .and_then(|s| inner[s + 1..].split('`').next())
+            .map(str::to_string);
+        let field = match (root, named) {
+            (true, Some(f)) if !inner.starts_with("expected") && !inner.contains("EOF") => f,
+            (true, _) => "body".to_string(),
+            (false, _) => path,
+        };
+        FieldError::new(field, inner)
+    }
 }
 
 /// Everything an HTTP handler can answer other than success. Internal errors are logged and answered

@@ -290,20 +290,7 @@ pub struct CollisionSweep {
 }
 
 fn typed<T: serde::de::DeserializeOwned>(v: Value) -> Result<T, FieldError> {
-    serde_path_to_error::deserialize(v).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner().to_string();
-        let field = if path == "." || path == "?" {
-            inner
-                .find('`')
-                .and_then(|s| inner[s + 1..].split('`').next())
-                .unwrap_or("body")
-                .to_string()
-        } else {
-            path
-        };
-        FieldError::new(field, inner)
-    })
+    serde_path_to_error::deserialize(v).map_err(FieldError::from_path_error)
 }
 
 /// Half-extents (x, y, z) in a of the bodies of a pair, for start-overlap and wall checks: the RBC's
