@@ -91,7 +91,7 @@ enum Command {
         #[command(flatten)]
         server: client::ServerArgs,
     },
-    /// Boundary-integral problems with rigid bodies (docs/bim-spec.md).
+    /// Boundary-integral problems: rigid bodies (docs/bim-spec.md), capsules (docs/membrane.md).
     Bim {
         #[command(subcommand)]
         what: BimCommand,
@@ -123,6 +123,39 @@ enum BimCommand {
         #[arg(long)]
         json: bool,
     },
+    /// A spherical capsule in unbounded simple shear from rest: Taylor deformation, inclination,
+    /// area and volume change (docs/membrane.md).
+    CapsuleShear {
+        /// Membrane law.
+        #[arg(long, value_enum)]
+        law: MembraneLaw,
+        /// Skalak's area-dilatation parameter C (Skalak only).
+        #[arg(long)]
+        c: Option<f64>,
+        /// Capillary number µγ̇a/Gs (for neo-Hookean Es = 3Gs, so Ca_E = Ca/3).
+        #[arg(long)]
+        ca: f64,
+        /// Icosphere level of the mesh (2: 162 vertices, 3: 642, 4: 2562).
+        #[arg(long, default_value_t = 3)]
+        level: u32,
+        /// Strain γ̇t to run to.
+        #[arg(long)]
+        strain: f64,
+        /// Step factor: dt = cfl · Ca · h_min · Gs/Ks.
+        #[arg(long, default_value_t = hemoflux_core::bim::capsule::DEFAULT_CFL)]
+        cfl: f64,
+        /// Print the report (with the shape history) as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum MembraneLaw {
+    /// Skalak et al. (1973), shear modulus Gs and area parameter C.
+    Skalak,
+    /// Neo-Hookean, Es = 3Gs.
+    NeoHookean,
 }
 
 #[derive(Debug, Subcommand)]
@@ -224,6 +257,18 @@ fn main() -> ExitCode {
         Command::Bim {
             what: BimCommand::Solve { spec, json },
         } => bim_solve(&spec, json),
+        Command::Bim {
+            what:
+                BimCommand::CapsuleShear {
+                    law,
+                    c,
+                    ca,
+                    level,
+                    strain,
+                    cfl,
+                    json,
+                },
+        } => capsule_shear(law, c, ca, level, strain, cfl, json),
         Command::Validate {
             what: ValidateCommand::Rigid { level, json },
         } => validate(level, json, hemoflux_core::bim::reference::rigid_cases),
@@ -332,12 +377,7 @@ fn bim_solve(path: &Path, json: bool) -> Result<(), Failure> {
         message: e.to_string(),
     })?;
     if json {
-        let text = serde_json::to_string_pretty(&report).map_err(|e| Failure {
-            code: 1,
-            message: e.to_string(),
-        })?;
-        println!("{text}");
-        return Ok(());
+        return print_pretty_json(&report);
     }
     let v = |x: [f64; 3]| format!("({:.6}, {:.6}, {:.6})", x[0], x[1], x[2]);
     println!("| body | force | torque | velocity | angular velocity |");
@@ -354,6 +394,68 @@ fn bim_solve(path: &Path, json: bool) -> Result<(), Failure> {
     println!(
         "{} unknowns, {} solves, {} GMRES iterations, {:.2} s",
         report.unknowns, report.solves, report.iterations, report.seconds
+    );
+    Ok(())
+}
+
+fn print_pretty_json(value: &impl serde::Serialize) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| Failure {
+        code: 1,
+        message: e.to_string(),
+    })?;
+    println!("{text}");
+    Ok(())
+}
+
+fn capsule_shear(
+    law: MembraneLaw,
+    c: Option<f64>,
+    ca: f64,
+    level: u32,
+    strain: f64,
+    cfl: f64,
+    json: bool,
+) -> Result<(), Failure> {
+    use hemoflux_core::bim::capsule::CapsuleShear;
+    use hemoflux_core::membrane::Law;
+    let law = match (law, c) {
+        (MembraneLaw::Skalak, c) => Law::Skalak {
+            gs: 1.0,
+            c: c.unwrap_or(1.0),
+        },
+        (MembraneLaw::NeoHookean, None) => Law::NeoHookean { es: 3.0 },
+        (MembraneLaw::NeoHookean, Some(_)) => {
+            return Err(Failure {
+                code: 2,
+                message: "c: only the Skalak law has an area parameter".into(),
+            })
+        }
+    };
+    let run = CapsuleShear {
+        law,
+        ca,
+        level,
+        strain,
+        cfl,
+    };
+    let report = run.run().map_err(|e| Failure {
+        code: match e {
+            hemoflux_core::bim::capsule::CapsuleError::Input { .. } => 2,
+            _ => 1,
+        },
+        message: e.to_string(),
+    })?;
+    if json {
+        return print_pretty_json(&report);
+    }
+    let s = &report.last;
+    println!(
+        "taylor_d {:.6}\ninclination_rad {:.6}\narea_change {:.3e}\nvolume_change {:.3e}\nsteps {}\nseconds {:.2}",
+        s.taylor_d, s.inclination_rad, s.area_change, s.volume_change, report.steps, report.seconds
+    );
+    println!(
+        "(dt {:.3e}, {} vertices, D changed by {:.2e} over the last strain unit; largest |ΔA/A| {:.2e}, |ΔV/V| {:.2e}, step estimate / h_min {:.1e}, volume correction / h_min {:.1e})",
+        report.dt, report.vertices, report.d_change_last_unit, report.max_area_change, report.max_volume_change, report.max_step_estimate, report.max_volume_correction
     );
     Ok(())
 }

@@ -4,6 +4,7 @@
 //! single-layer operator with piecewise-linear densities collocated at the vertices. Kernels come from
 //! [`crate::stokes`], meshes from [`crate::geometry`]; nothing here knows about scenes or the theory.
 
+pub mod capsule;
 pub mod coupling;
 pub mod periodic;
 pub mod quadrature;
@@ -13,6 +14,8 @@ pub mod single_layer;
 pub mod spec;
 pub mod wall;
 
+#[cfg(test)]
+mod capsule_tests;
 #[cfg(test)]
 mod tests;
 #[cfg(test)]

@@ -7,12 +7,16 @@
 //! traction the fluid exerts on it; then ∫ f dS is the drag. Triangles that touch x_i are integrated by
 //! Duffy's transform about x_i, triangles within two element sizes by subdivision, the rest by a 7-point
 //! rule (see [`super::quadrature::rule`]).
+//!
+//! [`apply_local`] is the same operator for time stepping: the vertex rule Σ_j A_j S(x_i − x_j) f_j
+//! (A_j the barycentric areas) over the far surface and the accurate rules over the triangles near x_i,
+//! on all cores; several times cheaper than [`apply`], with the same order of accuracy.
 
 use std::f64::consts::PI;
 
 use super::quadrature::{rule, TriPoint};
 use crate::geometry::mesh::TriMesh;
-use crate::geometry::vec3::{sub, Vec3};
+use crate::geometry::vec3::{norm, sub, Vec3};
 use crate::linalg::Dense;
 use crate::stokes::kernels::stokeslet;
 
@@ -60,6 +64,94 @@ pub fn apply(mesh: &TriMesh, f: &[Vec3]) -> Vec<Vec3> {
             u
         })
         .collect()
+}
+
+/// Triangles closer to a target than this many of their longest edges (from the centroid) are
+/// integrated accurately by [`apply_local`]; farther ones by the vertex rule.
+pub const LOCAL_RADIUS: f64 = 3.0;
+
+/// (S f)(x_i) at every vertex, for vertex densities `f`: the vertex rule over the triangles farther
+/// than [`LOCAL_RADIUS`] of their longest edges from x_i, the rules of [`apply`] over the nearer ones
+/// (x_i's own triangles by Duffy's transform), rows spread over all available cores. The result does
+/// not depend on their number.
+///
+/// # Panics
+/// If `f` does not have one value per vertex.
+#[track_caller]
+pub fn apply_local(mesh: &TriMesh, f: &[Vec3]) -> Vec<Vec3> {
+    let n = mesh.n_vertices();
+    assert_eq!(
+        f.len(),
+        n,
+        "single_layer::apply_local: one density value per vertex"
+    );
+    let xs = mesh.vertices();
+    let areas = mesh.vertex_areas();
+    let tris = mesh.triangles();
+    // Per triangle: vertices, centroid, area / 3 and the squared near radius.
+    let geometry: Vec<([Vec3; 3], Vec3, f64, f64)> = (0..mesh.n_triangles())
+        .map(|t| {
+            let v = mesh.triangle_vertices(t);
+            let c = [0, 1, 2].map(|d| (v[0][d] + v[1][d] + v[2][d]) / 3.0);
+            let edge = (0..3)
+                .map(|k| norm(sub(v[(k + 1) % 3], v[k])))
+                .fold(0.0, f64::max);
+            (v, c, mesh.face_area(t) / 3.0, (LOCAL_RADIUS * edge).powi(2))
+        })
+        .collect();
+    let row = |i: usize| -> Vec3 {
+        let x = xs[i];
+        let mut u = [0.0; 3];
+        let mut add = |w: f64, y: Vec3, fy: Vec3| {
+            let s = stokeslet(sub(x, y));
+            for a in 0..3 {
+                u[a] += w * (s[a][0] * fy[0] + s[a][1] * fy[1] + s[a][2] * fy[2]);
+            }
+        };
+        for j in 0..n {
+            if j != i {
+                add(areas[j], xs[j], f[j]);
+            }
+        }
+        for (t, tri) in tris.iter().enumerate() {
+            let (v, c, third, r2) = &geometry[t];
+            let d = sub(*c, x);
+            let singular = tri.iter().position(|&k| k == i);
+            if singular.is_none() && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > *r2 {
+                continue;
+            }
+            // Replace this triangle's share of the vertex rule by the accurate integral.
+            for &k in tri {
+                if k != i {
+                    add(-third, xs[k], f[k]);
+                }
+            }
+            for p in rule(v, x, singular, NEAR_DEPTH) {
+                let mut fy = [0.0; 3];
+                for (b, &k) in tri.iter().enumerate() {
+                    for e in 0..3 {
+                        fy[e] += p.bary[b] * f[k][e];
+                    }
+                }
+                add(p.w, p.x, fy);
+            }
+        }
+        u.map(|c| c / (8.0 * PI))
+    };
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+    let chunk = n.div_ceil(threads).max(1);
+    let mut out = vec![[0.0; 3]; n];
+    std::thread::scope(|scope| {
+        for (c, block) in out.chunks_mut(chunk).enumerate() {
+            let row = &row;
+            scope.spawn(move || {
+                for (k, u) in block.iter_mut().enumerate() {
+                    *u = row(c * chunk + k);
+                }
+            });
+        }
+    });
+    out
 }
 
 /// The operator as a dense 3N × 3N matrix, rows and columns ordered (vertex, component). Cost:

@@ -2,7 +2,7 @@
 //! (VALIDATION.md "Free space"): with µ = a = 1, a sphere translating with U has the uniform density
 //! f = (3/2) U (minus the traction), rotating with Ω the density f = 3 Ω × n; drag 6πU, torque 8πΩ.
 
-use super::single_layer::{apply, assemble, moments};
+use super::single_layer::{apply, apply_local, assemble, moments};
 use crate::geometry::shapes::sphere;
 use crate::geometry::vec3::{cross, norm, sub, Vec3};
 
@@ -16,6 +16,48 @@ fn max_error(got: &[Vec3], want: impl Fn(usize) -> Vec3) -> f64 {
 fn rates(errors: &[f64]) -> Vec<f64> {
     // Each icosphere level halves the edge length.
     errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect()
+}
+
+/// The local-correction operator of time stepping against the same exact solutions: second order, and
+/// within a small multiple of the accurate operator's error.
+#[test]
+fn local_single_layer_reproduces_rigid_motions_of_a_sphere() {
+    let u = [0.3, -1.0, 0.5];
+    let omega = [0.2, 0.7, -0.4];
+    let (mut e_t, mut e_r, mut e_full) = (Vec::new(), Vec::new(), Vec::new());
+    for level in 1..=4 {
+        let mesh = sphere(level, 1.0).unwrap();
+        let xs = mesh.vertices().to_vec();
+        let f_t = vec![[1.5 * u[0], 1.5 * u[1], 1.5 * u[2]]; mesh.n_vertices()];
+        e_t.push(max_error(&apply_local(&mesh, &f_t), |_| u) / norm(u));
+        if level <= 3 {
+            e_full.push(max_error(&apply(&mesh, &f_t), |_| u) / norm(u));
+        }
+        let f_r: Vec<Vec3> = xs
+            .iter()
+            .map(|x| cross(omega, *x).map(|c| 3.0 * c))
+            .collect();
+        e_r.push(max_error(&apply_local(&mesh, &f_r), |i| cross(omega, xs[i])) / norm(omega));
+    }
+    eprintln!(
+        "local single layer: translation {e_t:?} (rates {:.2?}; accurate operator {e_full:?}), rotation {e_r:?} (rates {:.2?})",
+        rates(&e_t),
+        rates(&e_r)
+    );
+    assert_second_order_and_level_3_within_1_percent(&e_t, &e_r);
+    for (local, accurate) in e_t.iter().zip(&e_full) {
+        assert!(local <= accurate, "{e_t:?} {e_full:?}");
+    }
+}
+
+/// Flat triangles and P1 densities: second order in the edge length; the last-but-one level (3)
+/// within 1 %.
+fn assert_second_order_and_level_3_within_1_percent(e_t: &[f64], e_r: &[f64]) {
+    for r in rates(e_t).iter().chain(rates(e_r).iter()) {
+        assert!(*r > 1.7, "rates {:?} {:?}", rates(e_t), rates(e_r));
+    }
+    let (t3, r3) = (e_t[e_t.len() - 2], e_r[e_r.len() - 2]);
+    assert!(t3 < 1e-2 && r3 < 1e-2, "level 3: {t3} {r3}");
 }
 
 #[test]
@@ -46,16 +88,7 @@ fn single_layer_reproduces_rigid_motions_of_a_sphere() {
         "single layer, rotation: max errors {e_r:?}, rates {:.2?}",
         rates(&e_r)
     );
-    // Flat triangles and P1 densities: second order in the edge length.
-    for r in rates(&e_t).iter().chain(rates(&e_r).iter()) {
-        assert!(*r > 1.7, "rates {:?} {:?}", rates(&e_t), rates(&e_r));
-    }
-    assert!(
-        e_t[2] < 1e-2 && e_r[2] < 1e-2,
-        "level 3: {} {}",
-        e_t[2],
-        e_r[2]
-    );
+    assert_second_order_and_level_3_within_1_percent(&e_t, &e_r);
 }
 
 #[test]

@@ -63,16 +63,7 @@ impl TriMesh {
             vertices,
             triangles,
         };
-        // A repeated vertex gives an exactly zero cross product; anything below a relative ε of the
-        // squared longest edge is numerically degenerate.
-        for triangle in 0..mesh.triangles.len() {
-            let [a, b, c] = mesh.triangle_vertices(triangle);
-            let area = mesh.face_area(triangle);
-            let lmax = norm(sub(b, a)).max(norm(sub(c, b))).max(norm(sub(a, c)));
-            if area.is_nan() || area <= 1e-14 * lmax * lmax {
-                return Err(GeometryError::DegenerateTriangle { triangle, area });
-            }
-        }
+        mesh.check_triangles()?;
         // Each directed edge once, its reverse once (closed 2-manifold with consistent orientation).
         let mut directed: HashMap<(usize, usize), usize> = HashMap::new();
         for t in &mesh.triangles {
@@ -198,6 +189,20 @@ impl TriMesh {
         normals.into_iter().map(normalize).collect()
     }
 
+    /// The gradient of the enclosed volume with respect to each vertex, ∂V/∂x_i = Σ_{t ∋ i} A_t n_t / 3
+    /// (a third of the adjacent triangles' area vectors; exact for the polyhedron).
+    pub fn volume_gradient(&self) -> Vec<Vec3> {
+        let mut g = vec![[0.0; 3]; self.n_vertices()];
+        for (t, tri) in self.triangles.iter().enumerate() {
+            // face_area_vector is 2 A_t n_t.
+            let third = scale(1.0 / 6.0, self.face_area_vector(t));
+            for &v in tri {
+                g[v] = add(g[v], third);
+            }
+        }
+        g
+    }
+
     /// Total area Σ A_t, in length unit squared.
     pub fn area(&self) -> f64 {
         (0..self.n_triangles()).map(|t| self.face_area(t)).sum()
@@ -280,6 +285,80 @@ impl TriMesh {
             self.vertices.iter().map(|&x| f(x)).collect(),
             self.triangles.clone(),
         )
+    }
+
+    /// The same triangles on new vertex positions `x` (a membrane's current shape), checked only for
+    /// what motion can break: finite positions, no degenerate triangle, positive volume. O(V + F), no
+    /// allocation beyond the copy of the triangles.
+    ///
+    /// # Errors
+    /// [`GeometryError::NonFiniteVertex`], [`GeometryError::DegenerateTriangle`] or
+    /// [`GeometryError::InwardOrientation`]; a wrong vertex count as
+    /// [`GeometryError::VertexIndexOutOfRange`].
+    pub fn moved(&self, x: Vec<Vec3>) -> Result<Self, GeometryError> {
+        if x.len() != self.vertices.len() {
+            return Err(GeometryError::VertexIndexOutOfRange {
+                triangle: 0,
+                vertex: self.vertices.len().saturating_sub(1),
+                n_vertices: x.len(),
+            });
+        }
+        if let Some(vertex) = x.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+            return Err(GeometryError::NonFiniteVertex { vertex });
+        }
+        let mesh = TriMesh {
+            vertices: x,
+            triangles: self.triangles.clone(),
+        };
+        mesh.check_triangles()?;
+        let volume = mesh.volume();
+        if volume.is_nan() || volume <= 0.0 {
+            return Err(GeometryError::InwardOrientation { volume });
+        }
+        Ok(mesh)
+    }
+
+    /// No degenerate triangle: a repeated vertex gives an exactly zero cross product; anything
+    /// below a relative ε of the squared longest edge is numerically degenerate.
+    fn check_triangles(&self) -> Result<(), GeometryError> {
+        for triangle in 0..self.triangles.len() {
+            let [a, b, c] = self.triangle_vertices(triangle);
+            let area = self.face_area(triangle);
+            let lmax = norm(sub(b, a)).max(norm(sub(c, b))).max(norm(sub(a, c)));
+            if area.is_nan() || area <= 1e-14 * lmax * lmax {
+                return Err(GeometryError::DegenerateTriangle { triangle, area });
+            }
+        }
+        Ok(())
+    }
+
+    /// The second moment of the enclosed volume about its centroid, ∫ (x − c)(x − c)ᵀ dV, exact for
+    /// the polyhedron (signed tetrahedra (0, x0, x1, x2): ∫ x xᵀ dV = (V/20)(Σ_a p_a p_aᵀ + s sᵀ), s
+    /// the sum of the four corners). An ellipsoid with semi-axes a_k has (V/5) a_k² on its axes.
+    pub fn second_moment(&self) -> [[f64; 3]; 3] {
+        let mut m = [[0.0; 3]; 3];
+        let mut volume = 0.0;
+        let mut first = [0.0; 3];
+        for t in 0..self.n_triangles() {
+            let p = self.triangle_vertices(t);
+            let v = dot(p[0], cross(p[1], p[2])) / 6.0;
+            let s = add(add(p[0], p[1]), p[2]);
+            volume += v;
+            first = add(first, scale(v / 4.0, s));
+            for i in 0..3 {
+                for j in 0..3 {
+                    let corners: f64 = p.iter().map(|q| q[i] * q[j]).sum();
+                    m[i][j] += v / 20.0 * (corners + s[i] * s[j]);
+                }
+            }
+        }
+        let c = scale(1.0 / volume, first);
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] -= volume * c[i] * c[j];
+            }
+        }
+        m
     }
 
     /// The mesh translated by `d` (same connectivity; never fails).

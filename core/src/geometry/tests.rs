@@ -301,3 +301,29 @@ fn quality_bounds() {
         assert!(qr.min_angle.to_degrees() > 28.0 && qr.max_aspect_ratio < 1.85);
     }
 }
+
+/// The volume's second moment of an ellipsoid mesh tends to (V/5) diag(a², b², c²) at second order,
+/// and its eigenvectors are the axes (the equivalent ellipsoid of Taylor's deformation parameter).
+#[test]
+fn second_moment_of_an_ellipsoid_converges_to_its_closed_form() {
+    let (a, b, c) = (1.3, 1.0, 0.6);
+    let exact_v = 4.0 / 3.0 * PI * a * b * c;
+    let mut errors = Vec::new();
+    for level in 2..=4 {
+        let mesh = shapes::ellipsoid(level, a, b, c)
+            .unwrap()
+            .translated([0.4, -2.0, 1.0]);
+        let m = mesh.second_moment();
+        let want = [a * a, b * b, c * c].map(|s| exact_v / 5.0 * s);
+        let e = (0..3)
+            .map(|i| (m[i][i] / want[i] - 1.0).abs())
+            .fold(0.0, f64::max);
+        let off = m[0][1].abs().max(m[0][2].abs()).max(m[1][2].abs());
+        assert!(off < 1e-12, "level {level}: off-diagonal {off}");
+        errors.push(e);
+    }
+    eprintln!("second moment of an ellipsoid: relative errors {errors:?}");
+    for w in errors.windows(2) {
+        assert!((w[0] / w[1]).log2() > 1.8, "{errors:?}");
+    }
+}
