@@ -132,22 +132,51 @@ enum BimCommand {
         /// Skalak's area-dilatation parameter C (Skalak only).
         #[arg(long)]
         c: Option<f64>,
-        /// Capillary number µγ̇a/Gs (for neo-Hookean Es = 3Gs, so Ca_E = Ca/3).
+        #[command(flatten)]
+        run: ShearArgs,
+    },
+    /// A red blood cell in unbounded simple shear (Skalak, area modulus 100 µγ̇a, bending
+    /// 3.3e-3 a² Gs; DESIGN.md §2): revolution period, Taylor deformation, area and volume change.
+    RbcShear {
+        #[command(flatten)]
+        run: ShearArgs,
+    },
+    /// Quasi-static optical-tweezers stretching of a red blood cell (Mills et al. 2004): axial and
+    /// transverse diameters at equilibrium (docs/membrane.md).
+    Stretch {
+        /// Total force on each bead, in pN.
         #[arg(long)]
-        ca: f64,
-        /// Icosphere level of the mesh (2: 162 vertices, 3: 642, 4: 2562).
+        force_pn: f64,
+        /// Skalak's area parameter C (100: the area changes by less than 0.2 %).
+        #[arg(long, default_value_t = 100.0)]
+        c: f64,
+        /// Mesh level of the cell.
         #[arg(long, default_value_t = 3)]
         level: u32,
-        /// Strain γ̇t to run to.
-        #[arg(long)]
-        strain: f64,
-        /// Step factor: dt = cfl · Ca · h_min · Gs/Ks.
-        #[arg(long, default_value_t = hemoflux_core::bim::capsule::DEFAULT_CFL)]
-        cfl: f64,
-        /// Print the report (with the shape history) as JSON.
+        /// Print the report as JSON.
         #[arg(long)]
         json: bool,
     },
+}
+
+/// A membrane in shear: capillary number, mesh, duration, step, output.
+#[derive(Debug, clap::Args)]
+struct ShearArgs {
+    /// Capillary number µγ̇a/Gs (for neo-Hookean Es = 3Gs, so Ca_E = Ca/3).
+    #[arg(long)]
+    ca: f64,
+    /// Icosphere level of the mesh (2: 162 vertices, 3: 642, 4: 2562).
+    #[arg(long, default_value_t = 3)]
+    level: u32,
+    /// Strain γ̇t to run to.
+    #[arg(long)]
+    strain: f64,
+    /// Step factor of the stability estimate (docs/membrane.md).
+    #[arg(long, default_value_t = hemoflux_core::bim::cell::DEFAULT_CFL)]
+    cfl: f64,
+    /// Print the report (with the shape history) as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -173,6 +202,16 @@ enum ValidateCommand {
     /// Rigid spheres near the wall of the periodic box (Brenner's normal-approach drag); minutes.
     Wall {
         /// Icosphere level of the sphere.
+        #[arg(long, default_value_t = 3)]
+        level: u32,
+        /// Print the table as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Membranes: uniaxial tension of the laws, a spherical capsule in shear against
+    /// small-deformation theory and Ramanujan & Pozrikidis (1998); a minute or two at level 3.
+    Membrane {
+        /// Icosphere level of the capsule.
         #[arg(long, default_value_t = 3)]
         level: u32,
         /// Print the table as JSON.
@@ -258,23 +297,42 @@ fn main() -> ExitCode {
             what: BimCommand::Solve { spec, json },
         } => bim_solve(&spec, json),
         Command::Bim {
+            what: BimCommand::CapsuleShear { law, c, run },
+        } => capsule_shear(law, c, &run),
+        Command::Bim {
+            what: BimCommand::RbcShear { run: a },
+        } => {
+            use hemoflux_core::bim::cell::CellRun;
+            if !(a.ca.is_finite() && a.ca > 0.0) {
+                Err(Failure {
+                    code: 2,
+                    message: "ca: must be a positive number".into(),
+                })
+            } else {
+                cell_run(
+                    CellRun::rbc_in_shear(a.ca, a.level, a.strain, a.cfl),
+                    a.json,
+                )
+            }
+        }
+        Command::Bim {
             what:
-                BimCommand::CapsuleShear {
-                    law,
+                BimCommand::Stretch {
+                    force_pn,
                     c,
-                    ca,
                     level,
-                    strain,
-                    cfl,
                     json,
                 },
-        } => capsule_shear(law, c, ca, level, strain, cfl, json),
+        } => stretch(force_pn, c, level, json),
         Command::Validate {
             what: ValidateCommand::Rigid { level, json },
         } => validate(level, json, hemoflux_core::bim::reference::rigid_cases),
         Command::Validate {
             what: ValidateCommand::Wall { level, json },
         } => validate(level, json, hemoflux_core::bim::reference::wall_cases),
+        Command::Validate {
+            what: ValidateCommand::Membrane { level, json },
+        } => validate(level, json, hemoflux_core::bim::reference::membrane_cases),
         Command::Bench {
             what:
                 BenchCommand::Protocol {
@@ -407,16 +465,39 @@ fn print_pretty_json(value: &impl serde::Serialize) -> Result<(), Failure> {
     Ok(())
 }
 
-fn capsule_shear(
-    law: MembraneLaw,
-    c: Option<f64>,
-    ca: f64,
-    level: u32,
-    strain: f64,
-    cfl: f64,
-    json: bool,
-) -> Result<(), Failure> {
-    use hemoflux_core::bim::capsule::CapsuleShear;
+fn stretch(force_pn: f64, c: f64, level: u32, json: bool) -> Result<(), Failure> {
+    use hemoflux_core::membrane::stretch::{Stretch, StretchError};
+    let report = Stretch {
+        force_pn,
+        c,
+        level,
+        ..Stretch::default()
+    }
+    .run()
+    .map_err(|e| Failure {
+        code: if matches!(e, StretchError::Input { .. }) {
+            2
+        } else {
+            1
+        },
+        message: e.to_string(),
+    })?;
+    if json {
+        return print_pretty_json(&report);
+    }
+    println!(
+        "axial_um {:.4}\ntransverse_um {:.4}",
+        report.axial_um, report.transverse_um
+    );
+    println!(
+        "(rest {:.3} µm; ΔA/A {:.2e}, ΔV/V {:.1e}; {} contact vertices per bead, {} vertices; {} iterations, residual {:.1e}; {:.2} s)",
+        report.rest_axial_um, report.area_change, report.volume_change, report.contact_vertices, report.vertices, report.iterations, report.residual, report.seconds
+    );
+    Ok(())
+}
+
+fn capsule_shear(law: MembraneLaw, c: Option<f64>, a: &ShearArgs) -> Result<(), Failure> {
+    use hemoflux_core::bim::cell::CellRun;
     use hemoflux_core::membrane::Law;
     let law = match (law, c) {
         (MembraneLaw::Skalak, c) => Law::Skalak {
@@ -431,16 +512,16 @@ fn capsule_shear(
             })
         }
     };
-    let run = CapsuleShear {
-        law,
-        ca,
-        level,
-        strain,
-        cfl,
-    };
+    cell_run(
+        CellRun::capsule(law, a.ca, a.level, a.strain, a.cfl),
+        a.json,
+    )
+}
+
+fn cell_run(run: hemoflux_core::bim::cell::CellRun, json: bool) -> Result<(), Failure> {
     let report = run.run().map_err(|e| Failure {
         code: match e {
-            hemoflux_core::bim::capsule::CapsuleError::Input { .. } => 2,
+            hemoflux_core::bim::cell::CellError::Input { .. } => 2,
             _ => 1,
         },
         message: e.to_string(),
@@ -457,6 +538,9 @@ fn capsule_shear(
         "(dt {:.3e}, {} vertices, D changed by {:.2e} over the last strain unit; largest |ΔA/A| {:.2e}, |ΔV/V| {:.2e}, step estimate / h_min {:.1e}, volume correction / h_min {:.1e})",
         report.dt, report.vertices, report.d_change_last_unit, report.max_area_change, report.max_volume_change, report.max_step_estimate, report.max_volume_correction
     );
+    if let Some(p) = report.revolution_period {
+        println!("revolution_period {p:.4} (a rim marker about the centroid, in 1/γ̇)");
+    }
     Ok(())
 }
 

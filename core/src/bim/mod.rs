@@ -4,7 +4,7 @@
 //! single-layer operator with piecewise-linear densities collocated at the vertices. Kernels come from
 //! [`crate::stokes`], meshes from [`crate::geometry`]; nothing here knows about scenes or the theory.
 
-pub mod capsule;
+pub mod cell;
 pub mod coupling;
 pub mod periodic;
 pub mod quadrature;
@@ -15,7 +15,7 @@ pub mod spec;
 pub mod wall;
 
 #[cfg(test)]
-mod capsule_tests;
+mod cell_tests;
 #[cfg(test)]
 mod tests;
 #[cfg(test)]

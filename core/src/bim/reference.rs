@@ -329,3 +329,97 @@ pub fn wall_parallel(
     ];
     Ok((out, a.iterations + b.iterations + s.iterations))
 }
+
+/// The membrane cases of `hemoflux validate membrane`: uniaxial tension of the discrete laws against
+/// the closed forms and the tabulated T1/Gs of VALIDATION.md; a spherical capsule in simple shear at
+/// mesh `level` against small-deformation theory (Ca_G = 0.01, both laws: D and the inclination π/4)
+/// and against Ramanujan & Pozrikidis (1998) at Ca_E = 0.05 (D ≈ 0.261).
+///
+/// # Errors
+/// A capsule run that fails, with the case it belongs to.
+pub fn membrane_cases(level: u32) -> Result<Vec<Case>, String> {
+    use super::cell::{small_deformation_d, CellRun, DEFAULT_CFL};
+    use crate::membrane::{patch_tensions, Law};
+    let mut out = Vec::new();
+    let nh = Law::NeoHookean { es: 3.0 };
+    let sk = Law::Skalak { gs: 1.0, c: 1.0 };
+    for (name, law, e1, table) in [
+        ("neo-Hookean", nh, 0.1, 0.2743),
+        ("neo-Hookean", nh, 0.3, 0.7197),
+        ("Skalak C = 1", sk, 0.1, 0.3160),
+        ("Skalak C = 1", sk, 0.3, 1.0703),
+        ("Skalak C = 1", sk, 0.5, 2.0448),
+    ] {
+        let t0 = Instant::now();
+        let l1 = (1.0f64 + 2.0 * e1).sqrt();
+        let (l2, closed) = law.uniaxial(l1);
+        let (t1, _) = patch_tensions(law, l1, l2);
+        let seconds = t0.elapsed().as_secs_f64();
+        for (what, reference) in [("closed form", closed), ("table, 4 digits", table)] {
+            out.push(Case {
+                case: format!("uniaxial tension, {name}, e1 = {e1}: T1/Gs ({what})"),
+                reference,
+                computed: t1,
+                relative_error: (t1 / reference - 1.0).abs(),
+                level: 0,
+                seconds,
+            });
+        }
+    }
+    let capsule = |law: Law, ca: f64, strain: f64| {
+        CellRun::capsule(law, ca, level, strain, DEFAULT_CFL)
+            .run()
+            .map_err(|e| format!("capsule at Ca = {ca}: {e}"))
+    };
+    for (name, law) in [("neo-Hookean", nh), ("Skalak C = 1", sk)] {
+        let r = capsule(law, 0.01, 2.0)?;
+        out.push(Case {
+            case: format!("capsule in shear, {name}, Ca_G = 0.01: D (Barthès-Biesel & Rallison, (25/12) Ca_G)"),
+            reference: small_deformation_d(law, 0.01),
+            computed: r.last.taylor_d,
+            relative_error: (r.last.taylor_d / small_deformation_d(law, 0.01) - 1.0).abs(),
+            level,
+            seconds: r.seconds,
+        });
+        out.push(Case {
+            case: format!("capsule in shear, {name}, Ca_G = 0.01: inclination (π/4 as Ca → 0)"),
+            reference: PI / 4.0,
+            computed: r.last.inclination_rad,
+            relative_error: (r.last.inclination_rad / (PI / 4.0) - 1.0).abs(),
+            level,
+            seconds: r.seconds,
+        });
+    }
+    let r = capsule(nh, 0.15, 12.0)?;
+    out.push(Case {
+        case: "capsule in shear, neo-Hookean, Ca_E = 0.05 (Ca_G = 0.15), strain 12: D (Ramanujan & Pozrikidis 1998)".into(),
+        reference: 0.261,
+        computed: r.last.taylor_d,
+        relative_error: (r.last.taylor_d / 0.261 - 1.0).abs(),
+        level,
+        seconds: r.seconds,
+    });
+    for (force_pn, axial, transverse) in crate::membrane::stretch::MILLS_2004 {
+        let s = crate::membrane::stretch::Stretch {
+            force_pn,
+            level,
+            ..Default::default()
+        }
+        .run()
+        .map_err(|e| format!("stretch at {force_pn} pN: {e}"))?;
+        for (what, reference, computed) in [
+            ("axial", axial, s.axial_um),
+            ("transverse", transverse, s.transverse_um),
+        ] {
+            out.push(Case {
+                case: format!("optical tweezers, {force_pn} pN: {what} diameter, µm (Mills et al. 2004, mean)"),
+                reference,
+                computed,
+                relative_error: (computed / reference - 1.0).abs(),
+                level,
+                seconds: s.seconds,
+            });
+        }
+    }
+    Ok(out)
+}

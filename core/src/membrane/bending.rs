@@ -153,33 +153,60 @@ pub fn evans_fung_curvatures(shape: &EvansFung, theta: f64) -> (f64, f64, f64, f
 /// then 2(α + γ) of the fit H ≈ h₀ + p u + q v + α u² + β uv + γ v² of the neighbours' H, exact at
 /// the origin to the fit's order because the tangent-plane metric is stationary there.
 pub fn curvatures_by_fit(mesh: &TriMesh) -> Curvatures {
-    let xs = mesh.vertices();
-    let n = xs.len();
-    let mut ring1: Vec<Vec<usize>> = vec![Vec::new(); n];
-    for t in mesh.triangles() {
-        for k in 0..3 {
-            let (i, j) = (t[k], t[(k + 1) % 3]);
-            if !ring1[i].contains(&j) {
-                ring1[i].push(j);
-            }
-            if !ring1[j].contains(&i) {
-                ring1[j].push(i);
-            }
-        }
-    }
-    let ring2: Vec<Vec<usize>> = (0..n)
-        .map(|i| {
-            let mut r: Vec<usize> = ring1[i].clone();
-            for &j in &ring1[i] {
-                for &k in &ring1[j] {
-                    if k != i && !r.contains(&k) {
-                        r.push(k);
-                    }
+    curvatures_by_fit_on(mesh, &TwoRings::new(mesh))
+}
+
+/// Each vertex's 2-ring (its neighbours and theirs, itself excluded): topology only, so a moving
+/// mesh builds it once.
+#[derive(Debug, Clone)]
+pub struct TwoRings(Vec<Vec<usize>>);
+
+impl TwoRings {
+    /// The 2-rings of `mesh`.
+    pub fn new(mesh: &TriMesh) -> Self {
+        let n = mesh.n_vertices();
+        let mut ring1: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for t in mesh.triangles() {
+            for k in 0..3 {
+                let (i, j) = (t[k], t[(k + 1) % 3]);
+                if !ring1[i].contains(&j) {
+                    ring1[i].push(j);
+                }
+                if !ring1[j].contains(&i) {
+                    ring1[j].push(i);
                 }
             }
-            r
-        })
-        .collect();
+        }
+        let ring2: Vec<Vec<usize>> = (0..n)
+            .map(|i| {
+                let mut r: Vec<usize> = ring1[i].clone();
+                for &j in &ring1[i] {
+                    for &k in &ring1[j] {
+                        if k != i && !r.contains(&k) {
+                            r.push(k);
+                        }
+                    }
+                }
+                r
+            })
+            .collect();
+        TwoRings(ring2)
+    }
+}
+
+/// [`curvatures_by_fit`] with the 2-rings built beforehand.
+///
+/// # Panics
+/// If `rings` belongs to a mesh with another vertex count.
+pub fn curvatures_by_fit_on(mesh: &TriMesh, rings: &TwoRings) -> Curvatures {
+    let xs = mesh.vertices();
+    let n = xs.len();
+    assert_eq!(
+        rings.0.len(),
+        n,
+        "curvatures_by_fit_on: rings of another mesh"
+    );
+    let ring2 = &rings.0;
     let normals = mesh.vertex_normals();
     let frames: Vec<(Vec3, Vec3, Vec3)> = normals
         .iter()

@@ -11,6 +11,7 @@ use crate::geometry::mesh::TriMesh;
 use crate::geometry::vec3::{dot, sub, Vec3};
 
 pub mod bending;
+pub mod stretch;
 
 #[cfg(test)]
 mod tests;
@@ -60,6 +61,49 @@ impl Law {
         let dl2 = 2.0 * l2 * w1 + 2.0 * l2 * l1 * l1 * w2;
         (dl1 / l2, dl2 / l1)
     }
+}
+
+impl Law {
+    /// Uniaxial tension in closed form (VALIDATION.md): the transverse stretch λ2 at which T2 = 0 and
+    /// the tension T1, for the axial stretch λ1. Skalak: λ2² = (1 + Cλ1²)/(1 + Cλ1⁴),
+    /// T1 = Gs(λ1/λ2)[λ1² − 1 + Cλ2²(λ1²λ2² − 1)]; neo-Hookean: λ2 = λ1^(−1/2),
+    /// T1 = Es/(3λ1λ2)(λ1² − 1/(λ1λ2)²).
+    pub fn uniaxial(&self, l1: f64) -> (f64, f64) {
+        match *self {
+            Law::Skalak { gs, c } => {
+                let l2 = ((1.0 + c * l1 * l1) / (1.0 + c * l1.powi(4))).sqrt();
+                let t1 = gs * l1 / l2 * (l1 * l1 - 1.0 + c * l2 * l2 * (l1 * l1 * l2 * l2 - 1.0));
+                (l2, t1)
+            }
+            Law::NeoHookean { es } => {
+                let l2 = l1.powf(-0.5);
+                (
+                    l2,
+                    es / (3.0 * l1 * l2) * (l1 * l1 - 1.0 / (l1 * l2).powi(2)),
+                )
+            }
+        }
+    }
+}
+
+/// The tensions (T1, T2) of the discrete law on a unit square of two triangles stretched by
+/// diag(λ1, λ2): the forces on its right and top edges, T1 = −F_x/λ2, T2 = −F_y/λ1 (a test of the
+/// discrete forces against [`Law::tensions`] and [`Law::uniaxial`]).
+pub fn patch_tensions(law: Law, l1: f64, l2: f64) -> (f64, f64) {
+    let rest: Vec<Vec3> = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+    ];
+    let tris = vec![[0, 1, 2], [0, 2, 3]];
+    let m = Membrane::from_parts(&rest, &tris, law);
+    let x: Vec<Vec3> = rest.iter().map(|p| [l1 * p[0], l2 * p[1], 0.0]).collect();
+    // The stretched square has positive area: forces cannot fail.
+    let f = m.forces(&x).unwrap_or_else(|_| vec![[f64::NAN; 3]; 4]);
+    let fx_right = f[1][0] + f[2][0];
+    let fy_top = f[2][1] + f[3][1];
+    (-fx_right / l2, -fy_top / l1)
 }
 
 /// Why a membrane could not be set up or evaluated.

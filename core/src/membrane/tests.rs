@@ -1,27 +1,9 @@
 //! The membrane laws against the uniaxial-tension closed forms of VALIDATION.md, and the discrete
 //! forces against the gradient of the discrete energy.
 
-use super::{Law, Membrane, MembraneError};
+use super::{patch_tensions, Law, Membrane, MembraneError};
 use crate::geometry::shapes::rbc;
 use crate::geometry::vec3::Vec3;
-
-fn patch_forces(law: Law, l1: f64, l2: f64) -> (f64, f64) {
-    // Reference: the unit square (0,0), (1,0), (1,1), (0,1) as two triangles; stretched by
-    // diag(λ1, λ2). The x-force on the right edge is −∂E/∂λ1 (A⁰ = 1), so T1 = −F_x/λ2.
-    let rest: Vec<Vec3> = vec![
-        [0.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [1.0, 1.0, 0.0],
-        [0.0, 1.0, 0.0],
-    ];
-    let tris = vec![[0, 1, 2], [0, 2, 3]];
-    let m = Membrane::from_parts(&rest, &tris, law);
-    let x: Vec<Vec3> = rest.iter().map(|p| [l1 * p[0], l2 * p[1], 0.0]).collect();
-    let f = m.forces(&x).unwrap();
-    let fx_right = f[1][0] + f[2][0];
-    let fy_top = f[2][1] + f[3][1];
-    (-fx_right / l2, -fy_top / l1)
-}
 
 /// Uniaxial tension T2 = 0 (VALIDATION.md): Skalak λ2² = (1 + Cλ1²)/(1 + Cλ1⁴),
 /// T1 = Gs(λ1/λ2)[λ1² − 1 + Cλ2²(λ1²λ2² − 1)]; neo-Hookean λ2 = λ1^(−1/2),
@@ -38,23 +20,8 @@ fn uniaxial_tension_matches_the_closed_forms() {
         (Law::Skalak { gs, c: 1.0 }, 0.5, 2.0448),
     ] {
         let l1 = (1.0f64 + 2.0 * e1).sqrt();
-        let (l2, closed) = match law {
-            Law::Skalak { gs, c } => {
-                let l2 = ((1.0 + c * l1 * l1) / (1.0 + c * l1.powi(4))).sqrt();
-                (
-                    l2,
-                    gs * l1 / l2 * (l1 * l1 - 1.0 + c * l2 * l2 * (l1 * l1 * l2 * l2 - 1.0)),
-                )
-            }
-            Law::NeoHookean { es } => {
-                let l2 = l1.powf(-0.5);
-                (
-                    l2,
-                    es / (3.0 * l1 * l2) * (l1 * l1 - 1.0 / (l1 * l2).powi(2)),
-                )
-            }
-        };
-        let (t1, t2) = patch_forces(law, l1, l2);
+        let (l2, closed) = law.uniaxial(l1);
+        let (t1, t2) = patch_tensions(law, l1, l2);
         let (lt1, lt2) = law.tensions(l1, l2);
         eprintln!("{law:?} e1 = {e1}: T1/Gs = {t1:.6} (closed form {closed:.6}, table {table}), T2 = {t2:.1e}");
         assert!((t1 / closed - 1.0).abs() < 1e-12 && (lt1 / closed - 1.0).abs() < 1e-12);
@@ -228,4 +195,74 @@ fn evans_fung_errors(
     );
     assert!(row.iter().all(|(r, m)| r.is_finite() && m.is_finite()));
     row
+}
+
+/// Stretching: no force leaves the rest shape in balance at once; pulling lengthens the cell along
+/// the pull and narrows it across, monotonically, at the rest volume and nearly the rest area (C = 100).
+#[test]
+fn stretching_lengthens_and_narrows_the_cell_at_fixed_volume() {
+    use super::stretch::Stretch;
+    let at = |force_pn| {
+        Stretch {
+            force_pn,
+            level: 2,
+            ..Stretch::default()
+        }
+        .run()
+        .unwrap()
+    };
+    let rest = at(0.0);
+    assert_eq!(rest.iterations, 0);
+    assert!((rest.axial_um - rest.rest_axial_um).abs() < 1e-12);
+    let mut last = rest;
+    for f in [16.0, 47.0, 88.0] {
+        let s = at(f);
+        eprintln!(
+            "{f} pN: axial {:.3} µm, transverse {:.3} µm, ΔA/A {:.1e}, ΔV/V {:.1e}, {} iterations",
+            s.axial_um, s.transverse_um, s.area_change, s.volume_change, s.iterations
+        );
+        assert!(s.axial_um > last.axial_um && s.transverse_um < last.transverse_um);
+        assert!(s.volume_change.abs() < 1e-12 && s.area_change.abs() < 5e-3);
+        last = s;
+    }
+}
+
+#[test]
+fn a_bad_stretch_names_the_field() {
+    use super::stretch::{Stretch, StretchError};
+    for (s, field) in [
+        (
+            Stretch {
+                force_pn: -1.0,
+                ..Stretch::default()
+            },
+            "force_pn",
+        ),
+        (
+            Stretch {
+                force_pn: f64::NAN,
+                ..Stretch::default()
+            },
+            "force_pn",
+        ),
+        (
+            Stretch {
+                c: -2.0,
+                ..Stretch::default()
+            },
+            "c",
+        ),
+        (
+            Stretch {
+                level: 9,
+                ..Stretch::default()
+            },
+            "level",
+        ),
+    ] {
+        match s.run() {
+            Err(StretchError::Input { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{field}: {other:?}"),
+        }
+    }
 }

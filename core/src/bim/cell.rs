@@ -1,17 +1,23 @@
-//! A capsule (an elastic membrane around fluid of the same viscosity) in unbounded simple shear
-//! (DESIGN.md §3; VALIDATION.md "Spherical capsule in unbounded simple shear").
+//! A capsule or a red blood cell (an elastic membrane around fluid of the same viscosity) in unbounded
+//! simple shear or in quiescent fluid (DESIGN.md §3; VALIDATION.md "Spherical capsule in unbounded
+//! simple shear").
 //!
 //! At viscosity ratio 1 the membrane moves with the fluid, and the fluid velocity is the background
 //! plus the single layer of the membrane's force density (Pozrikidis 1992, §5):
 //!
-//! dx_i/dt = u∞(x_i) + (1/Ca) S[f](x_i),  f_j = F_j / A_j,
+//! dx_i/dt = u∞(x_i) + (1/Ca) S[f](x_i),  f_j = F_j / A_j + κ_b b_j n_j,
 //!
-//! lengths in the rest radius a, time in 1/γ̇, forces in Gs a, so Ca = µγ̇a/Gs; F_j = −∂E/∂x_j are the
-//! membrane's nodal forces ([`crate::membrane`]), A_j the barycentric vertex areas, u∞ = (z, 0, 0)
-//! (flow along x, gradient along z, vorticity along −y). The single layer is
+//! lengths in the rest radius a (the volume-equivalent radius of a cell), time in 1/γ̇, forces in
+//! Gs a, so Ca = µγ̇a/Gs; F_j = −∂E/∂x_j are the membrane's nodal forces ([`crate::membrane`]), A_j the
+//! barycentric vertex areas, b_j the Helfrich force density for unit modulus from the local fits of
+//! [`crate::membrane::bending::curvatures_by_fit`] along the vertex normal n_j, κ_b in Gs a².
+//! u∞ = (z, 0, 0) (flow along x, gradient along z); in quiescent fluid u∞ = 0, time is in µa/Gs and
+//! Ca is 1. A red blood cell starts with its symmetry axis along the vorticity (y), so its rim turns
+//! in the shear plane. The single layer is
 //! [`super::single_layer::apply_local`]. Time stepping is Heun's explicit second-order method with a
-//! fixed step dt = cfl · Ca · h_min · Gs/Ks (h_min the shortest rest edge, Ks the area modulus):
-//! the membrane's stiffest mode relaxes at a rate ∝ Ks/(µ h), so an explicit step must scale with it.
+//! fixed step dt = cfl · Ca · min(h_min Gs/Ks, h_min³ Gs a²/(8 κ_b)) (h_min the shortest rest edge, Ks
+//! the area modulus): the stiffest in-plane mode relaxes at a rate ∝ Ks/(µ h) and the stiffest
+//! bending mode at ∝ κ_b/(µ h³), so an explicit step must scale with both.
 //!
 //! Volume: the discrete single layer's normal velocity does not integrate to exactly zero, so left
 //! alone the enclosed volume drifts at first order in the element size (measured: −9 % at level 2 and
@@ -25,8 +31,9 @@ use std::time::Instant;
 use super::single_layer::apply_local;
 use crate::geometry::error::GeometryError;
 use crate::geometry::mesh::TriMesh;
-use crate::geometry::shapes::sphere;
+use crate::geometry::shapes::{rbc, sphere};
 use crate::geometry::vec3::{norm, sub, symmetric_eigen, Vec3};
+use crate::membrane::bending::{curvatures_by_fit_on, TwoRings};
 use crate::membrane::{Law, Membrane, MembraneError};
 
 /// The step factor, half the measured stability limit (docs/membrane.md).
@@ -36,11 +43,11 @@ pub const DEFAULT_CFL: f64 = 2.0;
 /// unstable; a stable step is several orders of magnitude below it.
 pub const UNSTABLE_FRACTION: f64 = 0.05;
 
-/// Why a capsule run did not start or did not finish.
+/// Why a cell run did not start or did not finish.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum CapsuleError {
+pub enum CellError {
     /// An input is out of range; nothing was run.
-    #[error("capsule: {field}: {reason}")]
+    #[error("cell: {field}: {reason}")]
     Input {
         /// The offending input.
         field: &'static str,
@@ -48,7 +55,7 @@ pub enum CapsuleError {
         reason: String,
     },
     /// The membrane could not be evaluated (an inverted triangle) at this step.
-    #[error("capsule: step {step} (strain {strain:.4}): {source}")]
+    #[error("cell: step {step} (strain {strain:.4}): {source}")]
     Membrane {
         /// The step that failed (0 is the first).
         step: usize,
@@ -59,7 +66,7 @@ pub enum CapsuleError {
     },
     /// The step is unstable: the predictor and corrector velocities of Heun's method moved a vertex
     /// apart by more than [`UNSTABLE_FRACTION`] of the shortest rest edge (reduce `cfl`).
-    #[error("capsule: step {step} (strain {strain:.4}): unstable: predictor and corrector part by {ratio:.3} of the shortest edge at vertex {vertex}; reduce cfl")]
+    #[error("cell: step {step} (strain {strain:.4}): unstable: predictor and corrector part by {ratio:.3} of the shortest edge at vertex {vertex}; reduce cfl")]
     Unstable {
         /// The step that failed.
         step: usize,
@@ -71,7 +78,7 @@ pub enum CapsuleError {
         ratio: f64,
     },
     /// The moved mesh is no longer a valid surface (non-finite or degenerate) at this step.
-    #[error("capsule: step {step} (strain {strain:.4}): {source}")]
+    #[error("cell: step {step} (strain {strain:.4}): {source}")]
     Mesh {
         /// The step that failed.
         step: usize,
@@ -82,19 +89,80 @@ pub enum CapsuleError {
     },
 }
 
-/// A spherical capsule in simple shear.
+/// The rest shape of the membrane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shape {
+    /// A sphere of radius 1 (a capsule).
+    Sphere,
+    /// The Evans–Fung red blood cell, volume-equivalent radius 1, symmetry axis along y.
+    Rbc,
+}
+
+/// The flow far from the cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Background {
+    /// Simple shear u∞ = (z, 0, 0).
+    Shear,
+    /// Fluid at rest.
+    Quiescent,
+}
+
+/// One cell run from its rest shape.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CapsuleShear {
+pub struct CellRun {
+    /// The rest shape.
+    pub shape: Shape,
     /// The membrane law, moduli in units of Gs (Skalak gs = 1; neo-Hookean es = 3).
     pub law: Law,
-    /// Capillary number µγ̇a/Gs.
+    /// Helfrich bending modulus κ_b in Gs a² (0: none).
+    pub bending: f64,
+    /// The far flow.
+    pub background: Background,
+    /// Capillary number µγ̇a/Gs (ignored, 1, in quiescent fluid).
     pub ca: f64,
     /// Icosphere level of the mesh.
     pub level: u32,
-    /// Total strain γ̇t.
+    /// Duration: strain γ̇t in shear, t Gs/(µa) at rest.
     pub strain: f64,
-    /// Step factor: dt = cfl · Ca · h_min · Gs/Ks.
+    /// Step factor of the stability estimate.
     pub cfl: f64,
+}
+
+/// The red blood cell's bending modulus, 3.3e-3 Gs a² (Qi & Shaqfeh 2017, §II.C).
+pub const RBC_BENDING: f64 = 3.3e-3;
+
+impl CellRun {
+    /// A red blood cell in simple shear as the seed models it: Skalak with area modulus
+    /// Ks = 100 µγ̇a (C = (100 Ca − 1)/2, at least 0), bending [`RBC_BENDING`].
+    pub fn rbc_in_shear(ca: f64, level: u32, strain: f64, cfl: f64) -> Self {
+        CellRun {
+            shape: Shape::Rbc,
+            law: Law::Skalak {
+                gs: 1.0,
+                c: ((100.0 * ca - 1.0) / 2.0).max(0.0),
+            },
+            bending: RBC_BENDING,
+            background: Background::Shear,
+            ca,
+            level,
+            strain,
+            cfl,
+        }
+    }
+
+    /// A spherical capsule without bending in simple shear.
+    pub fn capsule(law: Law, ca: f64, level: u32, strain: f64, cfl: f64) -> Self {
+        CellRun {
+            shape: Shape::Sphere,
+            law,
+            bending: 0.0,
+            background: Background::Shear,
+            ca,
+            level,
+            strain,
+            cfl,
+        }
+    }
 }
 
 /// The shape of a capsule at one time.
@@ -114,9 +182,14 @@ pub struct ShapeSample {
 
 /// What a run produced.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct CapsuleReport {
+pub struct CellReport {
     /// The final shape.
     pub last: ShapeSample,
+    /// Largest displacement of any vertex from its rest position, rigid motion not removed.
+    pub max_displacement: f64,
+    /// Period of a rim marker's revolution about the centroid in the shear plane over the second half
+    /// of the run (the tank-treading or tumbling period), if it turned at least half a revolution.
+    pub revolution_period: Option<f64>,
     /// Largest |A/A₀ − 1| over the run.
     pub max_area_change: f64,
     /// Largest |V/V₀ − 1| over the run.
@@ -170,14 +243,17 @@ fn shear_over_area_modulus(law: Law) -> f64 {
     }
 }
 
-impl CapsuleShear {
-    fn check(&self) -> Result<(), CapsuleError> {
+impl CellRun {
+    fn check(&self) -> Result<(), CellError> {
         let bad = |field, reason: &str| {
-            Err(CapsuleError::Input {
+            Err(CellError::Input {
                 field,
                 reason: reason.to_string(),
             })
         };
+        if !(self.bending.is_finite() && self.bending >= 0.0) {
+            return bad("bending", "must be a non-negative number");
+        }
         if !(self.ca.is_finite() && self.ca > 0.0) {
             return bad("ca", "must be a positive number");
         }
@@ -201,25 +277,46 @@ impl CapsuleShear {
         }
     }
 
-    /// The fixed step of this run.
-    pub fn dt(&self, rest: &TriMesh) -> f64 {
-        self.cfl * self.ca * rest.quality().min_edge * shear_over_area_modulus(self.law)
+    fn ca(&self) -> f64 {
+        match self.background {
+            Background::Shear => self.ca,
+            Background::Quiescent => 1.0,
+        }
     }
 
-    /// Runs the capsule from its spherical rest shape to the requested strain.
+    /// The fixed step of this run.
+    pub fn dt(&self, rest: &TriMesh) -> f64 {
+        let h = rest.quality().min_edge;
+        let mut limit = h * shear_over_area_modulus(self.law);
+        if self.bending > 0.0 {
+            limit = limit.min(h.powi(3) / (8.0 * self.bending));
+        }
+        self.cfl * self.ca() * limit
+    }
+
+    fn rest_mesh(&self) -> Result<TriMesh, GeometryError> {
+        match self.shape {
+            Shape::Sphere => sphere(self.level, 1.0),
+            // Symmetry axis from z to y: (x, y, z) ↦ (x, −z, y), a proper rotation.
+            Shape::Rbc => rbc(self.level)?.mapped(|[x, y, z]| [x, -z, y]),
+        }
+    }
+
+    /// Runs the cell from its rest shape for the requested duration.
     ///
     /// # Errors
     /// Bad input before anything runs; during the run, an inverted triangle or a broken mesh, naming
     /// the step.
-    pub fn run(&self) -> Result<CapsuleReport, CapsuleError> {
+    pub fn run(&self) -> Result<CellReport, CellError> {
         self.check()?;
         let t0 = Instant::now();
-        let rest = sphere(self.level, 1.0).map_err(|source| CapsuleError::Mesh {
+        let rest = self.rest_mesh().map_err(|source| CellError::Mesh {
             step: 0,
             strain: 0.0,
             source,
         })?;
         let membrane = Membrane::new(&rest, self.law);
+        let rings = TwoRings::new(&rest);
         let (a0, v0) = (rest.area(), rest.volume());
         let dt0 = self.dt(&rest);
         let steps = (self.strain / dt0).ceil() as usize;
@@ -237,36 +334,56 @@ impl CapsuleShear {
             }
         };
         let mut history = vec![sample(&mesh, 0.0)];
+        // The rim marker: the vertex farthest along +x; its angle about the centroid in x–z, unwrapped.
+        let marker = (0..rest.n_vertices())
+            .max_by(|&i, &j| rest.vertices()[i][0].total_cmp(&rest.vertices()[j][0]))
+            .unwrap_or(0);
+        let angle = |mesh: &TriMesh| {
+            let c = mesh.centroid();
+            let p = mesh.vertices()[marker];
+            (p[2] - c[2]).atan2(p[0] - c[0])
+        };
+        let mut turns = vec![(0.0, angle(&mesh))];
         let (mut max_da, mut max_dv, mut max_estimate) = (0.0f64, 0.0f64, 0.0f64);
         let mut max_correction = 0.0f64;
         let h_min = rest.quality().min_edge;
         for step in 0..steps {
             let strain = step as f64 * dt;
-            let velocity = |mesh: &TriMesh| -> Result<Vec<Vec3>, CapsuleError> {
+            let velocity = |mesh: &TriMesh| -> Result<Vec<Vec3>, CellError> {
                 let forces =
                     membrane
                         .forces(mesh.vertices())
-                        .map_err(|source| CapsuleError::Membrane {
+                        .map_err(|source| CellError::Membrane {
                             step,
                             strain,
                             source,
                         })?;
                 let areas = mesh.vertex_areas();
-                let density: Vec<Vec3> = forces
+                let mut density: Vec<Vec3> = forces
                     .iter()
                     .zip(&areas)
                     .map(|(f, a)| f.map(|c| c / a))
                     .collect();
+                if self.bending > 0.0 {
+                    let b = curvatures_by_fit_on(mesh, &rings).force;
+                    for ((d, n), bj) in density.iter_mut().zip(mesh.vertex_normals()).zip(&b) {
+                        for k in 0..3 {
+                            d[k] += self.bending * bj * n[k];
+                        }
+                    }
+                }
                 let s = apply_local(mesh, &density);
+                let ca = self.ca();
+                let shear = f64::from(u8::from(self.background == Background::Shear));
                 Ok(mesh
                     .vertices()
                     .iter()
                     .zip(&s)
-                    .map(|(x, s)| [x[2] + s[0] / self.ca, s[1] / self.ca, s[2] / self.ca])
+                    .map(|(x, s)| [shear * x[2] + s[0] / ca, s[1] / ca, s[2] / ca])
                     .collect())
             };
             let moved = |mesh: &TriMesh, x: Vec<Vec3>| {
-                mesh.moved(x).map_err(|source| CapsuleError::Mesh {
+                mesh.moved(x).map_err(|source| CellError::Mesh {
                     step,
                     strain,
                     source,
@@ -289,7 +406,7 @@ impl CapsuleShear {
                 .fold((0, 0.0), |m, (k, e)| if e > m.1 { (k, e) } else { m });
             max_estimate = max_estimate.max(estimate / h_min);
             if estimate.is_nan() || estimate > UNSTABLE_FRACTION * h_min {
-                return Err(CapsuleError::Unstable {
+                return Err(CellError::Unstable {
                     step,
                     strain,
                     vertex,
@@ -305,7 +422,10 @@ impl CapsuleShear {
             let mut next = next;
             let stepped = moved(&mesh, next.clone())?;
             let g = stepped.volume_gradient();
-            let g2: f64 = g.iter().map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sum();
+            let g2: f64 = g
+                .iter()
+                .map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+                .sum();
             let s = (v0 - stepped.volume()) / g2;
             let largest = g.iter().map(|v| norm(*v)).fold(0.0, f64::max) * s.abs();
             max_correction = max_correction.max(largest / h_min);
@@ -318,7 +438,17 @@ impl CapsuleShear {
             max_da = max_da.max((mesh.area() / a0 - 1.0).abs());
             max_dv = max_dv.max((mesh.volume() / v0 - 1.0).abs());
             if (step + 1) % sample_every == 0 || step + 1 == steps {
-                history.push(sample(&mesh, (step + 1) as f64 * dt));
+                let t = (step + 1) as f64 * dt;
+                history.push(sample(&mesh, t));
+                let (_, last) = turns[turns.len() - 1];
+                let mut a = angle(&mesh);
+                while a - last > std::f64::consts::PI {
+                    a -= 2.0 * std::f64::consts::PI;
+                }
+                while a - last < -std::f64::consts::PI {
+                    a += 2.0 * std::f64::consts::PI;
+                }
+                turns.push((t, a));
             }
         }
         let last = *history.last().unwrap_or(&history[0]);
@@ -327,8 +457,21 @@ impl CapsuleShear {
             .rev()
             .find(|s| s.strain <= last.strain - 1.0 + 1e-9)
             .unwrap_or(&history[0]);
-        Ok(CapsuleReport {
+        let half = turns.len() / 2;
+        let (t_a, a_a) = turns[half];
+        let (t_b, a_b) = turns[turns.len() - 1];
+        let revolution_period = ((a_b - a_a).abs() >= std::f64::consts::PI)
+            .then(|| 2.0 * std::f64::consts::PI * (t_b - t_a) / (a_b - a_a).abs());
+        let max_displacement = mesh
+            .vertices()
+            .iter()
+            .zip(rest.vertices())
+            .map(|(x, x0)| norm(sub(*x, *x0)))
+            .fold(0.0, f64::max);
+        Ok(CellReport {
             last,
+            max_displacement,
+            revolution_period,
             max_area_change: max_da,
             max_volume_change: max_dv,
             max_step_estimate: max_estimate,

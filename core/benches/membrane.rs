@@ -1,0 +1,72 @@
+//! Membrane benchmarks, speed next to error.
+//!
+//! Before the criterion runs it prints the spherical capsule in shear (neo-Hookean, Ca_G = 0.01,
+//! default step) at levels 2–4: vertices, the step, milliseconds per Heun step (two single-layer
+//! applications, all cores; from a run of 0.05 strain units), and at levels 2 and 3 the error of the
+//! steady Taylor D (strain 1.5) against small-deformation theory, (25/12) Ca_G.
+//!
+//! Criterion then times one local-correction single layer and one membrane force evaluation at
+//! level 3.
+use std::time::Instant;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use hemoflux_core::bim::cell::{small_deformation_d, CellRun, DEFAULT_CFL};
+use hemoflux_core::bim::single_layer::apply_local;
+use hemoflux_core::geometry::shapes::sphere;
+use hemoflux_core::membrane::{Law, Membrane};
+
+fn capsule_table() {
+    let law = Law::NeoHookean { es: 3.0 };
+    println!("| capsule level | vertices | dt | ms per step | error of D at Ca_G = 0.01 |");
+    println!("|---|---|---|---|---|");
+    for level in [2, 3, 4] {
+        let run = |strain| {
+            CellRun::capsule(law, 0.01, level, strain, DEFAULT_CFL)
+                .run()
+                .unwrap()
+        };
+        let t0 = Instant::now();
+        let short = run(0.05);
+        let per_step = t0.elapsed().as_secs_f64() / short.steps as f64;
+        let error = if level <= 3 {
+            let r = run(1.5);
+            format!(
+                "{:+.2e}",
+                r.last.taylor_d / small_deformation_d(law, 0.01) - 1.0
+            )
+        } else {
+            "(not run: about 20 minutes)".to_string()
+        };
+        println!(
+            "| {level} | {} | {:.2e} | {:.1} | {error} |",
+            short.vertices,
+            short.dt,
+            per_step * 1e3
+        );
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    capsule_table();
+    let mesh = sphere(3, 1.0).unwrap();
+    let f: Vec<[f64; 3]> = mesh.vertices().iter().map(|x| [x[2], 0.0, -x[0]]).collect();
+    c.bench_function("single layer (local corrections), level 3", |b| {
+        b.iter(|| apply_local(&mesh, &f))
+    });
+    let m = Membrane::new(&mesh, Law::Skalak { gs: 1.0, c: 10.0 });
+    let x: Vec<[f64; 3]> = mesh
+        .vertices()
+        .iter()
+        .map(|p| [1.1 * p[0], p[1], p[2] / 1.1])
+        .collect();
+    c.bench_function("Skalak forces, level 3", |b| {
+        b.iter(|| m.forces(&x).unwrap())
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(10);
+    targets = bench
+}
+criterion_main!(benches);
