@@ -5,6 +5,10 @@
 //! applications, all cores; from a run of 0.05 strain units), and at levels 2 and 3 the error of the
 //! steady Taylor D (strain 1.5) against small-deformation theory, (25/12) Ca_G.
 //!
+//! Then the red blood cell in shear (Ca = 1: Skalak with Ks = 100 µγ̇a, bending 3.3e-3 Gs a²) at
+//! levels 2–4: vertices, the step and milliseconds per step (from 0.02 strain units), beside the
+//! capsule's error at the same level.
+//!
 //! Criterion then times one local-correction single layer and one membrane force evaluation at
 //! level 3.
 use std::time::Instant;
@@ -46,8 +50,27 @@ fn capsule_table() {
     }
 }
 
+fn rbc_table() {
+    println!("| RBC level | vertices | dt | ms per step |");
+    println!("|---|---|---|---|");
+    for level in [2, 3, 4] {
+        let t0 = Instant::now();
+        let r = CellRun::rbc_in_shear(1.0, level, 0.02, DEFAULT_CFL)
+            .run()
+            .unwrap();
+        let per_step = t0.elapsed().as_secs_f64() / r.steps as f64;
+        println!(
+            "| {level} | {} | {:.2e} | {:.1} |",
+            r.vertices,
+            r.dt,
+            per_step * 1e3
+        );
+    }
+}
+
 fn bench(c: &mut Criterion) {
     capsule_table();
+    rbc_table();
     let mesh = sphere(3, 1.0).unwrap();
     let f: Vec<[f64; 3]> = mesh.vertices().iter().map(|x| [x[2], 0.0, -x[0]]).collect();
     c.bench_function("single layer (local corrections), level 3", |b| {

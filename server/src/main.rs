@@ -538,6 +538,10 @@ fn cell_run(run: hemoflux_core::bim::cell::CellRun, json: bool) -> Result<(), Fa
         "(dt {:.3e}, {} vertices, D changed by {:.2e} over the last strain unit; largest |ΔA/A| {:.2e}, |ΔV/V| {:.2e}, step estimate / h_min {:.1e}, volume correction / h_min {:.1e})",
         report.dt, report.vertices, report.d_change_last_unit, report.max_area_change, report.max_volume_change, report.max_step_estimate, report.max_volume_correction
     );
+    println!(
+        "(smallest triangle angle {:.1}° at the end, {:.1}° at rest)",
+        report.min_angle_deg, report.rest_min_angle_deg
+    );
     if let Some(p) = report.revolution_period {
         println!("revolution_period {p:.4} (a rim marker about the centroid, in 1/γ̇)");
     }

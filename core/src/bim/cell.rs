@@ -185,6 +185,11 @@ pub struct ShapeSample {
 pub struct CellReport {
     /// The final shape.
     pub last: ShapeSample,
+    /// The smallest triangle angle at the end, in degrees (mesh quality; the rest mesh's in
+    /// `rest_min_angle_deg`).
+    pub min_angle_deg: f64,
+    /// The smallest triangle angle of the rest mesh, in degrees.
+    pub rest_min_angle_deg: f64,
     /// Largest displacement of any vertex from its rest position, rigid motion not removed.
     pub max_displacement: f64,
     /// Period of a rim marker's revolution about the centroid in the shear plane over the second half
@@ -470,6 +475,8 @@ impl CellRun {
             .fold(0.0, f64::max);
         Ok(CellReport {
             last,
+            min_angle_deg: mesh.quality().min_angle.to_degrees(),
+            rest_min_angle_deg: rest.quality().min_angle.to_degrees(),
             max_displacement,
             revolution_period,
             max_area_change: max_da,

@@ -81,7 +81,7 @@ impl Default for Stretch {
             force_pn: 0.0,
             c: 100.0,
             level: 3,
-            tolerance: 1e-4,
+            tolerance: 5e-4,
             max_iterations: 400_000,
         }
     }
