@@ -79,12 +79,61 @@ pub const LOCAL_RADIUS: f64 = 3.0;
 /// If `f` does not have one value per vertex.
 #[track_caller]
 pub fn apply_local(mesh: &TriMesh, f: &[Vec3]) -> Vec<Vec3> {
-    let n = mesh.n_vertices();
     assert_eq!(
         f.len(),
-        n,
+        mesh.n_vertices(),
         "single_layer::apply_local: one density value per vertex"
     );
+    local_rows(mesh, f, true)
+}
+
+/// The periodic single layer (µ = 1) at every vertex, for vertex densities `f`: the vertex rule by
+/// the smooth particle-mesh Ewald sum `spme` (every periodic image, a vertex's own images included),
+/// and over the triangles near each vertex the same free-space local correction as [`apply_local`]
+/// (the periodic kernel's smooth remainder is left to the vertex rule there).
+///
+/// # Errors
+/// A non-finite vertex or density, or two vertices that coincide modulo the box.
+///
+/// # Panics
+/// If `f` does not have one value per vertex.
+#[track_caller]
+pub fn apply_periodic(
+    mesh: &TriMesh,
+    f: &[Vec3],
+    spme: &crate::stokes::spme::Spme,
+) -> Result<Vec<Vec3>, crate::stokes::StokesError> {
+    assert_eq!(
+        f.len(),
+        mesh.n_vertices(),
+        "single_layer::apply_periodic: one density value per vertex"
+    );
+    let areas = mesh.vertex_areas();
+    let forces: Vec<Vec3> = f
+        .iter()
+        .zip(&areas)
+        .map(|(g, a)| g.map(|c| c * a))
+        .collect();
+    let mut u = vec![[0.0; 3]; f.len()];
+    let threads = std::thread::available_parallelism().unwrap_or(std::num::NonZeroUsize::MIN);
+    spme.apply(
+        mesh.vertices(),
+        &forces,
+        crate::stokes::Parallelism::Threads(threads),
+        &mut u,
+    )?;
+    for (ui, ci) in u.iter_mut().zip(local_rows(mesh, f, false)) {
+        for d in 0..3 {
+            ui[d] += ci[d];
+        }
+    }
+    Ok(u)
+}
+
+/// The rows of [`apply_local`]: with `vertex_rule`, the free-space vertex rule plus the local
+/// correction, otherwise the local correction alone.
+fn local_rows(mesh: &TriMesh, f: &[Vec3], vertex_rule: bool) -> Vec<Vec3> {
+    let n = mesh.n_vertices();
     let xs = mesh.vertices();
     let areas = mesh.vertex_areas();
     let tris = mesh.triangles();
@@ -108,9 +157,11 @@ pub fn apply_local(mesh: &TriMesh, f: &[Vec3]) -> Vec<Vec3> {
                 u[a] += w * (s[a][0] * fy[0] + s[a][1] * fy[1] + s[a][2] * fy[2]);
             }
         };
-        for j in 0..n {
-            if j != i {
-                add(areas[j], xs[j], f[j]);
+        if vertex_rule {
+            for j in 0..n {
+                if j != i {
+                    add(areas[j], xs[j], f[j]);
+                }
             }
         }
         for (t, tri) in tris.iter().enumerate() {

@@ -60,6 +60,47 @@ fn assert_second_order_and_level_3_within_1_percent(e_t: &[f64], e_r: &[f64]) {
     assert!(t3 < 1e-2 && r3 < 1e-2, "level 3: {t3} {r3}");
 }
 
+/// The periodic single layer of a uniform traction on a sphere in a cubic box: the images slow it by
+/// Hasimoto's (1959) point-force factor 1 − 1.7601 φ^{1/3}, up to terms O(φ) that depend on the
+/// traction (measured as the ratio to the free-space operator on the same mesh, so that the
+/// discretization cancels).
+#[test]
+fn periodic_single_layer_of_a_sphere_follows_hasimoto() {
+    use super::single_layer::apply_periodic;
+    use crate::stokes::{PeriodicBox, Spme, SpmeParams};
+    let mesh = sphere(3, 1.0).unwrap();
+    let areas = mesh.vertex_areas();
+    let f = vec![[1.5, 0.0, 0.0]; mesh.n_vertices()];
+    let mean_x = |u: &[Vec3]| {
+        u.iter().zip(&areas).map(|(v, a)| v[0] * a).sum::<f64>() / areas.iter().sum::<f64>()
+    };
+    let free = mean_x(&apply_local(&mesh, &f));
+    let mut left = Vec::new();
+    for phi in [1e-3, 1.25e-4] {
+        let l = (4.0 * std::f64::consts::PI / (3.0 * phi)).cbrt();
+        let bx = PeriodicBox::new([l, l, l]).unwrap();
+        let spme = Spme::new(
+            bx,
+            SpmeParams::balanced(1e-6, &bx, mesh.n_vertices()).unwrap(),
+        )
+        .unwrap();
+        let centred = mesh.translated([0.5 * l, 0.3 * l, 0.6 * l]);
+        let ratio = mean_x(&apply_periodic(&centred, &f, &spme).unwrap()) / free;
+        let want = 1.0 - 1.7601 * phi.cbrt();
+        eprintln!(
+            "φ = {phi}: U/U_free {ratio:.5} (Hasimoto's leading terms {want:.5}, {:+.2e})",
+            ratio / want - 1.0
+        );
+        assert!(
+            (ratio / want - 1.0).abs() < 3e-3,
+            "φ = {phi}: {ratio} against {want}"
+        );
+        left.push(ratio / want - 1.0);
+    }
+    // What is left is the O(φ) term: it falls with φ (8× smaller φ), far faster than φ^{1/3}.
+    assert!(left[0] / left[1] > 3.0, "{left:?}");
+}
+
 #[test]
 fn single_layer_reproduces_rigid_motions_of_a_sphere() {
     let u = [0.3, -1.0, 0.5];
