@@ -147,11 +147,12 @@ pub fn evans_fung_curvatures(shape: &EvansFung, theta: f64) -> (f64, f64, f64, f
     (h, k, lap, -2.0 * (lap + 2.0 * h * (h * h - k)))
 }
 
-/// The curvatures by local quadratic fits (the second candidate): at each vertex, the 2-ring is
-/// written in the tangent frame of the vertex normal and fitted by least squares with
-/// w = a u² + b uv + c v² + d u + e v, whose fundamental forms at the origin give H and K; Δ_s H is
-/// then 2(α + γ) of the fit H ≈ h₀ + p u + q v + α u² + β uv + γ v² of the neighbours' H, exact at
-/// the origin to the fit's order because the tangent-plane metric is stationary there.
+/// The curvatures by local cubic fits (the discretization chosen by measurement; docs/membrane.md): at
+/// each vertex, the 2-ring is written in the tangent frame of the vertex normal and fitted by least
+/// squares with w = a u² + b uv + c v² + d u + e v + (the four cubic monomials), whose fundamental
+/// forms at the origin give H and K; Δ_s H is then 2(α + γ) of the same cubic fit
+/// H − h₀ ≈ p u + q v + α u² + β uv + γ v² + … of the neighbours' H, exact at the origin to the fit's
+/// order because the tangent-plane metric is stationary there.
 pub fn curvatures_by_fit(mesh: &TriMesh) -> Curvatures {
     curvatures_by_fit_on(mesh, &TwoRings::new(mesh))
 }
@@ -229,14 +230,14 @@ pub fn curvatures_by_fit_on(mesh: &TriMesh, rings: &TwoRings) -> Curvatures {
     let mut mean = vec![0.0; n];
     let mut gaussian = vec![0.0; n];
     for i in 0..n {
-        let rows: Vec<([f64; 5], f64)> = ring2[i]
+        let rows: Vec<([f64; 9], f64)> = ring2[i]
             .iter()
             .map(|&j| {
                 let (u, v, w) = local(i, j);
-                ([u * u, u * v, v * v, u, v], w)
+                (cubic_monomials(u, v), w)
             })
             .collect();
-        let [a, b, c, d, e] = least_squares(&rows);
+        let [a, b, c, d, e, ..] = least_squares(&rows);
         let (ee, ff, gg) = (1.0 + d * d, d * e, 1.0 + e * e);
         let s = (1.0 + d * d + e * e).sqrt();
         let (l, m, nn) = (2.0 * a / s, b / s, 2.0 * c / s);
@@ -246,33 +247,48 @@ pub fn curvatures_by_fit_on(mesh: &TriMesh, rings: &TwoRings) -> Curvatures {
     }
     let laplacian_of_mean: Vec<f64> = (0..n)
         .map(|i| {
-            let rows: Vec<([f64; 5], f64)> = ring2[i]
+            let rows: Vec<([f64; 9], f64)> = ring2[i]
                 .iter()
                 .map(|&j| {
                     let (u, v, _) = local(i, j);
-                    ([u * u, u * v, v * v, u, v], mean[j] - mean[i])
+                    (cubic_monomials(u, v), mean[j] - mean[i])
                 })
                 .collect();
-            let [alpha, _, gamma, _, _] = least_squares(&rows);
+            let [alpha, _, gamma, ..] = least_squares(&rows);
             2.0 * (alpha + gamma)
         })
         .collect();
     Curvatures::from_parts(mean, gaussian, laplacian_of_mean)
 }
 
-/// Least squares for five coefficients by the normal equations (well conditioned for a 2-ring
+/// The fits' monomials: u², uv, v², u, v, then the cubic ones (the order the coefficients come in).
+fn cubic_monomials(u: f64, v: f64) -> [f64; 9] {
+    [
+        u * u,
+        u * v,
+        v * v,
+        u,
+        v,
+        u * u * u,
+        u * u * v,
+        u * v * v,
+        v * v * v,
+    ]
+}
+
+/// Least squares for N coefficients by the normal equations (well conditioned for a 2-ring
 /// written in a tangent frame).
-fn least_squares(rows: &[([f64; 5], f64)]) -> [f64; 5] {
-    let mut a = crate::linalg::Dense::zeros(5, 5);
-    let mut b = vec![0.0; 5];
+fn least_squares<const N: usize>(rows: &[([f64; N], f64)]) -> [f64; N] {
+    let mut a = crate::linalg::Dense::zeros(N, N);
+    let mut b = vec![0.0; N];
     for (r, y) in rows {
-        for p in 0..5 {
+        for p in 0..N {
             b[p] += r[p] * y;
-            for q in 0..5 {
+            for q in 0..N {
                 a[(p, q)] += r[p] * r[q];
             }
         }
     }
-    let x = a.solve(&b).unwrap_or_else(|| vec![0.0; 5]);
-    [x[0], x[1], x[2], x[3], x[4]]
+    let x = a.solve(&b).unwrap_or_else(|| vec![0.0; N]);
+    std::array::from_fn(|k| x[k])
 }

@@ -126,22 +126,30 @@ fn cotangent_curvatures_converge_in_the_mean_but_not_pointwise() {
     );
 }
 
-/// The second candidate, local quadratic fits over the 2-ring (`curvatures_by_fit`), on the same
-/// meshes, measured (relative to the largest exact value):
+/// The second candidate, local fits over the 2-ring (`curvatures_by_fit`), on the same meshes,
+/// measured (relative to the largest exact value). With quadratic fits (height and H):
 ///
-/// | level | H rms | H max | K rms | K max | Δ_s H rms | Δ_s H max | force rms | force max |
-/// |---|---|---|---|---|---|---|---|---|
-/// | 2 | 0.17 | 0.30 | 0.19 | 0.53 | 0.58 | 0.90 | 0.62 | 1.07 |
-/// | 3 | 4.5e-2 | 9.0e-2 | 5.6e-2 | 0.17 | 0.24 | 0.59 | 0.27 | 0.66 |
-/// | 4 | 1.2e-2 | 2.8e-2 | 1.5e-2 | 4.5e-2 | 9.8e-2 | 0.29 | 0.11 | 0.32 |
-/// | 5 | 3.5e-3 | 1.1e-2 | 4.4e-3 | 1.5e-2 | 5.4e-2 | 0.32 | 6.1e-2 | 0.36 |
+/// | level | H max | K max | Δ_s H rms | Δ_s H max | force max |
+/// |---|---|---|---|---|---|
+/// | 2 | 0.30 | 0.53 | 0.58 | 0.90 | 1.07 |
+/// | 3 | 9.0e-2 | 0.17 | 0.24 | 0.59 | 0.66 |
+/// | 4 | 2.8e-2 | 4.5e-2 | 9.8e-2 | 0.29 | 0.32 |
+/// | 5 | 1.1e-2 | 1.5e-2 | 5.4e-2 | 0.32 | 0.36 |
 ///
-/// H and K now converge pointwise (max-error rates 1.7, 1.7, 1.4 for H), the rim included; Δ_s H
-/// converges in the mean at about first order, but its maximum stalls near 30 % from level 4: a
-/// quadratic fit's second derivatives are only first-order accurate. Better than the cotangent
-/// operator, not yet good enough for the bending force; higher-order fits are next.
+/// the maximum of Δ_s H stalls near 30 %: a quadratic fit's second derivatives are first-order
+/// accurate. With cubic fits (the discretization used):
+///
+/// | level | H max | K max | Δ_s H rms | Δ_s H max | force rms | force max |
+/// |---|---|---|---|---|---|---|
+/// | 2 | 0.33 | 0.53 | 0.52 | 0.95 | 0.58 | 1.13 |
+/// | 3 | 8.9e-2 | 0.17 | 0.24 | 0.55 | 0.27 | 0.62 |
+/// | 4 | 2.5e-2 | 4.5e-2 | 9.4e-2 | 0.25 | 0.11 | 0.28 |
+/// | 5 | 6.3e-3 | 1.1e-2 | 2.8e-2 | 8.2e-2 | 3.2e-2 | 9.3e-2 |
+///
+/// H and K converge pointwise at second order, the rim included, and so, from level 3 on, do Δ_s H
+/// and the bending force (max-error ratios 2.2 and 3.1 for Δ_s H).
 #[test]
-fn quadratic_fits_converge_pointwise_for_h_and_k() {
+fn cubic_fits_converge_pointwise_for_the_curvatures_and_the_bending_force() {
     use super::bending::curvatures_by_fit;
     let rows: Vec<[(f64, f64); 4]> = (2..=5)
         .map(|l| evans_fung_errors(l, curvatures_by_fit))
@@ -151,6 +159,10 @@ fn quadratic_fits_converge_pointwise_for_h_and_k() {
             assert!(a.1 > 2.3 * b.1, "pointwise: {rows:?}");
         }
         assert!(w[0][2].0 > 1.5 * w[1][2].0, "Δ_s H in the mean: {rows:?}");
+    }
+    for w in rows[1..].windows(2) {
+        assert!(w[0][2].1 > 2.0 * w[1][2].1, "Δ_s H pointwise: {rows:?}");
+        assert!(w[0][3].1 > 2.0 * w[1][3].1, "force pointwise: {rows:?}");
     }
 }
 
