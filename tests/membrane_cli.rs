@@ -6,9 +6,10 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
-fn run(args: &[&str]) -> Output {
+/// Runs the binary on a command line (arguments split at whitespace).
+fn run(line: &str) -> Output {
     Command::new(env!("CARGO_BIN_EXE_hemoflux"))
-        .args(args)
+        .args(line.split_whitespace())
         .output()
         .expect("hemoflux runs")
 }
@@ -22,19 +23,9 @@ fn json(o: &Output) -> Value {
 /// sampled, volume kept.
 #[test]
 fn capsule_shear_reports_the_small_deformation_of_a_capsule() {
-    let v = json(&run(&[
-        "bim",
-        "capsule-shear",
-        "--law",
-        "neo-hookean",
-        "--ca",
-        "0.01",
-        "--level",
-        "2",
-        "--strain",
-        "0.5",
-        "--json",
-    ]));
+    let v = json(&run(
+        "bim capsule-shear --law neo-hookean --ca 0.01 --level 2 --strain 0.5 --json",
+    ));
     let d = v["last"]["taylor_d"].as_f64().unwrap();
     assert!((d / (25.0 / 12.0 * 0.01) - 1.0).abs() < 0.03, "D {d}");
     assert!(v["history"].as_array().unwrap().len() >= 5);
@@ -44,70 +35,24 @@ fn capsule_shear_reports_the_small_deformation_of_a_capsule() {
 #[test]
 fn membrane_commands_refuse_bad_input_naming_the_field() {
     for (args, field) in [
+        ("bim capsule-shear --law skalak --ca=-1 --strain 1", "ca"),
         (
-            vec![
-                "bim",
-                "capsule-shear",
-                "--law",
-                "skalak",
-                "--ca=-1",
-                "--strain",
-                "1",
-            ],
-            "ca",
-        ),
-        (
-            vec![
-                "bim",
-                "capsule-shear",
-                "--law",
-                "skalak",
-                "--c=-3",
-                "--ca",
-                "0.1",
-                "--strain",
-                "1",
-            ],
+            "bim capsule-shear --law skalak --c=-3 --ca 0.1 --strain 1",
             "c",
         ),
         (
-            vec![
-                "bim",
-                "capsule-shear",
-                "--law",
-                "neo-hookean",
-                "--c",
-                "1",
-                "--ca",
-                "0.1",
-                "--strain",
-                "1",
-            ],
+            "bim capsule-shear --law neo-hookean --c 1 --ca 0.1 --strain 1",
             "c",
         ),
         (
-            vec![
-                "bim",
-                "capsule-shear",
-                "--law",
-                "skalak",
-                "--ca",
-                "0.1",
-                "--strain",
-                "1",
-                "--level",
-                "9",
-            ],
+            "bim capsule-shear --law skalak --ca 0.1 --strain 1 --level 9",
             "level",
         ),
-        (vec!["bim", "rbc-shear", "--ca", "0", "--strain", "1"], "ca"),
-        (
-            vec!["bim", "rbc-shear", "--ca", "1", "--strain", "NaN"],
-            "strain",
-        ),
-        (vec!["bim", "stretch", "--force-pn=-5"], "force_pn"),
+        ("bim rbc-shear --ca 0 --strain 1", "ca"),
+        ("bim rbc-shear --ca 1 --strain NaN", "strain"),
+        ("bim stretch --force-pn=-5", "force_pn"),
     ] {
-        let o = run(&args);
+        let o = run(args);
         assert_eq!(
             o.status.code(),
             Some(2),
@@ -124,15 +69,9 @@ fn membrane_commands_refuse_bad_input_naming_the_field() {
 #[test]
 fn stretch_lengthens_the_cell_with_the_force() {
     let at = |f: &str| {
-        json(&run(&[
-            "bim",
-            "stretch",
-            "--force-pn",
-            f,
-            "--level",
-            "2",
-            "--json",
-        ]))
+        json(&run(&format!(
+            "bim stretch --force-pn {f} --level 2 --json"
+        )))
     };
     let (a, b) = (at("16"), at("88"));
     let ax = |v: &Value| v["axial_um"].as_f64().unwrap();

@@ -289,9 +289,8 @@ impl CellRun {
         }
     }
 
-    /// The fixed step of this run.
-    pub fn dt(&self, rest: &TriMesh) -> f64 {
-        let h = rest.quality().min_edge;
+    /// The fixed step of this run, for the rest mesh's shortest edge `h`.
+    pub fn dt(&self, h: f64) -> f64 {
         let mut limit = h * shear_over_area_modulus(self.law);
         if self.bending > 0.0 {
             limit = limit.min(h.powi(3) / (8.0 * self.bending));
@@ -323,7 +322,8 @@ impl CellRun {
         let membrane = Membrane::new(&rest, self.law);
         let rings = TwoRings::new(&rest);
         let (a0, v0) = (rest.area(), rest.volume());
-        let dt0 = self.dt(&rest);
+        let h_min = rest.quality().min_edge;
+        let dt0 = self.dt(h_min);
         let steps = (self.strain / dt0).ceil() as usize;
         let dt = self.strain / steps as f64;
         let sample_every = ((0.1 / dt).round() as usize).max(1);
@@ -351,7 +351,6 @@ impl CellRun {
         let mut turns = vec![(0.0, angle(&mesh))];
         let (mut max_da, mut max_dv, mut max_estimate) = (0.0f64, 0.0f64, 0.0f64);
         let mut max_correction = 0.0f64;
-        let h_min = rest.quality().min_edge;
         for step in 0..steps {
             let strain = step as f64 * dt;
             let velocity = |mesh: &TriMesh| -> Result<Vec<Vec3>, CellError> {
@@ -424,22 +423,9 @@ impl CellRun {
                 .zip(u0.iter().zip(&u1))
                 .map(|(x, (a, b))| [0, 1, 2].map(|d| x[d] + 0.5 * dt * (a[d] + b[d])))
                 .collect();
-            let mut next = next;
-            let stepped = moved(&mesh, next.clone())?;
-            let g = stepped.volume_gradient();
-            let g2: f64 = g
-                .iter()
-                .map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-                .sum();
-            let s = (v0 - stepped.volume()) / g2;
-            let largest = g.iter().map(|v| norm(*v)).fold(0.0, f64::max) * s.abs();
+            let (restored, largest) = moved(&mesh, next)?.volume_restored(v0);
             max_correction = max_correction.max(largest / h_min);
-            for (x, v) in next.iter_mut().zip(&g) {
-                for d in 0..3 {
-                    x[d] += s * v[d];
-                }
-            }
-            mesh = moved(&mesh, next)?;
+            mesh = moved(&mesh, restored)?;
             max_da = max_da.max((mesh.area() / a0 - 1.0).abs());
             max_dv = max_dv.max((mesh.volume() / v0 - 1.0).abs());
             if (step + 1) % sample_every == 0 || step + 1 == steps {

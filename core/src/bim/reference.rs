@@ -72,6 +72,20 @@ pub struct Case {
     pub seconds: f64,
 }
 
+impl Case {
+    /// A case with its relative error |computed/reference − 1|.
+    pub fn new(case: String, reference: f64, computed: f64, level: u32, seconds: f64) -> Self {
+        Case {
+            case,
+            reference,
+            computed,
+            relative_error: (computed / reference - 1.0).abs(),
+            level,
+            seconds,
+        }
+    }
+}
+
 /// The rigid-body cases: unit sphere and platelet spheroid in free space (drag and torque), and
 /// simple cubic arrays of spheres (K(φ)), from the completed double layer at mesh `level`.
 ///
@@ -104,28 +118,26 @@ pub fn rigid_cases(level: u32) -> Result<Vec<Case>, String> {
         ];
         for (what, k, reference) in rows {
             let computed = r[k][k];
-            out.push(Case {
-                case: format!("{name} in free space: {what}"),
+            out.push(Case::new(
+                format!("{name} in free space: {what}"),
                 reference,
                 computed,
-                relative_error: (computed / reference - 1.0).abs(),
                 level,
                 seconds,
-            });
+            ));
         }
     }
     for (phi, reference, source) in CUBIC_ARRAYS {
         let t0 = Instant::now();
         let (k, _) = super::periodic::cubic_array_drag(phi, level, 1e-6)
             .map_err(|e| format!("simple cubic array, φ = {phi}: {e}"))?;
-        out.push(Case {
-            case: format!("simple cubic array, φ = {phi}: K ({source})"),
+        out.push(Case::new(
+            format!("simple cubic array, φ = {phi}: K ({source})"),
             reference,
-            computed: k,
-            relative_error: (k / reference - 1.0).abs(),
+            k,
             level,
-            seconds: t0.elapsed().as_secs_f64(),
-        });
+            t0.elapsed().as_secs_f64(),
+        ));
     }
     Ok(out)
 }
@@ -218,16 +230,9 @@ pub fn wall_cases(level: u32) -> Result<Vec<Case>, String> {
         let t0 = Instant::now();
         let (lam, _) = wall_normal_drag(lat, lz, h, spacing, level)
             .map_err(|e| format!("normal approach at h/a = {h}: {e}"))?;
-        out.push(Case {
-            case: format!(
+        out.push(Case::new(format!(
                 "sphere toward one wall, h/a = {h}: λ⊥ (Brenner; box {lat} × {lat} × {lz}, wall spacing {spacing})"
-            ),
-            reference,
-            computed: lam,
-            relative_error: (lam / reference - 1.0).abs(),
-            level,
-            seconds: t0.elapsed().as_secs_f64(),
-        });
+            ), reference, lam, level, t0.elapsed().as_secs_f64()));
     }
     for (h, ft, tt, tr, fs, ts) in GCB {
         let t0 = Instant::now();
@@ -244,14 +249,7 @@ pub fn wall_cases(level: u32) -> Result<Vec<Case>, String> {
             ("free in shear: Ω/γ̇", wf, got[6]),
         ];
         for (what, reference, computed) in rows {
-            out.push(Case {
-                case: format!("sphere near one wall, h/a = {h}: {what} (Goldman, Cox & Brenner; box 16³, wall spacing 0.25)"),
-                reference,
-                computed,
-                relative_error: (computed / reference - 1.0).abs(),
-                level,
-                seconds,
-            });
+            out.push(Case::new(format!("sphere near one wall, h/a = {h}: {what} (Goldman, Cox & Brenner; box 16³, wall spacing 0.25)"), reference, computed, level, seconds));
         }
     }
     Ok(out)
@@ -356,14 +354,13 @@ pub fn membrane_cases(level: u32) -> Result<Vec<Case>, String> {
         let (t1, _) = patch_tensions(law, l1, l2);
         let seconds = t0.elapsed().as_secs_f64();
         for (what, reference) in [("closed form", closed), ("table, 4 digits", table)] {
-            out.push(Case {
-                case: format!("uniaxial tension, {name}, e1 = {e1}: T1/Gs ({what})"),
+            out.push(Case::new(
+                format!("uniaxial tension, {name}, e1 = {e1}: T1/Gs ({what})"),
                 reference,
-                computed: t1,
-                relative_error: (t1 / reference - 1.0).abs(),
-                level: 0,
+                t1,
+                0,
                 seconds,
-            });
+            ));
         }
     }
     let capsule = |law: Law, ca: f64, strain: f64| {
@@ -373,32 +370,17 @@ pub fn membrane_cases(level: u32) -> Result<Vec<Case>, String> {
     };
     for (name, law) in [("neo-Hookean", nh), ("Skalak C = 1", sk)] {
         let r = capsule(law, 0.01, 2.0)?;
-        out.push(Case {
-            case: format!("capsule in shear, {name}, Ca_G = 0.01: D (Barthès-Biesel & Rallison, (25/12) Ca_G)"),
-            reference: small_deformation_d(law, 0.01),
-            computed: r.last.taylor_d,
-            relative_error: (r.last.taylor_d / small_deformation_d(law, 0.01) - 1.0).abs(),
+        out.push(Case::new(format!("capsule in shear, {name}, Ca_G = 0.01: D (Barthès-Biesel & Rallison, (25/12) Ca_G)"), small_deformation_d(law, 0.01), r.last.taylor_d, level, r.seconds));
+        out.push(Case::new(
+            format!("capsule in shear, {name}, Ca_G = 0.01: inclination (π/4 as Ca → 0)"),
+            PI / 4.0,
+            r.last.inclination_rad,
             level,
-            seconds: r.seconds,
-        });
-        out.push(Case {
-            case: format!("capsule in shear, {name}, Ca_G = 0.01: inclination (π/4 as Ca → 0)"),
-            reference: PI / 4.0,
-            computed: r.last.inclination_rad,
-            relative_error: (r.last.inclination_rad / (PI / 4.0) - 1.0).abs(),
-            level,
-            seconds: r.seconds,
-        });
+            r.seconds,
+        ));
     }
     let r = capsule(nh, 0.15, 12.0)?;
-    out.push(Case {
-        case: "capsule in shear, neo-Hookean, Ca_E = 0.05 (Ca_G = 0.15), strain 12: D (Ramanujan & Pozrikidis 1998)".into(),
-        reference: 0.261,
-        computed: r.last.taylor_d,
-        relative_error: (r.last.taylor_d / 0.261 - 1.0).abs(),
-        level,
-        seconds: r.seconds,
-    });
+    out.push(Case::new("capsule in shear, neo-Hookean, Ca_E = 0.05 (Ca_G = 0.15), strain 12: D (Ramanujan & Pozrikidis 1998)".into(), 0.261, r.last.taylor_d, level, r.seconds));
     for (force_pn, axial, transverse) in crate::membrane::stretch::MILLS_2004 {
         let s = crate::membrane::stretch::Stretch {
             force_pn,
@@ -411,14 +393,7 @@ pub fn membrane_cases(level: u32) -> Result<Vec<Case>, String> {
             ("axial", axial, s.axial_um),
             ("transverse", transverse, s.transverse_um),
         ] {
-            out.push(Case {
-                case: format!("optical tweezers, {force_pn} pN: {what} diameter, µm (Mills et al. 2004, mean)"),
-                reference,
-                computed,
-                relative_error: (computed / reference - 1.0).abs(),
-                level,
-                seconds: s.seconds,
-            });
+            out.push(Case::new(format!("optical tweezers, {force_pn} pN: {what} diameter, µm (Mills et al. 2004, mean)"), reference, computed, level, s.seconds));
         }
     }
     Ok(out)

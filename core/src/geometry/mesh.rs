@@ -203,6 +203,23 @@ impl TriMesh {
         g
     }
 
+    /// The vertices moved along the volume gradient, one Newton step toward the enclosed volume
+    /// `target` (a uniform normal displacement that restores a volume a time step or an iteration
+    /// has lost), and the largest displacement of any vertex.
+    pub fn volume_restored(&self, target: f64) -> (Vec<Vec3>, f64) {
+        let g = self.volume_gradient();
+        let g2: f64 = g.iter().map(|v| dot(*v, *v)).sum();
+        let s = (target - self.volume()) / g2;
+        let largest = g.iter().map(|v| norm(*v)).fold(0.0, f64::max) * s.abs();
+        let x = self
+            .vertices
+            .iter()
+            .zip(&g)
+            .map(|(x, v)| add(*x, scale(s, *v)))
+            .collect();
+        (x, largest)
+    }
+
     /// Total area Σ A_t, in length unit squared.
     pub fn area(&self) -> f64 {
         (0..self.n_triangles()).map(|t| self.face_area(t)).sum()

@@ -244,15 +244,8 @@ impl Stretch {
                 }
             }
             // Back to the rest volume along its gradient (one Newton step).
-            let moved = mesh.moved(x.clone())?;
-            let g = moved.volume_gradient();
-            let g2: f64 = g.iter().map(|gj| dot(*gj, *gj)).sum();
-            let s = (v0 - moved.volume()) / g2;
-            for (xj, gj) in x.iter_mut().zip(&g) {
-                for d in 0..3 {
-                    xj[d] += s * gj[d];
-                }
-            }
+            let (restored, _) = mesh.moved(x)?.volume_restored(v0);
+            x = restored;
             mesh = mesh.moved(x.clone())?;
             iterations += 1;
         }
