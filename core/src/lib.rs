@@ -9,6 +9,8 @@
 //!   free space, periodic boxes and the walled channel, the FFT wall operator, and closed-form
 //!   references.
 //! - [`membrane`]: in-plane membrane laws (Skalak, neo-Hookean) and their nodal forces on meshes.
+//! - [`scene`]: the simulations that produce the theory's inputs: one red blood cell lifting off the
+//!   wall, with the fidelity tiers.
 //! - [`linalg`]: a dense matrix with LU, and restarted GMRES.
 //! - [`theory`]: the flux-balance ("Boltzmann") theory of Qi & Shaqfeh (2017) that turns a lift law and
 //!   pair-collision displacement tables into RBC, platelet and sphere concentration profiles.
@@ -21,5 +23,6 @@ pub mod bim;
 pub mod geometry;
 pub mod linalg;
 pub mod membrane;
+pub mod scene;
 pub mod stokes;
 pub mod theory;

@@ -62,7 +62,6 @@ pub fn write_atomically(
     predictions: &[Prediction],
     summaries: &Value,
 ) -> io::Result<()> {
-    fs::create_dir_all(dir)?;
     let files = [
         ("profile.csv", profile_csv(prepared, predictions)),
         (
@@ -70,8 +69,15 @@ pub fn write_atomically(
             serde_json::to_string_pretty(summaries).expect("summary serializes") + "\n",
         ),
     ];
+    write_files_atomically(dir, &files)
+}
+
+/// Writes each (name, body) into `dir` (created if missing) through temporary files and renames, so
+/// that a failure leaves no partial file.
+pub fn write_files_atomically(dir: &Path, files: &[(&str, String)]) -> io::Result<()> {
+    fs::create_dir_all(dir)?;
     let mut staged = Vec::new();
-    for (name, body) in &files {
+    for (name, body) in files {
         let tmp = dir.join(format!(".{name}.tmp"));
         if let Err(e) = fs::write(&tmp, body) {
             for t in &staged {

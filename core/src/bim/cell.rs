@@ -66,7 +66,7 @@ pub enum CellError {
     },
     /// The step is unstable: the predictor and corrector velocities of Heun's method moved a vertex
     /// apart by more than [`UNSTABLE_FRACTION`] of the shortest rest edge (reduce `cfl`).
-    #[error("cell: step {step} (strain {strain:.4}): unstable: predictor and corrector part by {ratio:.3} of the shortest edge at vertex {vertex}; reduce cfl")]
+    #[error("cell: step {step} (strain {strain:.4}): unstable: predictor and corrector part by {ratio:.3} of the shortest edge at vertex {vertex}; reduce the step (cfl or dt)")]
     Unstable {
         /// The step that failed.
         step: usize,
@@ -76,6 +76,27 @@ pub enum CellError {
         vertex: usize,
         /// (dt/2)|u₁ − u₀| / h_min.
         ratio: f64,
+    },
+    /// The flow could not be evaluated at this step (a non-finite vertex or density, or two points
+    /// that coincide modulo the periodic box).
+    #[error("cell: step {step} (time {strain:.4}): flow: {source}")]
+    Flow {
+        /// The step that failed.
+        step: usize,
+        /// Time (γ̇t) at the start of that step.
+        strain: f64,
+        /// The cause.
+        source: crate::stokes::StokesError,
+    },
+    /// A linear solve of the implicit stages did not converge at this step.
+    #[error("cell: step {step} (time {strain:.4}): implicit stage: {source}")]
+    Solve {
+        /// The step that failed.
+        step: usize,
+        /// Time (γ̇t) at the start of that step.
+        strain: f64,
+        /// The cause.
+        source: crate::linalg::GmresError,
     },
     /// The moved mesh is no longer a valid surface (non-finite or degenerate) at this step.
     #[error("cell: step {step} (strain {strain:.4}): {source}")]
@@ -126,7 +147,31 @@ pub struct CellRun {
     pub strain: f64,
     /// Step factor of the stability estimate.
     pub cfl: f64,
+    /// The time integrator.
+    pub integrator: Integrator,
 }
+
+/// How a cell run steps in time.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "lowercase", tag = "method")]
+pub enum Integrator {
+    /// [`heun_step`], at dt = cfl · Ca · min(h Gs/Ks, h³/(8κ_b)).
+    Heun,
+    /// [`ros2_step`] with local mobility `mobility` (in a), at dt = min(`dt`, cfl · Ca · h³/(8κ_b)):
+    /// the area modulus no longer limits the step, bending still does.
+    Ros2 {
+        /// The local mobility m of the implicit stages, in a (µ = 1).
+        mobility: f64,
+        /// The largest step, in the run's time unit.
+        dt: f64,
+    },
+}
+
+/// The local mobility of [`Integrator::Ros2`] unless told otherwise, in a: with K_s the area modulus,
+/// the explicit remainder (single layer minus m) of a dilatation mode of wavenumber q is stable for
+/// dt ≤ 256 m Ca Gs/K_s at any q (its mobility 1/4q on a flat sheet), which for the cell's
+/// K_s = 100 µγ̇a is dt ≤ 2.56 m: m = 0.05 allows 0.1.
+pub const ROS2_MOBILITY: f64 = 0.05;
 
 /// The red blood cell's bending modulus, 3.3e-3 Gs a² (Qi & Shaqfeh 2017, §II.C).
 pub const RBC_BENDING: f64 = 3.3e-3;
@@ -147,6 +192,7 @@ impl CellRun {
             level,
             strain,
             cfl,
+            integrator: Integrator::Heun,
         }
     }
 
@@ -161,6 +207,7 @@ impl CellRun {
             level,
             strain,
             cfl,
+            integrator: Integrator::Heun,
         }
     }
 }
@@ -268,6 +315,14 @@ impl CellRun {
         if !(self.cfl.is_finite() && self.cfl > 0.0) {
             return bad("cfl", "must be a positive number");
         }
+        if let Integrator::Ros2 { mobility, dt } = self.integrator {
+            if !(mobility.is_finite() && mobility > 0.0) {
+                return bad("mobility", "must be a positive number");
+            }
+            if !(dt.is_finite() && dt > 0.0) {
+                return bad("dt", "must be a positive number");
+            }
+        }
         if !(1..=5).contains(&self.level) {
             return bad("level", "must be 1 to 5");
         }
@@ -291,19 +346,50 @@ impl CellRun {
 
     /// The fixed step of this run, for the rest mesh's shortest edge `h`.
     pub fn dt(&self, h: f64) -> f64 {
-        let mut limit = h * shear_over_area_modulus(self.law);
-        if self.bending > 0.0 {
-            limit = limit.min(h.powi(3) / (8.0 * self.bending));
+        let bending = if self.bending > 0.0 {
+            h.powi(3) / (8.0 * self.bending)
+        } else {
+            f64::INFINITY
+        };
+        match self.integrator {
+            Integrator::Heun => {
+                self.cfl * self.ca() * (h * shear_over_area_modulus(self.law)).min(bending)
+            }
+            Integrator::Ros2 { dt, .. } => dt.min(self.cfl * self.ca() * bending),
         }
-        self.cfl * self.ca() * limit
+    }
+
+    /// One step of this run's integrator.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &self,
+        mesh: &TriMesh,
+        dt: f64,
+        h_min: f64,
+        v0: f64,
+        step: usize,
+        time: f64,
+        force: &MembraneForce,
+        velocity: impl FnMut(&TriMesh) -> Result<Vec<Vec3>, CellError>,
+    ) -> Result<HeunStep, CellError> {
+        match self.integrator {
+            Integrator::Heun => heun_step(mesh, dt, h_min, v0, step, time, velocity),
+            Integrator::Ros2 { mobility, .. } => ros2_step(
+                mesh,
+                dt,
+                h_min,
+                v0,
+                step,
+                time,
+                force,
+                mobility / self.ca(),
+                velocity,
+            ),
+        }
     }
 
     fn rest_mesh(&self) -> Result<TriMesh, GeometryError> {
-        match self.shape {
-            Shape::Sphere => sphere(self.level, 1.0),
-            // Symmetry axis from z to y: (x, y, z) ↦ (x, −z, y), a proper rotation.
-            Shape::Rbc => rbc(self.level)?.mapped(|[x, y, z]| [x, -z, y]),
-        }
+        rest_shape(self.shape, self.level)
     }
 
     /// Runs the cell from its rest shape for the requested duration.
@@ -319,8 +405,7 @@ impl CellRun {
             strain: 0.0,
             source,
         })?;
-        let membrane = Membrane::new(&rest, self.law);
-        let rings = TwoRings::new(&rest);
+        let force = MembraneForce::new(&rest, self.law, self.bending);
         let (a0, v0) = (rest.area(), rest.volume());
         let h_min = rest.quality().min_edge;
         let dt0 = self.dt(h_min);
@@ -354,28 +439,11 @@ impl CellRun {
         for step in 0..steps {
             let strain = step as f64 * dt;
             let velocity = |mesh: &TriMesh| -> Result<Vec<Vec3>, CellError> {
-                let forces =
-                    membrane
-                        .forces(mesh.vertices())
-                        .map_err(|source| CellError::Membrane {
-                            step,
-                            strain,
-                            source,
-                        })?;
-                let areas = mesh.vertex_areas();
-                let mut density: Vec<Vec3> = forces
-                    .iter()
-                    .zip(&areas)
-                    .map(|(f, a)| f.map(|c| c / a))
-                    .collect();
-                if self.bending > 0.0 {
-                    let b = curvatures_by_fit_on(mesh, &rings).force;
-                    for ((d, n), bj) in density.iter_mut().zip(mesh.vertex_normals()).zip(&b) {
-                        for k in 0..3 {
-                            d[k] += self.bending * bj * n[k];
-                        }
-                    }
-                }
+                let density = force.density(mesh).map_err(|source| CellError::Membrane {
+                    step,
+                    strain,
+                    source,
+                })?;
                 let s = apply_local(mesh, &density);
                 let ca = self.ca();
                 let shear = f64::from(u8::from(self.background == Background::Shear));
@@ -386,46 +454,10 @@ impl CellRun {
                     .map(|(x, s)| [shear * x[2] + s[0] / ca, s[1] / ca, s[2] / ca])
                     .collect())
             };
-            let moved = |mesh: &TriMesh, x: Vec<Vec3>| {
-                mesh.moved(x).map_err(|source| CellError::Mesh {
-                    step,
-                    strain,
-                    source,
-                })
-            };
-            let u0 = velocity(&mesh)?;
-            let predictor: Vec<Vec3> = mesh
-                .vertices()
-                .iter()
-                .zip(&u0)
-                .map(|(x, u)| [0, 1, 2].map(|d| x[d] + dt * u[d]))
-                .collect();
-            let predicted = moved(&mesh, predictor)?;
-            let u1 = velocity(&predicted)?;
-            let (vertex, estimate) = u0
-                .iter()
-                .zip(&u1)
-                .map(|(a, b)| 0.5 * dt * norm(sub(*b, *a)))
-                .enumerate()
-                .fold((0, 0.0), |m, (k, e)| if e > m.1 { (k, e) } else { m });
-            max_estimate = max_estimate.max(estimate / h_min);
-            if estimate.is_nan() || estimate > UNSTABLE_FRACTION * h_min {
-                return Err(CellError::Unstable {
-                    step,
-                    strain,
-                    vertex,
-                    ratio: estimate / h_min,
-                });
-            }
-            let next: Vec<Vec3> = mesh
-                .vertices()
-                .iter()
-                .zip(u0.iter().zip(&u1))
-                .map(|(x, (a, b))| [0, 1, 2].map(|d| x[d] + 0.5 * dt * (a[d] + b[d])))
-                .collect();
-            let (restored, largest) = moved(&mesh, next)?.volume_restored(v0);
-            max_correction = max_correction.max(largest / h_min);
-            mesh = moved(&mesh, restored)?;
+            let next = self.step(&mesh, dt, h_min, v0, step, strain, &force, velocity)?;
+            max_estimate = max_estimate.max(next.estimate);
+            max_correction = max_correction.max(next.correction);
+            mesh = next.mesh;
             max_da = max_da.max((mesh.area() / a0 - 1.0).abs());
             max_dv = max_dv.max((mesh.volume() / v0 - 1.0).abs());
             if (step + 1) % sample_every == 0 || step + 1 == steps {
@@ -477,6 +509,295 @@ impl CellRun {
             history,
         })
     }
+}
+
+/// The rest mesh of `shape` at icosphere `level`, centred at the origin; the red blood cell with its
+/// symmetry axis along y.
+///
+/// # Errors
+/// A level out of range.
+pub fn rest_shape(shape: Shape, level: u32) -> Result<TriMesh, GeometryError> {
+    match shape {
+        Shape::Sphere => sphere(level, 1.0),
+        // Symmetry axis from z to y: (x, y, z) ↦ (x, −z, y), a proper rotation.
+        Shape::Rbc => rbc(level)?.mapped(|[x, y, z]| [x, -z, y]),
+    }
+}
+
+/// The force density a membrane exerts on the fluid at its vertices, f_j = F_j/A_j + κ_b b_j n_j
+/// (elastic nodal forces over the barycentric areas, Helfrich force along the vertex normal), with
+/// the rest-state setup (reference triangles, 2-ring stencils) done once.
+#[derive(Debug, Clone)]
+pub struct MembraneForce {
+    membrane: Membrane,
+    rings: TwoRings,
+    bending: f64,
+}
+
+impl MembraneForce {
+    /// The membrane of `law` with `rest` as its stress-free shape and bending modulus `bending`
+    /// (Gs a²; 0 for none).
+    pub fn new(rest: &TriMesh, law: Law, bending: f64) -> Self {
+        MembraneForce {
+            membrane: Membrane::new(rest, law),
+            rings: TwoRings::new(rest),
+            bending,
+        }
+    }
+
+    /// The density on the deformed `mesh` (same connectivity as the rest mesh), in Gs/a.
+    ///
+    /// # Errors
+    /// An inverted or degenerate triangle.
+    pub fn density(&self, mesh: &TriMesh) -> Result<Vec<Vec3>, MembraneError> {
+        let forces = self.membrane.forces(mesh.vertices())?;
+        let areas = mesh.vertex_areas();
+        let mut density: Vec<Vec3> = forces
+            .iter()
+            .zip(&areas)
+            .map(|(f, a)| f.map(|c| c / a))
+            .collect();
+        if self.bending > 0.0 {
+            let b = curvatures_by_fit_on(mesh, &self.rings).force;
+            for ((d, n), bj) in density.iter_mut().zip(mesh.vertex_normals()).zip(&b) {
+                for k in 0..3 {
+                    d[k] += self.bending * bj * n[k];
+                }
+            }
+        }
+        Ok(density)
+    }
+
+    /// The directional derivative of the elastic nodal forces F at `x` along `v`, by central
+    /// differences with a step of 1e-6 of the largest component of `v` relative to `scale` (a length
+    /// of the mesh): the in-plane stiffness that [`ros2_step`] treats implicitly.
+    ///
+    /// # Errors
+    /// An inverted triangle at one of the two perturbed states.
+    pub fn elastic_derivative(
+        &self,
+        x: &[Vec3],
+        v: &[Vec3],
+        scale: f64,
+    ) -> Result<Vec<Vec3>, MembraneError> {
+        let vmax = v
+            .iter()
+            .flat_map(|w| w.iter().map(|c| c.abs()))
+            .fold(0.0, f64::max);
+        if vmax == 0.0 {
+            return Ok(vec![[0.0; 3]; x.len()]);
+        }
+        let eps = 1e-6 * scale / vmax;
+        let shifted = |sign: f64| -> Vec<Vec3> {
+            x.iter()
+                .zip(v)
+                .map(|(p, w)| [0, 1, 2].map(|d| p[d] + sign * eps * w[d]))
+                .collect()
+        };
+        let plus = self.membrane.forces(&shifted(1.0))?;
+        let minus = self.membrane.forces(&shifted(-1.0))?;
+        Ok(plus
+            .iter()
+            .zip(&minus)
+            .map(|(a, b)| [0, 1, 2].map(|d| (a[d] - b[d]) / (2.0 * eps)))
+            .collect())
+    }
+}
+
+/// The outcome of one [`heun_step`].
+#[derive(Debug, Clone)]
+pub struct HeunStep {
+    /// The mesh after the step, its volume restored.
+    pub mesh: TriMesh,
+    /// Heun's error estimate (dt/2)·max|u₁ − u₀| over the shortest rest edge.
+    pub estimate: f64,
+    /// The largest displacement of the volume restoration over the shortest rest edge.
+    pub correction: f64,
+}
+
+/// One step of Heun's method for vertices moving with `velocity`, then the volume restored to `v0`
+/// along ∂V/∂x: the step every cell run takes (this module's documentation). `step` and `time`
+/// name the step in errors; `h_min` is the shortest rest edge.
+///
+/// # Errors
+/// What `velocity` returns; [`CellError::Unstable`] when the estimate exceeds
+/// [`UNSTABLE_FRACTION`]; [`CellError::Mesh`] when a moved mesh is not a valid surface.
+pub fn heun_step(
+    mesh: &TriMesh,
+    dt: f64,
+    h_min: f64,
+    v0: f64,
+    step: usize,
+    time: f64,
+    mut velocity: impl FnMut(&TriMesh) -> Result<Vec<Vec3>, CellError>,
+) -> Result<HeunStep, CellError> {
+    let u0 = velocity(mesh)?;
+    let predictor: Vec<Vec3> = mesh
+        .vertices()
+        .iter()
+        .zip(&u0)
+        .map(|(x, u)| [0, 1, 2].map(|d| x[d] + dt * u[d]))
+        .collect();
+    let u1 = velocity(&moved_mesh(mesh, predictor, step, time)?)?;
+    let displacement: Vec<Vec3> = u0
+        .iter()
+        .zip(&u1)
+        .map(|(a, b)| [0, 1, 2].map(|d| 0.5 * dt * (a[d] + b[d])))
+        .collect();
+    let estimates = u0
+        .iter()
+        .zip(&u1)
+        .map(|(a, b)| 0.5 * dt * norm(sub(*b, *a)));
+    accept_step(mesh, &displacement, estimates, h_min, v0, step, time)
+}
+
+/// `mesh` with its vertices at `x`, or the typed error naming the step.
+fn moved_mesh(mesh: &TriMesh, x: Vec<Vec3>, step: usize, time: f64) -> Result<TriMesh, CellError> {
+    mesh.moved(x).map_err(|source| CellError::Mesh {
+        step,
+        strain: time,
+        source,
+    })
+}
+
+/// The end of every step: [`CellError::Unstable`] if a vertex's error estimate exceeds
+/// [`UNSTABLE_FRACTION`] of the shortest rest edge `h_min`, otherwise the vertices moved by
+/// `displacement` and the volume restored to `v0`.
+fn accept_step(
+    mesh: &TriMesh,
+    displacement: &[Vec3],
+    estimates: impl Iterator<Item = f64>,
+    h_min: f64,
+    v0: f64,
+    step: usize,
+    time: f64,
+) -> Result<HeunStep, CellError> {
+    let (vertex, estimate) =
+        estimates.enumerate().fold(
+            (0, 0.0),
+            |m, (k, e)| if e > m.1 || e.is_nan() { (k, e) } else { m },
+        );
+    if estimate.is_nan() || estimate > UNSTABLE_FRACTION * h_min {
+        return Err(CellError::Unstable {
+            step,
+            strain: time,
+            vertex,
+            ratio: estimate / h_min,
+        });
+    }
+    let next: Vec<Vec3> = mesh
+        .vertices()
+        .iter()
+        .zip(displacement)
+        .map(|(x, d)| [0, 1, 2].map(|k| x[k] + d[k]))
+        .collect();
+    let (restored, largest) = moved_mesh(mesh, next, step, time)?.volume_restored(v0);
+    Ok(HeunStep {
+        mesh: moved_mesh(mesh, restored, step, time)?,
+        estimate: estimate / h_min,
+        correction: largest / h_min,
+    })
+}
+
+/// γ = 1 + 1/√2 of the ROS2 method.
+pub const ROS2_GAMMA: f64 = 1.0 + std::f64::consts::FRAC_1_SQRT_2;
+
+/// Relative residual at which the linear solves of [`ros2_step`] stop.
+pub const ROS2_SOLVE_TOLERANCE: f64 = 1e-6;
+
+/// One step of the two-stage Rosenbrock W-method ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999):
+///
+/// W k₁ = u(x_n),  W k₂ = u(x_n + dt k₁) − 2 k₁,  x_{n+1} = x_n + (3/2) dt k₁ + (1/2) dt k₂,
+///
+/// with W = I − γ dt J̃ and γ = 1 + 1/√2. A W-method is second order for any matrix J̃; here J̃ is the
+/// stiff part of the velocity's Jacobian in a local approximation: J̃ v = (m/Ca)·A_j⁻¹·(∂F/∂x · v)_j,
+/// the in-plane elastic forces F carried by a local mobility m (`mobility_over_ca` = m/Ca) instead of
+/// the single layer. The in-plane area-dilatation modes, whose relaxation limits an explicit step to
+/// dt ∝ h µ/K_s, are then damped by the implicit stages, and the step is limited by accuracy and by
+/// bending. Each W solve is matrix-free GMRES to [`ROS2_SOLVE_TOLERANCE`], with
+/// [`MembraneForce::elastic_derivative`] for ∂F/∂x·v. The volume is restored as in [`heun_step`];
+/// the error estimate is (dt/2)·max|k₁ + k₂| (the distance to the embedded first-order solution
+/// x_n + dt k₁).
+///
+/// # Errors
+/// What `velocity` returns; a failed solve or an inverted triangle at a perturbed state
+/// ([`CellError::Membrane`]); [`CellError::Unstable`] and [`CellError::Mesh`] as in [`heun_step`].
+#[allow(clippy::too_many_arguments)]
+pub fn ros2_step(
+    mesh: &TriMesh,
+    dt: f64,
+    h_min: f64,
+    v0: f64,
+    step: usize,
+    time: f64,
+    force: &MembraneForce,
+    mobility_over_ca: f64,
+    mut velocity: impl FnMut(&TriMesh) -> Result<Vec<Vec3>, CellError>,
+) -> Result<HeunStep, CellError> {
+    let x = mesh.vertices();
+    let areas = mesh.vertex_areas();
+    let failed = std::cell::Cell::new(None);
+    let c = ROS2_GAMMA * dt * mobility_over_ca;
+    let apply = |v: &[f64], out: &mut [f64]| {
+        let w: Vec<Vec3> = v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+        match force.elastic_derivative(x, &w, h_min) {
+            Ok(df) => {
+                for (j, (o, d)) in out.chunks_mut(3).zip(&df).enumerate() {
+                    for k in 0..3 {
+                        o[k] = w[j][k] - c * d[k] / areas[j];
+                    }
+                }
+            }
+            Err(e) => {
+                failed.set(Some(e));
+                out.copy_from_slice(v);
+            }
+        }
+    };
+    let solve = |rhs: &[Vec3]| -> Result<Vec<Vec3>, CellError> {
+        let b: Vec<f64> = rhs.iter().flatten().copied().collect();
+        let result = crate::linalg::gmres(apply, &b, ROS2_SOLVE_TOLERANCE, 60, 600);
+        if let Some(source) = failed.take() {
+            return Err(CellError::Membrane {
+                step,
+                strain: time,
+                source,
+            });
+        }
+        let (k, its) = result.map_err(|e| CellError::Solve {
+            step,
+            strain: time,
+            source: e,
+        })?;
+        if std::env::var_os("HEMOFLUX_TRACE_SOLVES").is_some() {
+            eprintln!("ros2 solve: {its} iterations");
+        }
+        Ok(k.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
+    };
+    let u0 = velocity(mesh)?;
+    let k1 = solve(&u0)?;
+    let stage: Vec<Vec3> = x
+        .iter()
+        .zip(&k1)
+        .map(|(p, k)| [0, 1, 2].map(|d| p[d] + dt * k[d]))
+        .collect();
+    let u1 = velocity(&moved_mesh(mesh, stage, step, time)?)?;
+    let rhs: Vec<Vec3> = u1
+        .iter()
+        .zip(&k1)
+        .map(|(u, k)| [0, 1, 2].map(|d| u[d] - 2.0 * k[d]))
+        .collect();
+    let k2 = solve(&rhs)?;
+    let displacement: Vec<Vec3> = k1
+        .iter()
+        .zip(&k2)
+        .map(|(a, b)| [0, 1, 2].map(|d| dt * (1.5 * a[d] + 0.5 * b[d])))
+        .collect();
+    let estimates = k1
+        .iter()
+        .zip(&k2)
+        .map(|(a, b)| 0.5 * dt * norm([0, 1, 2].map(|d| a[d] + b[d])));
+    accept_step(mesh, &displacement, estimates, h_min, v0, step, time)
 }
 
 /// Small-deformation theory (Barthès-Biesel & Rallison 1981): D = (5/8)(3 + Gs/Ks) Ca_G, so

@@ -92,6 +92,7 @@ fn a_resting_cell_keeps_its_shape_without_bending_and_creeps_with_it() {
             level: 2,
             strain: 1.0,
             cfl: DEFAULT_CFL,
+            integrator: super::cell::Integrator::Heun,
         }
         .run()
         .unwrap()
@@ -119,4 +120,55 @@ fn a_cell_in_shear_keeps_area_and_volume() {
     );
     assert!(r.max_area_change < 5e-3 && r.max_volume_change < 1e-9);
     assert!(r.last.taylor_d > 0.0 && r.last.taylor_d.is_finite());
+}
+
+/// The ROS2 W-method on the stiff membrane: a Skalak capsule with C = 50 (area modulus 101 Gs) at
+/// Ca = 0.1, where Heun's step is 1.1e-3 at level 1. With a vanishing mobility ROS2 is Heun's
+/// method (W = I, so k₁ = u₀ and x + (3/2)dt k₁ + (1/2)dt k₂ = x + (dt/2)(u₀ + u₁)). With the
+/// default mobility it runs stably at 23 times Heun's step, where Heun itself stops as unstable;
+/// its D lies above Heun's by an amount that falls with the step but slowly (order reduction: the
+/// area modes are slaved to the shear deformation and the approximate W tracks their moving
+/// equilibrium to first order). Measured, level 1, strain 1.5: Heun 0.097481; ROS2 at dt 0.025,
+/// 0.01, 0.004: 0.099045 (+1.6 %), 0.098653 (+1.2 %), 0.098160 (+0.7 %). On level 2 over 4 strain
+/// units (docs/membrane.md) the gap is 0.5 % at dt 0.02 and 0.08 % at 0.00125.
+#[test]
+fn ros2_steps_the_stiff_membrane_far_beyond_the_explicit_limit() {
+    use super::cell::{Integrator, ROS2_MOBILITY};
+    let law = Law::Skalak { gs: 1.0, c: 50.0 };
+    let base = CellRun::capsule(law, 0.1, 1, 1.5, DEFAULT_CFL);
+    let heun = base.run().unwrap();
+    let ros2 = |mobility: f64, dt: f64| {
+        CellRun {
+            integrator: Integrator::Ros2 { mobility, dt },
+            ..base
+        }
+        .run()
+        .unwrap()
+    };
+    let same_as_heun = ros2(1e-12, heun.dt);
+    let gap = (same_as_heun.last.taylor_d - heun.last.taylor_d).abs();
+    assert_eq!(same_as_heun.steps, heun.steps);
+    assert!(gap < 1e-10, "ROS2 with m → 0 is Heun: {gap:e}");
+    let (coarse, fine) = (ros2(ROS2_MOBILITY, 0.025), ros2(ROS2_MOBILITY, 0.01));
+    let explicit = CellRun {
+        cfl: DEFAULT_CFL * 0.025 / heun.dt,
+        ..base
+    }
+    .run();
+    let rel = |r: &CellReport| r.last.taylor_d / heun.last.taylor_d - 1.0;
+    eprintln!(
+        "Heun dt {:.2e}: D {:.6} ({} steps); ROS2 dt 0.025: D {:.6} ({:+.2e}); dt 0.01: {:.6} ({:+.2e}); Heun at dt 0.025: {:?}",
+        heun.dt, heun.last.taylor_d, heun.steps, coarse.last.taylor_d, rel(&coarse), fine.last.taylor_d, rel(&fine), explicit.as_ref().err()
+    );
+    assert!(0.025 / heun.dt > 20.0);
+    assert!(
+        rel(&coarse).abs() < 0.02,
+        "ROS2 D off by {:e}",
+        rel(&coarse)
+    );
+    assert!(
+        rel(&fine).abs() < rel(&coarse).abs(),
+        "no convergence in dt"
+    );
+    assert!(matches!(explicit, Err(CellError::Unstable { .. })));
 }

@@ -5,6 +5,7 @@
 //! [`crate::stokes`], meshes from [`crate::geometry`]; nothing here knows about scenes or the theory.
 
 pub mod cell;
+pub mod channel;
 pub mod coupling;
 pub mod periodic;
 pub mod quadrature;
@@ -16,6 +17,8 @@ pub mod wall;
 
 #[cfg(test)]
 mod cell_tests;
+#[cfg(test)]
+mod channel_tests;
 #[cfg(test)]
 mod tests;
 #[cfg(test)]

@@ -130,15 +130,12 @@ pub fn apply_periodic(
     Ok(u)
 }
 
-/// The rows of [`apply_local`]: with `vertex_rule`, the free-space vertex rule plus the local
-/// correction, otherwise the local correction alone.
-fn local_rows(mesh: &TriMesh, f: &[Vec3], vertex_rule: bool) -> Vec<Vec3> {
-    let n = mesh.n_vertices();
-    let xs = mesh.vertices();
-    let areas = mesh.vertex_areas();
-    let tris = mesh.triangles();
-    // Per triangle: vertices, centroid, area / 3 and the squared near radius.
-    let geometry: Vec<([Vec3; 3], Vec3, f64, f64)> = (0..mesh.n_triangles())
+/// Per triangle of `mesh`: its vertices, centroid, a third of its area and the squared radius within
+/// which a target gets the accurate rule ([`LOCAL_RADIUS`] longest edges).
+type NearGeometry = Vec<([Vec3; 3], Vec3, f64, f64)>;
+
+fn near_geometry(mesh: &TriMesh) -> NearGeometry {
+    (0..mesh.n_triangles())
         .map(|t| {
             let v = mesh.triangle_vertices(t);
             let c = [0, 1, 2].map(|d| (v[0][d] + v[1][d] + v[2][d]) / 3.0);
@@ -147,48 +144,53 @@ fn local_rows(mesh: &TriMesh, f: &[Vec3], vertex_rule: bool) -> Vec<Vec3> {
                 .fold(0.0, f64::max);
             (v, c, mesh.face_area(t) / 3.0, (LOCAL_RADIUS * edge).powi(2))
         })
-        .collect();
-    let row = |i: usize| -> Vec3 {
-        let x = xs[i];
-        let mut u = [0.0; 3];
-        let mut add = |w: f64, y: Vec3, fy: Vec3| {
-            let s = stokeslet(sub(x, y));
-            for a in 0..3 {
-                u[a] += w * (s[a][0] * fy[0] + s[a][1] * fy[1] + s[a][2] * fy[2]);
-            }
-        };
-        if vertex_rule {
-            for j in 0..n {
-                if j != i {
-                    add(areas[j], xs[j], f[j]);
-                }
-            }
+        .collect()
+}
+
+/// 8π times the local correction at `x`: over the triangles within their near radius of `x` (and
+/// those touching vertex `own`, when `x` is that vertex), the accurate integral of the linear density
+/// minus the vertex rule's share of that triangle.
+fn correction_at(
+    mesh: &TriMesh,
+    geometry: &NearGeometry,
+    f: &[Vec3],
+    x: Vec3,
+    own: Option<usize>,
+    u: &mut Vec3,
+) {
+    let xs = mesh.vertices();
+    let mut add = |w: f64, y: Vec3, fy: Vec3| {
+        let s = stokeslet(sub(x, y));
+        for a in 0..3 {
+            u[a] += w * (s[a][0] * fy[0] + s[a][1] * fy[1] + s[a][2] * fy[2]);
         }
-        for (t, tri) in tris.iter().enumerate() {
-            let (v, c, third, r2) = &geometry[t];
-            let d = sub(*c, x);
-            let singular = tri.iter().position(|&k| k == i);
-            if singular.is_none() && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > *r2 {
-                continue;
-            }
-            // Replace this triangle's share of the vertex rule by the accurate integral.
-            for &k in tri {
-                if k != i {
-                    add(-third, xs[k], f[k]);
-                }
-            }
-            for p in rule(v, x, singular, NEAR_DEPTH) {
-                let mut fy = [0.0; 3];
-                for (b, &k) in tri.iter().enumerate() {
-                    for e in 0..3 {
-                        fy[e] += p.bary[b] * f[k][e];
-                    }
-                }
-                add(p.w, p.x, fy);
-            }
-        }
-        u.map(|c| c / (8.0 * PI))
     };
+    for (t, tri) in mesh.triangles().iter().enumerate() {
+        let (v, c, third, r2) = &geometry[t];
+        let d = sub(*c, x);
+        let singular = own.and_then(|i| tri.iter().position(|&k| k == i));
+        if singular.is_none() && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > *r2 {
+            continue;
+        }
+        for &k in tri {
+            if Some(k) != own {
+                add(-third, xs[k], f[k]);
+            }
+        }
+        for p in rule(v, x, singular, NEAR_DEPTH) {
+            let mut fy = [0.0; 3];
+            for (b, &k) in tri.iter().enumerate() {
+                for e in 0..3 {
+                    fy[e] += p.bary[b] * f[k][e];
+                }
+            }
+            add(p.w, p.x, fy);
+        }
+    }
+}
+
+/// Evaluates `row(k)` for k < n on all available cores, in a fixed assignment of rows to threads.
+pub(crate) fn rows_in_parallel(n: usize, row: impl Fn(usize) -> Vec3 + Sync) -> Vec<Vec3> {
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
     let chunk = n.div_ceil(threads).max(1);
     let mut out = vec![[0.0; 3]; n];
@@ -203,6 +205,70 @@ fn local_rows(mesh: &TriMesh, f: &[Vec3], vertex_rule: bool) -> Vec<Vec3> {
         }
     });
     out
+}
+
+/// The rows of [`apply_local`]: with `vertex_rule`, the free-space vertex rule plus the local
+/// correction, otherwise the local correction alone.
+pub(crate) fn local_rows(mesh: &TriMesh, f: &[Vec3], vertex_rule: bool) -> Vec<Vec3> {
+    let n = mesh.n_vertices();
+    let xs = mesh.vertices();
+    let areas = mesh.vertex_areas();
+    let geometry = near_geometry(mesh);
+    rows_in_parallel(n, |i| {
+        let x = xs[i];
+        let mut u = [0.0; 3];
+        if vertex_rule {
+            for j in 0..n {
+                if j != i {
+                    let s = stokeslet(sub(x, xs[j]));
+                    for a in 0..3 {
+                        u[a] +=
+                            areas[j] * (s[a][0] * f[j][0] + s[a][1] * f[j][1] + s[a][2] * f[j][2]);
+                    }
+                }
+            }
+        }
+        correction_at(mesh, &geometry, f, x, Some(i), &mut u);
+        u.map(|c| c / (8.0 * PI))
+    })
+}
+
+/// The free-space local correction of the single layer of `mesh` (vertex densities `f`) at points off
+/// the surface: at each target, over the triangles within [`LOCAL_RADIUS`] of their longest edges, the
+/// accurate integral (near-singular subdivision) minus the vertex rule's share of them, 1/8π
+/// included; zero at targets far from every triangle. Added to a vertex-rule sum (free-space or
+/// periodic, whose smooth remainder the vertex rule carries) it gives the accurate single layer near
+/// the surface. Targets are taken as given: the caller chooses the periodic image.
+///
+/// # Panics
+/// If `f` does not have one value per vertex.
+#[track_caller]
+pub fn near_correction(mesh: &TriMesh, f: &[Vec3], targets: &[Vec3]) -> Vec<Vec3> {
+    assert_eq!(
+        f.len(),
+        mesh.n_vertices(),
+        "single_layer::near_correction: one density value per vertex"
+    );
+    let geometry = near_geometry(mesh);
+    let reach = geometry.iter().map(|g| g.3).fold(0.0, f64::max).sqrt();
+    let (lo, hi) = mesh.vertices().iter().fold(
+        ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+        |(lo, hi), x| {
+            (
+                [0, 1, 2].map(|d| lo[d].min(x[d])),
+                [0, 1, 2].map(|d| hi[d].max(x[d])),
+            )
+        },
+    );
+    let near = |x: &Vec3| (0..3).all(|d| x[d] >= lo[d] - reach && x[d] <= hi[d] + reach);
+    rows_in_parallel(targets.len(), |k| {
+        let x = targets[k];
+        let mut u = [0.0; 3];
+        if near(&x) {
+            correction_at(mesh, &geometry, f, x, None, &mut u);
+        }
+        u.map(|c| c / (8.0 * PI))
+    })
 }
 
 /// The operator as a dense 3N × 3N matrix, rows and columns ordered (vertex, component). Cost:

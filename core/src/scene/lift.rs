@@ -1,0 +1,613 @@
+//! One red blood cell lifting off the wall in pressure-driven flow (seed §II.D and §III.A; DESIGN.md
+//! §4): the source of the theory's lift law u_lift = ξ γ̇0(z)/z^α (seed eq. 12).
+//!
+//! The cell starts from its rest shape with its centroid at (L_x/2, L_y/2, z0) in the periodic channel
+//! (L_x, L_y, L_z) whose wall z = 0 ≡ L_z is the wall grid of [`crate::bim::wall`]; the background is
+//! the undisturbed Poiseuille flow u∞ = z(L_z − z)/L_z e_x (lengths in a, time in 1/γ̇c, so the wall
+//! shear rate is 1 and the local one γ̇0(z) = |1 − 2z/L_z|). The membrane is the seed's: Skalak with
+//! area modulus 100 µγ̇c a, bending 3.3e-3 Es a² ([`CellRun::rbc_in_shear`]), at viscosity ratio 1,
+//! so the vertices move with u∞ + (1/Ca) u_ch[f] ([`crate::bim::channel`]), stepped by
+//! [`heun_step`] with the membrane's stability estimate at the tier's step factor.
+//!
+//! Orientation at release ([`Orientation`]): by default the symmetry axis lies along the vorticity
+//! (y), so the rim turns in the flow–gradient plane as in unbounded shear and the cell reaches
+//! 1.38 a from its centroid toward the wall; a cell released closer than that lies flat
+//! ([`Orientation::WallNormal`], half-thickness 0.46 a).
+//!
+//! The run stops when the centroid reaches `z_stop` (default L_z/2 − 1/2) or t* = ∫γ̇0 dt (seed eq.
+//! 11, γ̇0 at the centroid, trapezoidal in time) reaches `t_star_max`. The trajectory is sampled every
+//! quarter time unit; ξ and α are fitted to z(t*) after the release transient ([`fit_lift`]).
+
+#![allow(clippy::needless_range_loop)] // 3 × 3 normal equations, indexed together
+
+use std::time::Instant;
+
+use crate::bim::cell::{rest_shape, CellError, CellRun, MembraneForce, Shape};
+use crate::bim::channel::Channel;
+use crate::bim::wall::{WallCache, WallError};
+use crate::geometry::mesh::TriMesh;
+use crate::geometry::vec3::Vec3;
+use crate::stokes::{PeriodicBox, StokesError};
+
+use super::{Fidelity, Tier};
+
+/// The box's in-plane sides (seed §II.D).
+pub const DEFAULT_LATERAL: [f64; 2] = [32.0, 9.0];
+
+/// Samples with t* below this are the release transient and are left out of the fit.
+pub const FIT_SKIP_T_STAR: f64 = 2.0;
+
+/// How the cell's symmetry axis points at release.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Orientation {
+    /// Along the vorticity (y).
+    Vorticity,
+    /// Along the wall normal (z): the cell lies flat on the wall.
+    WallNormal,
+}
+
+/// One lift run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiftRun {
+    /// Channel height L_z, in a.
+    pub lz: f64,
+    /// Capillary number µγ̇c a/Es.
+    pub ca: f64,
+    /// Initial centroid height above the wall, in a.
+    pub z0: f64,
+    /// The numerical tier.
+    pub fidelity: Fidelity,
+    /// Orientation at release.
+    pub orientation: Orientation,
+    /// Stop when the centroid reaches this height (default L_z/2 − 1/2).
+    pub z_stop: Option<f64>,
+    /// Stop at this t*.
+    pub t_star_max: f64,
+    /// A largest step replacing the tier's (for convergence studies), in 1/γ̇c.
+    pub dt: Option<f64>,
+}
+
+impl LiftRun {
+    /// A run at the tier's parameters, stopping at L_z/2 − 1/2 or t* = 400.
+    pub fn new(lz: f64, ca: f64, z0: f64, fidelity: Fidelity) -> Self {
+        LiftRun {
+            lz,
+            ca,
+            z0,
+            fidelity,
+            orientation: Orientation::Vorticity,
+            z_stop: None,
+            t_star_max: 400.0,
+            dt: None,
+        }
+    }
+}
+
+/// Why a lift run did not start or did not finish.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LiftError {
+    /// An input is out of range; nothing was run.
+    #[error("lift: {field}: {reason}")]
+    Input {
+        /// The offending input.
+        field: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The wall could not be built.
+    #[error("lift: {0}")]
+    Wall(#[from] WallError),
+    /// The particle-mesh sums could not be set up.
+    #[error("lift: setup: {0}")]
+    Setup(#[from] StokesError),
+    /// The cell failed at a step (membrane, stability, mesh or flow).
+    #[error("lift: {0}")]
+    Cell(#[from] CellError),
+    /// A vertex reached the wall.
+    #[error("lift: step {step} (t {time:.4}): wall penetration: vertex {vertex} at z = {z:.4e}")]
+    WallPenetration {
+        /// The step that ended in the wall.
+        step: usize,
+        /// Time at its end.
+        time: f64,
+        /// The vertex.
+        vertex: usize,
+        /// Its height (≤ 0 or ≥ L_z).
+        z: f64,
+    },
+}
+
+/// Why a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LiftStop {
+    /// The centroid reached `z_stop`.
+    Height,
+    /// t* reached `t_star_max`.
+    TStar,
+}
+
+/// The cell at one time.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LiftSample {
+    /// Time, in 1/γ̇c.
+    pub t: f64,
+    /// t* = ∫γ̇0 dt (seed eq. 11).
+    pub t_star: f64,
+    /// Centroid height, in a.
+    pub z: f64,
+    /// Smallest vertex height (the gap to the wall), in a.
+    pub gap: f64,
+    /// A/A₀ − 1.
+    pub area_change: f64,
+    /// V/V₀ − 1.
+    pub volume_change: f64,
+}
+
+/// What a lift run produced.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LiftReport {
+    /// ξ of seed eq. 12 (`None` when too few samples follow the transient).
+    pub xi: Option<f64>,
+    /// α of seed eq. 12.
+    pub alpha: Option<f64>,
+    /// Root-mean-square residual of the fit in z, in a.
+    pub fit_rms: Option<f64>,
+    /// Final centroid height.
+    pub z_final: f64,
+    /// Final time.
+    pub t_final: f64,
+    /// Final t*.
+    pub t_star_final: f64,
+    /// Why the run ended.
+    pub stop: LiftStop,
+    /// Steps taken.
+    pub steps: usize,
+    /// The step, in 1/γ̇c.
+    pub dt: f64,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Largest |A/A₀ − 1| over the run.
+    pub area_drift: f64,
+    /// Largest |V/V₀ − 1| over the run.
+    pub volume_drift: f64,
+    /// Smallest gap between a vertex and the wall over the run.
+    pub min_gap: f64,
+    /// Largest Heun error estimate over the shortest rest edge.
+    pub max_step_estimate: f64,
+    /// The tier's parameters (with the step factor used).
+    pub tier: Tier,
+    /// Membrane vertices.
+    pub vertices: usize,
+    /// Wall nodes.
+    pub wall_nodes: usize,
+    /// The sampled trajectory.
+    pub trajectory: Vec<LiftSample>,
+}
+
+/// γ̇0(z) = |1 − 2z/L_z|, the undisturbed local shear rate.
+pub fn local_shear_rate(z: f64, lz: f64) -> f64 {
+    (1.0 - 2.0 * z / lz).abs()
+}
+
+impl LiftRun {
+    fn bad(field: &'static str, reason: impl Into<String>) -> LiftError {
+        LiftError::Input {
+            field,
+            reason: reason.into(),
+        }
+    }
+
+    fn tier(&self) -> Tier {
+        let mut tier = self.fidelity.tier();
+        if let Some(dt) = self.dt {
+            tier.dt = dt;
+        }
+        tier
+    }
+
+    fn rest(&self, level: u32) -> Result<TriMesh, LiftError> {
+        let shape =
+            rest_shape(Shape::Rbc, level).map_err(|e| Self::bad("fidelity", e.to_string()))?;
+        Ok(match self.orientation {
+            Orientation::Vorticity => shape,
+            // Back from y to z: (x, y, z) ↦ (x, z, −y).
+            Orientation::WallNormal => shape
+                .mapped(|[x, y, z]| [x, z, -y])
+                .map_err(|e| Self::bad("orientation", e.to_string()))?,
+        })
+    }
+
+    fn z_stop(&self) -> f64 {
+        self.z_stop.unwrap_or(0.5 * self.lz - 0.5)
+    }
+
+    fn check(&self, rest: &TriMesh) -> Result<(), LiftError> {
+        if !(self.lz.is_finite() && (4.0..=100.0).contains(&self.lz)) {
+            return Err(Self::bad("lz", "must be between 4 and 100"));
+        }
+        if !(self.ca.is_finite() && self.ca > 0.0 && self.ca <= 20.0) {
+            return Err(Self::bad("ca", "must be positive and at most 20"));
+        }
+        let reach = rest
+            .vertices()
+            .iter()
+            .map(|x| x[2].abs())
+            .fold(0.0, f64::max);
+        if !(self.z0.is_finite() && self.z0 - reach >= 0.05) {
+            return Err(Self::bad(
+                "z0",
+                format!(
+                    "{} puts the cell within 0.05 a of the wall (it reaches {reach:.3} a from its centroid in this orientation)",
+                    self.z0
+                ),
+            ));
+        }
+        let stop = self.z_stop();
+        if !(stop.is_finite() && stop > 0.0 && stop <= 0.5 * self.lz) {
+            return Err(Self::bad(
+                "z_stop",
+                format!("{stop} must lie in (0, L_z/2]"),
+            ));
+        }
+        if self.z0 >= stop {
+            return Err(Self::bad(
+                "z0",
+                format!("{} must lie below the stop height {stop}", self.z0),
+            ));
+        }
+        if !(self.t_star_max.is_finite() && self.t_star_max > 0.0 && self.t_star_max <= 1e4) {
+            return Err(Self::bad(
+                "t_star_max",
+                "must be positive and at most 10000",
+            ));
+        }
+        if let Some(dt) = self.dt {
+            if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
+                return Err(Self::bad("dt", "must be positive and at most 1"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs the cell, taking the wall from `walls` (built on first use for this box and tier).
+    ///
+    /// # Errors
+    /// Bad input before anything runs; during the run, the step and cause of a failure.
+    pub fn run(&self, walls: &WallCache) -> Result<LiftReport, LiftError> {
+        self.run_with_progress(walls, &|_| {})
+    }
+
+    /// [`LiftRun::run`], calling `progress` with every trajectory sample as it is taken.
+    ///
+    /// # Errors
+    /// As [`LiftRun::run`].
+    pub fn run_with_progress(
+        &self,
+        walls: &WallCache,
+        progress: &dyn Fn(&LiftSample),
+    ) -> Result<LiftReport, LiftError> {
+        let tier = self.tier();
+        let rest = self.rest(tier.level)?;
+        self.check(&rest)?;
+        let t0 = Instant::now();
+        let [lx, ly] = DEFAULT_LATERAL;
+        let lz = self.lz;
+        let bx = PeriodicBox::new([lx, ly, lz])?;
+        let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
+        let wall_nodes = wall.nodes().len();
+        let channel = Channel::new(wall, tier.tolerance, rest.n_vertices())?;
+        let cell = CellRun {
+            integrator: tier.integrator(),
+            ..CellRun::rbc_in_shear(self.ca, tier.level, 1.0, tier.cfl)
+        };
+        let force = MembraneForce::new(&rest, cell.law, cell.bending);
+        let h_min = rest.quality().min_edge;
+        let dt = cell.dt(h_min);
+        let (a0, v0) = (rest.area(), rest.volume());
+        let mut mesh = rest.translated([0.5 * lx, 0.5 * ly, self.z0]);
+        let sample_every = ((0.25 / dt).round() as usize).max(1);
+        let sample = |mesh: &TriMesh, t: f64, t_star: f64| LiftSample {
+            t,
+            t_star,
+            z: mesh.centroid()[2],
+            gap: mesh
+                .vertices()
+                .iter()
+                .map(|x| x[2])
+                .fold(f64::INFINITY, f64::min),
+            area_change: mesh.area() / a0 - 1.0,
+            volume_change: mesh.volume() / v0 - 1.0,
+        };
+        let mut trajectory = vec![sample(&mesh, 0.0, 0.0)];
+        let (mut t, mut t_star) = (0.0, 0.0);
+        let (mut area_drift, mut volume_drift, mut max_estimate) = (0.0f64, 0.0f64, 0.0f64);
+        let mut min_gap = trajectory[0].gap;
+        let z_stop = self.z_stop();
+        let ca = self.ca;
+        let mut step = 0;
+        let stop = loop {
+            let z_before = mesh.centroid()[2];
+            if z_before >= z_stop {
+                break LiftStop::Height;
+            }
+            if t_star >= self.t_star_max {
+                break LiftStop::TStar;
+            }
+            let velocity = |m: &TriMesh| -> Result<Vec<Vec3>, CellError> {
+                let density = force.density(m).map_err(|source| CellError::Membrane {
+                    step,
+                    strain: t,
+                    source,
+                })?;
+                let flow =
+                    channel
+                        .single_layer(&[m], &[&density])
+                        .map_err(|source| CellError::Flow {
+                            step,
+                            strain: t,
+                            source,
+                        })?;
+                Ok(m.vertices()
+                    .iter()
+                    .zip(&flow.velocities[0])
+                    .map(|(x, v)| {
+                        let z = x[2];
+                        [z * (lz - z) / lz + v[0] / ca, v[1] / ca, v[2] / ca]
+                    })
+                    .collect())
+            };
+            let next = cell.step(&mesh, dt, h_min, v0, step, t, &force, velocity)?;
+            max_estimate = max_estimate.max(next.estimate);
+            mesh = next.mesh;
+            step += 1;
+            t += dt;
+            if let Some((vertex, z)) = mesh
+                .vertices()
+                .iter()
+                .map(|x| x[2])
+                .enumerate()
+                .find(|&(_, z)| z <= 0.0 || z >= lz)
+            {
+                return Err(LiftError::WallPenetration {
+                    step: step - 1,
+                    time: t,
+                    vertex,
+                    z,
+                });
+            }
+            let c = mesh.centroid();
+            t_star += 0.5 * dt * (local_shear_rate(z_before, lz) + local_shear_rate(c[2], lz));
+            if c[0] >= lx {
+                mesh = mesh.translated([-lx * (c[0] / lx).floor(), 0.0, 0.0]);
+            }
+            area_drift = area_drift.max((mesh.area() / a0 - 1.0).abs());
+            volume_drift = volume_drift.max((mesh.volume() / v0 - 1.0).abs());
+            if step % sample_every == 0 {
+                let s = sample(&mesh, t, t_star);
+                min_gap = min_gap.min(s.gap);
+                progress(&s);
+                trajectory.push(s);
+            }
+        };
+        let last = sample(&mesh, t, t_star);
+        min_gap = min_gap.min(last.gap);
+        if trajectory.last().map(|s| s.t) != Some(t) {
+            trajectory.push(last);
+        }
+        let points: Vec<(f64, f64)> = trajectory
+            .iter()
+            .filter(|s| s.t_star >= FIT_SKIP_T_STAR)
+            .map(|s| (s.t_star, s.z))
+            .collect();
+        let fit = fit_lift(&points);
+        Ok(LiftReport {
+            xi: fit.map(|f| f.xi),
+            alpha: fit.map(|f| f.alpha),
+            fit_rms: fit.map(|f| f.rms),
+            z_final: last.z,
+            t_final: t,
+            t_star_final: t_star,
+            stop,
+            steps: step,
+            dt,
+            seconds: t0.elapsed().as_secs_f64(),
+            area_drift,
+            volume_drift,
+            min_gap,
+            max_step_estimate: max_estimate,
+            tier,
+            vertices: rest.n_vertices(),
+            wall_nodes,
+            trajectory,
+        })
+    }
+}
+
+/// A fit of seed eq. 12 to a trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiftFit {
+    /// ξ.
+    pub xi: f64,
+    /// α.
+    pub alpha: f64,
+    /// The fitted height at the first point.
+    pub z_start: f64,
+    /// Root-mean-square residual in z.
+    pub rms: f64,
+}
+
+/// z(t*) of dz/dt* = ξ z^{−α} from z_start at t*_0: (z_start^{α+1} + (α+1) ξ (t* − t*_0))^{1/(α+1)}.
+pub fn lift_trajectory(xi: f64, alpha: f64, z_start: f64, dt_star: f64) -> f64 {
+    let p = alpha + 1.0;
+    (z_start.powf(p) + p * xi * dt_star).max(0.0).powf(1.0 / p)
+}
+
+/// Least-squares fit of seed eq. 12 in its integrated form to samples (t*, z): since
+/// dz/dt = ξ γ̇0(z) z^{−α} and dt* = γ̇0 dt, z(t*) follows [`lift_trajectory`]; ξ, α and the starting
+/// height are found by Levenberg–Marquardt from α = 1.3 and the mean slope. `None` for fewer than
+/// five points, a trajectory that does not rise, or no convergence.
+pub fn fit_lift(points: &[(f64, f64)]) -> Option<LiftFit> {
+    if points.len() < 5 {
+        return None;
+    }
+    let (t0, z0) = points[0];
+    let (t1, z1) = points[points.len() - 1];
+    if !(z1 > z0 && t1 > t0) {
+        return None;
+    }
+    let residuals = |p: [f64; 3]| -> Vec<f64> {
+        points
+            .iter()
+            .map(|&(t, z)| lift_trajectory(p[0], p[1], p[2], t - t0) - z)
+            .collect()
+    };
+    let cost = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
+    let alpha = 1.3;
+    let xi = (z1.powf(alpha + 1.0) - z0.powf(alpha + 1.0)) / ((alpha + 1.0) * (t1 - t0));
+    let mut p = [xi, alpha, z0];
+    let mut r = residuals(p);
+    let mut c = cost(&r);
+    let mut lambda = 1e-3;
+    for _ in 0..200 {
+        // Jacobian by central differences.
+        let mut jac = vec![[0.0; 3]; points.len()];
+        for k in 0..3 {
+            let h = 1e-6 * p[k].abs().max(1e-3);
+            let (mut a, mut b) = (p, p);
+            a[k] += h;
+            b[k] -= h;
+            let (ra, rb) = (residuals(a), residuals(b));
+            for (row, (x, y)) in jac.iter_mut().zip(ra.iter().zip(&rb)) {
+                row[k] = (x - y) / (2.0 * h);
+            }
+        }
+        let mut jtj = [[0.0; 3]; 3];
+        let mut jtr = [0.0; 3];
+        for (row, ri) in jac.iter().zip(&r) {
+            for a in 0..3 {
+                jtr[a] += row[a] * ri;
+                for b in 0..3 {
+                    jtj[a][b] += row[a] * row[b];
+                }
+            }
+        }
+        let mut improved = false;
+        while lambda < 1e12 {
+            let mut m = jtj;
+            for a in 0..3 {
+                m[a][a] *= 1.0 + lambda;
+            }
+            let Some(step) = solve3(m, jtr.map(|x| -x)) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let trial = [0, 1, 2].map(|k| p[k] + step[k]);
+            if trial[0] > 0.0 && trial[2] > 0.0 && trial[1] > -0.9 {
+                let rt = residuals(trial);
+                let ct = cost(&rt);
+                if ct < c {
+                    let done = (c - ct) <= 1e-14 * c.max(1e-300);
+                    p = trial;
+                    r = rt;
+                    c = ct;
+                    lambda = (lambda * 0.3).max(1e-12);
+                    improved = !done;
+                    break;
+                }
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    let rms = (c / points.len() as f64).sqrt();
+    (p.iter().all(|x| x.is_finite()) && rms.is_finite()).then_some(LiftFit {
+        xi: p[0],
+        alpha: p[1],
+        z_start: p[2],
+        rms,
+    })
+}
+
+/// Solves the 3 × 3 system m x = b by Cramer's rule; `None` if singular.
+fn solve3(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |m: [[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(m);
+    if !(d.abs() > 1e-300 && d.is_finite()) {
+        return None;
+    }
+    Some(std::array::from_fn(|k| {
+        let mut mk = m;
+        for a in 0..3 {
+            mk[a][k] = b[a];
+        }
+        det(mk) / d
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fit recovers ξ and α from a trajectory of the model itself, sampled as a run samples it,
+    /// with a small oscillation on top (the tank-treading wobble of the centroid).
+    #[test]
+    fn fit_recovers_the_lift_law() {
+        let (xi, alpha, z0) = (0.087, 1.6, 1.8);
+        let exact: Vec<(f64, f64)> = (0..400)
+            .map(|k| {
+                let t = 2.0 + 0.5 * k as f64;
+                (t, lift_trajectory(xi, alpha, z0, t - 2.0))
+            })
+            .collect();
+        let fit = fit_lift(&exact).unwrap();
+        eprintln!(
+            "exact: ξ {:.6} α {:.6} rms {:.2e}",
+            fit.xi, fit.alpha, fit.rms
+        );
+        assert!((fit.xi / xi - 1.0).abs() < 1e-6 && (fit.alpha - alpha).abs() < 1e-6);
+        let wobbly: Vec<(f64, f64)> = exact
+            .iter()
+            .map(|&(t, z)| (t, z + 0.01 * (0.7 * t).sin()))
+            .collect();
+        let fit = fit_lift(&wobbly).unwrap();
+        eprintln!(
+            "wobble 0.01 a: ξ {:.4} α {:.4} rms {:.2e}",
+            fit.xi, fit.alpha, fit.rms
+        );
+        assert!((fit.xi / xi - 1.0).abs() < 0.05 && (fit.alpha - alpha).abs() < 0.05);
+        assert!(fit_lift(&exact[..3]).is_none());
+    }
+
+    /// Inputs are checked before anything runs, naming the field.
+    #[test]
+    fn bad_input_names_the_field() {
+        let walls = WallCache::new();
+        let cases = [
+            (LiftRun::new(12.0, 1.0, 1.2, Fidelity::Draft), "z0"),
+            (LiftRun::new(12.0, -1.0, 2.0, Fidelity::Draft), "ca"),
+            (LiftRun::new(f64::NAN, 1.0, 2.0, Fidelity::Draft), "lz"),
+            (LiftRun::new(12.0, 1.0, 5.8, Fidelity::Draft), "z0"),
+        ];
+        for (run, field) in cases {
+            match run.run(&walls) {
+                Err(LiftError::Input { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+        assert_eq!(walls.len(), 0, "no wall was built for bad input");
+        // Lying flat, z0 = 1.2 is a valid start.
+        let mut flat = LiftRun::new(12.0, 1.0, 1.2, Fidelity::Draft);
+        flat.orientation = Orientation::WallNormal;
+        flat.t_star_max = 1e-9;
+        let report = flat.run(&walls).unwrap();
+        assert_eq!(report.steps, 1);
+    }
+}
