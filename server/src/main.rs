@@ -521,6 +521,18 @@ struct LiftArgs {
     /// Largest time step replacing the tier's, in 1/γ̇c.
     #[arg(long)]
     dt: Option<f64>,
+    /// Mesh level replacing the tier's.
+    #[arg(long)]
+    level: Option<u32>,
+    /// Wall spacing replacing the tier's, in a.
+    #[arg(long)]
+    wall_spacing: Option<f64>,
+    /// Ewald tolerance replacing the tier's.
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// Bending discretization replacing the tier's: fit or cotangent (docs/membrane.md).
+    #[arg(long)]
+    bending: Option<String>,
 }
 
 fn run_lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Failure> {
@@ -543,11 +555,28 @@ fn run_lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Failure> 
             )))
         }
     };
+    let mut tier = fidelity.tier();
+    tier.dt = a.dt.unwrap_or(tier.dt);
+    tier.level = a.level.unwrap_or(tier.level);
+    tier.wall_spacing = a.wall_spacing.unwrap_or(tier.wall_spacing);
+    tier.tolerance = a.tolerance.unwrap_or(tier.tolerance);
+    if let Some(b) = &a.bending {
+        use hemoflux_core::bim::cell::BendingMethod;
+        tier.bending = match b.as_str() {
+            "fit" => BendingMethod::Fit,
+            "cotangent" => BendingMethod::Cotangent,
+            other => {
+                return Err(bad(format!(
+                    "bending: {other:?} is not one of fit, cotangent"
+                )))
+            }
+        };
+    }
     let run = LiftRun {
         orientation,
         t_star_max: a.t_star_max,
         z_stop: a.z_stop,
-        dt: a.dt,
+        tier,
         ..LiftRun::new(a.lz, a.ca, a.z0, fidelity)
     };
     // A progress line on stderr at every tenth of the t* budget.
@@ -605,8 +634,8 @@ fn run_lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Failure> 
         show(report.xi), show(report.alpha), report.z_final, report.t_star_final, report.steps, report.seconds, report.area_drift, report.volume_drift
     );
     println!(
-        "(stopped by {:?} at t = {:.2}; dt {:.3e}; fit rms {} a; smallest gap {:.3} a; {} vertices, {} wall nodes; step estimate / h_min {:.1e})",
-        report.stop, report.t_final, report.dt, show(report.fit_rms), report.min_gap, report.vertices, report.wall_nodes, report.max_step_estimate
+        "(stopped by {:?} at t = {:.2}; dt {:.3e}, smallest {:.3e}, {} steps rejected; fit rms {} a; smallest gap {:.3} a; {} vertices, {} wall nodes; step estimate / h_min {:.1e})",
+        report.stop, report.t_final, report.dt, report.min_dt, report.rejected_steps, show(report.fit_rms), report.min_gap, report.vertices, report.wall_nodes, report.max_step_estimate
     );
     Ok(())
 }

@@ -532,6 +532,20 @@ pub struct MembraneForce {
     membrane: Membrane,
     rings: TwoRings,
     bending: f64,
+    method: BendingMethod,
+}
+
+/// How the Helfrich force is discretized (docs/membrane.md, "Bending").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BendingMethod {
+    /// Cubic fits over each vertex's 2-ring ([`curvatures_by_fit_on`]): the accurate force on
+    /// smooth shapes, converging pointwise from level 3.
+    #[default]
+    Fit,
+    /// The cotangent discretization ([`crate::membrane::bending::curvatures`]): not convergent at
+    /// the rim, but it stays bounded where a sharpening rim makes the 2-ring fits ill-posed.
+    Cotangent,
 }
 
 impl MembraneForce {
@@ -542,7 +556,13 @@ impl MembraneForce {
             membrane: Membrane::new(rest, law),
             rings: TwoRings::new(rest),
             bending,
+            method: BendingMethod::Fit,
         }
+    }
+
+    /// The same membrane with the bending force discretized by `method`.
+    pub fn with_bending_method(self, method: BendingMethod) -> Self {
+        MembraneForce { method, ..self }
     }
 
     /// The density on the deformed `mesh` (same connectivity as the rest mesh), in Gs/a.
@@ -558,7 +578,10 @@ impl MembraneForce {
             .map(|(f, a)| f.map(|c| c / a))
             .collect();
         if self.bending > 0.0 {
-            let b = curvatures_by_fit_on(mesh, &self.rings).force;
+            let b = match self.method {
+                BendingMethod::Fit => curvatures_by_fit_on(mesh, &self.rings).force,
+                BendingMethod::Cotangent => crate::membrane::bending::curvatures(mesh).force,
+            };
             for ((d, n), bj) in density.iter_mut().zip(mesh.vertex_normals()).zip(&b) {
                 for k in 0..3 {
                     d[k] += self.bending * bj * n[k];

@@ -34,6 +34,21 @@ use super::{Fidelity, Tier};
 /// The box's in-plane sides (seed §II.D).
 pub const DEFAULT_LATERAL: [f64; 2] = [32.0, 9.0];
 
+/// Time between trajectory samples, in 1/γ̇c.
+pub const SAMPLE_INTERVAL: f64 = 0.25;
+
+/// A step whose error estimate (the distance between the method and its embedded first-order
+/// solution) exceeds this fraction of the shortest rest edge is rejected and retried at half the step.
+pub const STEP_TOLERANCE: f64 = 0.01;
+
+/// A step rejected by the error or stability check is retried at half the step, down to the tier's step
+/// over this factor; then the run stops with the typed error.
+pub const MAX_STEP_HALVINGS: f64 = 64.0;
+
+/// After a step whose error estimate is below this fraction of [`STEP_TOLERANCE`] the step
+/// grows by a quarter, back up to the tier's.
+pub const GROW_BELOW: f64 = 0.2;
+
 /// Samples with t* below this are the release transient and are left out of the fit.
 pub const FIT_SKIP_T_STAR: f64 = 2.0;
 
@@ -56,16 +71,16 @@ pub struct LiftRun {
     pub ca: f64,
     /// Initial centroid height above the wall, in a.
     pub z0: f64,
-    /// The numerical tier.
+    /// The numerical tier's name.
     pub fidelity: Fidelity,
+    /// Its parameters ([`Fidelity::tier`] unless changed, for convergence studies).
+    pub tier: Tier,
     /// Orientation at release.
     pub orientation: Orientation,
     /// Stop when the centroid reaches this height (default L_z/2 − 1/2).
     pub z_stop: Option<f64>,
     /// Stop at this t*.
     pub t_star_max: f64,
-    /// A largest step replacing the tier's (for convergence studies), in 1/γ̇c.
-    pub dt: Option<f64>,
 }
 
 impl LiftRun {
@@ -76,10 +91,10 @@ impl LiftRun {
             ca,
             z0,
             fidelity,
+            tier: fidelity.tier(),
             orientation: Orientation::Vorticity,
             z_stop: None,
             t_star_max: 400.0,
-            dt: None,
         }
     }
 }
@@ -164,8 +179,12 @@ pub struct LiftReport {
     pub stop: LiftStop,
     /// Steps taken.
     pub steps: usize,
-    /// The step, in 1/γ̇c.
+    /// The largest step, in 1/γ̇c.
     pub dt: f64,
+    /// The smallest step taken.
+    pub min_dt: f64,
+    /// Steps rejected by the stability check and retried at half the step.
+    pub rejected_steps: usize,
     /// Wall-clock seconds.
     pub seconds: f64,
     /// Largest |A/A₀ − 1| over the run.
@@ -176,7 +195,7 @@ pub struct LiftReport {
     pub min_gap: f64,
     /// Largest Heun error estimate over the shortest rest edge.
     pub max_step_estimate: f64,
-    /// The tier's parameters (with the step factor used).
+    /// The tier's parameters.
     pub tier: Tier,
     /// Membrane vertices.
     pub vertices: usize,
@@ -197,14 +216,6 @@ impl LiftRun {
             field,
             reason: reason.into(),
         }
-    }
-
-    fn tier(&self) -> Tier {
-        let mut tier = self.fidelity.tier();
-        if let Some(dt) = self.dt {
-            tier.dt = dt;
-        }
-        tier
     }
 
     fn rest(&self, level: u32) -> Result<TriMesh, LiftError> {
@@ -263,10 +274,31 @@ impl LiftRun {
                 "must be positive and at most 10000",
             ));
         }
-        if let Some(dt) = self.dt {
-            if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
-                return Err(Self::bad("dt", "must be positive and at most 1"));
-            }
+        let t = &self.tier;
+        if !(1..=4).contains(&t.level) {
+            return Err(Self::bad("level", "must be 1 to 4"));
+        }
+        if !(t.dt.is_finite() && t.dt > 0.0 && t.dt <= 1.0) {
+            return Err(Self::bad("dt", "must be positive and at most 1"));
+        }
+        if !(t.cfl.is_finite() && t.cfl > 0.0) {
+            return Err(Self::bad("cfl", "must be a positive number"));
+        }
+        if !(t.tolerance.is_finite() && t.tolerance >= 1e-10 && t.tolerance <= 1e-2) {
+            return Err(Self::bad("tolerance", "must lie in [1e-10, 1e-2]"));
+        }
+        let [lx, ly] = DEFAULT_LATERAL;
+        if crate::bim::wall::cells_along(lx, t.wall_spacing).is_none()
+            || crate::bim::wall::cells_along(ly, t.wall_spacing).is_none()
+            || t.wall_spacing < 0.05
+        {
+            return Err(Self::bad(
+                "wall_spacing",
+                format!(
+                    "{} must be at least 0.05 and divide {lx} and {ly}",
+                    t.wall_spacing
+                ),
+            ));
         }
         Ok(())
     }
@@ -288,7 +320,10 @@ impl LiftRun {
         walls: &WallCache,
         progress: &dyn Fn(&LiftSample),
     ) -> Result<LiftReport, LiftError> {
-        let tier = self.tier();
+        let tier = self.tier;
+        if !(1..=4).contains(&tier.level) {
+            return Err(Self::bad("level", "must be 1 to 4"));
+        }
         let rest = self.rest(tier.level)?;
         self.check(&rest)?;
         let t0 = Instant::now();
@@ -302,12 +337,15 @@ impl LiftRun {
             integrator: tier.integrator(),
             ..CellRun::rbc_in_shear(self.ca, tier.level, 1.0, tier.cfl)
         };
-        let force = MembraneForce::new(&rest, cell.law, cell.bending);
+        let force =
+            MembraneForce::new(&rest, cell.law, cell.bending).with_bending_method(tier.bending);
         let h_min = rest.quality().min_edge;
-        let dt = cell.dt(h_min);
+        let dt_max = cell.dt(h_min);
+        let mut dt = dt_max;
+        let (mut min_dt, mut rejected) = (dt_max, 0usize);
         let (a0, v0) = (rest.area(), rest.volume());
         let mut mesh = rest.translated([0.5 * lx, 0.5 * ly, self.z0]);
-        let sample_every = ((0.25 / dt).round() as usize).max(1);
+        let mut next_sample = SAMPLE_INTERVAL;
         let sample = |mesh: &TriMesh, t: f64, t_star: f64| LiftSample {
             t,
             t_star,
@@ -358,11 +396,26 @@ impl LiftRun {
                     })
                     .collect())
             };
-            let next = cell.step(&mesh, dt, h_min, v0, step, t, &force, velocity)?;
+            let result = cell.step(&mesh, dt, h_min, v0, step, t, &force, velocity);
+            let retry = match &result {
+                Ok(next) => next.estimate > STEP_TOLERANCE,
+                Err(e) => matches!(e, CellError::Unstable { .. } | CellError::Solve { .. }),
+            };
+            if retry && dt > dt_max / MAX_STEP_HALVINGS {
+                dt *= 0.5;
+                min_dt = min_dt.min(dt);
+                rejected += 1;
+                continue;
+            }
+            let next = result?;
+            let taken = dt;
+            if next.estimate < GROW_BELOW * STEP_TOLERANCE {
+                dt = (1.25 * dt).min(dt_max);
+            }
             max_estimate = max_estimate.max(next.estimate);
             mesh = next.mesh;
             step += 1;
-            t += dt;
+            t += taken;
             if let Some((vertex, z)) = mesh
                 .vertices()
                 .iter()
@@ -378,13 +431,14 @@ impl LiftRun {
                 });
             }
             let c = mesh.centroid();
-            t_star += 0.5 * dt * (local_shear_rate(z_before, lz) + local_shear_rate(c[2], lz));
+            t_star += 0.5 * taken * (local_shear_rate(z_before, lz) + local_shear_rate(c[2], lz));
             if c[0] >= lx {
                 mesh = mesh.translated([-lx * (c[0] / lx).floor(), 0.0, 0.0]);
             }
             area_drift = area_drift.max((mesh.area() / a0 - 1.0).abs());
             volume_drift = volume_drift.max((mesh.volume() / v0 - 1.0).abs());
-            if step % sample_every == 0 {
+            if t >= next_sample {
+                next_sample += SAMPLE_INTERVAL;
                 let s = sample(&mesh, t, t_star);
                 min_gap = min_gap.min(s.gap);
                 progress(&s);
@@ -411,7 +465,9 @@ impl LiftRun {
             t_star_final: t_star,
             stop,
             steps: step,
-            dt,
+            dt: dt_max,
+            min_dt,
+            rejected_steps: rejected,
             seconds: t0.elapsed().as_secs_f64(),
             area_drift,
             volume_drift,

@@ -7,7 +7,7 @@
 
 pub mod lift;
 
-use crate::bim::cell::{Integrator, DEFAULT_CFL, ROS2_MOBILITY};
+use crate::bim::cell::{BendingMethod, Integrator, DEFAULT_CFL, ROS2_MOBILITY};
 
 /// A fidelity tier: mesh level, wall spacing, Ewald tolerance and time-step factor chosen together
 /// (each tier's error against the next finer one is in docs/benchmarks.md).
@@ -36,6 +36,8 @@ pub struct Tier {
     /// The largest step of the ROS2 integrator ([`crate::bim::cell::ros2_step`]), in 1/γ̇c; the
     /// bending estimate may make it smaller.
     pub dt: f64,
+    /// The bending force's discretization.
+    pub bending: BendingMethod,
 }
 
 impl Tier {
@@ -58,6 +60,7 @@ impl Fidelity {
                 tolerance: 1e-3,
                 cfl: DEFAULT_CFL,
                 dt: 0.05,
+                bending: BendingMethod::Cotangent,
             },
             Fidelity::Standard => Tier {
                 level: 3,
@@ -65,6 +68,7 @@ impl Fidelity {
                 tolerance: 1e-4,
                 cfl: DEFAULT_CFL,
                 dt: 0.025,
+                bending: BendingMethod::Cotangent,
             },
             Fidelity::Fine => Tier {
                 level: 4,
@@ -72,6 +76,7 @@ impl Fidelity {
                 tolerance: 1e-5,
                 cfl: DEFAULT_CFL,
                 dt: 0.0125,
+                bending: BendingMethod::Cotangent,
             },
         }
     }
