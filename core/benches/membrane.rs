@@ -9,6 +9,11 @@
 //! levels 2–4: vertices, the step and milliseconds per step (from 0.02 strain units), beside the
 //! capsule's error at the same level.
 //!
+//! Then one red blood cell in the walled 32 × 9 × 12 channel (the lift scene, Ca = 1, z0 = 2) at each
+//! fidelity tier: setup seconds (the wall's FFT factorization and the particle-mesh setup), and
+//! milliseconds per ROS2 step (two channel velocity evaluations and two implicit solves), from the
+//! difference of two short runs.
+//!
 //! Criterion then times one local-correction single layer and one membrane force evaluation at
 //! level 3.
 use std::time::Instant;
@@ -68,9 +73,42 @@ fn rbc_table() {
     }
 }
 
+fn channel_table() {
+    use hemoflux_core::bim::wall::WallCache;
+    use hemoflux_core::scene::lift::LiftRun;
+    use hemoflux_core::scene::Fidelity;
+    println!("| tier | vertices | wall nodes | dt | setup s | ms per step |");
+    println!("|---|---|---|---|---|---|");
+    for fidelity in [Fidelity::Draft, Fidelity::Standard, Fidelity::Fine] {
+        let run = |t_star| {
+            let walls = WallCache::new();
+            let t0 = Instant::now();
+            let r = LiftRun {
+                t_star_max: t_star,
+                ..LiftRun::new(12.0, 1.0, 2.0, fidelity)
+            }
+            .run(&walls)
+            .unwrap();
+            (r, t0.elapsed().as_secs_f64())
+        };
+        let (short, t_short) = run(1e-9);
+        let (long, t_long) = run(0.15);
+        let per_step = (t_long - t_short) / (long.steps - short.steps) as f64;
+        println!(
+            "| {fidelity:?} | {} | {} | {:.2e} | {:.1} | {:.0} |",
+            long.vertices,
+            long.wall_nodes,
+            long.dt,
+            t_short - per_step,
+            per_step * 1e3
+        );
+    }
+}
+
 fn bench(c: &mut Criterion) {
     capsule_table();
     rbc_table();
+    channel_table();
     let mesh = sphere(3, 1.0).unwrap();
     let f: Vec<[f64; 3]> = mesh.vertices().iter().map(|x| [x[2], 0.0, -x[0]]).collect();
     c.bench_function("single layer (local corrections), level 3", |b| {

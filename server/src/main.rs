@@ -246,7 +246,7 @@ enum RunCommand {
     /// prints the fit of u_lift = ξ γ̇0(z)/z^α, the final height and t*, and the drifts.
     Lift {
         #[command(flatten)]
-        args: LiftArgs,
+        args: Box<LiftArgs>,
         /// Directory for trajectory.csv and summary.json (written only on success).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -364,7 +364,7 @@ fn main() -> ExitCode {
         } => client::bench_protocol(cycles, connections),
         Command::Run {
             job: RunCommand::Lift { args, out, json },
-        } => run_lift(args, out.as_deref(), json),
+        } => run_lift(*args, out.as_deref(), json),
         Command::Run {
             job: RunCommand::Probe { work, seed },
         } => client::run_job(&hemoflux_server::jobs::JobSpec::Probe {
@@ -518,6 +518,9 @@ struct LiftArgs {
     /// Stop when the centroid reaches this height (default L_z/2 − 1/2).
     #[arg(long)]
     z_stop: Option<f64>,
+    /// Fit the lift law only below this height (default: the whole trajectory).
+    #[arg(long)]
+    fit_z_max: Option<f64>,
     /// Largest time step replacing the tier's, in 1/γ̇c.
     #[arg(long)]
     dt: Option<f64>,
@@ -576,6 +579,7 @@ fn run_lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Failure> 
         orientation,
         t_star_max: a.t_star_max,
         z_stop: a.z_stop,
+        fit_z_max: a.fit_z_max,
         tier,
         ..LiftRun::new(a.lz, a.ca, a.z0, fidelity)
     };

@@ -81,6 +81,8 @@ pub struct LiftRun {
     pub z_stop: Option<f64>,
     /// Stop at this t*.
     pub t_star_max: f64,
+    /// Fit seed eq. 12 only to the samples below this height (default: the whole trajectory).
+    pub fit_z_max: Option<f64>,
 }
 
 impl LiftRun {
@@ -95,6 +97,7 @@ impl LiftRun {
             orientation: Orientation::Vorticity,
             z_stop: None,
             t_star_max: 400.0,
+            fit_z_max: None,
         }
     }
 }
@@ -261,6 +264,11 @@ impl LiftRun {
                 "z_stop",
                 format!("{stop} must lie in (0, L_z/2]"),
             ));
+        }
+        if let Some(z) = self.fit_z_max {
+            if !(z.is_finite() && z > self.z0) {
+                return Err(Self::bad("fit_z_max", format!("{z} must lie above z0")));
+            }
         }
         if self.z0 >= stop {
             return Err(Self::bad(
@@ -452,7 +460,7 @@ impl LiftRun {
         }
         let points: Vec<(f64, f64)> = trajectory
             .iter()
-            .filter(|s| s.t_star >= FIT_SKIP_T_STAR)
+            .filter(|s| s.t_star >= FIT_SKIP_T_STAR && self.fit_z_max.is_none_or(|z| s.z <= z))
             .map(|s| (s.t_star, s.z))
             .collect();
         let fit = fit_lift(&points);
