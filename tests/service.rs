@@ -192,6 +192,44 @@ fn two_workers_complete_a_sweep_with_the_results_of_local_runs() {
     });
 }
 
+/// Lift jobs run the real boundary-integral scene in the workers: two short draft lifts (t* ≤ 1)
+/// by two worker processes give bitwise the heights, t* and step counts of `hemoflux run lift`.
+#[test]
+fn two_workers_run_real_lift_jobs_with_the_results_of_hemoflux_run_lift() {
+    let dir = scratch("lift-jobs");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let (status, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "lift", "lz": 12, "ca": [1], "z0": [2, 2.5], "fidelity": "draft", "t_star_max": 1}),
+        )
+        .await;
+        assert_eq!(status, 201, "{created}");
+        assert_eq!(created["new_jobs"], 2);
+        let id = created["id"].as_i64().unwrap();
+        let _w1 = worker(&url, "w1", &["--max-idle", "5"]);
+        let _w2 = worker(&url, "w2", &["--max-idle", "5"]);
+        let status = wait_for(&url, id, 300.0, |v| v["complete"] == true).await;
+        assert_eq!(status["counts"]["done"], 2, "{status}");
+        let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
+        for r in results["results"].as_array().unwrap() {
+            let z0 = r["spec"]["z0"].as_f64().unwrap();
+            let out = Command::new(hemoflux_bin())
+                .args(["run", "lift", "--lz", "12", "--ca", "1", "--z0", &z0.to_string()])
+                .args(["--fidelity", "draft", "--t-star-max", "1", "--json"])
+                .output()
+                .unwrap();
+            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            let local: Value = serde_json::from_slice(&out.stdout).unwrap();
+            for key in ["z_final", "t_star_final", "steps", "area_drift", "volume_drift"] {
+                assert_eq!(r["output"][key], local[key], "z0 = {z0}: {key}");
+            }
+            assert!(r["output"]["z_final"].as_f64().unwrap() > z0, "z0 = {z0}: the cell rises");
+        }
+    });
+}
+
 #[test]
 fn a_killed_worker_loses_its_lease_and_another_finishes_the_job() {
     let dir = scratch("kill-worker");

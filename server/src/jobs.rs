@@ -58,7 +58,7 @@ pub enum JobSpec {
         #[serde(default, skip_serializing_if = "std::ops::Not::not")]
         crash: bool,
     },
-    /// One RBC released at z0 in Poiseuille flow.
+    /// One RBC released at z0 in Poiseuille flow (`hemoflux_core::scene::lift`).
     Lift {
         /// Channel height.
         lz: f64,
@@ -68,6 +68,9 @@ pub enum JobSpec {
         z0: f64,
         /// Fidelity tier.
         fidelity: Fidelity,
+        /// The t* budget (default: the scene's, 400; it also stops at L_z/2 − 1/2).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        t_star_max: Option<f64>,
     },
     /// Two bodies passing each other in Poiseuille flow.
     Collision {
@@ -255,6 +258,9 @@ pub struct LiftSweep {
     pub z0: Axis,
     /// Fidelity tier.
     pub fidelity: Fidelity,
+    /// The t* budget of every job (default: the scene's).
+    #[serde(default)]
+    pub t_star_max: Option<f64>,
     /// Higher runs first. Default 0.
     #[serde(default)]
     pub priority: i64,
@@ -393,34 +399,43 @@ impl SweepRequest {
                 ca,
                 z0,
                 fidelity,
+                t_star_max,
                 ..
             }) => {
                 positive("lz", *lz)?;
+                if let Some(t) = t_star_max {
+                    positive("t_star_max", *t)?;
+                }
                 let (cas, z0s) = (ca.values("ca")?, z0.values("z0")?);
                 check_count(cas.len() * z0s.len())?;
                 for (k, &c) in cas.iter().enumerate() {
                     positive(&format!("ca[{k}]"), c)?;
                 }
-                let hz = half_extents(Pair::Cc, None).0[2];
-                for (k, &z) in z0s.iter().enumerate() {
-                    if z < hz || z > 0.5 * lz {
-                        return Err(FieldError::new(
-                            format!("z0[{k}]"),
-                            format!("{z} puts the cell inside the wall or past the centerline: need {hz:.3} ≤ z0 ≤ Lz/2"),
-                        ));
-                    }
-                }
-                Ok(cas
-                    .iter()
-                    .flat_map(|&ca| {
-                        z0s.iter().map(move |&z0| JobSpec::Lift {
+                let mut jobs = Vec::with_capacity(cas.len() * z0s.len());
+                for (i, &ca) in cas.iter().enumerate() {
+                    for (k, &z0) in z0s.iter().enumerate() {
+                        let spec = JobSpec::Lift {
                             lz: *lz,
                             ca,
                             z0,
                             fidelity: *fidelity,
-                        })
-                    })
-                    .collect())
+                            t_star_max: *t_star_max,
+                        };
+                        // The scene's own checks, with the field's path in the sweep.
+                        if let Err(hemoflux_core::scene::lift::LiftError::Input { field, reason }) =
+                            lift_run(&spec).map(|r| r.validate()).unwrap_or(Ok(()))
+                        {
+                            let path = match field {
+                                "z0" | "z_stop" => format!("z0[{k}]"),
+                                "ca" => format!("ca[{i}]"),
+                                other => other.to_string(),
+                            };
+                            return Err(FieldError::new(path, reason));
+                        }
+                        jobs.push(spec);
+                    }
+                }
+                Ok(jobs)
             }
             SweepRequest::Collision(CollisionSweep {
                 pair,
@@ -523,6 +538,31 @@ impl SweepRequest {
     }
 }
 
+/// The scene of a lift job (`None` for other kinds).
+pub fn lift_run(spec: &JobSpec) -> Option<hemoflux_core::scene::lift::LiftRun> {
+    use hemoflux_core::scene::{lift::LiftRun, Fidelity as Tier};
+    let JobSpec::Lift {
+        lz,
+        ca,
+        z0,
+        fidelity,
+        t_star_max,
+    } = spec
+    else {
+        return None;
+    };
+    let tier = match fidelity {
+        Fidelity::Draft => Tier::Draft,
+        Fidelity::Standard => Tier::Standard,
+        Fidelity::Fine => Tier::Fine,
+    };
+    let mut run = LiftRun::new(*lz, *ca, *z0, tier);
+    if let Some(t) = t_star_max {
+        run.t_star_max = *t;
+    }
+    Some(run)
+}
+
 /// Why a job did not produce a result.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct JobFailure {
@@ -553,10 +593,41 @@ pub fn execute(spec: &JobSpec) -> Result<Value, JobFailure> {
                 serde_json::json!({ "value": x, "mean": if steps > 0 { sum / steps as f64 } else { 0.0 }, "steps": steps }),
             )
         }
-        JobSpec::Lift { .. } | JobSpec::Collision { .. } => Err(JobFailure {
+        JobSpec::Lift { .. } => {
+            use hemoflux_core::scene::lift::LiftError;
+            static WALLS: std::sync::OnceLock<hemoflux_core::bim::wall::WallCache> =
+                std::sync::OnceLock::new();
+            let run = lift_run(spec).expect("a lift spec");
+            let report = run
+                .run(WALLS.get_or_init(Default::default))
+                .map_err(|e| JobFailure {
+                    // Every failure of the scene is deterministic: another attempt fails the same way.
+                    retryable: false,
+                    message: match e {
+                        LiftError::Input { .. } => format!("invalid job: {e}"),
+                        _ => e.to_string(),
+                    },
+                })?;
+            let mut out = serde_json::to_value(&report).map_err(|e| JobFailure {
+                retryable: false,
+                message: e.to_string(),
+            })?;
+            // The trajectory once per time unit (every fourth sample) keeps a result well under the
+            // request limit; the fit used every sample.
+            if let Some(t) = out.get_mut("trajectory").and_then(Value::as_array_mut) {
+                let kept: Vec<Value> = t
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, _)| k % 4 == 0 || *k + 1 == t.len())
+                    .map(|(_, v)| v.clone())
+                    .collect();
+                *t = kept;
+            }
+            Ok(out)
+        }
+        JobSpec::Collision { .. } => Err(JobFailure {
             retryable: false,
-            message: "the boundary-integral scenes are not available in this build of hemoflux"
-                .into(),
+            message: "the collision scenes are not available in this build of hemoflux".into(),
         }),
     }
 }

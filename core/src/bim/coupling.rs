@@ -17,7 +17,7 @@
 
 #![allow(clippy::needless_range_loop)] // 3-vectors and 3 × 3 blocks, indexed together
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
@@ -308,7 +308,7 @@ fn nearest(points: &[Vec3], y: Vec3) -> usize {
 /// spacings to the wall: for the cells around its foot, ∫ S(x − y)·f̃(y) dA over the bilinear
 /// interpolant f̃ of the nodal tractions (Gauss rules on subcells no larger than half the distance)
 /// minus the trapezoidal rule that the point sum applies to the same cells, both free-space, 1/8π
-/// included. Returns one 3 × 3 block per wall node.
+/// included. Returns one 3 × 3 block per wall node, in increasing node order.
 pub fn local_correction(wall: &WallOperator, x: Vec3) -> Vec<(usize, [[f64; 3]; 3])> {
     let [lx, ly, lz] = wall.periodic_box().lengths();
     let h = wall.spacing();
@@ -327,7 +327,8 @@ pub fn local_correction(wall: &WallOperator, x: Vec3) -> Vec<(usize, [[f64; 3]; 
     let i0 = (px / h).floor() as i64;
     let j0 = (py / h).floor() as i64;
     let p = (LOCAL_HEIGHT * h.max(delta) / h).ceil() as i64 + 1;
-    let mut acc: HashMap<usize, [[f64; 3]; 3]> = HashMap::new();
+    // Ordered by node, so that sums over the blocks are the same in every process.
+    let mut acc: BTreeMap<usize, [[f64; 3]; 3]> = BTreeMap::new();
     let scale = 1.0 / (8.0 * PI);
     for ci in i0 - p..=i0 + p {
         for cj in j0 - p..=j0 + p {

@@ -311,6 +311,17 @@ impl LiftRun {
         Ok(())
     }
 
+    /// Checks the inputs without running anything.
+    ///
+    /// # Errors
+    /// [`LiftError::Input`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), LiftError> {
+        if !(1..=4).contains(&self.tier.level) {
+            return Err(Self::bad("level", "must be 1 to 4"));
+        }
+        self.check(&self.rest(self.tier.level)?)
+    }
+
     /// Runs the cell, taking the wall from `walls` (built on first use for this box and tier).
     ///
     /// # Errors
