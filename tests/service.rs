@@ -193,7 +193,8 @@ fn two_workers_complete_a_sweep_with_the_results_of_local_runs() {
 }
 
 /// Lift jobs run the real boundary-integral scene in the workers: two short draft lifts (t* ≤ 1)
-/// by two worker processes give bitwise the heights, t* and step counts of `hemoflux run lift`.
+/// by two single-threaded worker processes give bitwise the heights, t*, step counts and drifts of
+/// `hemoflux run lift` on every core.
 #[test]
 fn two_workers_run_real_lift_jobs_with_the_results_of_hemoflux_run_lift() {
     let dir = scratch("lift-jobs");

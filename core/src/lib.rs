@@ -26,3 +26,21 @@ pub mod membrane;
 pub mod scene;
 pub mod stokes;
 pub mod theory;
+
+use std::num::NonZeroUsize;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The thread count set by [`set_threads`]; 0 means every available core.
+static THREADS: AtomicUsize = AtomicUsize::new(0);
+
+/// Caps the threads the numerics use in this process (the worker's `--threads`); results do not
+/// depend on it. `None` restores the default, every available core.
+pub fn set_threads(n: Option<NonZeroUsize>) {
+    THREADS.store(n.map_or(0, NonZeroUsize::get), Ordering::Relaxed);
+}
+
+/// The threads the numerics use: [`set_threads`]'s cap, or every available core.
+pub fn threads() -> NonZeroUsize {
+    NonZeroUsize::new(THREADS.load(Ordering::Relaxed))
+        .unwrap_or_else(|| std::thread::available_parallelism().unwrap_or(NonZeroUsize::MIN))
+}

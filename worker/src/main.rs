@@ -87,8 +87,8 @@ fn main() -> anyhow::Result<()> {
     if cli.threads == 0 {
         bail!("threads: must be ≥ 1");
     }
-    // Scenes parallelize with rayon; its pool reads this at first use.
-    std::env::set_var("RAYON_NUM_THREADS", cli.threads.to_string());
+    // The scenes' numerics use this many threads (their results do not depend on it).
+    hemoflux_core::set_threads(std::num::NonZeroUsize::new(cli.threads));
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

@@ -130,9 +130,7 @@ impl Channel {
             }
         }
         points.extend_from_slice(&self.nodes);
-        let par = Parallelism::Threads(
-            std::thread::available_parallelism().unwrap_or(std::num::NonZeroUsize::MIN),
-        );
+        let par = Parallelism::Threads(crate::threads());
         let mut u = vec![[0.0; 3]; points.len()];
         self.spme.apply(&points, &forces, par, &mut u)?;
         // Local corrections of each membrane's single layer: at its own vertices, and at every other

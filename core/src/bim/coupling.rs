@@ -133,7 +133,7 @@ impl WallCoupling {
         let na = active.len();
         let normals: Vec<Vec<Vec3>> = bodies.iter().map(|b| b.mesh.face_normals()).collect();
         let mut dl = Dense::zeros(3 * na, 3 * n);
-        let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+        let threads = crate::threads().get();
         let chunk = na.div_ceil(threads).max(1);
         {
             let (active, nodes, normals, boxes) = (&active, &nodes, &normals, &boxes);

@@ -170,7 +170,7 @@ impl RigidSystem {
         }
         let mut dense = Dense::zeros(3 * n, 3 * n);
         let normals: Vec<Vec<Vec3>> = bodies.iter().map(|b| b.mesh.face_normals()).collect();
-        let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+        let threads = crate::threads().get();
         let chunk = n.div_ceil(threads).max(1);
         {
             let (bodies, offsets, points, vector_areas, near, normals, ewald) = (

@@ -55,7 +55,7 @@ pub(crate) fn rigid_modes(mesh: &TriMesh, center: Vec3) -> (Vec<Vec<Vec3>>, Vec<
 pub fn assemble(mesh: &TriMesh, center: Vec3) -> Dense {
     let n = mesh.n_vertices();
     let mut a = Dense::zeros(3 * n, 3 * n);
-    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+    let threads = crate::threads().get();
     let chunk = n.div_ceil(threads).max(1);
     let normals = mesh.face_normals();
     let normals = &normals;

@@ -115,7 +115,7 @@ pub fn apply_periodic(
         .map(|(g, a)| g.map(|c| c * a))
         .collect();
     let mut u = vec![[0.0; 3]; f.len()];
-    let threads = std::thread::available_parallelism().unwrap_or(std::num::NonZeroUsize::MIN);
+    let threads = crate::threads();
     spme.apply(
         mesh.vertices(),
         &forces,
@@ -191,7 +191,7 @@ fn correction_at(
 
 /// Evaluates `row(k)` for k < n on all available cores, in a fixed assignment of rows to threads.
 pub(crate) fn rows_in_parallel(n: usize, row: impl Fn(usize) -> Vec3 + Sync) -> Vec<Vec3> {
-    let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+    let threads = crate::threads().get();
     let chunk = n.div_ceil(threads).max(1);
     let mut out = vec![[0.0; 3]; n];
     std::thread::scope(|scope| {

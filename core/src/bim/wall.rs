@@ -117,8 +117,7 @@ impl WallOperator {
             .collect();
         let params = EwaldParams::balanced(tolerance, &bx, nodes.len())?;
         let ewald = DirectEwald::new(bx, params)?;
-        let threads = std::thread::available_parallelism()
-            .map_or(Parallelism::Sequential, Parallelism::Threads);
+        let threads = Parallelism::Threads(crate::threads());
         // Column c of every block: velocities at all other nodes from a unit force e_c at node 0,
         // and the regular part at node 0 itself.
         let others = &nodes[1..];
