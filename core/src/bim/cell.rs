@@ -722,6 +722,11 @@ fn accept_step(
     })
 }
 
+/// Vertex vectors from a flat (x, y, z, x, y, z, …) array.
+fn unflatten(v: &[f64]) -> Vec<Vec3> {
+    v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
 /// γ = 1 + 1/√2 of the ROS2 method.
 pub const ROS2_GAMMA: f64 = 1.0 + std::f64::consts::FRAC_1_SQRT_2;
 
@@ -762,7 +767,7 @@ pub fn ros2_step(
     let failed = std::cell::Cell::new(None);
     let c = ROS2_GAMMA * dt * mobility_over_ca;
     let apply = |v: &[f64], out: &mut [f64]| {
-        let w: Vec<Vec3> = v.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let w = unflatten(v);
         match force.elastic_derivative(x, &w, h_min) {
             Ok(df) => {
                 for (j, (o, d)) in out.chunks_mut(3).zip(&df).enumerate() {
@@ -787,15 +792,12 @@ pub fn ros2_step(
                 source,
             });
         }
-        let (k, its) = result.map_err(|e| CellError::Solve {
+        let (k, _) = result.map_err(|e| CellError::Solve {
             step,
             strain: time,
             source: e,
         })?;
-        if std::env::var_os("HEMOFLUX_TRACE_SOLVES").is_some() {
-            eprintln!("ros2 solve: {its} iterations");
-        }
-        Ok(k.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
+        Ok(unflatten(&k))
     };
     let u0 = velocity(mesh)?;
     let k1 = solve(&u0)?;

@@ -221,9 +221,18 @@ impl LiftRun {
         }
     }
 
+    /// The rest mesh in its release orientation, after every input is checked.
+    fn validated_rest(&self) -> Result<TriMesh, LiftError> {
+        if !(1..=4).contains(&self.tier.level) {
+            return Err(Self::bad("level", "must be 1 to 4"));
+        }
+        let rest = self.rest(self.tier.level)?;
+        self.check(&rest)?;
+        Ok(rest)
+    }
+
     fn rest(&self, level: u32) -> Result<TriMesh, LiftError> {
-        let shape =
-            rest_shape(Shape::Rbc, level).map_err(|e| Self::bad("fidelity", e.to_string()))?;
+        let shape = rest_shape(Shape::Rbc, level).map_err(|e| Self::bad("level", e.to_string()))?;
         Ok(match self.orientation {
             Orientation::Vorticity => shape,
             // Back from y to z: (x, y, z) ↦ (x, z, −y).
@@ -283,9 +292,6 @@ impl LiftRun {
             ));
         }
         let t = &self.tier;
-        if !(1..=4).contains(&t.level) {
-            return Err(Self::bad("level", "must be 1 to 4"));
-        }
         if !(t.dt.is_finite() && t.dt > 0.0 && t.dt <= 1.0) {
             return Err(Self::bad("dt", "must be positive and at most 1"));
         }
@@ -316,10 +322,7 @@ impl LiftRun {
     /// # Errors
     /// [`LiftError::Input`] naming the first bad field.
     pub fn validate(&self) -> Result<(), LiftError> {
-        if !(1..=4).contains(&self.tier.level) {
-            return Err(Self::bad("level", "must be 1 to 4"));
-        }
-        self.check(&self.rest(self.tier.level)?)
+        self.validated_rest().map(|_| ())
     }
 
     /// Runs the cell, taking the wall from `walls` (built on first use for this box and tier).
@@ -340,11 +343,7 @@ impl LiftRun {
         progress: &dyn Fn(&LiftSample),
     ) -> Result<LiftReport, LiftError> {
         let tier = self.tier;
-        if !(1..=4).contains(&tier.level) {
-            return Err(Self::bad("level", "must be 1 to 4"));
-        }
-        let rest = self.rest(tier.level)?;
-        self.check(&rest)?;
+        let rest = self.validated_rest()?;
         let t0 = Instant::now();
         let [lx, ly] = DEFAULT_LATERAL;
         let lz = self.lz;
