@@ -1,6 +1,7 @@
-//! `hemoflux run lift` end to end: the real binary runs a short draft lift in the walled channel and
-//! writes its trajectory and summary together; bad input is refused with exit code 2 and one line
-//! naming the field, and leaves no output directory behind.
+//! `hemoflux run lift` and `hemoflux run collision` end to end: the real binary runs a short draft
+//! lift and a quick draft cell–cell collision in the walled channel and writes trajectory and summary
+//! together; bad input is refused with exit code 2 and one line naming the field, and leaves no
+//! output directory behind.
 
 use std::process::{Command, Output};
 
@@ -67,4 +68,80 @@ fn run_lift_refuses_bad_input_naming_the_field() {
         assert_eq!(err.lines().count(), 1, "{err}");
         assert!(!dir.exists(), "{args:?} left output behind");
     }
+}
+
+/// A draft cell–cell collision with the bodies far apart in height (δz = 2.5, so they pass in about
+/// six time units): the cells pass and separate with area and volume kept and without touching, the
+/// start is interaction-free, the near-center body is pushed up and the near-wall one, next to the
+/// wall, much less (docs/collision.md), and the files appear.
+#[test]
+fn a_quick_draft_cell_cell_collision_passes_and_reports_both_displacements() {
+    let dir = std::env::temp_dir().join(format!("hemoflux-collision-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let o = run(&format!(
+        "run collision --pair cc --lz 12 --ca 1 --z0 4 --dy 0 --dz 2.5 --dx 4 --dx-end 4 --fidelity draft --json --out {}",
+        dir.display()
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}: {}", v[k]));
+    let (dc, dw) = (f("delta_near_center"), f("delta_near_wall"));
+    eprintln!(
+        "Δ {dc:.4} / {dw:.4}, z {:.4} / {:.4} (lift alone {:.4} / {:.4}), t {:.2}, {} steps, gap {:.3}, area {:.2e}, start {:.1e}",
+        f("z_final_near_center"), f("z_final_near_wall"), f("z_lift_near_center"), f("z_lift_near_wall"),
+        f("t_final"), v["steps"], f("min_gap"), f("area_drift"), f("start_interaction")
+    );
+    assert_eq!(v["simulated"], true);
+    let last = v["trajectory"].as_array().unwrap().last().unwrap().clone();
+    assert!(
+        last["separation"].as_f64().unwrap() >= 4.0,
+        "the bodies passed: {last}"
+    );
+    assert!(f("area_drift") < 5e-3 && f("volume_drift") < 1e-6);
+    assert!(f("min_gap") > 0.3, "the bodies stay apart");
+    // The seed's signs and order: each body pushed away from the other, the near-wall one less.
+    assert!(dc > 0.0 && dw > -1e-3 && dw < dc, "Δ {dc} {dw}");
+    assert!(
+        f("start_interaction") * f("t_final") < 0.1 * dc.abs().max(dw.abs()),
+        "the start's interaction over the run is small beside Δ"
+    );
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    assert!(csv.starts_with("t,separation,z_near_center,z_near_wall,dy,gap\n"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["delta_near_wall"], v["delta_near_wall"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_cutoff() {
+    let dir = std::env::temp_dir().join(format!("hemoflux-collision-bad-{}", std::process::id()));
+    let base = "--lz 12 --ca 1 --fidelity draft";
+    for (args, field) in [
+        ("--pair xy --z0 4 --dy 0 --dz 1", "pair"),
+        ("--pair cc --z0 4 --dy 0 --dz 0", "dz"),
+        ("--pair cc --z0 3 --dy 0 --dz 2", "dz"),
+        ("--pair cc --z0 4 --dy 5 --dz 1", "dy"),
+        ("--pair cc --z0 4 --dy 0 --dz 1 --dx 2", "dx"),
+        ("--pair cc --z0 7 --dy 0 --dz 1", "z0"),
+        ("--pair cc --z0 4 --dy 0 --dz 1 --cutoff 0", "cutoff"),
+    ] {
+        let o = run(&format!(
+            "run collision {base} {args} --out {}",
+            dir.display()
+        ));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(field), "{args:?} should name {field}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(!dir.exists(), "{args:?} left output behind");
+    }
+    let o = run(&format!(
+        "run collision {base} --pair cc --z0 5 --dy 0 --dz 3.5 --json"
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["simulated"], false);
+    assert_eq!(v["delta_near_center"], 0.0);
+    assert_eq!(v["steps"], 0);
 }

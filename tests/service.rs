@@ -231,6 +231,71 @@ fn two_workers_run_real_lift_jobs_with_the_results_of_hemoflux_run_lift() {
     });
 }
 
+/// Collision jobs run the real cell–cell scene in a worker: a quick draft pair (δz = 2.5, δx = 4) by
+/// a single-threaded worker gives bitwise the displacements, heights and step count of
+/// `hemoflux run collision` on every core; a cp job fails as not available, without retries.
+#[test]
+fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision() {
+    let dir = scratch("collision-jobs");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let (status, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "collision", "pair": "cc", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4, "fidelity": "draft"}),
+        )
+        .await;
+        assert_eq!(status, 201, "{created}");
+        let id = created["id"].as_i64().unwrap();
+        let (status, refused) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "collision", "pair": "cc", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [3], "dx": 4, "fidelity": "draft"}),
+        )
+        .await;
+        assert_eq!(status, 422, "{refused}");
+        assert_eq!(refused["field"], "dz[0]", "{refused}");
+        let (_, cp) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "collision", "pair": "cp", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4, "fidelity": "draft"}),
+        )
+        .await;
+        let cp = cp["id"].as_i64().unwrap();
+        let _w = worker(&url, "w1", &["--max-idle", "5"]);
+        let status = wait_for(&url, id, 600.0, |v| v["complete"] == true).await;
+        assert_eq!(status["counts"]["done"], 1, "{status}");
+        let failed = wait_for(&url, cp, 60.0, |v| v["complete"] == true).await;
+        assert_eq!(failed["counts"]["failed"], 1, "{failed}");
+        let rows = get(&url, &format!("/v1/sweeps/{cp}/results")).await;
+        let error = rows["results"][0]["error"].as_str().unwrap_or_default();
+        assert!(
+            error.contains("not available"),
+            "the cp job names why it failed: {rows}"
+        );
+        let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
+        let r = &results["results"][0];
+        let out = Command::new(hemoflux_bin())
+            .args(["run", "collision", "--pair", "cc", "--lz", "12", "--ca", "1", "--z0", "4"])
+            .args(["--dy", "0", "--dz", "2.5", "--dx", "4", "--dx-end", "4"])
+            .args(["--fidelity", "draft", "--json"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let local: Value = serde_json::from_slice(&out.stdout).unwrap();
+        for key in [
+            "delta_near_center",
+            "delta_near_wall",
+            "z_final_near_center",
+            "z_final_near_wall",
+            "steps",
+            "area_drift",
+        ] {
+            assert_eq!(r["output"][key], local[key], "{key}");
+        }
+    });
+}
+
 #[test]
 fn a_killed_worker_loses_its_lease_and_another_finishes_the_job() {
     let dir = scratch("kill-worker");

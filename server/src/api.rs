@@ -148,17 +148,18 @@ async fn sweep_results(
     match q.format.as_deref().unwrap_or("json") {
         "json" => Ok(Json(json!({ "id": id, "results": rows })).into_response()),
         "csv" => {
-            let mut out = String::from("job_id,state,spec,output,worker,cpu_seconds\n");
+            let mut out = String::from("job_id,state,spec,output,worker,cpu_seconds,error\n");
             let quote = |v: &str| format!("\"{}\"", v.replace('"', "\"\""));
             for r in rows {
                 out.push_str(&format!(
-                    "{},{},{},{},{},{}\n",
+                    "{},{},{},{},{},{},{}\n",
                     r.job_id,
                     r.state,
                     quote(&r.spec.to_string()),
                     quote(&r.output.map(|o| o.to_string()).unwrap_or_default()),
                     r.worker.unwrap_or_default(),
-                    r.cpu_seconds.map(|c| c.to_string()).unwrap_or_default()
+                    r.cpu_seconds.map(|c| c.to_string()).unwrap_or_default(),
+                    quote(r.error.as_deref().unwrap_or_default())
                 ));
             }
             Ok(([(header::CONTENT_TYPE, "text/csv")], out).into_response())

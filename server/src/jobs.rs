@@ -88,6 +88,9 @@ pub enum JobSpec {
         dz: f64,
         /// Streamwise start offset of the near-wall body.
         dx: f64,
+        /// The separation after passing at which the run stops (default: the scene's, 14).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        dx_end: Option<f64>,
         /// Sphere diameter in µm (pair `cs` only).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         sphere_diameter_um: Option<f64>,
@@ -285,6 +288,9 @@ pub struct CollisionSweep {
     /// Streamwise start offset of the near-wall body. Default 8.
     #[serde(default = "default_dx")]
     pub dx: f64,
+    /// The separation after passing at which every run stops (default: the scene's, 14).
+    #[serde(default)]
+    pub dx_end: Option<f64>,
     /// Sphere diameter in µm (pair `cs` only).
     #[serde(default)]
     pub sphere_diameter_um: Option<f64>,
@@ -445,6 +451,7 @@ impl SweepRequest {
                 dy,
                 dz,
                 dx,
+                dx_end,
                 sphere_diameter_um,
                 fidelity,
                 ..
@@ -512,6 +519,48 @@ impl SweepRequest {
                         }
                     }
                 }
+                if *pair == Pair::Cc {
+                    // The scene's own rules, which are separable: Ca alone, δy alone, (z0, δz)
+                    // together.
+                    let probe = |i: usize, k: usize, y: usize, j: usize| {
+                        let spec = JobSpec::Collision {
+                            pair: *pair,
+                            lz: *lz,
+                            ca: cas[i],
+                            z0: z0s[k],
+                            dy: dys[y],
+                            dz: dzs[j],
+                            dx: *dx,
+                            dx_end: *dx_end,
+                            sphere_diameter_um: None,
+                            fidelity: *fidelity,
+                        };
+                        let Some(Err(hemoflux_core::scene::collision::CollisionError::Input {
+                            field,
+                            reason,
+                        })) = collision_run(&spec).map(|r| r.validate())
+                        else {
+                            return Ok(());
+                        };
+                        let path = match field {
+                            "ca" => format!("ca[{i}]"),
+                            "z0" => format!("z0[{k}]"),
+                            "dy" => format!("dy[{y}]"),
+                            "dz" => format!("dz[{j}]"),
+                            other => other.to_string(),
+                        };
+                        Err(FieldError::new(path, reason))
+                    };
+                    let combos = (0..cas.len())
+                        .map(|i| (i, 0, 0, 0))
+                        .chain((0..dys.len()).map(|y| (0, 0, y, 0)))
+                        .chain(
+                            (0..z0s.len()).flat_map(|k| (0..dzs.len()).map(move |j| (0, k, 0, j))),
+                        );
+                    for (i, k, y, j) in combos {
+                        probe(i, k, y, j)?;
+                    }
+                }
                 let mut jobs = Vec::with_capacity(cas.len() * z0s.len() * dys.len() * dzs.len());
                 for &ca in &cas {
                     for &z0 in &z0s {
@@ -525,6 +574,7 @@ impl SweepRequest {
                                     dy,
                                     dz,
                                     dx: *dx,
+                                    dx_end: *dx_end,
                                     sphere_diameter_um: *sphere_diameter_um,
                                     fidelity: *fidelity,
                                 });
@@ -540,7 +590,7 @@ impl SweepRequest {
 
 /// The scene of a lift job (`None` for other kinds).
 pub fn lift_run(spec: &JobSpec) -> Option<hemoflux_core::scene::lift::LiftRun> {
-    use hemoflux_core::scene::{lift::LiftRun, Fidelity as Tier};
+    use hemoflux_core::scene::lift::LiftRun;
     let JobSpec::Lift {
         lz,
         ca,
@@ -551,16 +601,87 @@ pub fn lift_run(spec: &JobSpec) -> Option<hemoflux_core::scene::lift::LiftRun> {
     else {
         return None;
     };
-    let tier = match fidelity {
-        Fidelity::Draft => Tier::Draft,
-        Fidelity::Standard => Tier::Standard,
-        Fidelity::Fine => Tier::Fine,
-    };
-    let mut run = LiftRun::new(*lz, *ca, *z0, tier);
+    let mut run = LiftRun::new(*lz, *ca, *z0, tier_of(*fidelity));
     if let Some(t) = t_star_max {
         run.t_star_max = *t;
     }
     Some(run)
+}
+
+/// The scene of a collision job whose pair this build runs (`None` otherwise).
+pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::CollisionRun> {
+    use hemoflux_core::scene::collision::{CollisionRun, Pair as Bodies};
+    let JobSpec::Collision {
+        pair: Pair::Cc,
+        lz,
+        ca,
+        z0,
+        dy,
+        dz,
+        dx,
+        dx_end,
+        fidelity,
+        ..
+    } = spec
+    else {
+        return None;
+    };
+    Some(CollisionRun {
+        dx: *dx,
+        dx_end: *dx_end,
+        ..CollisionRun::new(Bodies::Cc, *lz, *ca, *z0, *dy, *dz, tier_of(*fidelity))
+    })
+}
+
+fn tier_of(fidelity: Fidelity) -> hemoflux_core::scene::Fidelity {
+    use hemoflux_core::scene::Fidelity as Tier;
+    match fidelity {
+        Fidelity::Draft => Tier::Draft,
+        Fidelity::Standard => Tier::Standard,
+        Fidelity::Fine => Tier::Fine,
+    }
+}
+
+/// The walls every scene of this process shares.
+fn walls() -> &'static hemoflux_core::bim::wall::WallCache {
+    static WALLS: std::sync::OnceLock<hemoflux_core::bim::wall::WallCache> =
+        std::sync::OnceLock::new();
+    WALLS.get_or_init(Default::default)
+}
+
+static LIFTS: std::sync::OnceLock<hemoflux_core::scene::collision::LiftCache> =
+    std::sync::OnceLock::new();
+
+/// Makes the collision jobs of this process keep the single-cell lift trajectories they subtract in
+/// `dir` as well as in memory, shared with every process using the same directory
+/// (`hemoflux_core::scene::lift_cache`). Call before the first job.
+///
+/// # Errors
+/// The directory cannot be created, or a job has already used the cache.
+pub fn use_cache_dir(dir: &std::path::Path) -> std::io::Result<()> {
+    let cache = hemoflux_core::scene::collision::LiftCache::with_dir(dir)?;
+    LIFTS
+        .set(cache)
+        .map_err(|_| std::io::Error::other("the lift cache is already in use"))
+}
+
+/// A report as a job's result, its trajectory once per time unit (every fourth sample, and the last)
+/// to keep a result well under the request limit.
+fn thinned_result(report: &impl Serialize) -> Result<Value, JobFailure> {
+    let mut out = serde_json::to_value(report).map_err(|e| JobFailure {
+        retryable: false,
+        message: e.to_string(),
+    })?;
+    if let Some(t) = out.get_mut("trajectory").and_then(Value::as_array_mut) {
+        let kept: Vec<Value> = t
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| k % 4 == 0 || *k + 1 == t.len())
+            .map(|(_, v)| v.clone())
+            .collect();
+        *t = kept;
+    }
+    Ok(out)
 }
 
 /// Why a job did not produce a result.
@@ -595,40 +716,36 @@ pub fn execute(spec: &JobSpec) -> Result<Value, JobFailure> {
         }
         JobSpec::Lift { .. } => {
             use hemoflux_core::scene::lift::LiftError;
-            static WALLS: std::sync::OnceLock<hemoflux_core::bim::wall::WallCache> =
-                std::sync::OnceLock::new();
             let run = lift_run(spec).expect("a lift spec");
+            let report = run.run(walls()).map_err(|e| JobFailure {
+                // Every failure of the scene is deterministic: another attempt fails the same way.
+                retryable: false,
+                message: match e {
+                    LiftError::Input { .. } => format!("invalid job: {e}"),
+                    _ => e.to_string(),
+                },
+            })?;
+            thinned_result(&report)
+        }
+        JobSpec::Collision { .. } => {
+            use hemoflux_core::scene::collision::CollisionError;
+            let Some(run) = collision_run(spec) else {
+                return Err(JobFailure {
+                    retryable: false,
+                    message: "the cp, pp and cs collision scenes are not available in this build of hemoflux".into(),
+                });
+            };
             let report = run
-                .run(WALLS.get_or_init(Default::default))
+                .run(walls(), LIFTS.get_or_init(Default::default))
                 .map_err(|e| JobFailure {
-                    // Every failure of the scene is deterministic: another attempt fails the same way.
                     retryable: false,
                     message: match e {
-                        LiftError::Input { .. } => format!("invalid job: {e}"),
+                        CollisionError::Input { .. } => format!("invalid job: {e}"),
                         _ => e.to_string(),
                     },
                 })?;
-            let mut out = serde_json::to_value(&report).map_err(|e| JobFailure {
-                retryable: false,
-                message: e.to_string(),
-            })?;
-            // The trajectory once per time unit (every fourth sample) keeps a result well under the
-            // request limit; the fit used every sample.
-            if let Some(t) = out.get_mut("trajectory").and_then(Value::as_array_mut) {
-                let kept: Vec<Value> = t
-                    .iter()
-                    .enumerate()
-                    .filter(|(k, _)| k % 4 == 0 || *k + 1 == t.len())
-                    .map(|(_, v)| v.clone())
-                    .collect();
-                *t = kept;
-            }
-            Ok(out)
+            thinned_result(&report)
         }
-        JobSpec::Collision { .. } => Err(JobFailure {
-            retryable: false,
-            message: "the collision scenes are not available in this build of hemoflux".into(),
-        }),
     }
 }
 

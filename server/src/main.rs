@@ -15,6 +15,9 @@ use hemoflux_core::theory::{
 
 mod client;
 mod profile_output;
+mod run_scene;
+
+use run_scene::{CollisionArgs, LiftArgs};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -254,6 +257,18 @@ enum RunCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Two bodies passing each other in pressure-driven flow (seed §II.D): prints the cross-stream
+    /// displacements Δ of both, their own lift subtracted, and their final heights.
+    Collision {
+        #[command(flatten)]
+        args: Box<CollisionArgs>,
+        /// Directory for trajectory.csv and summary.json (written only on success).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the report (with the trajectory) as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// The diagnostic probe job.
     Probe {
         /// Millions of recurrence steps.
@@ -285,7 +300,7 @@ impl From<TheoryError> for Failure {
     }
 }
 
-fn io_failure(path: &Path, e: std::io::Error) -> Failure {
+pub(crate) fn io_failure(path: &Path, e: std::io::Error) -> Failure {
     Failure {
         code: 1,
         message: format!("{}: {e}", path.display()),
@@ -364,7 +379,10 @@ fn main() -> ExitCode {
         } => client::bench_protocol(cycles, connections),
         Command::Run {
             job: RunCommand::Lift { args, out, json },
-        } => run_lift(*args, out.as_deref(), json),
+        } => run_scene::lift(*args, out.as_deref(), json),
+        Command::Run {
+            job: RunCommand::Collision { args, out, json },
+        } => run_scene::collision(*args, out.as_deref(), json),
         Command::Run {
             job: RunCommand::Probe { work, seed },
         } => client::run_job(&hemoflux_server::jobs::JobSpec::Probe {
@@ -494,157 +512,7 @@ impl ShearArgs {
     }
 }
 
-/// The scene inputs of `hemoflux run lift`.
-#[derive(Debug, clap::Args)]
-struct LiftArgs {
-    /// Channel height L_z, in a (12: 33.8 µm; 17.73: 50 µm).
-    #[arg(long)]
-    lz: f64,
-    /// Capillary number µγ̇c a/Es.
-    #[arg(long)]
-    ca: f64,
-    /// Initial centroid height, in a.
-    #[arg(long)]
-    z0: f64,
-    /// Fidelity tier: draft, standard or fine (docs/lift.md).
-    #[arg(long, default_value = "standard")]
-    fidelity: String,
-    /// Orientation at release: vorticity (symmetry axis along y) or wall-normal (lying flat).
-    #[arg(long, default_value = "vorticity")]
-    orientation: String,
-    /// Stop at this t* (seed eq. 11).
-    #[arg(long, default_value_t = 400.0)]
-    t_star_max: f64,
-    /// Stop when the centroid reaches this height (default L_z/2 − 1/2).
-    #[arg(long)]
-    z_stop: Option<f64>,
-    /// Fit the lift law only below this height (default: the whole trajectory).
-    #[arg(long)]
-    fit_z_max: Option<f64>,
-    /// Largest time step replacing the tier's, in 1/γ̇c.
-    #[arg(long)]
-    dt: Option<f64>,
-    /// Mesh level replacing the tier's.
-    #[arg(long)]
-    level: Option<u32>,
-    /// Wall spacing replacing the tier's, in a.
-    #[arg(long)]
-    wall_spacing: Option<f64>,
-    /// Ewald tolerance replacing the tier's.
-    #[arg(long)]
-    tolerance: Option<f64>,
-    /// Bending discretization replacing the tier's: fit or cotangent (docs/membrane.md).
-    #[arg(long)]
-    bending: Option<String>,
-}
-
-fn run_lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Failure> {
-    use hemoflux_core::bim::wall::WallCache;
-    use hemoflux_core::scene::lift::{LiftError, LiftRun, Orientation};
-    use hemoflux_core::scene::Fidelity;
-    let bad = |message: String| Failure { code: 2, message };
-    let fidelity = Fidelity::parse(&a.fidelity).ok_or_else(|| {
-        bad(format!(
-            "fidelity: {:?} is not one of draft, standard, fine",
-            a.fidelity
-        ))
-    })?;
-    let orientation = match a.orientation.as_str() {
-        "vorticity" => Orientation::Vorticity,
-        "wall-normal" => Orientation::WallNormal,
-        other => {
-            return Err(bad(format!(
-                "orientation: {other:?} is not one of vorticity, wall-normal"
-            )))
-        }
-    };
-    let mut tier = fidelity.tier();
-    tier.dt = a.dt.unwrap_or(tier.dt);
-    tier.level = a.level.unwrap_or(tier.level);
-    tier.wall_spacing = a.wall_spacing.unwrap_or(tier.wall_spacing);
-    tier.tolerance = a.tolerance.unwrap_or(tier.tolerance);
-    if let Some(b) = &a.bending {
-        use hemoflux_core::bim::cell::BendingMethod;
-        tier.bending = match b.as_str() {
-            "fit" => BendingMethod::Fit,
-            "cotangent" => BendingMethod::Cotangent,
-            other => {
-                return Err(bad(format!(
-                    "bending: {other:?} is not one of fit, cotangent"
-                )))
-            }
-        };
-    }
-    let run = LiftRun {
-        orientation,
-        t_star_max: a.t_star_max,
-        z_stop: a.z_stop,
-        fit_z_max: a.fit_z_max,
-        tier,
-        ..LiftRun::new(a.lz, a.ca, a.z0, fidelity)
-    };
-    // A progress line on stderr at every tenth of the t* budget.
-    let next = std::cell::Cell::new(0.1 * run.t_star_max);
-    let progress = |s: &hemoflux_core::scene::lift::LiftSample| {
-        if s.t_star >= next.get() {
-            eprintln!(
-                "t* {:.1} / {}: z {:.4}, gap {:.3}, ΔA/A {:+.2e}",
-                s.t_star, run.t_star_max, s.z, s.gap, s.area_change
-            );
-            next.set(next.get() + 0.1 * run.t_star_max);
-        }
-    };
-    let report = run
-        .run_with_progress(&WallCache::new(), &progress)
-        .map_err(|e| Failure {
-            code: if matches!(e, LiftError::Input { .. }) {
-                2
-            } else {
-                1
-            },
-            message: e.to_string(),
-        })?;
-    if let Some(dir) = out {
-        let mut csv = String::from("t,t_star,z,gap,area_change,volume_change\n");
-        for s in &report.trajectory {
-            csv.push_str(&format!(
-                "{},{},{},{},{:e},{:e}\n",
-                s.t, s.t_star, s.z, s.gap, s.area_change, s.volume_change
-            ));
-        }
-        let mut summary = serde_json::to_value(&report).map_err(|e| Failure {
-            code: 1,
-            message: e.to_string(),
-        })?;
-        if let Some(m) = summary.as_object_mut() {
-            m.remove("trajectory");
-        }
-        let text = serde_json::to_string_pretty(&summary).map_err(|e| Failure {
-            code: 1,
-            message: e.to_string(),
-        })? + "\n";
-        profile_output::write_files_atomically(
-            dir,
-            &[("trajectory.csv", csv), ("summary.json", text)],
-        )
-        .map_err(|e| io_failure(dir, e))?;
-    }
-    if json {
-        return print_pretty_json(&report);
-    }
-    let show = |v: Option<f64>| v.map_or("none".to_string(), |x| format!("{x:.4}"));
-    println!(
-        "xi {}\nalpha {}\nz_final {:.4}\nt_star_final {:.3}\nsteps {}\nseconds {:.1}\narea_drift {:.3e}\nvolume_drift {:.3e}",
-        show(report.xi), show(report.alpha), report.z_final, report.t_star_final, report.steps, report.seconds, report.area_drift, report.volume_drift
-    );
-    println!(
-        "(stopped by {:?} at t = {:.2}; dt {:.3e}, smallest {:.3e}, {} steps rejected; fit rms {} a; smallest gap {:.3} a; {} vertices, {} wall nodes; step estimate / h_min {:.1e})",
-        report.stop, report.t_final, report.dt, report.min_dt, report.rejected_steps, show(report.fit_rms), report.min_gap, report.vertices, report.wall_nodes, report.max_step_estimate
-    );
-    Ok(())
-}
-
-fn print_pretty_json(value: &impl serde::Serialize) -> Result<(), Failure> {
+pub(crate) fn print_pretty_json(value: &impl serde::Serialize) -> Result<(), Failure> {
     let text = serde_json::to_string_pretty(value).map_err(|e| Failure {
         code: 1,
         message: e.to_string(),

@@ -138,6 +138,9 @@ pub struct ResultRow {
     pub worker: Option<String>,
     /// CPU seconds.
     pub cpu_seconds: Option<f64>,
+    /// Why the job failed (the last attempt's message), when it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// What happened to a submitted sweep.
@@ -499,7 +502,10 @@ impl Store {
     /// The sweep's jobs in submission order with their results.
     pub async fn sweep_results(&self, id: i64) -> anyhow::Result<Vec<ResultRow>> {
         let rows = sqlx::query(
-            "SELECT j.id, j.spec, j.state, r.output, r.worker, r.cpu_seconds
+            "SELECT j.id, j.spec, j.state, r.output, r.worker, r.cpu_seconds,
+                    CASE WHEN j.state = 'failed' THEN
+                      (SELECT a.message FROM attempts a WHERE a.job_id = j.id ORDER BY a.attempt DESC LIMIT 1)
+                    END
              FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id LEFT JOIN results r ON r.job_id = j.id
              WHERE s.sweep_id = ? ORDER BY s.position",
         )
@@ -516,6 +522,7 @@ impl Store {
                     output: output.map(|o| serde_json::from_str(&o)).transpose()?,
                     worker: r.get(4),
                     cpu_seconds: r.get(5),
+                    error: r.get(6),
                 })
             })
             .collect()

@@ -37,6 +37,10 @@ struct Cli {
     /// Name reported with results (default: host and process id).
     #[arg(long)]
     name: Option<String>,
+    /// Directory for the single-cell lift trajectories that collision jobs subtract, shared by every
+    /// worker using it (default: memory only, per process).
+    #[arg(long, env = "HEMOFLUX_CACHE_DIR")]
+    cache_dir: Option<std::path::PathBuf>,
 }
 
 struct Client {
@@ -89,6 +93,10 @@ fn main() -> anyhow::Result<()> {
     }
     // The scenes' numerics use this many threads (their results do not depend on it).
     hemoflux_core::set_threads(std::num::NonZeroUsize::new(cli.threads));
+    if let Some(dir) = &cli.cache_dir {
+        jobs::use_cache_dir(dir)
+            .map_err(|e| anyhow::anyhow!("cache_dir: {}: {e}", dir.display()))?;
+    }
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

@@ -372,10 +372,37 @@ impl CellRun {
         force: &MembraneForce,
         velocity: impl FnMut(&TriMesh) -> Result<Vec<Vec3>, CellError>,
     ) -> Result<HeunStep, CellError> {
+        self.step_cells(
+            std::slice::from_ref(mesh),
+            dt,
+            h_min,
+            v0,
+            step,
+            time,
+            force,
+            one_cell(velocity),
+        )
+        .map(CellsStep::single)
+    }
+
+    /// One step of this run's integrator for several cells of this run's membrane moving together
+    /// ([`heun_cells`], [`ros2_cells`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_cells(
+        &self,
+        meshes: &[TriMesh],
+        dt: f64,
+        h_min: f64,
+        v0: f64,
+        step: usize,
+        time: f64,
+        force: &MembraneForce,
+        velocity: impl FnMut(&[TriMesh]) -> Result<Vec<Vec<Vec3>>, CellError>,
+    ) -> Result<CellsStep, CellError> {
         match self.integrator {
-            Integrator::Heun => heun_step(mesh, dt, h_min, v0, step, time, velocity),
-            Integrator::Ros2 { mobility, .. } => ros2_step(
-                mesh,
+            Integrator::Heun => heun_cells(meshes, dt, h_min, v0, step, time, velocity),
+            Integrator::Ros2 { mobility, .. } => ros2_cells(
+                meshes,
                 dt,
                 h_min,
                 v0,
@@ -638,6 +665,39 @@ pub struct HeunStep {
     pub correction: f64,
 }
 
+/// The outcome of one step of several cells together ([`heun_cells`], [`ros2_cells`]).
+#[derive(Debug, Clone)]
+pub struct CellsStep {
+    /// The meshes after the step, each with its volume restored.
+    pub meshes: Vec<TriMesh>,
+    /// The largest error estimate of any vertex over the shortest rest edge.
+    pub estimate: f64,
+    /// The largest displacement of the volume restorations over the shortest rest edge.
+    pub correction: f64,
+}
+
+/// A one-cell velocity in the form of the several-cell steps.
+fn one_cell(
+    mut velocity: impl FnMut(&TriMesh) -> Result<Vec<Vec3>, CellError>,
+) -> impl FnMut(&[TriMesh]) -> Result<Vec<Vec<Vec3>>, CellError> {
+    move |m| Ok(vec![velocity(&m[0])?])
+}
+
+impl CellsStep {
+    fn single(self) -> HeunStep {
+        let CellsStep {
+            mut meshes,
+            estimate,
+            correction,
+        } = self;
+        HeunStep {
+            mesh: meshes.swap_remove(0),
+            estimate,
+            correction,
+        }
+    }
+}
+
 /// One step of Heun's method for vertices moving with `velocity`, then the volume restored to `v0`
 /// along ∂V/∂x: the step every cell run takes (this module's documentation). `step` and `time`
 /// name the step in errors; `h_min` is the shortest rest edge.
@@ -652,26 +712,71 @@ pub fn heun_step(
     v0: f64,
     step: usize,
     time: f64,
-    mut velocity: impl FnMut(&TriMesh) -> Result<Vec<Vec3>, CellError>,
+    velocity: impl FnMut(&TriMesh) -> Result<Vec<Vec3>, CellError>,
 ) -> Result<HeunStep, CellError> {
-    let u0 = velocity(mesh)?;
-    let predictor: Vec<Vec3> = mesh
-        .vertices()
+    heun_cells(
+        std::slice::from_ref(mesh),
+        dt,
+        h_min,
+        v0,
+        step,
+        time,
+        one_cell(velocity),
+    )
+    .map(CellsStep::single)
+}
+
+/// [`heun_step`] for cells of the same rest shape (rest volume `v0`, shortest rest edge `h_min`)
+/// moving together: `velocity` gives every vertex's velocity, one list per cell, from all the cells'
+/// positions. An unstable vertex is numbered through the cells in order.
+///
+/// # Errors
+/// As [`heun_step`].
+pub fn heun_cells(
+    meshes: &[TriMesh],
+    dt: f64,
+    h_min: f64,
+    v0: f64,
+    step: usize,
+    time: f64,
+    mut velocity: impl FnMut(&[TriMesh]) -> Result<Vec<Vec<Vec3>>, CellError>,
+) -> Result<CellsStep, CellError> {
+    let u0 = velocity(meshes)?;
+    let predictor = meshes
         .iter()
         .zip(&u0)
-        .map(|(x, u)| [0, 1, 2].map(|d| x[d] + dt * u[d]))
-        .collect();
-    let u1 = velocity(&moved_mesh(mesh, predictor, step, time)?)?;
-    let displacement: Vec<Vec3> = u0
+        .map(|(mesh, u)| moved_mesh(mesh, advanced(mesh.vertices(), u, dt), step, time))
+        .collect::<Result<Vec<_>, _>>()?;
+    let u1 = velocity(&predictor)?;
+    let displacements: Vec<Vec<Vec3>> = u0
         .iter()
         .zip(&u1)
-        .map(|(a, b)| [0, 1, 2].map(|d| 0.5 * dt * (a[d] + b[d])))
+        .map(|(a, b)| {
+            a.iter()
+                .zip(b)
+                .map(|(a, b)| [0, 1, 2].map(|d| 0.5 * dt * (a[d] + b[d])))
+                .collect()
+        })
         .collect();
-    let estimates = u0
+    let estimates: Vec<f64> = u0
         .iter()
         .zip(&u1)
-        .map(|(a, b)| 0.5 * dt * norm(sub(*b, *a)));
-    accept_step(mesh, &displacement, estimates, h_min, v0, step, time)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(a, b)| 0.5 * dt * norm(sub(*b, *a))))
+        .collect();
+    accept_cells(meshes, &displacements, &estimates, h_min, v0, step, time)
+}
+
+/// x + dt·u, vertex by vertex.
+fn advanced(x: &[Vec3], u: &[Vec3], dt: f64) -> Vec<Vec3> {
+    combined(x, 1.0, u, dt)
+}
+
+/// a·p + b·q, vertex by vertex.
+fn combined(p: &[Vec3], a: f64, q: &[Vec3], b: f64) -> Vec<Vec3> {
+    p.iter()
+        .zip(q)
+        .map(|(p, q)| [0, 1, 2].map(|d| a * p[d] + b * q[d]))
+        .collect()
 }
 
 /// `mesh` with its vertices at `x`, or the typed error naming the step.
@@ -683,22 +788,28 @@ fn moved_mesh(mesh: &TriMesh, x: Vec<Vec3>, step: usize, time: f64) -> Result<Tr
     })
 }
 
-/// The end of every step: [`CellError::Unstable`] if a vertex's error estimate exceeds
-/// [`UNSTABLE_FRACTION`] of the shortest rest edge `h_min`, otherwise the vertices moved by
-/// `displacement` and the volume restored to `v0`.
-fn accept_step(
-    mesh: &TriMesh,
-    displacement: &[Vec3],
-    estimates: impl Iterator<Item = f64>,
+/// The end of every step: [`CellError::Unstable`] if a vertex's error estimate (numbered through
+/// the cells in order) exceeds [`UNSTABLE_FRACTION`] of the shortest rest edge `h_min`, otherwise
+/// every cell's vertices moved by its displacement and its volume restored to `v0`.
+fn accept_cells(
+    meshes: &[TriMesh],
+    displacements: &[Vec<Vec3>],
+    estimates: &[f64],
     h_min: f64,
     v0: f64,
     step: usize,
     time: f64,
-) -> Result<HeunStep, CellError> {
+) -> Result<CellsStep, CellError> {
     let (vertex, estimate) =
-        estimates.enumerate().fold(
+        estimates.iter().enumerate().fold(
             (0, 0.0),
-            |m, (k, e)| if e > m.1 || e.is_nan() { (k, e) } else { m },
+            |m, (k, &e)| {
+                if e > m.1 || e.is_nan() {
+                    (k, e)
+                } else {
+                    m
+                }
+            },
         );
     if estimate.is_nan() || estimate > UNSTABLE_FRACTION * h_min {
         return Err(CellError::Unstable {
@@ -708,15 +819,16 @@ fn accept_step(
             ratio: estimate / h_min,
         });
     }
-    let next: Vec<Vec3> = mesh
-        .vertices()
-        .iter()
-        .zip(displacement)
-        .map(|(x, d)| [0, 1, 2].map(|k| x[k] + d[k]))
-        .collect();
-    let (restored, largest) = moved_mesh(mesh, next, step, time)?.volume_restored(v0);
-    Ok(HeunStep {
-        mesh: moved_mesh(mesh, restored, step, time)?,
+    let mut largest = 0.0f64;
+    let mut moved = Vec::with_capacity(meshes.len());
+    for (mesh, d) in meshes.iter().zip(displacements) {
+        let next = moved_mesh(mesh, combined(mesh.vertices(), 1.0, d, 1.0), step, time)?;
+        let (restored, shift) = next.volume_restored(v0);
+        largest = largest.max(shift);
+        moved.push(moved_mesh(mesh, restored, step, time)?);
+    }
+    Ok(CellsStep {
+        meshes: moved,
         estimate: estimate / h_min,
         correction: largest / h_min,
     })
@@ -760,29 +872,62 @@ pub fn ros2_step(
     time: f64,
     force: &MembraneForce,
     mobility_over_ca: f64,
-    mut velocity: impl FnMut(&TriMesh) -> Result<Vec<Vec3>, CellError>,
+    velocity: impl FnMut(&TriMesh) -> Result<Vec<Vec3>, CellError>,
 ) -> Result<HeunStep, CellError> {
-    let x = mesh.vertices();
-    let areas = mesh.vertex_areas();
-    let failed = std::cell::Cell::new(None);
+    ros2_cells(
+        std::slice::from_ref(mesh),
+        dt,
+        h_min,
+        v0,
+        step,
+        time,
+        force,
+        mobility_over_ca,
+        one_cell(velocity),
+    )
+    .map(CellsStep::single)
+}
+
+/// [`ros2_step`] for cells of the same rest shape and membrane (`force`) moving together, as in
+/// [`heun_cells`]. J̃ is block diagonal (each cell's own elastic stiffness through the local
+/// mobility), so each cell's W systems are solved on their own.
+///
+/// # Errors
+/// As [`ros2_step`].
+#[allow(clippy::too_many_arguments)]
+pub fn ros2_cells(
+    meshes: &[TriMesh],
+    dt: f64,
+    h_min: f64,
+    v0: f64,
+    step: usize,
+    time: f64,
+    force: &MembraneForce,
+    mobility_over_ca: f64,
+    mut velocity: impl FnMut(&[TriMesh]) -> Result<Vec<Vec<Vec3>>, CellError>,
+) -> Result<CellsStep, CellError> {
     let c = ROS2_GAMMA * dt * mobility_over_ca;
-    let apply = |v: &[f64], out: &mut [f64]| {
-        let w = unflatten(v);
-        match force.elastic_derivative(x, &w, h_min) {
-            Ok(df) => {
-                for (j, (o, d)) in out.chunks_mut(3).zip(&df).enumerate() {
-                    for k in 0..3 {
-                        o[k] = w[j][k] - c * d[k] / areas[j];
+    // W⁻¹ rhs for the cell `mesh`.
+    let solve = |mesh: &TriMesh, rhs: &[Vec3]| -> Result<Vec<Vec3>, CellError> {
+        let x = mesh.vertices();
+        let areas = mesh.vertex_areas();
+        let failed = std::cell::Cell::new(None);
+        let apply = |v: &[f64], out: &mut [f64]| {
+            let w = unflatten(v);
+            match force.elastic_derivative(x, &w, h_min) {
+                Ok(df) => {
+                    for (j, (o, d)) in out.chunks_mut(3).zip(&df).enumerate() {
+                        for k in 0..3 {
+                            o[k] = w[j][k] - c * d[k] / areas[j];
+                        }
                     }
                 }
+                Err(e) => {
+                    failed.set(Some(e));
+                    out.copy_from_slice(v);
+                }
             }
-            Err(e) => {
-                failed.set(Some(e));
-                out.copy_from_slice(v);
-            }
-        }
-    };
-    let solve = |rhs: &[Vec3]| -> Result<Vec<Vec3>, CellError> {
+        };
         let b: Vec<f64> = rhs.iter().flatten().copied().collect();
         let result = crate::linalg::gmres(apply, &b, ROS2_SOLVE_TOLERANCE, 60, 600);
         if let Some(source) = failed.take() {
@@ -799,30 +944,43 @@ pub fn ros2_step(
         })?;
         Ok(unflatten(&k))
     };
-    let u0 = velocity(mesh)?;
-    let k1 = solve(&u0)?;
-    let stage: Vec<Vec3> = x
+    let u0 = velocity(meshes)?;
+    let k1 = meshes
+        .iter()
+        .zip(&u0)
+        .map(|(mesh, u)| solve(mesh, u))
+        .collect::<Result<Vec<_>, _>>()?;
+    let stage = meshes
         .iter()
         .zip(&k1)
-        .map(|(p, k)| [0, 1, 2].map(|d| p[d] + dt * k[d]))
-        .collect();
-    let u1 = velocity(&moved_mesh(mesh, stage, step, time)?)?;
-    let rhs: Vec<Vec3> = u1
+        .map(|(mesh, k)| moved_mesh(mesh, advanced(mesh.vertices(), k, dt), step, time))
+        .collect::<Result<Vec<_>, _>>()?;
+    let u1 = velocity(&stage)?;
+    let k2 = meshes
         .iter()
-        .zip(&k1)
-        .map(|(u, k)| [0, 1, 2].map(|d| u[d] - 2.0 * k[d]))
-        .collect();
-    let k2 = solve(&rhs)?;
-    let displacement: Vec<Vec3> = k1
-        .iter()
-        .zip(&k2)
-        .map(|(a, b)| [0, 1, 2].map(|d| dt * (1.5 * a[d] + 0.5 * b[d])))
-        .collect();
-    let estimates = k1
+        .zip(u1.iter().zip(&k1))
+        .map(|(mesh, (u, k))| solve(mesh, &combined(u, 1.0, k, -2.0)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let displacements: Vec<Vec<Vec3>> = k1
         .iter()
         .zip(&k2)
-        .map(|(a, b)| 0.5 * dt * norm([0, 1, 2].map(|d| a[d] + b[d])));
-    accept_step(mesh, &displacement, estimates, h_min, v0, step, time)
+        .map(|(a, b)| {
+            a.iter()
+                .zip(b)
+                .map(|(a, b)| [0, 1, 2].map(|d| dt * (1.5 * a[d] + 0.5 * b[d])))
+                .collect()
+        })
+        .collect();
+    let estimates: Vec<f64> = k1
+        .iter()
+        .zip(&k2)
+        .flat_map(|(a, b)| {
+            a.iter()
+                .zip(b)
+                .map(|(a, b)| 0.5 * dt * norm([0, 1, 2].map(|d| a[d] + b[d])))
+        })
+        .collect();
+    accept_cells(meshes, &displacements, &estimates, h_min, v0, step, time)
 }
 
 /// Small-deformation theory (Barthès-Biesel & Rallison 1981): D = (5/8)(3 + Gs/Ks) Ca_G, so

@@ -378,6 +378,22 @@ impl TriMesh {
         m
     }
 
+    /// The winding number of the surface about `p`: Σ_t Ω_t(p)/4π, with each triangle's solid angle
+    /// from Van Oosterom & Strackee's formula (IEEE Trans. Biomed. Eng. 30, 1983). For a closed,
+    /// outward-oriented surface it is 1 inside, 0 outside (to rounding), and between on the surface.
+    pub fn winding_number(&self, p: Vec3) -> f64 {
+        let omega: f64 = (0..self.n_triangles())
+            .map(|t| {
+                let [a, b, c] = self.triangle_vertices(t).map(|x| sub(x, p));
+                let (la, lb, lc) = (norm(a), norm(b), norm(c));
+                let numerator = dot(a, cross(b, c));
+                let denominator = la * lb * lc + dot(a, b) * lc + dot(a, c) * lb + dot(b, c) * la;
+                2.0 * numerator.atan2(denominator)
+            })
+            .sum();
+        omega / (4.0 * std::f64::consts::PI)
+    }
+
     /// The mesh translated by `d` (same connectivity; never fails).
     pub fn translated(&self, d: Vec3) -> Self {
         TriMesh {
@@ -390,6 +406,24 @@ impl TriMesh {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The winding number is 1 inside and 0 outside a closed surface, also close to it.
+    #[test]
+    fn winding_number_tells_inside_from_outside() {
+        let sphere = crate::geometry::shapes::sphere(2, 1.0).unwrap();
+        for (p, inside) in [
+            ([0.0, 0.0, 0.0], true),
+            ([0.0, 0.0, 0.9], true),
+            ([0.3, -0.5, 0.2], true),
+            ([0.0, 0.0, 1.1], false),
+            ([2.0, 1.0, 0.0], false),
+            ([0.0, 0.0, 40.0], false),
+        ] {
+            let w = sphere.winding_number(p);
+            let expected = f64::from(u8::from(inside));
+            assert!((w - expected).abs() < 1e-9, "{p:?}: {w}");
+        }
+    }
 
     fn tetrahedron() -> (Vec<Vec3>, Vec<[usize; 3]>) {
         let v = vec![

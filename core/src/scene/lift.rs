@@ -22,13 +22,12 @@
 
 use std::time::Instant;
 
-use crate::bim::cell::{rest_shape, CellError, CellRun, MembraneForce, Shape};
-use crate::bim::channel::Channel;
+use crate::bim::cell::{rest_shape, CellError, Shape};
 use crate::bim::wall::{WallCache, WallError};
 use crate::geometry::mesh::TriMesh;
-use crate::geometry::vec3::Vec3;
 use crate::stokes::{PeriodicBox, StokesError};
 
+use super::cells::{CellsInChannel, StepFailure};
 use super::{Fidelity, Tier};
 
 /// The box's in-plane sides (seed §II.D).
@@ -37,17 +36,7 @@ pub const DEFAULT_LATERAL: [f64; 2] = [32.0, 9.0];
 /// Time between trajectory samples, in 1/γ̇c.
 pub const SAMPLE_INTERVAL: f64 = 0.25;
 
-/// A step whose error estimate (the distance between the method and its embedded first-order
-/// solution) exceeds this fraction of the shortest rest edge is rejected and retried at half the step.
-pub const STEP_TOLERANCE: f64 = 0.01;
-
-/// A step rejected by the error or stability check is retried at half the step, down to the tier's step
-/// over this factor; then the run stops with the typed error.
-pub const MAX_STEP_HALVINGS: f64 = 64.0;
-
-/// After a step whose error estimate is below this fraction of [`STEP_TOLERANCE`] the step
-/// grows by a quarter, back up to the tier's.
-pub const GROW_BELOW: f64 = 0.2;
+pub use super::cells::{GROW_BELOW, MAX_STEP_HALVINGS, STEP_TOLERANCE};
 
 /// Samples with t* below this are the release transient and are left out of the fit.
 pub const FIT_SKIP_T_STAR: f64 = 2.0;
@@ -81,6 +70,8 @@ pub struct LiftRun {
     pub z_stop: Option<f64>,
     /// Stop at this t*.
     pub t_star_max: f64,
+    /// Stop at this time, in 1/γ̇c, the last step shortened to land on it (default: none).
+    pub t_max: Option<f64>,
     /// Fit seed eq. 12 only to the samples below this height (default: the whole trajectory).
     pub fit_z_max: Option<f64>,
 }
@@ -97,6 +88,7 @@ impl LiftRun {
             orientation: Orientation::Vorticity,
             z_stop: None,
             t_star_max: 400.0,
+            t_max: None,
             fit_z_max: None,
         }
     }
@@ -137,13 +129,15 @@ pub enum LiftError {
 }
 
 /// Why a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LiftStop {
     /// The centroid reached `z_stop`.
     Height,
     /// t* reached `t_star_max`.
     TStar,
+    /// The time reached `t_max`.
+    Time,
 }
 
 /// The cell at one time.
@@ -285,6 +279,11 @@ impl LiftRun {
                 format!("{} must lie below the stop height {stop}", self.z0),
             ));
         }
+        if let Some(t) = self.t_max {
+            if !(t.is_finite() && t > 0.0 && t <= 1e5) {
+                return Err(Self::bad("t_max", "must be positive and at most 100000"));
+            }
+        }
         if !(self.t_star_max.is_finite() && self.t_star_max > 0.0 && self.t_star_max <= 1e4) {
             return Err(Self::bad(
                 "t_star_max",
@@ -350,17 +349,7 @@ impl LiftRun {
         let bx = PeriodicBox::new([lx, ly, lz])?;
         let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
         let wall_nodes = wall.nodes().len();
-        let channel = Channel::new(wall, tier.tolerance, rest.n_vertices())?;
-        let cell = CellRun {
-            integrator: tier.integrator(),
-            ..CellRun::rbc_in_shear(self.ca, tier.level, 1.0, tier.cfl)
-        };
-        let force =
-            MembraneForce::new(&rest, cell.law, cell.bending).with_bending_method(tier.bending);
-        let h_min = rest.quality().min_edge;
-        let dt_max = cell.dt(h_min);
-        let mut dt = dt_max;
-        let (mut min_dt, mut rejected) = (dt_max, 0usize);
+        let mut cells = CellsInChannel::new(wall, &tier, self.ca, &rest, 1, None)?;
         let (a0, v0) = (rest.area(), rest.volume());
         let mut mesh = rest.translated([0.5 * lx, 0.5 * ly, self.z0]);
         let mut next_sample = SAMPLE_INTERVAL;
@@ -377,12 +366,10 @@ impl LiftRun {
             volume_change: mesh.volume() / v0 - 1.0,
         };
         let mut trajectory = vec![sample(&mesh, 0.0, 0.0)];
-        let (mut t, mut t_star) = (0.0, 0.0);
-        let (mut area_drift, mut volume_drift, mut max_estimate) = (0.0f64, 0.0f64, 0.0f64);
+        let mut t_star = 0.0;
+        let (mut area_drift, mut volume_drift) = (0.0f64, 0.0f64);
         let mut min_gap = trajectory[0].gap;
         let z_stop = self.z_stop();
-        let ca = self.ca;
-        let mut step = 0;
         let stop = loop {
             let z_before = mesh.centroid()[2];
             if z_before >= z_stop {
@@ -391,63 +378,28 @@ impl LiftRun {
             if t_star >= self.t_star_max {
                 break LiftStop::TStar;
             }
-            let velocity = |m: &TriMesh| -> Result<Vec<Vec3>, CellError> {
-                let density = force.density(m).map_err(|source| CellError::Membrane {
-                    step,
-                    strain: t,
-                    source,
+            let limit = self.t_max.map(|t| t - cells.t);
+            if limit.is_some_and(|l| l <= 0.0) {
+                break LiftStop::Time;
+            }
+            let taken = cells
+                .advance(std::slice::from_mut(&mut mesh), limit)
+                .map_err(|e| match e {
+                    StepFailure::Cell(e) => LiftError::Cell(e),
+                    StepFailure::WallPenetration {
+                        step,
+                        time,
+                        vertex,
+                        z,
+                        ..
+                    } => LiftError::WallPenetration {
+                        step,
+                        time,
+                        vertex,
+                        z,
+                    },
                 })?;
-                let flow =
-                    channel
-                        .single_layer(&[m], &[&density])
-                        .map_err(|source| CellError::Flow {
-                            step,
-                            strain: t,
-                            source,
-                        })?;
-                Ok(m.vertices()
-                    .iter()
-                    .zip(&flow.velocities[0])
-                    .map(|(x, v)| {
-                        let z = x[2];
-                        [z * (lz - z) / lz + v[0] / ca, v[1] / ca, v[2] / ca]
-                    })
-                    .collect())
-            };
-            let result = cell.step(&mesh, dt, h_min, v0, step, t, &force, velocity);
-            let retry = match &result {
-                Ok(next) => next.estimate > STEP_TOLERANCE,
-                Err(e) => matches!(e, CellError::Unstable { .. } | CellError::Solve { .. }),
-            };
-            if retry && dt > dt_max / MAX_STEP_HALVINGS {
-                dt *= 0.5;
-                min_dt = min_dt.min(dt);
-                rejected += 1;
-                continue;
-            }
-            let next = result?;
-            let taken = dt;
-            if next.estimate < GROW_BELOW * STEP_TOLERANCE {
-                dt = (1.25 * dt).min(dt_max);
-            }
-            max_estimate = max_estimate.max(next.estimate);
-            mesh = next.mesh;
-            step += 1;
-            t += taken;
-            if let Some((vertex, z)) = mesh
-                .vertices()
-                .iter()
-                .map(|x| x[2])
-                .enumerate()
-                .find(|&(_, z)| z <= 0.0 || z >= lz)
-            {
-                return Err(LiftError::WallPenetration {
-                    step: step - 1,
-                    time: t,
-                    vertex,
-                    z,
-                });
-            }
+            let t = cells.t;
             let c = mesh.centroid();
             t_star += 0.5 * taken * (local_shear_rate(z_before, lz) + local_shear_rate(c[2], lz));
             if c[0] >= lx {
@@ -463,6 +415,7 @@ impl LiftRun {
                 trajectory.push(s);
             }
         };
+        let t = cells.t;
         let last = sample(&mesh, t, t_star);
         min_gap = min_gap.min(last.gap);
         if trajectory.last().map(|s| s.t) != Some(t) {
@@ -482,15 +435,15 @@ impl LiftRun {
             t_final: t,
             t_star_final: t_star,
             stop,
-            steps: step,
-            dt: dt_max,
-            min_dt,
-            rejected_steps: rejected,
+            steps: cells.steps,
+            dt: cells.dt_max,
+            min_dt: cells.min_dt,
+            rejected_steps: cells.rejected,
             seconds: t0.elapsed().as_secs_f64(),
             area_drift,
             volume_drift,
             min_gap,
-            max_step_estimate: max_estimate,
+            max_step_estimate: cells.max_estimate,
             tier,
             vertices: rest.n_vertices(),
             wall_nodes,

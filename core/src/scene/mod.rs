@@ -5,7 +5,10 @@
 //! Each scene models only what it needs: the lift scene has one membrane, the wall and the
 //! Poiseuille background, and no rigid-body unknowns.
 
+mod cells;
+pub mod collision;
 pub mod lift;
+pub mod lift_cache;
 
 use crate::bim::cell::{BendingMethod, Integrator, DEFAULT_CFL, ROS2_MOBILITY};
 

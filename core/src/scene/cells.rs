@@ -1,0 +1,263 @@
+//! Red blood cells of the seed's membrane in the walled channel under the Poiseuille background,
+//! stepped together with one adaptive step: what the lift and the cell–cell collision scenes share.
+//!
+//! The vertices move with u∞ + (1/Ca) u_ch[f] ([`crate::bim::channel`]), u∞ = z(L_z − z)/L_z e_x,
+//! stepped by the tier's integrator ([`crate::bim::cell::CellRun::step_cells`]). A step whose error
+//! estimate exceeds [`STEP_TOLERANCE`] of the shortest rest edge, or that the integrator reports
+//! unstable or unsolved, is retried at half the step, down to the tier's step over
+//! [`MAX_STEP_HALVINGS`]; after a step well inside the tolerance the step grows by a quarter, back
+//! up to the tier's.
+
+use std::sync::Arc;
+
+use crate::bim::cell::{CellError, CellRun, MembraneForce};
+use crate::bim::channel::Channel;
+use crate::bim::wall::WallOperator;
+use crate::geometry::mesh::TriMesh;
+use crate::geometry::vec3::Vec3;
+use crate::stokes::StokesError;
+
+use super::Tier;
+
+/// A step whose error estimate (the distance between the method and its embedded first-order
+/// solution) exceeds this fraction of the shortest rest edge is rejected and retried at half the step.
+pub const STEP_TOLERANCE: f64 = 0.01;
+
+/// A step rejected by the error or stability check is retried at half the step, down to the tier's step
+/// over this factor; then the run stops with the typed error.
+pub const MAX_STEP_HALVINGS: f64 = 64.0;
+
+/// After a step whose error estimate is below this fraction of [`STEP_TOLERANCE`] the step
+/// grows by a quarter, back up to the tier's.
+pub const GROW_BELOW: f64 = 0.2;
+
+/// A short-range repulsion between the vertices of different cells, for approaches closer than the
+/// quadrature resolves: vertices i and j of two cells a distance d < `range` apart push each other
+/// apart along their separation with the force ε h² ((range/d)² − 1) (µγ̇c a² units, ε =
+/// `strength`, h the shortest rest edge), equal and opposite, so the pair's total force is zero.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Repulsion {
+    /// ε, in µγ̇c.
+    pub strength: f64,
+    /// The range, in a.
+    pub range: f64,
+}
+
+/// Why a step of the cells failed.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum StepFailure {
+    /// The membrane, the integrator, the mesh or the flow failed.
+    Cell(CellError),
+    /// A vertex reached the wall.
+    WallPenetration {
+        step: usize,
+        time: f64,
+        cell: usize,
+        vertex: usize,
+        z: f64,
+    },
+}
+
+/// The cells' numerics, set up once per run, and the step controller's state.
+pub(crate) struct CellsInChannel {
+    channel: Channel,
+    cell: CellRun,
+    force: MembraneForce,
+    lz: f64,
+    repulsion: Option<Repulsion>,
+    /// The shortest rest edge.
+    pub h_min: f64,
+    /// The rest volume.
+    pub v0: f64,
+    /// The tier's (largest) step.
+    pub dt_max: f64,
+    dt: f64,
+    /// The smallest step tried.
+    pub min_dt: f64,
+    /// Steps rejected and retried.
+    pub rejected: usize,
+    /// Steps taken.
+    pub steps: usize,
+    /// Time.
+    pub t: f64,
+    /// The largest error estimate of a taken step over the shortest rest edge.
+    pub max_estimate: f64,
+}
+
+impl CellsInChannel {
+    /// The numerics for `cells` cells of the rest shape `rest` at capillary number `ca` in the
+    /// channel of `wall`.
+    pub fn new(
+        wall: Arc<WallOperator>,
+        tier: &Tier,
+        ca: f64,
+        rest: &TriMesh,
+        cells: usize,
+        repulsion: Option<Repulsion>,
+    ) -> Result<Self, StokesError> {
+        let lz = wall.periodic_box().lengths()[2];
+        let channel = Channel::new(wall, tier.tolerance, cells * rest.n_vertices())?;
+        let cell = CellRun {
+            integrator: tier.integrator(),
+            ..CellRun::rbc_in_shear(ca, tier.level, 1.0, tier.cfl)
+        };
+        let force =
+            MembraneForce::new(rest, cell.law, cell.bending).with_bending_method(tier.bending);
+        let h_min = rest.quality().min_edge;
+        let dt_max = cell.dt(h_min);
+        Ok(CellsInChannel {
+            channel,
+            cell,
+            force,
+            lz,
+            repulsion,
+            h_min,
+            v0: rest.volume(),
+            dt_max,
+            dt: dt_max,
+            min_dt: dt_max,
+            rejected: 0,
+            steps: 0,
+            t: 0.0,
+            max_estimate: 0.0,
+        })
+    }
+
+    /// Every vertex's velocity u∞ + (1/Ca) u_ch[f], one list per cell; errors name `step` and `time`.
+    pub fn velocities(
+        &self,
+        meshes: &[TriMesh],
+        step: usize,
+        time: f64,
+    ) -> Result<Vec<Vec<Vec3>>, CellError> {
+        let densities = meshes
+            .iter()
+            .map(|m| {
+                self.force.density(m).map_err(|source| CellError::Membrane {
+                    step,
+                    strain: time,
+                    source,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut densities = densities;
+        if let Some(r) = self.repulsion {
+            self.add_repulsion(&r, meshes, &mut densities);
+        }
+        let refs: Vec<&TriMesh> = meshes.iter().collect();
+        let dens: Vec<&[Vec3]> = densities.iter().map(Vec::as_slice).collect();
+        let flow = self
+            .channel
+            .single_layer(&refs, &dens)
+            .map_err(|source| CellError::Flow {
+                step,
+                strain: time,
+                source,
+            })?;
+        let (lz, ca) = (self.lz, self.cell.ca);
+        Ok(meshes
+            .iter()
+            .zip(&flow.velocities)
+            .map(|(m, u)| {
+                m.vertices()
+                    .iter()
+                    .zip(u)
+                    .map(|(x, v)| {
+                        let z = x[2];
+                        [z * (lz - z) / lz + v[0] / ca, v[1] / ca, v[2] / ca]
+                    })
+                    .collect()
+            })
+            .collect())
+    }
+
+    /// Adds the repulsion between every pair of cells to their densities (force per area, in the
+    /// membrane's units Gs: the viscous force times Ca), at the nearest lateral images.
+    fn add_repulsion(&self, r: &Repulsion, meshes: &[TriMesh], densities: &mut [Vec<Vec3>]) {
+        let l = self.channel.periodic_box().lengths();
+        let scale = r.strength * self.h_min * self.h_min * self.cell.ca;
+        let areas: Vec<Vec<f64>> = meshes.iter().map(TriMesh::vertex_areas).collect();
+        for a in 0..meshes.len() {
+            for b in a + 1..meshes.len() {
+                for (i, p) in meshes[a].vertices().iter().enumerate() {
+                    for (j, q) in meshes[b].vertices().iter().enumerate() {
+                        let mut d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+                        d[0] -= l[0] * (d[0] / l[0]).round();
+                        d[1] -= l[1] * (d[1] / l[1]).round();
+                        let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                        if dist >= r.range || dist == 0.0 {
+                            continue;
+                        }
+                        let magnitude = scale * ((r.range / dist).powi(2) - 1.0) / dist;
+                        for k in 0..3 {
+                            densities[a][i][k] += magnitude * d[k] / areas[a][i];
+                            densities[b][j][k] -= magnitude * d[k] / areas[b][j];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Advances `meshes` by one accepted step, no longer than `limit` when given (the controller's
+    /// step is kept for the next call); returns the step taken.
+    pub fn advance(
+        &mut self,
+        meshes: &mut [TriMesh],
+        limit: Option<f64>,
+    ) -> Result<f64, StepFailure> {
+        loop {
+            let dt = limit.map_or(self.dt, |l| self.dt.min(l));
+            let (step, t) = (self.steps, self.t);
+            let velocity = |m: &[TriMesh]| self.velocities(m, step, t);
+            let result = self.cell.step_cells(
+                meshes,
+                dt,
+                self.h_min,
+                self.v0,
+                step,
+                t,
+                &self.force,
+                velocity,
+            );
+            let retry = match &result {
+                Ok(next) => next.estimate > STEP_TOLERANCE,
+                Err(e) => matches!(e, CellError::Unstable { .. } | CellError::Solve { .. }),
+            };
+            if retry && dt > self.dt_max / MAX_STEP_HALVINGS {
+                self.dt = 0.5 * dt;
+                self.min_dt = self.min_dt.min(self.dt);
+                self.rejected += 1;
+                continue;
+            }
+            let next = result.map_err(StepFailure::Cell)?;
+            if next.estimate < GROW_BELOW * STEP_TOLERANCE && dt == self.dt {
+                self.dt = (1.25 * self.dt).min(self.dt_max);
+            }
+            self.max_estimate = self.max_estimate.max(next.estimate);
+            for (m, n) in meshes.iter_mut().zip(next.meshes) {
+                *m = n;
+            }
+            self.steps += 1;
+            self.t += dt;
+            for (cell, m) in meshes.iter().enumerate() {
+                if let Some((vertex, z)) = m
+                    .vertices()
+                    .iter()
+                    .map(|x| x[2])
+                    .enumerate()
+                    .find(|&(_, z)| z <= 0.0 || z >= self.lz)
+                {
+                    return Err(StepFailure::WallPenetration {
+                        step,
+                        time: self.t,
+                        cell,
+                        vertex,
+                        z,
+                    });
+                }
+            }
+            return Ok(dt);
+        }
+    }
+}

@@ -1,0 +1,777 @@
+//! Two bodies passing each other in pressure-driven flow (seed §II.D, §III.B; DESIGN.md §4): the
+//! source of the theory's displacement tables Δ(z, δy, δz).
+//!
+//! The near-center body starts at (L_x/2, L_y/2, z0), the near-wall body at
+//! (L_x/2 + δx, L_y/2 + δy, z0 − δz), in the lift scene's channel and background
+//! ([`super::lift`]). The near-center body moves faster and catches up. Their separation along the
+//! flow, s = x_c − x_w (unwrapped), starts at −δx; the run stops when the bodies have passed and
+//! separated to s = [`DEFAULT_DX_END`] (or `dx_end`). Each RBC is also lifted by the wall, so its own lift trajectory from the same
+//! start over the same time ([`LiftCache`]) is subtracted (seed §II.D):
+//!
+//! Δ_c = z_c(T) − z_lift(z0; T),  Δ_w = z_lift(z0 − δz; T) − z_w(T),
+//!
+//! each positive for a body pushed away from the other (the seed's Δz₁ and Δz₂). The table's z is the
+//! body's final height.
+//!
+//! Which pairs this module runs: [`Pair::Cc`], two red blood cells, both with the symmetry axis along
+//! the vorticity at release as in the lift scene, no rigid-body unknowns. A pair with δy or δz beyond
+//! the theory's cutoff R is not simulated: Δ = 0 by definition.
+//!
+//! Checks on every accepted step, besides the cells' own ([`super::cells`]): no vertex of one body
+//! inside the other (winding number, [`TriMesh::winding_number`]); the smallest vertex–vertex
+//! distance between the bodies is reported.
+
+use std::time::Instant;
+
+use crate::bim::cell::{rest_shape, CellError, Shape};
+use crate::bim::wall::{WallCache, WallError};
+use crate::geometry::mesh::TriMesh;
+use crate::geometry::vec3::{norm, Vec3};
+use crate::stokes::{PeriodicBox, StokesError};
+
+pub use super::cells::Repulsion;
+use super::cells::{CellsInChannel, StepFailure};
+use super::lift::{LiftError, LiftRun, DEFAULT_LATERAL, SAMPLE_INTERVAL};
+pub use super::lift_cache::LiftCache;
+use super::{Fidelity, Tier};
+
+/// The starting separation along the flow δx, in a, unless told otherwise: four cell diameters (the
+/// start's interaction is measured and reported, [`CollisionReport::start_interaction`]).
+pub const DEFAULT_DX: f64 = 8.0;
+
+/// The separation after passing at which a run stops unless told otherwise, in a: L_x/2 − 2, the
+/// farthest the bodies get before the other's next image is nearer. The displacement relaxes slowly
+/// after the pass (at δz = 2, Δ_c falls from 0.125 at s = 7.5 to 0.089 at s = 13.2; docs/collision.md).
+pub const DEFAULT_DX_END: f64 = 14.0;
+
+/// A run that has not passed after this many times the undisturbed passing time (δx + δx_end)/δu₀ stops
+/// with [`CollisionError::NotPassed`].
+pub const PASSING_TIME_FACTOR: f64 = 4.0;
+
+/// The contact repulsion's strength ε unless told otherwise, in µγ̇c ([`Repulsion`]).
+pub const DEFAULT_REPULSION_STRENGTH: f64 = 10.0;
+
+/// The contact repulsion's range unless told otherwise, in shortest rest edges.
+pub const DEFAULT_REPULSION_RANGE: f64 = 2.0;
+
+/// Which bodies collide.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pair {
+    /// Two red blood cells.
+    Cc,
+}
+
+impl Pair {
+    /// The pair by name.
+    pub fn parse(name: &str) -> Option<Self> {
+        match name {
+            "cc" => Some(Pair::Cc),
+            _ => None,
+        }
+    }
+}
+
+/// One collision run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CollisionRun {
+    /// The bodies.
+    pub pair: Pair,
+    /// Channel height L_z, in a.
+    pub lz: f64,
+    /// Capillary number µγ̇c a/Es.
+    pub ca: f64,
+    /// The near-center body's starting height, in a.
+    pub z0: f64,
+    /// Lateral (vorticity) offset of the near-wall body, in a.
+    pub dy: f64,
+    /// How much lower the near-wall body starts, in a.
+    pub dz: f64,
+    /// Starting separation along the flow, in a.
+    pub dx: f64,
+    /// The separation after passing at which the run stops (default [`DEFAULT_DX_END`]).
+    pub dx_end: Option<f64>,
+    /// The numerical tier's name.
+    pub fidelity: Fidelity,
+    /// Its parameters.
+    pub tier: Tier,
+    /// Pairs with δy or δz beyond this are not simulated (the theory's R).
+    pub cutoff: f64,
+    /// The contact repulsion's strength ε in µγ̇c ([`Repulsion`]; 0: none); its range is
+    /// `repulsion_range` shortest rest edges.
+    pub repulsion_strength: f64,
+    /// The contact repulsion's range, in shortest rest edges of the tier's mesh.
+    pub repulsion_range: f64,
+}
+
+impl CollisionRun {
+    /// A run at the tier's parameters with δx = [`DEFAULT_DX`] and the theory's default cutoff.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        pair: Pair,
+        lz: f64,
+        ca: f64,
+        z0: f64,
+        dy: f64,
+        dz: f64,
+        fidelity: Fidelity,
+    ) -> Self {
+        CollisionRun {
+            pair,
+            lz,
+            ca,
+            z0,
+            dy,
+            dz,
+            dx: DEFAULT_DX,
+            dx_end: None,
+            fidelity,
+            tier: fidelity.tier(),
+            cutoff: crate::theory::input::defaults::CUTOFF,
+            repulsion_strength: DEFAULT_REPULSION_STRENGTH,
+            repulsion_range: DEFAULT_REPULSION_RANGE,
+        }
+    }
+}
+
+/// Why a collision run did not start or did not finish.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CollisionError {
+    /// An input is out of range; nothing was run.
+    #[error("collision: {field}: {reason}")]
+    Input {
+        /// The offending input.
+        field: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The wall could not be built.
+    #[error("collision: {0}")]
+    Wall(#[from] WallError),
+    /// The particle-mesh sums could not be set up.
+    #[error("collision: setup: {0}")]
+    Setup(#[from] StokesError),
+    /// A cell failed at a step (membrane, stability, mesh or flow).
+    #[error("collision: {0}")]
+    Cell(#[from] CellError),
+    /// A vertex reached the wall.
+    #[error("collision: step {step} (t {time:.4}): wall penetration: {body} body, vertex {vertex} at z = {z:.4e}")]
+    WallPenetration {
+        /// The step that ended in the wall.
+        step: usize,
+        /// Time at its end.
+        time: f64,
+        /// "near-center" or "near-wall".
+        body: &'static str,
+        /// The vertex.
+        vertex: usize,
+        /// Its height.
+        z: f64,
+    },
+    /// A vertex of one body entered the other.
+    #[error("collision: step {step} (t {time:.4}): overlap: vertex {vertex} of the {body} body lies inside the other")]
+    Overlap {
+        /// The step that ended in overlap.
+        step: usize,
+        /// Time at its end.
+        time: f64,
+        /// The body whose vertex entered the other.
+        body: &'static str,
+        /// The vertex.
+        vertex: usize,
+    },
+    /// The bodies had not passed by the time limit.
+    #[error("collision: the bodies had not passed by t = {time:.1} (separation {separation:.3} of {target:.3} along the flow)")]
+    NotPassed {
+        /// The time limit.
+        time: f64,
+        /// s = x_c − x_w reached.
+        separation: f64,
+        /// The separation that ends a run.
+        target: f64,
+    },
+    /// A reference lift run failed.
+    #[error("collision: reference lift from z0 = {z0}: {source}")]
+    Lift {
+        /// Its start.
+        z0: f64,
+        /// The cause.
+        source: LiftError,
+    },
+}
+
+/// The pair at one time.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CollisionSample {
+    /// Time, in 1/γ̇c.
+    pub t: f64,
+    /// s = x_c − x_w, unwrapped.
+    pub separation: f64,
+    /// Near-center body's centroid height.
+    pub z_near_center: f64,
+    /// Near-wall body's centroid height.
+    pub z_near_wall: f64,
+    /// y_w − y_c.
+    pub dy: f64,
+    /// Smallest vertex–vertex distance between the bodies.
+    pub gap: f64,
+}
+
+/// What a collision run produced.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CollisionReport {
+    /// The bodies.
+    pub pair: Pair,
+    /// False when δy or δz is beyond the cutoff: nothing was run and Δ = 0.
+    pub simulated: bool,
+    /// Δ_c (module documentation), in a.
+    pub delta_near_center: f64,
+    /// Δ_w, in a.
+    pub delta_near_wall: f64,
+    /// The near-center body's final height.
+    pub z_final_near_center: f64,
+    /// The near-wall body's final height.
+    pub z_final_near_wall: f64,
+    /// The near-center body's own lift trajectory at the final time.
+    pub z_lift_near_center: f64,
+    /// The near-wall body's.
+    pub z_lift_near_wall: f64,
+    /// How much Δ_c and Δ_w still changed over the last half of the separation after passing (from
+    /// s = δx_end/2 to δx_end).
+    pub delta_change_late: [f64; 2],
+    /// |ū_z(pair) − ū_z(alone)| at release, the larger of the two bodies' (area-weighted mean vertex
+    /// velocity), in a γ̇c: the interaction at the start.
+    pub start_interaction: f64,
+    /// The same bodies' lift velocity alone at release, the larger of the two, for comparison.
+    pub start_lift: f64,
+    /// Final time.
+    pub t_final: f64,
+    /// Steps taken.
+    pub steps: usize,
+    /// The largest step.
+    pub dt: f64,
+    /// The smallest step taken.
+    pub min_dt: f64,
+    /// Steps rejected and retried.
+    pub rejected_steps: usize,
+    /// Wall-clock seconds of the pair.
+    pub seconds: f64,
+    /// Wall-clock seconds of the reference lift runs (0 when both came from the cache).
+    pub lift_seconds: f64,
+    /// Largest |A/A₀ − 1| of either cell over the run.
+    pub area_drift: f64,
+    /// Largest |V/V₀ − 1|.
+    pub volume_drift: f64,
+    /// Smallest vertex–vertex distance between the bodies over the run.
+    pub min_gap: f64,
+    /// Smallest vertex height over the run.
+    pub min_wall_gap: f64,
+    /// Largest error estimate over the shortest rest edge.
+    pub max_step_estimate: f64,
+    /// The tier.
+    pub tier: Tier,
+    /// Vertices per body.
+    pub vertices: usize,
+    /// Wall nodes.
+    pub wall_nodes: usize,
+    /// The sampled trajectory.
+    pub trajectory: Vec<CollisionSample>,
+}
+
+/// The undisturbed Poiseuille velocity z(L_z − z)/L_z.
+fn poiseuille(z: f64, lz: f64) -> f64 {
+    z * (lz - z) / lz
+}
+
+impl CollisionRun {
+    fn bad(field: &'static str, reason: impl Into<String>) -> CollisionError {
+        CollisionError::Input {
+            field,
+            reason: reason.into(),
+        }
+    }
+
+    /// The contact repulsion for the rest mesh `rest`, if any.
+    fn repulsion(&self, rest: &TriMesh) -> Option<Repulsion> {
+        (self.repulsion_strength > 0.0).then(|| Repulsion {
+            strength: self.repulsion_strength,
+            range: self.repulsion_range * rest.quality().min_edge,
+        })
+    }
+
+    /// Whether the pair lies beyond the cutoff (not simulated).
+    pub fn beyond_cutoff(&self) -> bool {
+        self.dy > self.cutoff || self.dz > self.cutoff
+    }
+
+    /// The reference lift run of one body, used to check its inputs (with the scene's rules).
+    fn lift_of(&self, z0: f64) -> LiftRun {
+        LiftRun {
+            tier: self.tier,
+            z_stop: Some(0.5 * self.lz),
+            ..LiftRun::new(self.lz, self.ca, z0, self.fidelity)
+        }
+    }
+
+    /// The rest mesh, after every input is checked.
+    fn validated_rest(&self) -> Result<TriMesh, CollisionError> {
+        let [lx, ly] = DEFAULT_LATERAL;
+        let end = self.end();
+        for (field, v) in [
+            ("dy", self.dy),
+            ("dz", self.dz),
+            ("dx", self.dx),
+            ("dx_end", end),
+        ] {
+            if !v.is_finite() {
+                return Err(Self::bad(field, "must be a finite number"));
+            }
+        }
+        if !(self.repulsion_strength.is_finite() && self.repulsion_strength >= 0.0) {
+            return Err(Self::bad("repulsion_strength", "must be zero or positive"));
+        }
+        if !(self.repulsion_range.is_finite()
+            && self.repulsion_range > 0.0
+            && self.repulsion_range <= 4.0)
+        {
+            return Err(Self::bad("repulsion_range", "must lie in (0, 4] edges"));
+        }
+        if !(self.cutoff.is_finite() && self.cutoff > 0.0) {
+            return Err(Self::bad("cutoff", "must be a positive number"));
+        }
+        if !(0.0..=0.5 * ly).contains(&self.dy) {
+            return Err(Self::bad(
+                "dy",
+                format!("{} must lie in [0, L_y/2 = {}]", self.dy, 0.5 * ly),
+            ));
+        }
+        if self.dz <= 0.0 {
+            return Err(Self::bad(
+                "dz",
+                format!(
+                    "{} must be positive (the near-wall body starts lower)",
+                    self.dz
+                ),
+            ));
+        }
+        if !(4.0..=0.5 * lx - 2.0).contains(&end) {
+            return Err(Self::bad(
+                "dx_end",
+                format!("{end} must lie in [4, L_x/2 − 2 = {}]", 0.5 * lx - 2.0),
+            ));
+        }
+        if !(4.0..=0.5 * lx - 2.0).contains(&self.dx) {
+            return Err(Self::bad(
+                "dx",
+                format!(
+                    "{} must lie in [4, L_x/2 − 2 = {}]",
+                    self.dx,
+                    0.5 * lx - 2.0
+                ),
+            ));
+        }
+        let field_of = |e: LiftError, body: &'static str| match e {
+            LiftError::Input { field, reason } => {
+                let field = match field {
+                    "z0" if body == "near-wall" => "dz",
+                    "z_stop" | "z0" => "z0",
+                    f => f,
+                };
+                CollisionError::Input {
+                    field,
+                    reason: format!("{body} body: {reason}"),
+                }
+            }
+            other => CollisionError::Lift {
+                z0: self.z0,
+                source: other,
+            },
+        };
+        // The near-center body may start on the centerline; the lift run's rule is z0 < z_stop.
+        let center = LiftRun {
+            z_stop: Some(0.5 * self.lz),
+            ..self.lift_of(self.z0.min(0.5 * self.lz - 1e-6))
+        };
+        center.validate().map_err(|e| field_of(e, "near-center"))?;
+        if self.z0 > 0.5 * self.lz {
+            return Err(Self::bad(
+                "z0",
+                format!(
+                    "{} must lie at or below the centerline L_z/2 = {} (the flow is symmetric)",
+                    self.z0,
+                    0.5 * self.lz
+                ),
+            ));
+        }
+        self.lift_of(self.z0 - self.dz)
+            .validate()
+            .map_err(|e| field_of(e, "near-wall"))?;
+        if self.passing_velocity() < 1e-3 {
+            return Err(Self::bad(
+                "dz",
+                format!(
+                    "the bodies barely pass: undisturbed relative velocity {:.2e} a γ̇c",
+                    self.passing_velocity()
+                ),
+            ));
+        }
+        rest_shape(Shape::Rbc, self.tier.level).map_err(|e| Self::bad("level", e.to_string()))
+    }
+
+    fn end(&self) -> f64 {
+        self.dx_end.unwrap_or(DEFAULT_DX_END)
+    }
+
+    /// δu₀ = u∞(z0) − u∞(z0 − δz).
+    fn passing_velocity(&self) -> f64 {
+        poiseuille(self.z0, self.lz) - poiseuille(self.z0 - self.dz, self.lz)
+    }
+
+    /// Checks the inputs without running anything.
+    ///
+    /// # Errors
+    /// [`CollisionError::Input`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), CollisionError> {
+        self.validated_rest().map(|_| ())
+    }
+
+    /// Runs the pair, taking the wall from `walls` and the bodies' own lift trajectories from
+    /// `lifts` (each computed on first use).
+    ///
+    /// # Errors
+    /// Bad input before anything runs; during the run, the step and cause of a failure.
+    pub fn run(
+        &self,
+        walls: &WallCache,
+        lifts: &LiftCache,
+    ) -> Result<CollisionReport, CollisionError> {
+        self.run_with_progress(walls, lifts, &|_| {})
+    }
+
+    /// [`CollisionRun::run`], calling `progress` with every trajectory sample as it is taken.
+    ///
+    /// # Errors
+    /// As [`CollisionRun::run`].
+    pub fn run_with_progress(
+        &self,
+        walls: &WallCache,
+        lifts: &LiftCache,
+        progress: &dyn Fn(&CollisionSample),
+    ) -> Result<CollisionReport, CollisionError> {
+        let rest = self.validated_rest()?;
+        let tier = self.tier;
+        if self.beyond_cutoff() {
+            return Ok(self.not_simulated(&rest));
+        }
+        let t0 = Instant::now();
+        let [lx, ly] = DEFAULT_LATERAL;
+        let lz = self.lz;
+        let bx = PeriodicBox::new([lx, ly, lz])?;
+        let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
+        let wall_nodes = wall.nodes().len();
+        let mut cells = CellsInChannel::new(wall, &tier, self.ca, &rest, 2, self.repulsion(&rest))?;
+        let (a0, v0) = (rest.area(), rest.volume());
+        let mut meshes = vec![
+            rest.translated([0.5 * lx, 0.5 * ly, self.z0]),
+            rest.translated([0.5 * lx + self.dx, 0.5 * ly + self.dy, self.z0 - self.dz]),
+        ];
+        let (start_interaction, start_lift) = self.start_interaction(&cells, &meshes)?;
+        // Unwrapped x of each body: its current x plus what the recentering took off.
+        let mut shifts = [0.0f64; 2];
+        let sample = |meshes: &[TriMesh], shifts: &[f64; 2], t: f64| {
+            let (c, w) = (meshes[0].centroid(), meshes[1].centroid());
+            CollisionSample {
+                t,
+                separation: (c[0] + shifts[0]) - (w[0] + shifts[1]),
+                z_near_center: c[2],
+                z_near_wall: w[2],
+                dy: w[1] - c[1],
+                gap: body_gap(&meshes[0], &meshes[1], &bx),
+            }
+        };
+        let mut trajectory = vec![sample(&meshes, &shifts, 0.0)];
+        let end = self.end();
+        let t_limit = PASSING_TIME_FACTOR * (self.dx + end) / self.passing_velocity();
+        let mut next_sample = SAMPLE_INTERVAL;
+        let (mut area_drift, mut volume_drift) = (0.0f64, 0.0f64);
+        let mut min_gap = trajectory[0].gap;
+        let mut min_wall_gap = f64::INFINITY;
+        let mut half_way: Option<CollisionSample> = None;
+        let body = |k: usize| if k == 0 { "near-center" } else { "near-wall" };
+        loop {
+            let now = sample(&meshes, &shifts, cells.t);
+            if now.separation >= 0.5 * end && half_way.is_none() {
+                half_way = Some(now);
+            }
+            if now.separation >= end {
+                if trajectory.last().map(|s| s.t) != Some(now.t) {
+                    trajectory.push(now);
+                }
+                break;
+            }
+            if cells.t >= t_limit {
+                return Err(CollisionError::NotPassed {
+                    time: cells.t,
+                    separation: now.separation,
+                    target: end,
+                });
+            }
+            cells.advance(&mut meshes, None).map_err(|e| match e {
+                StepFailure::Cell(e) => CollisionError::Cell(e),
+                StepFailure::WallPenetration {
+                    step,
+                    time,
+                    cell,
+                    vertex,
+                    z,
+                } => CollisionError::WallPenetration {
+                    step,
+                    time,
+                    body: body(cell),
+                    vertex,
+                    z,
+                },
+            })?;
+            let t = cells.t;
+            for (k, (a, b)) in [(0, 1), (1, 0)].into_iter().enumerate() {
+                if let Some(vertex) = vertex_inside(&meshes[a], &meshes[b], &bx) {
+                    return Err(CollisionError::Overlap {
+                        step: cells.steps - 1,
+                        time: t,
+                        body: body(k),
+                        vertex,
+                    });
+                }
+            }
+            for (m, shift) in meshes.iter_mut().zip(shifts.iter_mut()) {
+                let c = m.centroid();
+                if c[0] >= lx {
+                    let d = lx * (c[0] / lx).floor();
+                    *m = m.translated([-d, 0.0, 0.0]);
+                    *shift += d;
+                }
+                area_drift = area_drift.max((m.area() / a0 - 1.0).abs());
+                volume_drift = volume_drift.max((m.volume() / v0 - 1.0).abs());
+                min_wall_gap = min_wall_gap.min(
+                    m.vertices()
+                        .iter()
+                        .map(|x| x[2].min(lz - x[2]))
+                        .fold(f64::INFINITY, f64::min),
+                );
+            }
+            if t >= next_sample {
+                next_sample += SAMPLE_INTERVAL;
+                let s = sample(&meshes, &shifts, t);
+                min_gap = min_gap.min(s.gap);
+                progress(&s);
+                trajectory.push(s);
+            }
+        }
+        let seconds = t0.elapsed().as_secs_f64();
+        let last = *trajectory.last().unwrap_or(&trajectory[0]);
+        min_gap = min_gap.min(last.gap);
+        let t = cells.t;
+        let lift = |z0: f64, t: f64| {
+            lifts
+                .height_at(walls, lz, self.ca, z0, tier, t)
+                .map_err(|source| CollisionError::Lift { z0, source })
+        };
+        let (zc, sc) = lift(self.z0, t)?;
+        let (zw, sw) = lift(self.z0 - self.dz, t)?;
+        let deltas =
+            |s: &CollisionSample, zc: f64, zw: f64| [s.z_near_center - zc, zw - s.z_near_wall];
+        let delta = deltas(&last, zc, zw);
+        let delta_change_late = match half_way {
+            Some(h) if h.t < t => {
+                let (hc, _) = lift(self.z0, h.t)?;
+                let (hw, _) = lift(self.z0 - self.dz, h.t)?;
+                let before = deltas(&h, hc, hw);
+                [delta[0] - before[0], delta[1] - before[1]]
+            }
+            _ => [0.0; 2],
+        };
+        Ok(CollisionReport {
+            pair: self.pair,
+            simulated: true,
+            delta_near_center: delta[0],
+            delta_near_wall: delta[1],
+            z_final_near_center: last.z_near_center,
+            z_final_near_wall: last.z_near_wall,
+            z_lift_near_center: zc,
+            z_lift_near_wall: zw,
+            delta_change_late,
+            start_interaction,
+            start_lift,
+            t_final: t,
+            steps: cells.steps,
+            dt: cells.dt_max,
+            min_dt: cells.min_dt,
+            rejected_steps: cells.rejected,
+            seconds,
+            lift_seconds: sc + sw,
+            area_drift,
+            volume_drift,
+            min_gap,
+            min_wall_gap,
+            max_step_estimate: cells.max_estimate,
+            tier,
+            vertices: rest.n_vertices(),
+            wall_nodes,
+            trajectory,
+        })
+    }
+
+    /// The report of a pair beyond the cutoff: Δ = 0, the bodies where they started.
+    fn not_simulated(&self, rest: &TriMesh) -> CollisionReport {
+        CollisionReport {
+            pair: self.pair,
+            simulated: false,
+            delta_near_center: 0.0,
+            delta_near_wall: 0.0,
+            z_final_near_center: self.z0,
+            z_final_near_wall: self.z0 - self.dz,
+            z_lift_near_center: self.z0,
+            z_lift_near_wall: self.z0 - self.dz,
+            delta_change_late: [0.0; 2],
+            start_interaction: 0.0,
+            start_lift: 0.0,
+            t_final: 0.0,
+            steps: 0,
+            dt: 0.0,
+            min_dt: 0.0,
+            rejected_steps: 0,
+            seconds: 0.0,
+            lift_seconds: 0.0,
+            area_drift: 0.0,
+            volume_drift: 0.0,
+            min_gap: f64::INFINITY,
+            min_wall_gap: self.z0 - self.dz,
+            max_step_estimate: 0.0,
+            tier: self.tier,
+            vertices: rest.n_vertices(),
+            wall_nodes: 0,
+            trajectory: Vec::new(),
+        }
+    }
+
+    /// The bodies' mean normal velocities at release together against each alone: the largest
+    /// difference, and the largest velocity alone.
+    fn start_interaction(
+        &self,
+        cells: &CellsInChannel,
+        meshes: &[TriMesh],
+    ) -> Result<(f64, f64), CollisionError> {
+        let mean_uz = |m: &TriMesh, u: &[Vec3]| {
+            let areas = m.vertex_areas();
+            let total: f64 = areas.iter().sum();
+            areas.iter().zip(u).map(|(a, v)| a * v[2]).sum::<f64>() / total
+        };
+        let together = cells.velocities(meshes, 0, 0.0)?;
+        let (mut interaction, mut lift) = (0.0f64, 0.0f64);
+        for (k, m) in meshes.iter().enumerate() {
+            let alone = cells.velocities(std::slice::from_ref(m), 0, 0.0)?;
+            let (a, b) = (mean_uz(m, &together[k]), mean_uz(m, &alone[0]));
+            interaction = interaction.max((a - b).abs());
+            lift = lift.max(b.abs());
+        }
+        Ok((interaction, lift))
+    }
+}
+
+/// `d` with its x and y components wrapped to the nearest image (the channel is periodic in x and y
+/// only).
+fn lateral_image(bx: &PeriodicBox, d: Vec3) -> Vec3 {
+    let l = bx.lengths();
+    [
+        d[0] - l[0] * (d[0] / l[0]).round(),
+        d[1] - l[1] * (d[1] / l[1]).round(),
+        d[2],
+    ]
+}
+
+/// The largest distance of a vertex from the centroid.
+fn radius(m: &TriMesh) -> f64 {
+    let c = m.centroid();
+    m.vertices()
+        .iter()
+        .map(|x| norm([x[0] - c[0], x[1] - c[1], x[2] - c[2]]))
+        .fold(0.0, f64::max)
+}
+
+/// The smallest vertex–vertex distance between two bodies, at their nearest images.
+fn body_gap(a: &TriMesh, b: &TriMesh, bx: &PeriodicBox) -> f64 {
+    let mut gap = f64::INFINITY;
+    for p in a.vertices() {
+        for q in b.vertices() {
+            let d = lateral_image(bx, [q[0] - p[0], q[1] - p[1], q[2] - p[2]]);
+            gap = gap.min(norm(d));
+        }
+    }
+    gap
+}
+
+/// A vertex of `a` inside `b` (its nearest image), if any.
+fn vertex_inside(a: &TriMesh, b: &TriMesh, bx: &PeriodicBox) -> Option<usize> {
+    let cb = b.centroid();
+    let reach = radius(b);
+    a.vertices().iter().position(|x| {
+        let d = lateral_image(bx, [x[0] - cb[0], x[1] - cb[1], x[2] - cb[2]]);
+        norm(d) < reach && b.winding_number([cb[0] + d[0], cb[1] + d[1], cb[2] + d[2]]) > 0.5
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Inputs are checked before anything runs, naming the field; a pair beyond the cutoff is not
+    /// simulated.
+    #[test]
+    fn bad_input_names_the_field() {
+        let walls = WallCache::new();
+        let lifts = LiftCache::new();
+        let run = |z0: f64, dy: f64, dz: f64| {
+            CollisionRun::new(Pair::Cc, 12.0, 1.0, z0, dy, dz, Fidelity::Draft)
+        };
+        let cases = [
+            (run(3.0, 0.0, 2.0), "dz"),
+            (run(3.0, 0.0, -0.5), "dz"),
+            (run(3.0, 5.0, 0.5), "dy"),
+            (run(3.0, f64::NAN, 0.5), "dy"),
+            (run(6.5, 0.0, 0.5), "z0"),
+            (
+                CollisionRun {
+                    dx: 2.0,
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "dx",
+            ),
+            (
+                CollisionRun {
+                    ca: 0.0,
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "ca",
+            ),
+            (
+                CollisionRun {
+                    lz: 2.0,
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "lz",
+            ),
+        ];
+        for (r, field) in cases {
+            match r.run(&walls, &lifts) {
+                Err(CollisionError::Input { field: f, .. }) => assert_eq!(f, field, "{r:?}"),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+        assert_eq!(walls.len(), 0, "no wall was built for bad input");
+        let far = run(4.0, 0.0, 2.5);
+        let far = CollisionRun { cutoff: 2.0, ..far };
+        let report = far.run(&walls, &lifts).unwrap();
+        assert!(!report.simulated && report.delta_near_center == 0.0 && report.steps == 0);
+        assert_eq!(walls.len(), 0);
+    }
+}

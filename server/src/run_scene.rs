@@ -1,0 +1,299 @@
+//! `hemoflux run lift` and `hemoflux run collision`: the scenes run locally, with the tier's
+//! parameters or overrides of them for convergence studies.
+
+use std::path::Path;
+
+use hemoflux_core::bim::wall::WallCache;
+use hemoflux_core::scene::{Fidelity, Tier};
+
+use crate::{io_failure, print_pretty_json, profile_output, Failure};
+
+fn bad(message: String) -> Failure {
+    Failure { code: 2, message }
+}
+
+/// Overrides of a tier's parameters.
+#[derive(Debug, clap::Args)]
+pub(crate) struct TierArgs {
+    /// Fidelity tier: draft, standard or fine (docs/lift.md).
+    #[arg(long, default_value = "standard")]
+    fidelity: String,
+    /// Largest time step replacing the tier's, in 1/γ̇c.
+    #[arg(long)]
+    dt: Option<f64>,
+    /// Mesh level replacing the tier's.
+    #[arg(long)]
+    level: Option<u32>,
+    /// Wall spacing replacing the tier's, in a.
+    #[arg(long)]
+    wall_spacing: Option<f64>,
+    /// Ewald tolerance replacing the tier's.
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// Bending discretization replacing the tier's: fit or cotangent (docs/membrane.md).
+    #[arg(long)]
+    bending: Option<String>,
+}
+
+impl TierArgs {
+    fn tier(&self) -> Result<(Fidelity, Tier), Failure> {
+        let fidelity = Fidelity::parse(&self.fidelity).ok_or_else(|| {
+            bad(format!(
+                "fidelity: {:?} is not one of draft, standard, fine",
+                self.fidelity
+            ))
+        })?;
+        let mut tier = fidelity.tier();
+        tier.dt = self.dt.unwrap_or(tier.dt);
+        tier.level = self.level.unwrap_or(tier.level);
+        tier.wall_spacing = self.wall_spacing.unwrap_or(tier.wall_spacing);
+        tier.tolerance = self.tolerance.unwrap_or(tier.tolerance);
+        if let Some(b) = &self.bending {
+            use hemoflux_core::bim::cell::BendingMethod;
+            tier.bending = match b.as_str() {
+                "fit" => BendingMethod::Fit,
+                "cotangent" => BendingMethod::Cotangent,
+                other => {
+                    return Err(bad(format!(
+                        "bending: {other:?} is not one of fit, cotangent"
+                    )))
+                }
+            };
+        }
+        Ok((fidelity, tier))
+    }
+}
+
+/// The scene inputs of `hemoflux run lift`.
+#[derive(Debug, clap::Args)]
+pub(crate) struct LiftArgs {
+    /// Channel height L_z, in a (12: 33.8 µm; 17.73: 50 µm).
+    #[arg(long)]
+    lz: f64,
+    /// Capillary number µγ̇c a/Es.
+    #[arg(long)]
+    ca: f64,
+    /// Initial centroid height, in a.
+    #[arg(long)]
+    z0: f64,
+    /// Orientation at release: vorticity (symmetry axis along y) or wall-normal (lying flat).
+    #[arg(long, default_value = "vorticity")]
+    orientation: String,
+    /// Stop at this t* (seed eq. 11).
+    #[arg(long, default_value_t = 400.0)]
+    t_star_max: f64,
+    /// Stop when the centroid reaches this height (default L_z/2 − 1/2).
+    #[arg(long)]
+    z_stop: Option<f64>,
+    /// Fit the lift law only below this height (default: the whole trajectory).
+    #[arg(long)]
+    fit_z_max: Option<f64>,
+    #[command(flatten)]
+    tier: TierArgs,
+}
+
+/// A scene's error: exit code 2 for bad input (nothing ran), 1 otherwise.
+fn scene_failure(input: bool, e: impl std::fmt::Display) -> Failure {
+    Failure {
+        code: if input { 2 } else { 1 },
+        message: e.to_string(),
+    }
+}
+
+/// With `out`, writes trajectory.csv (`header`, then `rows`) and the report without its trajectory
+/// as summary.json into it, both or neither; with `json`, prints the report and returns true.
+fn write_outputs(
+    out: Option<&Path>,
+    header: &str,
+    rows: impl Iterator<Item = String>,
+    report: &impl serde::Serialize,
+    json: bool,
+) -> Result<bool, Failure> {
+    if let Some(dir) = out {
+        let failure = |e: serde_json::Error| Failure {
+            code: 1,
+            message: e.to_string(),
+        };
+        let mut csv = format!("{header}\n");
+        for row in rows {
+            csv.push_str(&row);
+            csv.push('\n');
+        }
+        let mut summary = serde_json::to_value(report).map_err(failure)?;
+        if let Some(m) = summary.as_object_mut() {
+            m.remove("trajectory");
+        }
+        let text = serde_json::to_string_pretty(&summary).map_err(failure)? + "\n";
+        profile_output::write_files_atomically(
+            dir,
+            &[("trajectory.csv", csv), ("summary.json", text)],
+        )
+        .map_err(|e| io_failure(dir, e))?;
+    }
+    if json {
+        print_pretty_json(report)?;
+    }
+    Ok(json)
+}
+
+pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Failure> {
+    use hemoflux_core::scene::lift::{LiftError, LiftRun, Orientation};
+    let (fidelity, tier) = a.tier.tier()?;
+    let orientation = match a.orientation.as_str() {
+        "vorticity" => Orientation::Vorticity,
+        "wall-normal" => Orientation::WallNormal,
+        other => {
+            return Err(bad(format!(
+                "orientation: {other:?} is not one of vorticity, wall-normal"
+            )))
+        }
+    };
+    let run = LiftRun {
+        orientation,
+        t_star_max: a.t_star_max,
+        z_stop: a.z_stop,
+        fit_z_max: a.fit_z_max,
+        tier,
+        ..LiftRun::new(a.lz, a.ca, a.z0, fidelity)
+    };
+    // A progress line on stderr at every tenth of the t* budget.
+    let next = std::cell::Cell::new(0.1 * run.t_star_max);
+    let progress = |s: &hemoflux_core::scene::lift::LiftSample| {
+        if s.t_star >= next.get() {
+            eprintln!(
+                "t* {:.1} / {}: z {:.4}, gap {:.3}, ΔA/A {:+.2e}",
+                s.t_star, run.t_star_max, s.z, s.gap, s.area_change
+            );
+            next.set(next.get() + 0.1 * run.t_star_max);
+        }
+    };
+    let report = run
+        .run_with_progress(&WallCache::new(), &progress)
+        .map_err(|e| scene_failure(matches!(e, LiftError::Input { .. }), e))?;
+    let rows = report.trajectory.iter().map(|s| {
+        format!(
+            "{},{},{},{},{:e},{:e}",
+            s.t, s.t_star, s.z, s.gap, s.area_change, s.volume_change
+        )
+    });
+    let header = "t,t_star,z,gap,area_change,volume_change";
+    if write_outputs(out, header, rows, &report, json)? {
+        return Ok(());
+    }
+    let show = |v: Option<f64>| v.map_or("none".to_string(), |x| format!("{x:.4}"));
+    println!(
+        "xi {}\nalpha {}\nz_final {:.4}\nt_star_final {:.3}\nsteps {}\nseconds {:.1}\narea_drift {:.3e}\nvolume_drift {:.3e}",
+        show(report.xi), show(report.alpha), report.z_final, report.t_star_final, report.steps, report.seconds, report.area_drift, report.volume_drift
+    );
+    println!(
+        "(stopped by {:?} at t = {:.2}; dt {:.3e}, smallest {:.3e}, {} steps rejected; fit rms {} a; smallest gap {:.3} a; {} vertices, {} wall nodes; step estimate / h_min {:.1e})",
+        report.stop, report.t_final, report.dt, report.min_dt, report.rejected_steps, show(report.fit_rms), report.min_gap, report.vertices, report.wall_nodes, report.max_step_estimate
+    );
+    Ok(())
+}
+
+/// The scene inputs of `hemoflux run collision`.
+#[derive(Debug, clap::Args)]
+pub(crate) struct CollisionArgs {
+    /// The bodies: cc (two red blood cells).
+    #[arg(long)]
+    pair: String,
+    /// Channel height L_z, in a.
+    #[arg(long)]
+    lz: f64,
+    /// Capillary number µγ̇c a/Es.
+    #[arg(long)]
+    ca: f64,
+    /// The near-center body's starting height, in a.
+    #[arg(long)]
+    z0: f64,
+    /// Lateral offset of the near-wall body, in a.
+    #[arg(long)]
+    dy: f64,
+    /// How much lower the near-wall body starts, in a.
+    #[arg(long)]
+    dz: f64,
+    /// Starting separation along the flow, in a.
+    #[arg(long, default_value_t = hemoflux_core::scene::collision::DEFAULT_DX)]
+    dx: f64,
+    /// The separation after passing at which the run stops, in a (default 14).
+    #[arg(long)]
+    dx_end: Option<f64>,
+    /// Pairs with dy or dz beyond this are not simulated (Δ = 0), in a.
+    #[arg(long, default_value_t = hemoflux_core::theory::input::defaults::CUTOFF)]
+    cutoff: f64,
+    /// Contact repulsion strength ε, in µγ̇c (0: none; docs/collision.md).
+    #[arg(long, default_value_t = hemoflux_core::scene::collision::DEFAULT_REPULSION_STRENGTH)]
+    repulsion_strength: f64,
+    /// Contact repulsion range, in shortest rest edges of the mesh.
+    #[arg(long, default_value_t = hemoflux_core::scene::collision::DEFAULT_REPULSION_RANGE)]
+    repulsion_range: f64,
+    /// Directory keeping the single-cell lift trajectories subtracted, for the next run to reuse.
+    #[arg(long)]
+    cache_dir: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    tier: TierArgs,
+}
+
+pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Result<(), Failure> {
+    use hemoflux_core::scene::collision::{
+        CollisionError, CollisionRun, CollisionSample, LiftCache, Pair,
+    };
+    let (fidelity, tier) = a.tier.tier()?;
+    let pair =
+        Pair::parse(&a.pair).ok_or_else(|| bad(format!("pair: {:?} is not one of cc", a.pair)))?;
+    let run = CollisionRun {
+        dx: a.dx,
+        dx_end: a.dx_end,
+        cutoff: a.cutoff,
+        repulsion_strength: a.repulsion_strength,
+        repulsion_range: a.repulsion_range,
+        tier,
+        ..CollisionRun::new(pair, a.lz, a.ca, a.z0, a.dy, a.dz, fidelity)
+    };
+    // A progress line on stderr at every fifth of the separation to cover.
+    let end = run
+        .dx_end
+        .unwrap_or(hemoflux_core::scene::collision::DEFAULT_DX_END);
+    let step = 0.2 * (run.dx + end);
+    let next = std::cell::Cell::new(-run.dx + step);
+    let progress = |s: &CollisionSample| {
+        if s.separation >= next.get() {
+            eprintln!(
+                "t {:.1}: separation {:.2} → {}: z {:.4} / {:.4}, gap {:.3}",
+                s.t, s.separation, end, s.z_near_center, s.z_near_wall, s.gap
+            );
+            next.set(next.get() + step);
+        }
+    };
+    let lifts = match &a.cache_dir {
+        Some(dir) => LiftCache::with_dir(dir).map_err(|e| io_failure(dir, e))?,
+        None => LiftCache::new(),
+    };
+    let report = run
+        .run_with_progress(&WallCache::new(), &lifts, &progress)
+        .map_err(|e| scene_failure(matches!(e, CollisionError::Input { .. }), e))?;
+    let rows = report.trajectory.iter().map(|s| {
+        format!(
+            "{},{},{},{},{},{}",
+            s.t, s.separation, s.z_near_center, s.z_near_wall, s.dy, s.gap
+        )
+    });
+    let header = "t,separation,z_near_center,z_near_wall,dy,gap";
+    if write_outputs(out, header, rows, &report, json)? {
+        return Ok(());
+    }
+    println!(
+        "delta_near_center {:.5}\ndelta_near_wall {:.5}\nz_final_near_center {:.4}\nz_final_near_wall {:.4}\nsteps {}\nseconds {:.1}\narea_drift {:.3e}\nvolume_drift {:.3e}",
+        report.delta_near_center, report.delta_near_wall, report.z_final_near_center, report.z_final_near_wall, report.steps, report.seconds + report.lift_seconds, report.area_drift, report.volume_drift
+    );
+    if report.simulated {
+        println!(
+            "(t = {:.2}; own lift to {:.4} / {:.4} in {:.1} s of the total; Δ changed {:+.1e} / {:+.1e} over the last half of the separation; smallest gap {:.3} a between the bodies, {:.3} a to the wall; interaction at release {:.1e} against lift {:.1e} a γ̇c; dt {:.3e}, smallest {:.3e}, {} rejected; {} vertices per cell, {} wall nodes)",
+            report.t_final, report.z_lift_near_center, report.z_lift_near_wall, report.lift_seconds, report.delta_change_late[0], report.delta_change_late[1], report.min_gap, report.min_wall_gap, report.start_interaction, report.start_lift, report.dt, report.min_dt, report.rejected_steps, report.vertices, report.wall_nodes
+        );
+    } else {
+        println!("(beyond the cutoff {}: not simulated, Δ = 0)", run.cutoff);
+    }
+    Ok(())
+}
