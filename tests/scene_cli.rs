@@ -145,3 +145,63 @@ fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_c
     assert_eq!(v["delta_near_center"], 0.0);
     assert_eq!(v["steps"], 0);
 }
+
+/// `hemoflux run table` runs a small grid (two quick draft collisions sharing their lift
+/// trajectories: the second computes none), writes the table in the theory's format and every run's
+/// line; bad axes are refused naming them, with nothing written.
+#[test]
+fn run_table_builds_a_small_table_in_the_theory_format() {
+    let dir = std::env::temp_dir().join(format!("hemoflux-table-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let (table, runs) = (dir.join("cc.json"), dir.join("runs.csv"));
+    let base = "run table --pair cc --lz 12 --ca 1 --fidelity draft --dx 4 --dx-end 4";
+    let o = run(&format!(
+        "{base} --z0 4 --dy 0,0.5 --dz 2.5 --out {} --runs {}",
+        table.display(),
+        runs.display()
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&table).unwrap()).unwrap();
+    assert_eq!(t["z"], serde_json::json!([4.0]));
+    assert_eq!(t["dy"], serde_json::json!([0.0, 0.5]));
+    for body in ["near_center", "near_wall"] {
+        let values: Vec<f64> = t[body][0]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|row| row[0].as_f64().unwrap())
+            .collect();
+        assert!(
+            values.iter().all(|v| v.is_finite() && *v >= 0.0),
+            "{body}: {values:?}"
+        );
+    }
+    let csv = std::fs::read_to_string(&runs).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 3, "{csv}");
+    let column = |name: &str| lines[0].split(',').position(|c| c == name).unwrap();
+    let lift = column("lift_seconds");
+    let seconds: Vec<f64> = lines[1..]
+        .iter()
+        .map(|l| l.split(',').nth(lift).unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        seconds[0] > 0.0 && seconds[1] == 0.0,
+        "lift reused: {seconds:?}"
+    );
+    for (args, field) in [
+        ("--z0 5,4 --dy 0 --dz 1", "z0"),
+        ("--z0 4 --dy 0 --dz 1,1", "dz"),
+        ("--z0 4 --dy 0 --dz 3", "dz"),
+    ] {
+        let fresh = dir.join("bad.json");
+        let o = run(&format!("{base} {args} --out {}", fresh.display()));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(field), "{args:?} should name {field}: {err}");
+        assert!(!fresh.exists(), "{args:?} wrote a table");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

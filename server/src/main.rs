@@ -17,7 +17,7 @@ mod client;
 mod profile_output;
 mod run_scene;
 
-use run_scene::{CollisionArgs, LiftArgs};
+use run_scene::{CollisionArgs, LiftArgs, TableArgs};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -269,6 +269,21 @@ enum RunCommand {
         #[arg(long)]
         json: bool,
     },
+    /// A whole displacement table from a grid of collisions on this machine, in the format
+    /// `hemoflux profile` reads (`tables.cc`), with a progress bar.
+    Table {
+        #[command(flatten)]
+        args: Box<TableArgs>,
+        /// The table's file (JSON, written only on success).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write every run's displacements, heights, cost and drifts to this CSV file.
+        #[arg(long)]
+        runs: Option<PathBuf>,
+        /// Print the table and every run's report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// The diagnostic probe job.
     Probe {
         /// Millions of recurrence steps.
@@ -383,6 +398,15 @@ fn main() -> ExitCode {
         Command::Run {
             job: RunCommand::Collision { args, out, json },
         } => run_scene::collision(*args, out.as_deref(), json),
+        Command::Run {
+            job:
+                RunCommand::Table {
+                    args,
+                    out,
+                    runs,
+                    json,
+                },
+        } => run_scene::table(*args, &out, runs.as_deref(), json),
         Command::Run {
             job: RunCommand::Probe { work, seed },
         } => client::run_job(&hemoflux_server::jobs::JobSpec::Probe {

@@ -297,3 +297,153 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
     }
     Ok(())
 }
+
+/// The inputs of `hemoflux run table`.
+#[derive(Debug, clap::Args)]
+pub(crate) struct TableArgs {
+    /// The bodies: cc (two red blood cells).
+    #[arg(long)]
+    pair: String,
+    /// Channel height L_z, in a.
+    #[arg(long)]
+    lz: f64,
+    /// Capillary number µγ̇c a/Es.
+    #[arg(long)]
+    ca: f64,
+    /// The near-center body's starting heights, comma-separated, increasing.
+    #[arg(long, value_delimiter = ',', required = true)]
+    z0: Vec<f64>,
+    /// Lateral offsets (the table's dy axis).
+    #[arg(long, value_delimiter = ',', required = true)]
+    dy: Vec<f64>,
+    /// Height offsets (the table's dz axis).
+    #[arg(long, value_delimiter = ',', required = true)]
+    dz: Vec<f64>,
+    /// The table's z axis, final distance from the nearer wall (default: the z0 list).
+    #[arg(long, value_delimiter = ',')]
+    z: Option<Vec<f64>>,
+    /// Starting separation along the flow, in a (default 8).
+    #[arg(long)]
+    dx: Option<f64>,
+    /// Separation after passing at which each run stops, in a (default 14).
+    #[arg(long)]
+    dx_end: Option<f64>,
+    /// Directory keeping the single-cell lift trajectories, for the next table to reuse.
+    #[arg(long)]
+    cache_dir: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    tier: TierArgs,
+}
+
+pub(crate) fn table(
+    a: TableArgs,
+    out: &Path,
+    runs_csv: Option<&Path>,
+    json: bool,
+) -> Result<(), Failure> {
+    use hemoflux_core::scene::collision::{LiftCache, Pair};
+    use hemoflux_core::scene::table::{TableError, TableRun};
+    let (fidelity, tier) = a.tier.tier()?;
+    let pair =
+        Pair::parse(&a.pair).ok_or_else(|| bad(format!("pair: {:?} is not one of cc", a.pair)))?;
+    let run = TableRun {
+        pair,
+        lz: a.lz,
+        ca: a.ca,
+        fidelity,
+        tier,
+        z0: a.z0,
+        dy: a.dy,
+        dz: a.dz,
+        z: a.z,
+        dx: a.dx,
+        dx_end: a.dx_end,
+    };
+    let input = |e: &TableError| {
+        matches!(
+            e,
+            TableError::Input { .. }
+                | TableError::Run {
+                    source: hemoflux_core::scene::collision::CollisionError::Input { .. },
+                    ..
+                }
+        )
+    };
+    run.validate().map_err(|e| scene_failure(input(&e), e))?;
+    let lifts = match &a.cache_dir {
+        Some(dir) => LiftCache::with_dir(dir).map_err(|e| io_failure(dir, e))?,
+        None => LiftCache::new(),
+    };
+    let bar = indicatif::ProgressBar::new((run.z0.len() * run.dy.len() * run.dz.len()) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} collisions {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let report = run
+        .run(&WallCache::new(), &lifts, &|done, _| {
+            bar.set_position(done as u64)
+        })
+        .map_err(|e| scene_failure(input(&e), e))?;
+    bar.finish_and_clear();
+    let text = serde_json::to_string_pretty(&report.table).map_err(|e| Failure {
+        code: 1,
+        message: e.to_string(),
+    })? + "\n";
+    write_file_atomically(out, &text)?;
+    if let Some(path) = runs_csv {
+        let mut csv = String::from(
+            "z0,dy,dz,simulated,delta_near_center,delta_near_wall,z_final_near_center,z_final_near_wall,delta_change_late_near_center,delta_change_late_near_wall,t_final,steps,seconds,lift_seconds,area_drift,volume_drift,min_gap\n",
+        );
+        for e in &report.runs {
+            let r = &e.report;
+            csv.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:e},{:e},{}\n",
+                e.z0,
+                e.dy,
+                e.dz,
+                r.simulated,
+                r.delta_near_center,
+                r.delta_near_wall,
+                r.z_final_near_center,
+                r.z_final_near_wall,
+                r.delta_change_late[0],
+                r.delta_change_late[1],
+                r.t_final,
+                r.steps,
+                r.seconds,
+                r.lift_seconds,
+                r.area_drift,
+                r.volume_drift,
+                r.min_gap
+            ));
+        }
+        write_file_atomically(path, &csv)?;
+    }
+    if json {
+        return print_pretty_json(&report);
+    }
+    println!(
+        "wrote {} ({} z × {} dy × {} dz) from {} collisions in {:.1} s",
+        out.display(),
+        report.table.z.len(),
+        report.table.dy.len(),
+        report.table.dz.len(),
+        report.runs.len(),
+        report.seconds
+    );
+    Ok(())
+}
+
+/// Writes `text` to `path` through a temporary file beside it and a rename.
+fn write_file_atomically(path: &Path, text: &str) -> Result<(), Failure> {
+    let name = path
+        .file_name()
+        .map_or("table".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    std::fs::write(&tmp, text)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            io_failure(path, e)
+        })
+}

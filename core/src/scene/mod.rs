@@ -9,6 +9,7 @@ mod cells;
 pub mod collision;
 pub mod lift;
 pub mod lift_cache;
+pub mod table;
 
 use crate::bim::cell::{BendingMethod, Integrator, DEFAULT_CFL, ROS2_MOBILITY};
 
