@@ -105,10 +105,39 @@ fn channel_table() {
     }
 }
 
+/// Two cells passing in the channel, the quick pair of the tests (L_z = 12, Ca = 1, z0 = 4, δz = 2.5,
+/// δy = 0, δx = δx_end = 4) on each tier: cost of the pair and of its two lone lifts, and Δ beside the
+/// standard tier's.
+fn collision_table() {
+    use hemoflux_core::bim::wall::WallCache;
+    use hemoflux_core::scene::collision::{CollisionRun, LiftCache, Pair};
+    use hemoflux_core::scene::Fidelity;
+    println!("| tier | steps | ms per step | pair s | lifts s | Δ_c | Δ_w |");
+    println!("|---|---|---|---|---|---|---|");
+    for fidelity in [Fidelity::Draft, Fidelity::Standard] {
+        let run = CollisionRun {
+            dx: 4.0,
+            dx_end: Some(4.0),
+            ..CollisionRun::new(Pair::Cc, 12.0, 1.0, 4.0, 0.0, 2.5, fidelity)
+        };
+        let r = run.run(&WallCache::new(), &LiftCache::new()).unwrap();
+        println!(
+            "| {fidelity:?} | {} | {:.0} | {:.1} | {:.1} | {:.4} | {:.4} |",
+            r.steps,
+            1e3 * r.seconds / r.steps as f64,
+            r.seconds,
+            r.lift_seconds,
+            r.delta_near_center,
+            r.delta_near_wall
+        );
+    }
+}
+
 fn bench(c: &mut Criterion) {
     capsule_table();
     rbc_table();
     channel_table();
+    collision_table();
     let mesh = sphere(3, 1.0).unwrap();
     let f: Vec<[f64; 3]> = mesh.vertices().iter().map(|x| [x[2], 0.0, -x[0]]).collect();
     c.bench_function("single layer (local corrections), level 3", |b| {
