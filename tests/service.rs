@@ -233,7 +233,8 @@ fn two_workers_run_real_lift_jobs_with_the_results_of_hemoflux_run_lift() {
 
 /// Collision jobs run the real cell–cell scene in a worker: a quick draft pair (δz = 2.5, δx = 4) by
 /// a single-threaded worker gives bitwise the displacements, heights and step count of
-/// `hemoflux run collision` on every core; a cp job fails as not available, without retries.
+/// `hemoflux run collision` on every core and keeps the two lone lifts in its cache directory; a cp
+/// job fails as not available, naming why in its result.
 #[test]
 fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision() {
     let dir = scratch("collision-jobs");
@@ -262,9 +263,13 @@ fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision(
         )
         .await;
         let cp = cp["id"].as_i64().unwrap();
-        let _w = worker(&url, "w1", &["--max-idle", "5"]);
+        let cache = dir.join("lifts");
+        let cache_arg = cache.display().to_string();
+        let _w = worker(&url, "w1", &["--max-idle", "5", "--cache-dir", &cache_arg]);
         let status = wait_for(&url, id, 600.0, |v| v["complete"] == true).await;
         assert_eq!(status["counts"]["done"], 1, "{status}");
+        let stored = std::fs::read_dir(&cache).unwrap().count();
+        assert_eq!(stored, 2, "the worker kept both lone lifts on disk");
         let failed = wait_for(&url, cp, 60.0, |v| v["complete"] == true).await;
         assert_eq!(failed["counts"]["failed"], 1, "{failed}");
         let rows = get(&url, &format!("/v1/sweeps/{cp}/results")).await;
