@@ -54,6 +54,10 @@ pub const DEFAULT_REPULSION_STRENGTH: f64 = 10.0;
 /// The contact repulsion's range unless told otherwise, in shortest rest edges.
 pub const DEFAULT_REPULSION_RANGE: f64 = 2.0;
 
+/// A run whose separation falls this far (in a) below its largest value before the bodies have
+/// passed stops with [`CollisionError::Receding`].
+pub const RECEDE: f64 = 2.0;
+
 /// Which bodies collide.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -189,6 +193,22 @@ pub enum CollisionError {
         separation: f64,
         /// The separation that ends a run.
         target: f64,
+    },
+    /// The bodies move apart before passing: the near-wall body, lifted faster, rose above the
+    /// near-center one and now moves faster (the separation fell [`RECEDE`] below its largest
+    /// value).
+    #[error("collision: the bodies recede before passing at t = {time:.1}: separation {separation:.3} after {largest:.3}, heights {z_near_center:.3} (near-center) and {z_near_wall:.3} (near-wall)")]
+    Receding {
+        /// When it was seen.
+        time: f64,
+        /// s then.
+        separation: f64,
+        /// The largest s before.
+        largest: f64,
+        /// The near-center body's height then.
+        z_near_center: f64,
+        /// The near-wall body's.
+        z_near_wall: f64,
     },
     /// A reference lift run failed.
     #[error("collision: reference lift from z0 = {z0}: {source}")]
@@ -497,6 +517,7 @@ impl CollisionRun {
         let mut min_gap = trajectory[0].gap;
         let mut min_wall_gap = f64::INFINITY;
         let mut half_way: Option<CollisionSample> = None;
+        let mut largest = f64::NEG_INFINITY;
         let body = |k: usize| if k == 0 { "near-center" } else { "near-wall" };
         loop {
             let now = sample(&meshes, &shifts, cells.t);
@@ -508,6 +529,16 @@ impl CollisionRun {
                     trajectory.push(now);
                 }
                 break;
+            }
+            largest = largest.max(now.separation);
+            if largest < 0.0 && now.separation < largest - RECEDE {
+                return Err(CollisionError::Receding {
+                    time: now.t,
+                    separation: now.separation,
+                    largest,
+                    z_near_center: now.z_near_center,
+                    z_near_wall: now.z_near_wall,
+                });
             }
             if cells.t >= t_limit {
                 return Err(CollisionError::NotPassed {
