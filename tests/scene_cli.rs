@@ -106,7 +106,17 @@ fn a_quick_draft_cell_cell_collision_passes_and_reports_both_displacements() {
         "the start's interaction over the run is small beside Δ"
     );
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
-    assert!(csv.starts_with("t,separation,z_near_center,z_near_wall,dy,gap\n"));
+    assert!(csv.starts_with(
+        "t,separation,z_near_center,z_near_wall,dy,gap,delta_near_center,delta_near_wall\n"
+    ));
+    // The last sample's Δ is the reported one; the first is zero (both start where their lone
+    // references do).
+    let traj = v["trajectory"].as_array().unwrap();
+    assert_eq!(
+        traj.last().unwrap()["delta_near_center"],
+        v["delta_near_center"]
+    );
+    assert_eq!(traj[0]["delta_near_center"], 0.0);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["delta_near_wall"], v["delta_near_wall"]);

@@ -273,13 +273,21 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
     let report = run
         .run_with_progress(&WallCache::new(), &lifts, &progress)
         .map_err(|e| scene_failure(matches!(e, CollisionError::Input { .. }), e))?;
+    let show = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     let rows = report.trajectory.iter().map(|s| {
         format!(
-            "{},{},{},{},{},{}",
-            s.t, s.separation, s.z_near_center, s.z_near_wall, s.dy, s.gap
+            "{},{},{},{},{},{},{},{}",
+            s.t,
+            s.separation,
+            s.z_near_center,
+            s.z_near_wall,
+            s.dy,
+            s.gap,
+            show(s.delta_near_center),
+            show(s.delta_near_wall)
         )
     });
-    let header = "t,separation,z_near_center,z_near_wall,dy,gap";
+    let header = "t,separation,z_near_center,z_near_wall,dy,gap,delta_near_center,delta_near_wall";
     if write_outputs(out, header, rows, &report, json)? {
         return Ok(());
     }

@@ -235,6 +235,11 @@ pub struct CollisionSample {
     pub dy: f64,
     /// Smallest vertex–vertex distance between the bodies.
     pub gap: f64,
+    /// Δ_c so far (each body's lone lift at this time subtracted, module documentation): filled in
+    /// when the run has finished, `None` in the samples passed to a progress callback.
+    pub delta_near_center: Option<f64>,
+    /// Δ_w so far, likewise.
+    pub delta_near_wall: Option<f64>,
 }
 
 /// What a collision run produced.
@@ -507,6 +512,8 @@ impl CollisionRun {
                 z_near_wall: w[2],
                 dy: w[1] - c[1],
                 gap: body_gap(&meshes[0], &meshes[1], &bx),
+                delta_near_center: None,
+                delta_near_wall: None,
             }
         };
         let mut trajectory = vec![sample(&meshes, &shifts, 0.0)];
@@ -621,6 +628,14 @@ impl CollisionRun {
             }
             _ => [0.0; 2],
         };
+        // Δ along the way, for the settling to be seen (the lone lifts reach 1.25 T: no recomputing).
+        for s in &mut trajectory {
+            let (hc, _) = lift(self.z0, s.t)?;
+            let (hw, _) = lift(self.z0 - self.dz, s.t)?;
+            let d = deltas(s, hc, hw);
+            s.delta_near_center = Some(d[0]);
+            s.delta_near_wall = Some(d[1]);
+        }
         Ok(CollisionReport {
             pair: self.pair,
             simulated: true,
