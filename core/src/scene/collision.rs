@@ -379,21 +379,13 @@ impl CollisionRun {
                 ),
             ));
         }
-        if !(4.0..=0.5 * lx - 2.0).contains(&end) {
-            return Err(Self::bad(
-                "dx_end",
-                format!("{end} must lie in [4, L_x/2 − 2 = {}]", 0.5 * lx - 2.0),
-            ));
-        }
-        if !(4.0..=0.5 * lx - 2.0).contains(&self.dx) {
-            return Err(Self::bad(
-                "dx",
-                format!(
-                    "{} must lie in [4, L_x/2 − 2 = {}]",
-                    self.dx,
-                    0.5 * lx - 2.0
-                ),
-            ));
+        for (field, v) in [("dx_end", end), ("dx", self.dx)] {
+            if !(4.0..=0.5 * lx - 2.0).contains(&v) {
+                return Err(Self::bad(
+                    field,
+                    format!("{v} must lie in [4, L_x/2 − 2 = {}]", 0.5 * lx - 2.0),
+                ));
+            }
         }
         let field_of = |e: LiftError, body: &'static str| match e {
             LiftError::Input { field, reason } => {
@@ -413,11 +405,9 @@ impl CollisionRun {
             },
         };
         // The near-center body may start on the centerline; the lift run's rule is z0 < z_stop.
-        let center = LiftRun {
-            z_stop: Some(0.5 * self.lz),
-            ..self.lift_of(self.z0.min(0.5 * self.lz - 1e-6))
-        };
-        center.validate().map_err(|e| field_of(e, "near-center"))?;
+        self.lift_of(self.z0.min(0.5 * self.lz - 1e-6))
+            .validate()
+            .map_err(|e| field_of(e, "near-center"))?;
         if self.z0 > 0.5 * self.lz {
             return Err(Self::bad(
                 "z0",
@@ -503,7 +493,9 @@ impl CollisionRun {
         let (start_interaction, start_lift) = self.start_interaction(&cells, &meshes)?;
         // Unwrapped x of each body: its current x plus what the recentering took off.
         let mut shifts = [0.0f64; 2];
-        let sample = |meshes: &[TriMesh], shifts: &[f64; 2], t: f64| {
+        // The state after each step; the gap between the bodies (all vertex pairs) only for the
+        // samples kept.
+        let state = |meshes: &[TriMesh], shifts: &[f64; 2], t: f64| {
             let (c, w) = (meshes[0].centroid(), meshes[1].centroid());
             CollisionSample {
                 t,
@@ -511,30 +503,40 @@ impl CollisionRun {
                 z_near_center: c[2],
                 z_near_wall: w[2],
                 dy: w[1] - c[1],
-                gap: body_gap(&meshes[0], &meshes[1], &bx),
+                gap: f64::INFINITY,
                 delta_near_center: None,
                 delta_near_wall: None,
             }
         };
-        let mut trajectory = vec![sample(&meshes, &shifts, 0.0)];
+        let mut trajectory: Vec<CollisionSample> = Vec::new();
         let end = self.end();
         let t_limit = PASSING_TIME_FACTOR * (self.dx + end) / self.passing_velocity();
-        let mut next_sample = SAMPLE_INTERVAL;
+        let mut next_sample = 0.0;
         let (mut area_drift, mut volume_drift) = (0.0f64, 0.0f64);
-        let mut min_gap = trajectory[0].gap;
+        let mut min_gap = f64::INFINITY;
         let mut min_wall_gap = f64::INFINITY;
         let mut half_way: Option<CollisionSample> = None;
         let mut largest = f64::NEG_INFINITY;
         let body = |k: usize| if k == 0 { "near-center" } else { "near-wall" };
         loop {
-            let now = sample(&meshes, &shifts, cells.t);
+            let mut now = state(&meshes, &shifts, cells.t);
+            let passed = now.separation >= end;
+            let due = now.t >= next_sample;
+            if due || passed {
+                now.gap = body_gap(&meshes[0], &meshes[1], &bx);
+                min_gap = min_gap.min(now.gap);
+                if due {
+                    next_sample += SAMPLE_INTERVAL;
+                    if now.t > 0.0 {
+                        progress(&now);
+                    }
+                }
+                trajectory.push(now);
+            }
             if now.separation >= 0.5 * end && half_way.is_none() {
                 half_way = Some(now);
             }
-            if now.separation >= end {
-                if trajectory.last().map(|s| s.t) != Some(now.t) {
-                    trajectory.push(now);
-                }
+            if passed {
                 break;
             }
             largest = largest.max(now.separation);
@@ -597,17 +599,9 @@ impl CollisionRun {
                         .fold(f64::INFINITY, f64::min),
                 );
             }
-            if t >= next_sample {
-                next_sample += SAMPLE_INTERVAL;
-                let s = sample(&meshes, &shifts, t);
-                min_gap = min_gap.min(s.gap);
-                progress(&s);
-                trajectory.push(s);
-            }
         }
         let seconds = t0.elapsed().as_secs_f64();
         let last = *trajectory.last().unwrap_or(&trajectory[0]);
-        min_gap = min_gap.min(last.gap);
         let t = cells.t;
         let lift = |z0: f64, t: f64| {
             lifts
