@@ -123,6 +123,45 @@ fn a_quick_draft_cell_cell_collision_passes_and_reports_both_displacements() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Two platelets pass through the whole pipeline on a coarse mesh (level 1, wall spacing 1: the
+/// plumbing, not the numbers; docs/collision.md has the draft ones): rigid bodies keep their shape
+/// to rounding, the lone platelets subtracted barely move (no lift), and Δ is each body's height
+/// against its lone reference.
+#[test]
+fn a_coarse_platelet_platelet_collision_passes_with_rigid_bodies_and_lone_references() {
+    let o = run(
+        "run collision --pair pp --lz 12 --ca 1 --z0 4.5 --dy 0 --dz 2 --dx 4 --dx-end 4 --fidelity draft --level 1 --wall-spacing 1 --json",
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}: {}", v[k]));
+    eprintln!(
+        "Δ {:.4} / {:.4}, z {:.4} / {:.4} (alone {:.4} / {:.4}), t {:.2}, {} steps, gap {:.3}",
+        f("delta_near_center"),
+        f("delta_near_wall"),
+        f("z_final_near_center"),
+        f("z_final_near_wall"),
+        f("z_lift_near_center"),
+        f("z_lift_near_wall"),
+        f("t_final"),
+        v["steps"],
+        f("min_gap")
+    );
+    assert_eq!(
+        (v["pair"].as_str(), v["simulated"].as_bool()),
+        (Some("pp"), Some(true))
+    );
+    let traj = v["trajectory"].as_array().unwrap();
+    assert!(traj.last().unwrap()["separation"].as_f64().unwrap() >= 4.0);
+    assert!(f("area_drift") < 1e-10 && f("volume_drift") < 1e-9, "rigid");
+    assert!((f("z_lift_near_center") - 4.5).abs() < 1e-2);
+    assert!((f("z_lift_near_wall") - 2.5).abs() < 1e-2);
+    let dc = f("z_final_near_center") - f("z_lift_near_center");
+    let dw = f("z_lift_near_wall") - f("z_final_near_wall");
+    assert_eq!((dc, dw), (f("delta_near_center"), f("delta_near_wall")));
+    assert!(f("min_gap") > 0.5 && f("min_wall_gap") > 1.5);
+}
+
 #[test]
 fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_cutoff() {
     let dir = std::env::temp_dir().join(format!("hemoflux-collision-bad-{}", std::process::id()));
@@ -135,6 +174,9 @@ fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_c
         ("--pair cc --z0 4 --dy 0 --dz 1 --dx 2", "dx"),
         ("--pair cc --z0 7 --dy 0 --dz 1", "z0"),
         ("--pair cc --z0 4 --dy 0 --dz 1 --cutoff 0", "cutoff"),
+        ("--pair pp --z0 0.5 --dy 0 --dz 0.1", "z0"),
+        ("--pair pp --z0 1 --dy 0 --dz 0.5", "dz"),
+        ("--pair pp --z0 6.5 --dy 0 --dz 1", "z0"),
     ] {
         let o = run(&format!(
             "run collision {base} {args} --out {}",

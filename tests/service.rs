@@ -233,8 +233,9 @@ fn two_workers_run_real_lift_jobs_with_the_results_of_hemoflux_run_lift() {
 
 /// Collision jobs run the real cell–cell scene in a worker: a quick draft pair (δz = 2.5, δx = 4) by
 /// a single-threaded worker gives bitwise the displacements, heights and step count of
-/// `hemoflux run collision` on every core and keeps the two lone lifts in its cache directory; a cp
-/// job fails as not available, naming why in its result.
+/// `hemoflux run collision` on every core and keeps the two lone lifts in its cache directory; a pp
+/// sweep is checked by the platelet's rules; a cp job fails as not available, naming why in its
+/// result.
 #[test]
 fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision() {
     let dir = scratch("collision-jobs");
@@ -256,6 +257,15 @@ fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision(
         .await;
         assert_eq!(status, 422, "{refused}");
         assert_eq!(refused["field"], "dz[0]", "{refused}");
+        // The platelet pair has its own rules: a centroid below 0.6 a is refused.
+        let (status, refused) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "collision", "pair": "pp", "lz": 12, "ca": [1], "z0": [3, 0.5], "dy": [0], "dz": [0.1], "dx": 4, "fidelity": "draft"}),
+        )
+        .await;
+        assert_eq!(status, 422, "{refused}");
+        assert_eq!(refused["field"], "z0[1]", "{refused}");
         let (_, cp) = post(
             &url,
             "/v1/sweeps",

@@ -519,9 +519,9 @@ impl SweepRequest {
                         }
                     }
                 }
-                if *pair == Pair::Cc {
+                {
                     // The scene's own rules, which are separable: Ca alone, δy alone, (z0, δz)
-                    // together.
+                    // together (none for a pair this build does not run: no scene to ask).
                     let probe = |i: usize, k: usize, y: usize, j: usize| {
                         let spec = JobSpec::Collision {
                             pair: *pair,
@@ -612,7 +612,7 @@ pub fn lift_run(spec: &JobSpec) -> Option<hemoflux_core::scene::lift::LiftRun> {
 pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::CollisionRun> {
     use hemoflux_core::scene::collision::{CollisionRun, Pair as Bodies};
     let JobSpec::Collision {
-        pair: Pair::Cc,
+        pair,
         lz,
         ca,
         z0,
@@ -626,10 +626,15 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
     else {
         return None;
     };
+    let bodies = match pair {
+        Pair::Cc => Bodies::Cc,
+        Pair::Pp => Bodies::Pp,
+        Pair::Cp | Pair::Cs => return None,
+    };
     Some(CollisionRun {
         dx: *dx,
         dx_end: *dx_end,
-        ..CollisionRun::new(Bodies::Cc, *lz, *ca, *z0, *dy, *dz, tier_of(*fidelity))
+        ..CollisionRun::new(bodies, *lz, *ca, *z0, *dy, *dz, tier_of(*fidelity))
     })
 }
 
@@ -732,7 +737,9 @@ pub fn execute(spec: &JobSpec) -> Result<Value, JobFailure> {
             let Some(run) = collision_run(spec) else {
                 return Err(JobFailure {
                     retryable: false,
-                    message: "the cp, pp and cs collision scenes are not available in this build of hemoflux".into(),
+                    message:
+                        "the cp and cs collision scenes are not available in this build of hemoflux"
+                            .into(),
                 });
             };
             let report = run

@@ -195,7 +195,7 @@ pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Fa
 /// The scene inputs of `hemoflux run collision`.
 #[derive(Debug, clap::Args)]
 pub(crate) struct CollisionArgs {
-    /// The bodies: cc (two red blood cells).
+    /// The bodies: cc (two red blood cells) or pp (two platelets, rigid; --ca plays no part).
     #[arg(long)]
     pair: String,
     /// Channel height L_z, in a.
@@ -240,8 +240,8 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         CollisionError, CollisionRun, CollisionSample, LiftCache, Pair,
     };
     let (fidelity, tier) = a.tier.tier()?;
-    let pair =
-        Pair::parse(&a.pair).ok_or_else(|| bad(format!("pair: {:?} is not one of cc", a.pair)))?;
+    let pair = Pair::parse(&a.pair)
+        .ok_or_else(|| bad(format!("pair: {:?} is not one of {}", a.pair, Pair::NAMES)))?;
     let run = CollisionRun {
         dx: a.dx,
         dx_end: a.dx_end,
@@ -309,7 +309,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
 /// The inputs of `hemoflux run table`.
 #[derive(Debug, clap::Args)]
 pub(crate) struct TableArgs {
-    /// The bodies: cc (two red blood cells).
+    /// The bodies: cc (two red blood cells) or pp (two platelets, rigid; --ca plays no part).
     #[arg(long)]
     pair: String,
     /// Channel height L_z, in a.
@@ -352,8 +352,8 @@ pub(crate) fn table(
     use hemoflux_core::scene::collision::{LiftCache, Pair};
     use hemoflux_core::scene::table::{TableError, TableRun};
     let (fidelity, tier) = a.tier.tier()?;
-    let pair =
-        Pair::parse(&a.pair).ok_or_else(|| bad(format!("pair: {:?} is not one of cc", a.pair)))?;
+    let pair = Pair::parse(&a.pair)
+        .ok_or_else(|| bad(format!("pair: {:?} is not one of {}", a.pair, Pair::NAMES)))?;
     let run = TableRun {
         pair,
         lz: a.lz,

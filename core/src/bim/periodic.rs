@@ -49,11 +49,11 @@ pub enum RigidError {
     #[error("solve: {0}")]
     Solve(#[from] GmresError),
     /// The force or torque list does not have one entry per body.
-    #[error("{field}: expected {expected} entries (one per body), got {got}")]
+    #[error("{field}: expected {expected} entries (one per body, or per vertex for a density), got {got}")]
     WrongCount {
         /// Which argument.
         field: &'static str,
-        /// Bodies.
+        /// Bodies (vertices for a density).
         expected: usize,
         /// Entries given.
         got: usize,
@@ -423,6 +423,32 @@ impl RigidSystem {
         torques: &[Vec3],
         background: &dyn Fn(Vec3) -> Vec3,
     ) -> Result<Motion, RigidError> {
+        self.mobility_from(forces, torques, background, None, TOLERANCE)
+    }
+
+    /// [`RigidSystem::mobility`] solved to the relative residual `tolerance` (of the whole right-hand
+    /// side), starting from `guess`, a density of a nearby configuration (a time step's previous
+    /// solve), when given: GMRES then solves only for the correction.
+    ///
+    /// # Errors
+    /// As [`RigidSystem::mobility`]; a guess of the wrong length is [`RigidError::WrongCount`].
+    pub fn mobility_from(
+        &self,
+        forces: &[Vec3],
+        torques: &[Vec3],
+        background: &dyn Fn(Vec3) -> Vec3,
+        guess: Option<&[Vec3]>,
+        tolerance: f64,
+    ) -> Result<Motion, RigidError> {
+        if let Some(g) = guess {
+            if g.len() != self.points.len() {
+                return Err(RigidError::WrongCount {
+                    field: "guess",
+                    expected: self.points.len(),
+                    got: g.len(),
+                });
+            }
+        }
         for (field, got) in [("forces", forces.len()), ("torques", torques.len())] {
             if got != self.bodies.len() {
                 return Err(RigidError::WrongCount {
@@ -513,11 +539,32 @@ impl RigidSystem {
                 out.iter_mut().for_each(|o| *o = 0.0);
             }
         };
-        let solved = gmres(apply, &rhs, TOLERANCE, 80, 2000);
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let q0: Vec<f64> = guess.map_or_else(Vec::new, |g| g.iter().flatten().copied().collect());
+        let mut residual = rhs.clone();
+        if !q0.is_empty() {
+            let mut a0 = vec![0.0; rhs.len()];
+            apply(&q0, &mut a0);
+            residual.iter_mut().zip(&a0).for_each(|(r, a)| *r -= a);
+        }
+        let (r_norm, b_norm) = (norm(&residual), norm(&rhs));
+        let solved = if q0.is_empty() || r_norm > tolerance * b_norm {
+            let relative = if q0.is_empty() {
+                tolerance
+            } else {
+                tolerance * b_norm / r_norm
+            };
+            gmres(apply, &residual, relative, 80, 2000)
+        } else {
+            Ok((vec![0.0; rhs.len()], 0))
+        };
         if let Some(e) = failure.take() {
             return Err(e.into());
         }
-        let (q, iterations) = solved?;
+        let (mut q, iterations) = solved?;
+        if !q0.is_empty() {
+            q.iter_mut().zip(&q0).for_each(|(x, x0)| *x += x0);
+        }
         let density: Vec<Vec3> = q.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
         if let (Some(w), Domain::Periodic(ewald)) = (&self.wall, &self.domain) {
             // The wall's total force on the fluid, h² Σ f, from f = f0 − W⁻¹ D[q].

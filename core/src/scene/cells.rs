@@ -58,6 +58,68 @@ pub(crate) enum StepFailure {
     },
 }
 
+/// The adaptive step's state, shared by the cells' and the rigid bodies' controllers: halve on
+/// rejection down to the largest step over [`MAX_STEP_HALVINGS`], grow by a quarter after a step
+/// well inside the tolerance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct StepControl {
+    /// The largest step.
+    pub dt_max: f64,
+    dt: f64,
+    /// The smallest step tried.
+    pub min_dt: f64,
+    /// Steps rejected and retried.
+    pub rejected: usize,
+    /// Steps taken.
+    pub steps: usize,
+    /// Time.
+    pub t: f64,
+    /// The largest error estimate of a taken step over the shortest edge.
+    pub max_estimate: f64,
+}
+
+impl StepControl {
+    /// At rest at t = 0 with steps up to `dt_max`.
+    pub fn new(dt_max: f64) -> Self {
+        StepControl {
+            dt_max,
+            dt: dt_max,
+            min_dt: dt_max,
+            rejected: 0,
+            steps: 0,
+            t: 0.0,
+            max_estimate: 0.0,
+        }
+    }
+
+    /// The step to try, no longer than `limit` when given.
+    pub fn trial(&self, limit: Option<f64>) -> f64 {
+        limit.map_or(self.dt, |l| self.dt.min(l))
+    }
+
+    /// After the step `dt` was rejected: whether to retry it at half (and the step is halved), or
+    /// it is already the smallest allowed.
+    pub fn retry(&mut self, dt: f64) -> bool {
+        if dt <= self.dt_max / MAX_STEP_HALVINGS {
+            return false;
+        }
+        self.dt = 0.5 * dt;
+        self.min_dt = self.min_dt.min(self.dt);
+        self.rejected += 1;
+        true
+    }
+
+    /// The step `dt` with the error `estimate` (over the shortest edge) was taken.
+    pub fn accept(&mut self, dt: f64, estimate: f64) {
+        if estimate < GROW_BELOW * STEP_TOLERANCE && dt == self.dt {
+            self.dt = (1.25 * self.dt).min(self.dt_max);
+        }
+        self.max_estimate = self.max_estimate.max(estimate);
+        self.steps += 1;
+        self.t += dt;
+    }
+}
+
 /// The cells' numerics, set up once per run, and the step controller's state.
 pub(crate) struct CellsInChannel {
     channel: Channel,
@@ -69,19 +131,8 @@ pub(crate) struct CellsInChannel {
     pub h_min: f64,
     /// The rest volume.
     pub v0: f64,
-    /// The tier's (largest) step.
-    pub dt_max: f64,
-    dt: f64,
-    /// The smallest step tried.
-    pub min_dt: f64,
-    /// Steps rejected and retried.
-    pub rejected: usize,
-    /// Steps taken.
-    pub steps: usize,
-    /// Time.
-    pub t: f64,
-    /// The largest error estimate of a taken step over the shortest rest edge.
-    pub max_estimate: f64,
+    /// The step controller (its largest step is the tier's).
+    pub control: StepControl,
 }
 
 impl CellsInChannel {
@@ -113,13 +164,7 @@ impl CellsInChannel {
             repulsion,
             h_min,
             v0: rest.volume(),
-            dt_max,
-            dt: dt_max,
-            min_dt: dt_max,
-            rejected: 0,
-            steps: 0,
-            t: 0.0,
-            max_estimate: 0.0,
+            control: StepControl::new(dt_max),
         })
     }
 
@@ -207,8 +252,8 @@ impl CellsInChannel {
         limit: Option<f64>,
     ) -> Result<f64, StepFailure> {
         loop {
-            let dt = limit.map_or(self.dt, |l| self.dt.min(l));
-            let (step, t) = (self.steps, self.t);
+            let dt = self.control.trial(limit);
+            let (step, t) = (self.control.steps, self.control.t);
             let velocity = |m: &[TriMesh]| self.velocities(m, step, t);
             let result = self.cell.step_cells(
                 meshes,
@@ -224,22 +269,14 @@ impl CellsInChannel {
                 Ok(next) => next.estimate > STEP_TOLERANCE,
                 Err(e) => matches!(e, CellError::Unstable { .. } | CellError::Solve { .. }),
             };
-            if retry && dt > self.dt_max / MAX_STEP_HALVINGS {
-                self.dt = 0.5 * dt;
-                self.min_dt = self.min_dt.min(self.dt);
-                self.rejected += 1;
+            if retry && self.control.retry(dt) {
                 continue;
             }
             let next = result.map_err(StepFailure::Cell)?;
-            if next.estimate < GROW_BELOW * STEP_TOLERANCE && dt == self.dt {
-                self.dt = (1.25 * self.dt).min(self.dt_max);
-            }
-            self.max_estimate = self.max_estimate.max(next.estimate);
+            self.control.accept(dt, next.estimate);
             for (m, n) in meshes.iter_mut().zip(next.meshes) {
                 *m = n;
             }
-            self.steps += 1;
-            self.t += dt;
             for (cell, m) in meshes.iter().enumerate() {
                 if let Some((vertex, z)) = m
                     .vertices()
@@ -250,7 +287,7 @@ impl CellsInChannel {
                 {
                     return Err(StepFailure::WallPenetration {
                         step,
-                        time: self.t,
+                        time: self.control.t,
                         cell,
                         vertex,
                         z,

@@ -14,8 +14,12 @@
 //! body's final height.
 //!
 //! Which pairs this module runs: [`Pair::Cc`], two red blood cells, both with the symmetry axis along
-//! the vorticity at release as in the lift scene, no rigid-body unknowns. A pair with δy or δz beyond
-//! the theory's cutoff R is not simulated: Δ = 0 by definition.
+//! the vorticity at release as in the lift scene, no rigid-body unknowns; [`Pair::Pp`], two rigid
+//! platelets released flat (axis along the gradient, so each tumbles in the flow–gradient plane on
+//! Jeffery's orbit), no membrane mechanics, whose lone references are lone platelets from the same
+//! start ([`LiftCache::platelet_height_at`]): a platelet has no lift, but near the wall its height
+//! oscillates along its orbit. A pair with δy or δz beyond the theory's cutoff R is not simulated:
+//! Δ = 0 by definition.
 //!
 //! Checks on every accepted step, besides the cells' own ([`super::cells`]): no vertex of one body
 //! inside the other (winding number, [`TriMesh::winding_number`]); the smallest vertex–vertex
@@ -24,15 +28,18 @@
 use std::time::Instant;
 
 use crate::bim::cell::{rest_shape, CellError, Shape};
+use crate::bim::periodic::RigidError;
 use crate::bim::wall::{WallCache, WallError};
 use crate::geometry::mesh::TriMesh;
+use crate::geometry::shapes::platelet;
 use crate::geometry::vec3::{norm, Vec3};
 use crate::stokes::{PeriodicBox, StokesError};
 
 pub use super::cells::Repulsion;
-use super::cells::{CellsInChannel, StepFailure};
+use super::cells::{CellsInChannel, StepControl, StepFailure};
 use super::lift::{LiftError, LiftRun, DEFAULT_LATERAL, SAMPLE_INTERVAL};
-pub use super::lift_cache::LiftCache;
+pub use super::lift_cache::{LiftCache, ReferenceError};
+use super::rigid::{RigidFailure, RigidInChannel};
 use super::{Fidelity, Tier};
 
 /// The starting separation along the flow δx, in a, unless told otherwise: four cell diameters (the
@@ -58,12 +65,18 @@ pub const DEFAULT_REPULSION_RANGE: f64 = 2.0;
 /// passed stops with [`CollisionError::Receding`].
 pub const RECEDE: f64 = 2.0;
 
+/// The lowest centroid a platelet may start at, in a: its radius (0.50 a) and 0.1 a, so that it
+/// clears the wall when it tumbles edge-on.
+pub const PLATELET_MIN_Z: f64 = 0.6;
+
 /// Which bodies collide.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Pair {
     /// Two red blood cells.
     Cc,
+    /// Two platelets (rigid, no membrane mechanics).
+    Pp,
 }
 
 impl Pair {
@@ -71,8 +84,17 @@ impl Pair {
     pub fn parse(name: &str) -> Option<Self> {
         match name {
             "cc" => Some(Pair::Cc),
+            "pp" => Some(Pair::Pp),
             _ => None,
         }
+    }
+
+    /// The names [`Pair::parse`] accepts.
+    pub const NAMES: &'static str = "cc, pp";
+
+    /// Whether the bodies are rigid.
+    pub fn rigid(self) -> bool {
+        matches!(self, Pair::Pp)
     }
 }
 
@@ -158,6 +180,16 @@ pub enum CollisionError {
     /// A cell failed at a step (membrane, stability, mesh or flow).
     #[error("collision: {0}")]
     Cell(#[from] CellError),
+    /// The rigid bodies' mobility problem failed at a step.
+    #[error("collision: step {step} (t {time:.4}): rigid bodies: {source}")]
+    Rigid {
+        /// The step.
+        step: usize,
+        /// Time at its start.
+        time: f64,
+        /// The cause.
+        source: RigidError,
+    },
     /// A vertex reached the wall.
     #[error("collision: step {step} (t {time:.4}): wall penetration: {body} body, vertex {vertex} at z = {z:.4e}")]
     WallPenetration {
@@ -217,6 +249,14 @@ pub enum CollisionError {
         z0: f64,
         /// The cause.
         source: LiftError,
+    },
+    /// A lone platelet's reference run failed.
+    #[error("collision: lone platelet from z0 = {z0}: {source}")]
+    Reference {
+        /// Its start.
+        z0: f64,
+        /// The cause.
+        source: ReferenceError,
     },
 }
 
@@ -387,6 +427,9 @@ impl CollisionRun {
                 ));
             }
         }
+        if self.pair.rigid() {
+            return self.validated_rigid();
+        }
         let field_of = |e: LiftError, body: &'static str| match e {
             LiftError::Input { field, reason } => {
                 let field = match field {
@@ -421,6 +464,12 @@ impl CollisionRun {
         self.lift_of(self.z0 - self.dz)
             .validate()
             .map_err(|e| field_of(e, "near-wall"))?;
+        self.check_passing()?;
+        rest_shape(Shape::Rbc, self.tier.level).map_err(|e| Self::bad("level", e.to_string()))
+    }
+
+    /// The bodies must pass: their undisturbed relative velocity δu₀ at least 1e-3 a γ̇c.
+    fn check_passing(&self) -> Result<(), CollisionError> {
         if self.passing_velocity() < 1e-3 {
             return Err(Self::bad(
                 "dz",
@@ -430,7 +479,36 @@ impl CollisionRun {
                 ),
             ));
         }
-        rest_shape(Shape::Rbc, self.tier.level).map_err(|e| Self::bad("level", e.to_string()))
+        Ok(())
+    }
+
+    /// The rigid pair's own rules (the channel's as in the lift scene, the heights by
+    /// [`PLATELET_MIN_Z`]) and its reference mesh; the capillary number plays no part.
+    fn validated_rigid(&self) -> Result<TriMesh, CollisionError> {
+        if !(self.lz.is_finite() && (4.0..=100.0).contains(&self.lz)) {
+            return Err(Self::bad("lz", "must be between 4 and 100"));
+        }
+        if !(self.z0.is_finite() && self.z0 >= PLATELET_MIN_Z && self.z0 <= 0.5 * self.lz) {
+            return Err(Self::bad(
+                "z0",
+                format!(
+                    "{} must lie in [{PLATELET_MIN_Z}, L_z/2 = {}] (a platelet's centroid)",
+                    self.z0,
+                    0.5 * self.lz
+                ),
+            ));
+        }
+        if self.z0 - self.dz < PLATELET_MIN_Z {
+            return Err(Self::bad(
+                "dz",
+                format!(
+                    "near-wall body: z0 − dz = {} is below {PLATELET_MIN_Z} (a platelet's radius and 0.1 a)",
+                    self.z0 - self.dz
+                ),
+            ));
+        }
+        self.check_passing()?;
+        platelet(self.tier.level).map_err(|e| Self::bad("level", e.to_string()))
     }
 
     fn end(&self) -> f64 {
@@ -484,13 +562,20 @@ impl CollisionRun {
         let bx = PeriodicBox::new([lx, ly, lz])?;
         let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
         let wall_nodes = wall.nodes().len();
-        let mut cells = CellsInChannel::new(wall, &tier, self.ca, &rest, 2, self.repulsion(&rest))?;
         let (a0, v0) = (rest.area(), rest.volume());
         let mut meshes = vec![
             rest.translated([0.5 * lx, 0.5 * ly, self.z0]),
             rest.translated([0.5 * lx + self.dx, 0.5 * ly + self.dy, self.z0 - self.dz]),
         ];
-        let (start_interaction, start_lift) = self.start_interaction(&cells, &meshes)?;
+        let repulsion = self.repulsion(&rest);
+        let mut cells = if self.pair.rigid() {
+            Dynamics::Rigid(RigidInChannel::new(wall, &tier, &meshes, repulsion)?)
+        } else {
+            Dynamics::Cells(CellsInChannel::new(
+                wall, &tier, self.ca, &rest, 2, repulsion,
+            )?)
+        };
+        let (start_interaction, start_lift) = cells.start_interaction(&meshes)?;
         // Unwrapped x of each body: its current x plus what the recentering took off.
         let mut shifts = [0.0f64; 2];
         // The state after each step; the gap between the bodies (all vertex pairs) only for the
@@ -517,9 +602,8 @@ impl CollisionRun {
         let mut min_wall_gap = f64::INFINITY;
         let mut half_way: Option<CollisionSample> = None;
         let mut largest = f64::NEG_INFINITY;
-        let body = |k: usize| if k == 0 { "near-center" } else { "near-wall" };
         loop {
-            let mut now = state(&meshes, &shifts, cells.t);
+            let mut now = state(&meshes, &shifts, cells.control().t);
             let passed = now.separation >= end;
             let due = now.t >= next_sample;
             if due || passed {
@@ -549,34 +633,19 @@ impl CollisionRun {
                     z_near_wall: now.z_near_wall,
                 });
             }
-            if cells.t >= t_limit {
+            if cells.control().t >= t_limit {
                 return Err(CollisionError::NotPassed {
-                    time: cells.t,
+                    time: cells.control().t,
                     separation: now.separation,
                     target: end,
                 });
             }
-            cells.advance(&mut meshes, None).map_err(|e| match e {
-                StepFailure::Cell(e) => CollisionError::Cell(e),
-                StepFailure::WallPenetration {
-                    step,
-                    time,
-                    cell,
-                    vertex,
-                    z,
-                } => CollisionError::WallPenetration {
-                    step,
-                    time,
-                    body: body(cell),
-                    vertex,
-                    z,
-                },
-            })?;
-            let t = cells.t;
+            cells.advance(&mut meshes)?;
+            let t = cells.control().t;
             for (k, (a, b)) in [(0, 1), (1, 0)].into_iter().enumerate() {
                 if let Some(vertex) = vertex_inside(&meshes[a], &meshes[b], &bx) {
                     return Err(CollisionError::Overlap {
-                        step: cells.steps - 1,
+                        step: cells.control().steps - 1,
                         time: t,
                         body: body(k),
                         vertex,
@@ -602,11 +671,17 @@ impl CollisionRun {
         }
         let seconds = t0.elapsed().as_secs_f64();
         let last = *trajectory.last().unwrap_or(&trajectory[0]);
-        let t = cells.t;
+        let t = cells.control().t;
         let lift = |z0: f64, t: f64| {
-            lifts
-                .height_at(walls, lz, self.ca, z0, tier, t)
-                .map_err(|source| CollisionError::Lift { z0, source })
+            if self.pair.rigid() {
+                lifts
+                    .platelet_height_at(walls, lz, z0, tier, t)
+                    .map_err(|source| CollisionError::Reference { z0, source })
+            } else {
+                lifts
+                    .height_at(walls, lz, self.ca, z0, tier, t)
+                    .map_err(|source| CollisionError::Lift { z0, source })
+            }
         };
         let (zc, sc) = lift(self.z0, t)?;
         let (zw, sw) = lift(self.z0 - self.dz, t)?;
@@ -643,17 +718,17 @@ impl CollisionRun {
             start_interaction,
             start_lift,
             t_final: t,
-            steps: cells.steps,
-            dt: cells.dt_max,
-            min_dt: cells.min_dt,
-            rejected_steps: cells.rejected,
+            steps: cells.control().steps,
+            dt: cells.control().dt_max,
+            min_dt: cells.control().min_dt,
+            rejected_steps: cells.control().rejected,
             seconds,
             lift_seconds: sc + sw,
             area_drift,
             volume_drift,
             min_gap,
             min_wall_gap,
-            max_step_estimate: cells.max_estimate,
+            max_step_estimate: cells.control().max_estimate,
             tier,
             vertices: rest.n_vertices(),
             wall_nodes,
@@ -693,26 +768,109 @@ impl CollisionRun {
             trajectory: Vec::new(),
         }
     }
+}
+
+/// The bodies' numerics: membranes or rigid bodies.
+#[allow(clippy::large_enum_variant)] // one per run
+enum Dynamics {
+    Cells(CellsInChannel),
+    Rigid(RigidInChannel),
+}
+
+/// The body's name in errors.
+fn body(k: usize) -> &'static str {
+    if k == 0 {
+        "near-center"
+    } else {
+        "near-wall"
+    }
+}
+
+impl Dynamics {
+    fn control(&self) -> &StepControl {
+        match self {
+            Dynamics::Cells(c) => &c.control,
+            Dynamics::Rigid(r) => &r.control,
+        }
+    }
+
+    /// One accepted step of both bodies.
+    fn advance(&mut self, meshes: &mut [TriMesh]) -> Result<(), CollisionError> {
+        match self {
+            Dynamics::Cells(c) => c.advance(meshes, None).map(|_| ()).map_err(|e| match e {
+                StepFailure::Cell(e) => CollisionError::Cell(e),
+                StepFailure::WallPenetration {
+                    step,
+                    time,
+                    cell,
+                    vertex,
+                    z,
+                } => CollisionError::WallPenetration {
+                    step,
+                    time,
+                    body: body(cell),
+                    vertex,
+                    z,
+                },
+            }),
+            Dynamics::Rigid(r) => r.advance(meshes, None).map(|_| ()).map_err(|e| match e {
+                RigidFailure::Solve { step, time, source } => {
+                    CollisionError::Rigid { step, time, source }
+                }
+                RigidFailure::WallPenetration {
+                    step,
+                    time,
+                    body: b,
+                    vertex,
+                    z,
+                } => CollisionError::WallPenetration {
+                    step,
+                    time,
+                    body: body(b),
+                    vertex,
+                    z,
+                },
+            }),
+        }
+    }
 
     /// The bodies' mean normal velocities at release together against each alone: the largest
-    /// difference, and the largest velocity alone.
-    fn start_interaction(
-        &self,
-        cells: &CellsInChannel,
-        meshes: &[TriMesh],
-    ) -> Result<(f64, f64), CollisionError> {
-        let mean_uz = |m: &TriMesh, u: &[Vec3]| {
-            let areas = m.vertex_areas();
-            let total: f64 = areas.iter().sum();
-            areas.iter().zip(u).map(|(a, v)| a * v[2]).sum::<f64>() / total
+    /// difference, and the largest velocity alone (for cells the area-weighted mean vertex
+    /// velocity, for rigid bodies the centroid's).
+    fn start_interaction(&self, meshes: &[TriMesh]) -> Result<(f64, f64), CollisionError> {
+        let rigid_failed = |source| CollisionError::Rigid {
+            step: 0,
+            time: 0.0,
+            source,
         };
-        let together = cells.velocities(meshes, 0, 0.0)?;
+        let uz = |ms: &[TriMesh]| -> Result<Vec<f64>, CollisionError> {
+            match self {
+                Dynamics::Cells(cells) => {
+                    let u = cells.velocities(ms, 0, 0.0)?;
+                    Ok(ms
+                        .iter()
+                        .zip(&u)
+                        .map(|(m, u)| {
+                            let areas = m.vertex_areas();
+                            let total: f64 = areas.iter().sum();
+                            areas.iter().zip(u).map(|(a, v)| a * v[2]).sum::<f64>() / total
+                        })
+                        .collect())
+                }
+                Dynamics::Rigid(r) => Ok(r
+                    .velocities(ms)
+                    .map_err(rigid_failed)?
+                    .iter()
+                    .map(|(u, _)| u[2])
+                    .collect()),
+            }
+        };
+        let together = uz(meshes)?;
         let (mut interaction, mut lift) = (0.0f64, 0.0f64);
         for (k, m) in meshes.iter().enumerate() {
-            let alone = cells.velocities(std::slice::from_ref(m), 0, 0.0)?;
-            let (a, b) = (mean_uz(m, &together[k]), mean_uz(m, &alone[0]));
-            interaction = interaction.max((a - b).abs());
-            lift = lift.max(b.abs());
+            let alone = uz(std::slice::from_ref(m))?[0];
+            interaction = interaction.max((together[k] - alone).abs());
+            lift = lift.max(alone.abs());
         }
         Ok((interaction, lift))
     }

@@ -378,7 +378,7 @@ impl LiftRun {
             if t_star >= self.t_star_max {
                 break LiftStop::TStar;
             }
-            let limit = self.t_max.map(|t| t - cells.t);
+            let limit = self.t_max.map(|t| t - cells.control.t);
             if limit.is_some_and(|l| l <= 0.0) {
                 break LiftStop::Time;
             }
@@ -399,7 +399,7 @@ impl LiftRun {
                         z,
                     },
                 })?;
-            let t = cells.t;
+            let t = cells.control.t;
             let c = mesh.centroid();
             t_star += 0.5 * taken * (local_shear_rate(z_before, lz) + local_shear_rate(c[2], lz));
             if c[0] >= lx {
@@ -415,7 +415,7 @@ impl LiftRun {
                 trajectory.push(s);
             }
         };
-        let t = cells.t;
+        let t = cells.control.t;
         let last = sample(&mesh, t, t_star);
         min_gap = min_gap.min(last.gap);
         if trajectory.last().map(|s| s.t) != Some(t) {
@@ -435,15 +435,15 @@ impl LiftRun {
             t_final: t,
             t_star_final: t_star,
             stop,
-            steps: cells.steps,
-            dt: cells.dt_max,
-            min_dt: cells.min_dt,
-            rejected_steps: cells.rejected,
+            steps: cells.control.steps,
+            dt: cells.control.dt_max,
+            min_dt: cells.control.min_dt,
+            rejected_steps: cells.control.rejected,
             seconds: t0.elapsed().as_secs_f64(),
             area_drift,
             volume_drift,
             min_gap,
-            max_step_estimate: cells.max_estimate,
+            max_step_estimate: cells.control.max_estimate,
             tier,
             vertices: rest.n_vertices(),
             wall_nodes,

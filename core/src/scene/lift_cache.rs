@@ -14,10 +14,33 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use crate::bim::wall::WallCache;
+use crate::bim::wall::{WallCache, WallError};
+use crate::geometry::shapes::platelet;
+use crate::stokes::PeriodicBox;
 
-use super::lift::{LiftError, LiftRun, LiftStop};
+use super::lift::{LiftError, LiftRun, LiftStop, DEFAULT_LATERAL, SAMPLE_INTERVAL};
+use super::rigid::{lone_trajectory, RigidFailure, RIGID_SOLVE_TOLERANCE, RIGID_XI};
 use super::{Fidelity, Tier};
+
+/// The first word of a lone platelet's key (a lift's key is shorter and has no such word).
+const PLATELET_TAG: u64 = u64::from_le_bytes(*b"platelet");
+
+/// Why a lone platelet's reference trajectory could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReferenceError {
+    /// The cache's lock.
+    #[error("{0}")]
+    Cache(#[from] LiftError),
+    /// The wall could not be built.
+    #[error("{0}")]
+    Wall(#[from] WallError),
+    /// The box or the mesh could not be set up.
+    #[error("setup: {0}")]
+    Setup(String),
+    /// The run failed.
+    #[error("{0}")]
+    Run(#[from] RigidFailure),
+}
 
 /// A lift trajectory computed for a collision runs this many times the collision's duration, so
 /// that the other collisions from the same start (whose durations differ a little) find it in the
@@ -124,6 +147,67 @@ impl LiftCache {
             ..LiftRun::new(lz, ca, z0, Fidelity::Draft)
         };
         let key = Self::key(&run);
+        self.cached(key, t, |_| {
+            let report = run.run(walls)?;
+            Ok(Trajectory {
+                stop: report.stop,
+                t: report.trajectory.iter().map(|s| s.t).collect(),
+                z: report.trajectory.iter().map(|s| s.z).collect(),
+            })
+        })
+    }
+
+    /// The centroid height at time `t` of one platelet released flat (axis along z) with its centroid
+    /// at `z0`, alone in the channel of height `lz` (the collision scenes' release), and the seconds
+    /// spent computing it (0 when cached); computed to [`LIFT_MARGIN`] times `t` like a lift.
+    ///
+    /// # Errors
+    /// The wall, the mesh or the run failed.
+    pub fn platelet_height_at(
+        &self,
+        walls: &WallCache,
+        lz: f64,
+        z0: f64,
+        tier: Tier,
+        t: f64,
+    ) -> Result<(f64, f64), ReferenceError> {
+        let key: Vec<u64> = [
+            PLATELET_TAG,
+            lz.to_bits(),
+            z0.to_bits(),
+            tier.wall_spacing.to_bits(),
+            tier.tolerance.to_bits(),
+            tier.dt.to_bits(),
+            u64::from(tier.level),
+            RIGID_XI.to_bits(),
+            RIGID_SOLVE_TOLERANCE.to_bits(),
+        ]
+        .to_vec();
+        self.cached(key, t, |t_max| {
+            let [lx, ly] = DEFAULT_LATERAL;
+            let bx =
+                PeriodicBox::new([lx, ly, lz]).map_err(|e| ReferenceError::Setup(e.to_string()))?;
+            let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
+            let mesh = platelet(tier.level)
+                .map_err(|e| ReferenceError::Setup(e.to_string()))?
+                .translated([0.5 * lx, 0.5 * ly, z0]);
+            let (t, z) = lone_trajectory(wall, &tier, &mesh, t_max, SAMPLE_INTERVAL)?;
+            Ok(Trajectory {
+                stop: LiftStop::Time,
+                t,
+                z,
+            })
+        })
+    }
+
+    /// The trajectory under `key` if one held in memory or on disk reaches `t`, else the one
+    /// `compute` returns when run to [`LIFT_MARGIN`] × `t`; its height at `t` and the seconds spent.
+    fn cached<E: From<LiftError>>(
+        &self,
+        key: Vec<u64>,
+        t: f64,
+        compute: impl FnOnce(f64) -> Result<Trajectory, E>,
+    ) -> Result<(f64, f64), E> {
         let poisoned = || LiftError::Input {
             field: "cache",
             reason: "poisoned by a panic in another thread".into(),
@@ -137,13 +221,11 @@ impl LiftCache {
             }
         }
         let start = Instant::now();
-        let report = run.run(walls)?;
-        let traj = Trajectory {
-            stop: report.stop,
-            t: report.trajectory.iter().map(|s| s.t).collect(),
-            z: report.trajectory.iter().map(|s| s.z).collect(),
-        };
-        let z = traj.height(t).unwrap_or(report.z_final);
+        let traj = compute(LIFT_MARGIN * t)?;
+        let z = traj
+            .height(t)
+            .or_else(|| traj.z.last().copied())
+            .unwrap_or(f64::NAN);
         self.write(&key, &traj);
         self.runs
             .lock()
@@ -158,9 +240,14 @@ impl LiftCache {
         for b in key.iter().flat_map(|k| k.to_le_bytes()) {
             h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
         }
-        self.dir
-            .as_ref()
-            .map(|d| d.join(format!("lift-{h:016x}.json")))
+        self.dir.as_ref().map(|d| {
+            let kind = if key.first() == Some(&PLATELET_TAG) {
+                "platelet"
+            } else {
+                "lift"
+            };
+            d.join(format!("{kind}-{h:016x}.json"))
+        })
     }
 
     fn read(&self, key: &[u64]) -> Option<Trajectory> {

@@ -3,12 +3,14 @@
 //! together ([`Fidelity`]).
 //!
 //! Each scene models only what it needs: the lift scene has one membrane, the wall and the
-//! Poiseuille background, and no rigid-body unknowns.
+//! Poiseuille background, and no rigid-body unknowns; the cell–cell collision two membranes; the
+//! platelet–platelet collision two rigid bodies and no membrane mechanics ([`collision`]).
 
 mod cells;
 pub mod collision;
 pub mod lift;
 pub mod lift_cache;
+mod rigid;
 pub mod table;
 
 use crate::bim::cell::{BendingMethod, Integrator, DEFAULT_CFL, ROS2_MOBILITY};

@@ -1,0 +1,450 @@
+//! Rigid bodies (platelets, spheres) in the walled channel under the Poiseuille background, stepped
+//! together with one adaptive step: the rigid half of the collision scenes (DESIGN.md §4: no membrane
+//! mechanics).
+//!
+//! Each evaluation solves the force- and torque-free mobility problem of the completed double layer
+//! with the wall ([`crate::bim::periodic::RigidSystem::with_wall`], seed eq. 8b) at the bodies'
+//! current poses, in u∞ = z(L_z − z)/L_z e_x; a contact repulsion, when set, enters as equal and
+//! opposite forces (and their torques) on the bodies. The dense near field is assembled again at
+//! every evaluation (the bodies move relative to each other and to the wall); GMRES starts from the
+//! previous evaluation's density, so a step costs a few iterations.
+//!
+//! The Ewald split uses [`RIGID_XI`], well below the point rule's default: the bodies are small and
+//! the box is long, so the wave sums dominate a solve (measured in docs/collision.md).
+//!
+//! A pose is the body's centroid and a rotation R of its reference mesh (centred on the origin):
+//! x = c + R x_ref. Poses advance by Heun's method, U and Ω averaged over the two stages, the rotation
+//! by the exact exponential of Ω dt; the error estimate is the distance between Heun's and Euler's
+//! end points of the farthest vertex. A step whose estimate exceeds [`super::cells::STEP_TOLERANCE`]
+//! of the shortest edge, or that ends with a vertex in the wall, is retried at half the step down to
+//! the largest step over [`super::cells::MAX_STEP_HALVINGS`].
+
+use std::sync::Arc;
+
+use crate::bim::coupling::LateralMean;
+use crate::bim::periodic::{Body, RigidError, RigidSystem};
+use crate::bim::wall::WallOperator;
+use crate::geometry::mesh::TriMesh;
+use crate::geometry::vec3::{add, cross, norm, scale, sub, Vec3};
+use crate::stokes::{DirectEwald, EwaldParams, StokesError};
+
+use super::cells::{Repulsion, StepControl, STEP_TOLERANCE};
+use super::Tier;
+
+/// The Ewald splitting parameter of the rigid bodies' sums, in 1/a. At 0.35 a two-platelet solve in
+/// the 32 × 9 × 12 channel takes 186 waves instead of 2131 at the point rule's 0.8, and its
+/// velocities agree with a 1e-6-tolerance sum to 1e-5 relative (docs/collision.md).
+pub const RIGID_XI: f64 = 0.35;
+
+/// The relative residual of each mobility solve.
+pub const RIGID_SOLVE_TOLERANCE: f64 = 1e-7;
+
+/// The rigid bodies' largest step is this many times the tier's membrane step: nothing is stiff, and
+/// the error control sets the step.
+pub const RIGID_DT_FACTOR: f64 = 4.0;
+
+/// A 3 × 3 rotation, row-major.
+pub(crate) type Rotation = [[f64; 3]; 3];
+
+const IDENTITY: Rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// R v.
+fn rotate(r: &Rotation, v: Vec3) -> Vec3 {
+    [0, 1, 2].map(|i| r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2])
+}
+
+/// exp([w]×): the rotation by |w| about w (Rodrigues).
+fn exp_rotation(w: Vec3) -> Rotation {
+    let angle = norm(w);
+    if angle < 1e-300 {
+        return IDENTITY;
+    }
+    let k = scale(1.0 / angle, w);
+    let (s, c) = angle.sin_cos();
+    let mut r = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            let kx = match (i, j) {
+                (0, 1) => -k[2],
+                (0, 2) => k[1],
+                (1, 0) => k[2],
+                (1, 2) => -k[0],
+                (2, 0) => -k[1],
+                (2, 1) => k[0],
+                _ => 0.0,
+            };
+            r[i][j] = if i == j { c } else { 0.0 } + s * kx + (1.0 - c) * k[i] * k[j];
+        }
+    }
+    r
+}
+
+/// A B.
+fn compose(a: &Rotation, b: &Rotation) -> Rotation {
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+}
+
+/// One mobility solve: every body's (U, Ω), the density, the GMRES iterations.
+type Solved = (Vec<(Vec3, Vec3)>, Vec<Vec3>, usize);
+
+/// Why a step of rigid bodies failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RigidFailure {
+    /// The mobility problem could not be set up or solved.
+    #[error("step {step} (t {time:.4}): rigid bodies: {source}")]
+    Solve {
+        /// The step.
+        step: usize,
+        /// Time at its start.
+        time: f64,
+        /// The cause.
+        source: RigidError,
+    },
+    /// A vertex reached the wall at the smallest step.
+    #[error(
+        "step {step} (t {time:.4}): wall penetration: body {body}, vertex {vertex} at z = {z:.4e}"
+    )]
+    WallPenetration {
+        /// The step.
+        step: usize,
+        /// Time at its end.
+        time: f64,
+        /// Which body (0: near-center).
+        body: usize,
+        /// The vertex.
+        vertex: usize,
+        /// Its height.
+        z: f64,
+    },
+}
+
+/// A lone rigid body released at the pose `mesh` (rotation identity) in the channel of `wall`, run
+/// to `t_max`: its centroid height sampled every `interval` and at the end, (t, z).
+pub(crate) fn lone_trajectory(
+    wall: Arc<WallOperator>,
+    tier: &Tier,
+    mesh: &TriMesh,
+    t_max: f64,
+    interval: f64,
+) -> Result<(Vec<f64>, Vec<f64>), RigidFailure> {
+    let mut run =
+        RigidInChannel::new(wall, tier, std::slice::from_ref(mesh), None).map_err(|e| {
+            RigidFailure::Solve {
+                step: 0,
+                time: 0.0,
+                source: e.into(),
+            }
+        })?;
+    let mut meshes = vec![mesh.clone()];
+    let (mut t, mut z) = (vec![0.0], vec![mesh.centroid()[2]]);
+    let mut next = interval;
+    while run.control.t < t_max {
+        run.advance(&mut meshes, Some(t_max - run.control.t))?;
+        let now = run.control.t;
+        if now >= next || now >= t_max {
+            t.push(now);
+            z.push(meshes[0].centroid()[2]);
+            next += interval;
+        }
+    }
+    Ok((t, z))
+}
+
+/// The rigid bodies' numerics, set up once per run, and the step controller's state.
+pub(crate) struct RigidInChannel {
+    wall: Arc<WallOperator>,
+    ewald: DirectEwald,
+    lz: f64,
+    /// Each body's mesh centred on the origin.
+    reference: Vec<TriMesh>,
+    /// Each body's rotation from its reference.
+    pub rotations: Vec<Rotation>,
+    repulsion: Option<Repulsion>,
+    /// The last solve's density, the next solve's start.
+    guess: Option<Vec<Vec3>>,
+    /// The shortest edge of any body.
+    pub h_min: f64,
+    /// The step controller.
+    pub control: StepControl,
+    /// Mobility solves.
+    pub solves: usize,
+    /// GMRES iterations over all solves.
+    pub iterations: usize,
+}
+
+impl RigidInChannel {
+    /// The numerics for bodies whose meshes, at their starting poses, are `meshes` (each body's
+    /// starting rotation is the identity: its reference is its starting mesh moved to the origin).
+    pub fn new(
+        wall: Arc<WallOperator>,
+        tier: &Tier,
+        meshes: &[TriMesh],
+        repulsion: Option<Repulsion>,
+    ) -> Result<Self, StokesError> {
+        let bx = *wall.periodic_box();
+        let lz = bx.lengths()[2];
+        let params = EwaldParams::from_tolerance(tier.tolerance, RIGID_XI)?;
+        let ewald = DirectEwald::new(bx, params)?;
+        let reference: Vec<TriMesh> = meshes
+            .iter()
+            .map(|m| m.translated(scale(-1.0, m.centroid())))
+            .collect();
+        let h_min = meshes
+            .iter()
+            .map(|m| m.quality().min_edge)
+            .fold(f64::INFINITY, f64::min);
+        let dt_max = RIGID_DT_FACTOR * tier.dt;
+        Ok(RigidInChannel {
+            wall,
+            ewald,
+            lz,
+            rotations: vec![IDENTITY; meshes.len()],
+            reference,
+            repulsion,
+            guess: None,
+            h_min,
+            control: StepControl::new(dt_max),
+            solves: 0,
+            iterations: 0,
+        })
+    }
+
+    /// The mesh of body `k` with centroid `center` and rotation `rotation`.
+    fn posed(&self, k: usize, center: Vec3, rotation: &Rotation) -> TriMesh {
+        let moved: Vec<Vec3> = self.reference[k]
+            .vertices()
+            .iter()
+            .map(|x| add(center, rotate(rotation, *x)))
+            .collect();
+        // A rigid motion by finite velocities (checked in `solve`) keeps every triangle as it was.
+        self.reference[k]
+            .moved(moved)
+            .expect("a finite rigid motion of a valid mesh is valid")
+    }
+
+    /// Every body's (U, Ω) about its centroid at the poses `meshes`, with the contact repulsion; the
+    /// solve starts from `guess` and returns its density.
+    fn solve(&self, meshes: &[TriMesh], guess: Option<&[Vec3]>) -> Result<Solved, RigidError> {
+        let bodies: Vec<Body> = meshes
+            .iter()
+            .map(|m| Body {
+                mesh: m.clone(),
+                center: m.centroid(),
+            })
+            .collect();
+        let (forces, torques) = self.repulsion_loads(&bodies);
+        let system = RigidSystem::with_wall(
+            bodies,
+            self.ewald.clone(),
+            self.wall.clone(),
+            LateralMean::Kept,
+        )?;
+        let lz = self.lz;
+        let background = move |x: Vec3| [x[2] * (lz - x[2]) / lz, 0.0, 0.0];
+        let motion =
+            system.mobility_from(&forces, &torques, &background, guess, RIGID_SOLVE_TOLERANCE)?;
+        if let Some(index) = motion
+            .bodies
+            .iter()
+            .position(|(u, w)| u.iter().chain(w).any(|c| !c.is_finite()))
+        {
+            return Err(StokesError::NonFinite {
+                what: "body velocity",
+                index,
+            }
+            .into());
+        }
+        Ok((motion.bodies, motion.density, motion.iterations))
+    }
+
+    /// Each body's (U, Ω) about its centroid at the poses `meshes` (a fresh solve).
+    pub fn velocities(&self, meshes: &[TriMesh]) -> Result<Vec<(Vec3, Vec3)>, RigidError> {
+        self.solve(meshes, None).map(|(v, _, _)| v)
+    }
+
+    /// The repulsion's total force and torque (about the centroid) on every body, at the nearest
+    /// lateral images: vertex pairs of different bodies closer than the range push apart with
+    /// ε h² ((range/d)² − 1), as between cells ([`Repulsion`]).
+    fn repulsion_loads(&self, bodies: &[Body]) -> (Vec<Vec3>, Vec<Vec3>) {
+        let n = bodies.len();
+        let (mut forces, mut torques) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+        let Some(r) = self.repulsion else {
+            return (forces, torques);
+        };
+        let l = self.wall.periodic_box().lengths();
+        let scale_f = r.strength * self.h_min * self.h_min;
+        for a in 0..n {
+            for b in a + 1..n {
+                for p in bodies[a].mesh.vertices() {
+                    for q in bodies[b].mesh.vertices() {
+                        let mut d = sub(*p, *q);
+                        d[0] -= l[0] * (d[0] / l[0]).round();
+                        d[1] -= l[1] * (d[1] / l[1]).round();
+                        let dist = norm(d);
+                        if dist >= r.range || dist == 0.0 {
+                            continue;
+                        }
+                        let f = scale(scale_f * ((r.range / dist).powi(2) - 1.0) / dist, d);
+                        let q_image = sub(*p, d);
+                        forces[a] = add(forces[a], f);
+                        forces[b] = sub(forces[b], f);
+                        torques[a] = add(torques[a], cross(sub(*p, bodies[a].center), f));
+                        torques[b] = sub(torques[b], cross(sub(q_image, bodies[b].center), f));
+                    }
+                }
+            }
+        }
+        (forces, torques)
+    }
+
+    /// Advances `meshes` (the bodies at their current poses) by one accepted step, no longer than
+    /// `limit` when given; returns the step taken.
+    pub fn advance(
+        &mut self,
+        meshes: &mut [TriMesh],
+        limit: Option<f64>,
+    ) -> Result<f64, RigidFailure> {
+        let (step, time) = (self.control.steps, self.control.t);
+        let failed = |source| RigidFailure::Solve { step, time, source };
+        let (v1, q1, it) = self.solve(meshes, self.guess.as_deref()).map_err(failed)?;
+        self.solves += 1;
+        self.iterations += it;
+        let centers: Vec<Vec3> = meshes.iter().map(TriMesh::centroid).collect();
+        loop {
+            let dt = self.control.trial(limit);
+            let euler: Vec<TriMesh> = (0..meshes.len())
+                .map(|k| {
+                    let r = compose(&exp_rotation(scale(dt, v1[k].1)), &self.rotations[k]);
+                    self.posed(k, add(centers[k], scale(dt, v1[k].0)), &r)
+                })
+                .collect();
+            let (v2, _, it) = self.solve(&euler, Some(&q1)).map_err(failed)?;
+            self.solves += 1;
+            self.iterations += it;
+            let mut rotations = Vec::with_capacity(meshes.len());
+            let mut heun = Vec::with_capacity(meshes.len());
+            let mut estimate = 0.0f64;
+            for k in 0..meshes.len() {
+                let u = scale(0.5, add(v1[k].0, v2[k].0));
+                let w = scale(0.5, add(v1[k].1, v2[k].1));
+                let r = compose(&exp_rotation(scale(dt, w)), &self.rotations[k]);
+                let m = self.posed(k, add(centers[k], scale(dt, u)), &r);
+                for (x, y) in m.vertices().iter().zip(euler[k].vertices()) {
+                    estimate = estimate.max(norm(sub(*x, *y)));
+                }
+                rotations.push(r);
+                heun.push(m);
+            }
+            let estimate = estimate / self.h_min;
+            let in_wall = heun.iter().enumerate().find_map(|(body, m)| {
+                m.vertices()
+                    .iter()
+                    .map(|x| x[2])
+                    .enumerate()
+                    .find(|&(_, z)| z <= 0.0 || z >= self.lz)
+                    .map(|(vertex, z)| (body, vertex, z))
+            });
+            let retry = estimate > STEP_TOLERANCE || in_wall.is_some();
+            if retry && self.control.retry(dt) {
+                continue;
+            }
+            if let Some((body, vertex, z)) = in_wall {
+                return Err(RigidFailure::WallPenetration {
+                    step,
+                    time: time + dt,
+                    body,
+                    vertex,
+                    z,
+                });
+            }
+            self.control.accept(dt, estimate);
+            for (m, n) in meshes.iter_mut().zip(heun) {
+                *m = n;
+            }
+            self.rotations = rotations;
+            self.guess = Some(q1);
+            return Ok(dt);
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::needless_range_loop)] // 3 × 3 matrices compared entry by entry
+mod tests {
+    use super::*;
+    use crate::bim::wall::WallCache;
+    use crate::geometry::shapes::platelet;
+    use crate::stokes::PeriodicBox;
+
+    /// A lone platelet lying flat at z0 = 4.5 in the L_z = 12 channel (nine of its radii from the
+    /// wall) turns at Jeffery's rate for an oblate spheroid with its axis along the gradient,
+    /// Ω_y = γ̇0 r²/(1 + r²) with r = 1/4 the aspect ratio, and moves with the flow: U_x = u∞(z0)
+    /// up to the Faxén-like curvature term (−a²/3L_z over u∞ = −2.5e-4 for a sphere of the
+    /// platelet's radius). Jeffery's rate is missed by 3.4 % at level 2 and 0.33 % at level 3: the
+    /// error falls tenfold when the mesh is halved.
+    #[test]
+    fn a_lone_platelet_turns_at_jeffery_rate_and_moves_with_the_flow() {
+        let walls = WallCache::new();
+        let bx = PeriodicBox::new([32.0, 9.0, 12.0]).unwrap();
+        let z0 = 4.5;
+        let shear = 1.0 - 2.0 * z0 / 12.0;
+        let jeffery = shear * 0.0625 / 1.0625;
+        let u_inf = z0 * (12.0 - z0) / 12.0;
+        let mut errors = Vec::new();
+        for level in [2, 3] {
+            let tier = Tier {
+                level,
+                ..crate::scene::Fidelity::Draft.tier()
+            };
+            let wall = walls.get(bx, tier.wall_spacing, 1e-6).unwrap();
+            let m = platelet(level).unwrap().translated([16.0, 4.5, z0]);
+            let run = RigidInChannel::new(wall, &tier, std::slice::from_ref(&m), None).unwrap();
+            let (u, w) = run.velocities(std::slice::from_ref(&m)).unwrap()[0];
+            assert!(
+                (u[0] / u_inf - 1.0).abs() < 5e-4,
+                "level {level}: U_x {}",
+                u[0]
+            );
+            assert!(
+                u[1].abs() < 1e-9 && u[2].abs() < 1e-9,
+                "level {level}: {u:?}"
+            );
+            assert!(
+                w[0].abs() < 1e-9 && w[2].abs() < 1e-9,
+                "level {level}: {w:?}"
+            );
+            errors.push((w[1] / jeffery - 1.0).abs());
+        }
+        assert!(errors[0] < 0.04 && errors[1] < 0.005, "{errors:?}");
+        assert!(errors[0] / errors[1] > 8.0, "{errors:?}");
+    }
+
+    #[test]
+    fn the_exponential_rotation_is_rodrigues() {
+        // A quarter turn about z takes x to y; any rotation is orthogonal with determinant 1.
+        let r = exp_rotation([0.0, 0.0, 0.5 * std::f64::consts::PI]);
+        let y = rotate(&r, [1.0, 0.0, 0.0]);
+        assert!(norm(sub(y, [0.0, 1.0, 0.0])) < 1e-15);
+        let r = exp_rotation([0.3, -1.1, 0.7]);
+        let rt_r = compose(
+            &std::array::from_fn(|i| std::array::from_fn(|j| r[j][i])),
+            &r,
+        );
+        for i in 0..3 {
+            for j in 0..3 {
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((rt_r[i][j] - want).abs() < 1e-14);
+            }
+        }
+        // Two half steps about one axis make the whole step.
+        let w = [0.2, 0.4, -0.1];
+        let half = exp_rotation(scale(0.5, w));
+        let whole = compose(&half, &half);
+        let direct = exp_rotation(w);
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((whole[i][j] - direct[i][j]).abs() < 1e-15);
+            }
+        }
+    }
+}
