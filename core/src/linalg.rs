@@ -3,6 +3,25 @@
 
 use std::ops::{Index, IndexMut};
 
+/// A product [`Dense::mul_add`] with more entries than this is split over threads.
+pub const PARALLEL_ENTRIES: usize = 1 << 18;
+
+/// Σ a_k b_k over the common length, in eight interleaved partial sums.
+fn row_dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (pa, pb) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += pa[k] * pb[k];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(p, q)| p * q).sum();
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
+}
+
 /// Row-major dense matrix.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dense {
@@ -31,12 +50,32 @@ impl Dense {
         self.cols
     }
 
-    /// y += A x.
+    /// y += A x. Each row's product is summed in eight interleaved partial sums (so that the
+    /// products pipeline instead of waiting on one running sum); rows are split over the crate's
+    /// threads when the matrix has more than [`PARALLEL_ENTRIES`] entries. The result does not
+    /// depend on the number of threads.
     pub fn mul_add(&self, x: &[f64], y: &mut [f64]) {
-        for (i, yi) in y.iter_mut().enumerate().take(self.rows) {
-            let row = &self.data[i * self.cols..(i + 1) * self.cols];
-            *yi += row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
+        let cols = self.cols;
+        let rows = self.rows.min(y.len());
+        let threads = crate::threads().get();
+        if threads == 1 || rows * cols <= PARALLEL_ENTRIES {
+            for (i, yi) in y.iter_mut().enumerate().take(rows) {
+                *yi += row_dot(&self.data[i * cols..(i + 1) * cols], x);
+            }
+            return;
         }
+        let chunk = rows.div_ceil(threads).max(1);
+        std::thread::scope(|scope| {
+            for (c, ys) in y[..rows].chunks_mut(chunk).enumerate() {
+                let data = &self.data;
+                scope.spawn(move || {
+                    for (di, yi) in ys.iter_mut().enumerate() {
+                        let i = c * chunk + di;
+                        *yi += row_dot(&data[i * cols..(i + 1) * cols], x);
+                    }
+                });
+            }
+        });
     }
 
     /// The rows in consecutive blocks of `rows_per_block` rows (the last may be shorter), each a
@@ -171,6 +210,27 @@ impl IndexMut<(usize, usize)> for Dense {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The product of a matrix large enough to be split over threads equals, bitwise, the rows'
+    /// products taken one by one, and the plain sum to rounding.
+    #[test]
+    fn a_large_product_is_split_without_changing_a_bit() {
+        let (rows, cols) = (600, 601);
+        let mut a = Dense::zeros(rows, cols);
+        for i in 0..rows {
+            for j in 0..cols {
+                a[(i, j)] = ((i * 31 + j * 17) % 97) as f64 / 97.0 - 0.5;
+            }
+        }
+        let x: Vec<f64> = (0..cols).map(|j| (j as f64 * 0.37).sin()).collect();
+        let mut y = vec![1.0; rows];
+        a.mul_add(&x, &mut y);
+        for (i, (yi, row)) in y.iter().zip(a.data.chunks(cols)).enumerate() {
+            assert_eq!(yi.to_bits(), (1.0 + row_dot(row, &x)).to_bits());
+            let plain: f64 = row.iter().zip(&x).map(|(p, q)| p * q).sum();
+            assert!((yi - 1.0 - plain).abs() < 1e-12, "row {i}");
+        }
+    }
 
     #[test]
     fn lu_solves_a_pivoting_system() {

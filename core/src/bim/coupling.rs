@@ -25,7 +25,7 @@ use super::periodic::{bounding_box, near_row, near_shifts, remainder_row, Body};
 use super::wall::WallOperator;
 use crate::geometry::vec3::{norm, sub, Vec3};
 use crate::linalg::Dense;
-use crate::stokes::ewald::{hasimoto_real_apply, Singularity};
+use crate::stokes::ewald::{hasimoto_real_block, Singularity};
 use crate::stokes::kernels::stokeslet;
 use crate::stokes::{DirectEwald, Parallelism, StokesError};
 
@@ -193,12 +193,11 @@ impl WallCoupling {
                             let at = |r: usize, col: usize| r * 3 * na + col;
                             for (a, &j) in active.iter().enumerate() {
                                 for r in ewald.real_space_separations(sub(x, nodes[j])) {
+                                    let block = hasimoto_real_block(r, xi);
                                     for cc in 0..3 {
-                                        let mut e = [0.0; 3];
-                                        e[cc] = 1.0;
-                                        let u = hasimoto_real_apply(r, xi, e);
                                         for rr in 0..3 {
-                                            row[at(rr, 3 * a + cc)] += area * u[rr] / (8.0 * PI);
+                                            row[at(rr, 3 * a + cc)] +=
+                                                area * block[rr][cc] / (8.0 * PI);
                                         }
                                     }
                                 }

@@ -161,6 +161,18 @@ pub fn hasimoto_real_apply(r: Vec3, xi: f64, f: Vec3) -> Vec3 {
     ]
 }
 
+/// The 3 × 3 matrix of [`hasimoto_real_apply`], row-major: a I + b r rᵀ with one erfc for the nine
+/// entries.
+pub fn hasimoto_real_block(r: Vec3, xi: f64) -> [[f64; 3]; 3] {
+    let r2 = dot(r, r);
+    let rn = r2.sqrt();
+    let e = erfc(xi * rn);
+    let g = std::f64::consts::FRAC_2_SQRT_PI * xi * rn * (-xi * xi * r2).exp();
+    let a = (e - g) / rn;
+    let b = (e + g) / (rn * r2);
+    std::array::from_fn(|i| std::array::from_fn(|j| if i == j { a } else { 0.0 } + b * r[i] * r[j]))
+}
+
 /// The scalar of the Hasimoto Fourier kernel, (8π/k⁴)(1 + k²/4ξ²)e^{−k²/4ξ²}, in a⁴ for k² in 1/a²;
 /// the tensor is this times (k²I − kk).
 pub fn hasimoto_fourier_scalar(k2: f64, xi: f64) -> f64 {
