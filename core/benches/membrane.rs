@@ -112,17 +112,23 @@ fn collision_table() {
     use hemoflux_core::bim::wall::WallCache;
     use hemoflux_core::scene::collision::{CollisionRun, LiftCache, Pair};
     use hemoflux_core::scene::Fidelity;
-    println!("| tier | steps | ms per step | pair s | lifts s | Δ_c | Δ_w |");
-    println!("|---|---|---|---|---|---|---|");
-    for fidelity in [Fidelity::Draft, Fidelity::Standard] {
+    println!("| pair | tier | steps | ms per step | pair s | references s | Δ_c | Δ_w |");
+    println!("|---|---|---|---|---|---|---|---|");
+    // The quick pairs: cells at z0 = 4, δz = 2.5; platelets at z0 = 4.5, δz = 1 (closer, for the
+    // platelets' size); δx = δx_end = 4.
+    let quick = [(Pair::Cc, 4.0, 2.5), (Pair::Pp, 4.5, 1.0)];
+    for ((pair, z0, dz), fidelity) in quick
+        .into_iter()
+        .flat_map(|q| [Fidelity::Draft, Fidelity::Standard].map(|f| (q, f)))
+    {
         let run = CollisionRun {
             dx: 4.0,
             dx_end: Some(4.0),
-            ..CollisionRun::new(Pair::Cc, 12.0, 1.0, 4.0, 0.0, 2.5, fidelity)
+            ..CollisionRun::new(pair, 12.0, 1.0, z0, 0.0, dz, fidelity)
         };
         let r = run.run(&WallCache::new(), &LiftCache::new()).unwrap();
         println!(
-            "| {fidelity:?} | {} | {:.0} | {:.1} | {:.1} | {:.4} | {:.4} |",
+            "| {pair:?} | {fidelity:?} | {} | {:.0} | {:.1} | {:.1} | {:.4} | {:.4} |",
             r.steps,
             1e3 * r.seconds / r.steps as f64,
             r.seconds,

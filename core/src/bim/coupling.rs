@@ -21,7 +21,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-use super::periodic::{bounding_box, near_row, near_shifts, remainder_row, Body};
+use super::periodic::{bounding_box, near_row, near_shifts, nearest_point, remainder_row, Body};
 use super::wall::WallOperator;
 use crate::geometry::vec3::{norm, sub, Vec3};
 use crate::linalg::Dense;
@@ -148,7 +148,10 @@ impl WallCoupling {
                                     let s = [0, 1, 2].map(|d| shift[d] as f64 * l[d]);
                                     // Subtract the density at the nearest vertex: exact, since
                                     // ∫ T·n dS = 0 outside a closed surface.
-                                    let k = nearest(&points[offsets[b]..offsets[b + 1]], sub(y, s));
+                                    let k = nearest_point(
+                                        &points[offsets[b]..offsets[b + 1]],
+                                        sub(y, s),
+                                    );
                                     near_row(
                                         &body.mesh,
                                         &normals[b],
@@ -280,6 +283,80 @@ impl WallCoupling {
             .collect()
     }
 
+    /// The wall's single layer of the nodal traction `f` at any points `targets`: the point rule
+    /// h² f_j with the Hasimoto split (real space over the nodes within the cutoff, the wave sum),
+    /// and the accurate local integral of the cells under targets closer than [`LOCAL_HEIGHT`]
+    /// spacings to the wall (as at the body vertices).
+    ///
+    /// # Errors
+    /// A target that is not finite or lies on a wall node (where the point rule is singular).
+    pub fn single_layer_at(
+        &self,
+        ewald: &DirectEwald,
+        f: &[Vec3],
+        targets: &[Vec3],
+    ) -> Result<Vec<Vec3>, StokesError> {
+        let h = self.wall.spacing();
+        let (nx, ny) = self.wall.shape();
+        let bx = *ewald.periodic_box();
+        for (index, x) in targets.iter().enumerate() {
+            if x.iter().any(|c| !c.is_finite()) {
+                return Err(StokesError::NonFinite {
+                    what: "target",
+                    index,
+                });
+            }
+            let (i, j) = ((x[0] / h).round(), (x[1] / h).round());
+            let d = bx.minimum_image(sub(*x, [i * h, j * h, 0.0]));
+            if norm(d) < 1e-9 * h {
+                let node = (i as i64).rem_euclid(nx as i64) as usize * ny
+                    + (j as i64).rem_euclid(ny as i64) as usize;
+                return Err(StokesError::Coincident {
+                    target_index: index,
+                    source_index: node,
+                    distance: norm(d),
+                });
+            }
+        }
+        let area = h * h;
+        let xi = ewald.params().xi;
+        let near = |x: Vec3| -> Vec3 {
+            let mut u = [0.0; 3];
+            for (y, fj) in self.nodes.iter().zip(f) {
+                for r in ewald.real_space_separations(sub(x, *y)) {
+                    let b = hasimoto_real_block(r, xi);
+                    for rr in 0..3 {
+                        u[rr] += area * (b[rr][0] * fj[0] + b[rr][1] * fj[1] + b[rr][2] * fj[2])
+                            / (8.0 * PI);
+                    }
+                }
+            }
+            for (j, block) in local_correction(&self.wall, x) {
+                for rr in 0..3 {
+                    u[rr] +=
+                        block[rr][0] * f[j][0] + block[rr][1] * f[j][1] + block[rr][2] * f[j][2];
+                }
+            }
+            u
+        };
+        let mut u = super::single_layer::rows_in_parallel(targets.len(), |t| near(targets[t]));
+        let forces: Vec<Singularity> = f
+            .iter()
+            .map(|v| Singularity {
+                force: v.map(|c| c * area),
+                ..Default::default()
+            })
+            .collect();
+        let mut far = vec![[0.0; 3]; targets.len()];
+        self.fourier_single_layer(ewald, &forces, targets, &mut far)?;
+        for (a, b) in u.iter_mut().zip(&far) {
+            for d in 0..3 {
+                a[d] += b[d];
+            }
+        }
+        Ok(u)
+    }
+
     /// The wave sum of the wall's point forces at `targets`.
     pub(crate) fn fourier_single_layer(
         &self,
@@ -290,17 +367,6 @@ impl WallCoupling {
     ) -> Result<(), StokesError> {
         ewald.fourier_part(&self.nodes, forces, targets, Parallelism::Sequential, out)
     }
-}
-
-fn nearest(points: &[Vec3], y: Vec3) -> usize {
-    let mut best = (0, f64::INFINITY);
-    for (k, x) in points.iter().enumerate() {
-        let d = norm(sub(*x, y));
-        if d < best.1 {
-            best = (k, d);
-        }
-    }
-    best.0
 }
 
 /// The local correction of the wall's single layer at a point `x` closer than [`LOCAL_HEIGHT`]

@@ -48,6 +48,9 @@ pub enum RigidError {
     /// GMRES did not converge.
     #[error("solve: {0}")]
     Solve(#[from] GmresError),
+    /// The operation is not available for this set-up.
+    #[error("{0}")]
+    Unsupported(&'static str),
     /// The force or torque list does not have one entry per body.
     #[error("{field}: expected {expected} entries (one per body, or per vertex for a density), got {got}")]
     WrongCount {
@@ -458,16 +461,7 @@ impl RigidSystem {
                 });
             }
         }
-        let centers: Vec<Vec3> = self.bodies.iter().map(|b| b.center).collect();
-        let strengths: Vec<Singularity> = forces
-            .iter()
-            .zip(torques)
-            .map(|(f, t)| Singularity {
-                force: *f,
-                torque: *t,
-                ..Default::default()
-            })
-            .collect();
+        let (centers, strengths) = self.loads(forces, torques);
         let mut u = vec![[0.0; 3]; self.points.len()];
         match &self.domain {
             Domain::Periodic(ewald) => ewald.evaluate_singularities(
@@ -517,15 +511,7 @@ impl RigidSystem {
         let mut f0 = Vec::new();
         if let (Some(w), Domain::Periodic(ewald)) = (&self.wall, &self.domain) {
             // The completion's own wall traction f0 = −W⁻¹ C, whose single layer moves to the right.
-            let mut cw = vec![[0.0; 3]; w.nodes().len()];
-            ewald.evaluate_singularities(
-                &centers,
-                &strengths,
-                w.nodes(),
-                Parallelism::Sequential,
-                &mut cw,
-            )?;
-            f0 = w.traction_for(&cw);
+            f0 = completion_traction(ewald, w, &centers, &strengths)?;
             let mut s0 = vec![0.0; rhs.len()];
             self.add_wall_single_layer(ewald, w, &f0, &mut s0)?;
             for (r, s) in rhs.iter_mut().zip(&s0) {
@@ -626,6 +612,168 @@ impl RigidSystem {
         })
     }
 
+    /// The bodies' centers and their forces and torques as point singularities there.
+    fn loads(&self, forces: &[Vec3], torques: &[Vec3]) -> (Vec<Vec3>, Vec<Singularity>) {
+        let centers = self.bodies.iter().map(|b| b.center).collect();
+        let strengths = forces
+            .iter()
+            .zip(torques)
+            .map(|(f, t)| Singularity {
+                force: *f,
+                torque: *t,
+                ..Default::default()
+            })
+            .collect();
+        (centers, strengths)
+    }
+
+    /// The velocity the bodies induce at the points `targets` off their surfaces, in the frame of
+    /// [`RigidSystem::mobility`]: the double layer of `density` (a solve's [`Motion::density`]), the
+    /// completion of `forces` and `torques` (about each body's center, as given to the solve), and
+    /// with a wall the wall's response to both, f = −W⁻¹(D[q] + C) on its nodes, whose single layer
+    /// is the point rule with the accurate local integral under targets near the wall. The
+    /// background flow is not included. Double-layer integrals over bodies near a target use the
+    /// near-singular rules with the density subtracted at the body's vertex nearest the target
+    /// (exact off the surface, where ∫ T·n dS = 0).
+    ///
+    /// # Errors
+    /// Wrong counts, a periodic sum that rejects a target, or a wall whose lateral mean is
+    /// [`super::coupling::LateralMean::Excluded`] (not available).
+    pub fn velocity_at(
+        &self,
+        density: &[Vec3],
+        forces: &[Vec3],
+        torques: &[Vec3],
+        targets: &[Vec3],
+    ) -> Result<Vec<Vec3>, RigidError> {
+        let n = self.points.len();
+        for (field, got, expected) in [
+            ("forces", forces.len(), self.bodies.len()),
+            ("torques", torques.len(), self.bodies.len()),
+            ("density", density.len(), n),
+        ] {
+            if got != expected {
+                return Err(RigidError::WrongCount {
+                    field,
+                    expected,
+                    got,
+                });
+            }
+        }
+        if self
+            .wall
+            .as_ref()
+            .is_some_and(|w| w.lateral_mean() == super::coupling::LateralMean::Excluded)
+        {
+            return Err(RigidError::Unsupported(
+                "velocity_at: a wall with the lateral mean excluded",
+            ));
+        }
+        let q: Vec<f64> = density.iter().flatten().copied().collect();
+        let ewald = match &self.domain {
+            Domain::Free => None,
+            Domain::Periodic(e) => Some(e),
+        };
+        let l = ewald.map_or([f64::INFINITY; 3], |e| e.periodic_box().lengths());
+        let boxes: Vec<(Vec3, Vec3)> = self.bodies.iter().map(|b| bounding_box(&b.mesh)).collect();
+        let normals: Vec<Vec<Vec3>> = self.bodies.iter().map(|b| b.mesh.face_normals()).collect();
+        // The dense part target by target: near images and the real-space remainder.
+        let dense = |y: Vec3| -> Vec3 {
+            let mut row = vec![0.0; 9 * n];
+            for (b, body) in self.bodies.iter().enumerate() {
+                let shifts = if ewald.is_some() {
+                    near_shifts((y, y), boxes[b], l)
+                } else {
+                    vec![[0, 0, 0]]
+                };
+                let own = &self.points[self.offsets[b]..self.offsets[b + 1]];
+                for shift in &shifts {
+                    let s = if ewald.is_some() {
+                        [0, 1, 2].map(|d| shift[d] as f64 * l[d])
+                    } else {
+                        [0.0; 3]
+                    };
+                    let k = nearest_point(own, sub(y, s));
+                    near_row(
+                        &body.mesh,
+                        &normals[b],
+                        s,
+                        self.offsets[b],
+                        y,
+                        self.offsets[b] + k,
+                        None,
+                        n,
+                        &mut row,
+                    );
+                }
+                if let Some(ewald) = ewald {
+                    remainder_row(
+                        ewald,
+                        &self.points,
+                        &self.vector_areas,
+                        self.offsets[b]..self.offsets[b + 1],
+                        &shifts,
+                        l,
+                        y,
+                        n,
+                        &mut row,
+                    );
+                }
+            }
+            [0, 1, 2].map(|r| {
+                row[r * 3 * n..(r + 1) * 3 * n]
+                    .iter()
+                    .zip(&q)
+                    .map(|(a, b)| a * b)
+                    .sum()
+            })
+        };
+        let mut u = super::single_layer::rows_in_parallel(targets.len(), |t| dense(targets[t]));
+        let (centers, strengths) = self.loads(forces, torques);
+        let Some(ewald) = ewald else {
+            for (y, uy) in targets.iter().zip(u.iter_mut()) {
+                for (c, st) in centers.iter().zip(&strengths) {
+                    *uy = add(
+                        *uy,
+                        super::rigid::completion(sub(*y, *c), st.force, st.torque),
+                    );
+                }
+            }
+            return Ok(u);
+        };
+        let stresslets = self.stresslets(&q);
+        // Both sums overwrite their output.
+        let mut far = vec![[0.0; 3]; targets.len()];
+        let mut completion = vec![[0.0; 3]; targets.len()];
+        ewald.fourier_part(
+            &self.points,
+            &stresslets,
+            targets,
+            Parallelism::Sequential,
+            &mut far,
+        )?;
+        ewald.evaluate_singularities(
+            &centers,
+            &strengths,
+            targets,
+            Parallelism::Sequential,
+            &mut completion,
+        )?;
+        for ((a, b), c) in u.iter_mut().zip(&far).zip(&completion) {
+            *a = add(*a, add(*b, *c));
+        }
+        if let Some(w) = &self.wall {
+            let f0 = completion_traction(ewald, w, &centers, &strengths)?;
+            let fq = self.wall_traction(ewald, w, &q, &stresslets)?;
+            let f: Vec<Vec3> = f0.iter().zip(&fq).map(|(a, b)| add(*a, *b)).collect();
+            let uw = w.single_layer_at(ewald, &f, targets)?;
+            for (a, b) in u.iter_mut().zip(&uw) {
+                *a = add(*a, *b);
+            }
+        }
+        Ok(u)
+    }
+
     /// (1/V_b)∫ x (q·n) dS over body `b`'s surface, by the lumped P1 rule: the mean over the
     /// body's interior of the representation differs from that of the rigid motion by this, since
     /// ∫_V u dV = ∫ x (u·n) dS for a solenoidal u and the two differ by q on the surface.
@@ -645,6 +793,37 @@ impl RigidSystem {
         let v = body.mesh.volume();
         s.map(|c| c / v)
     }
+}
+
+/// The wall traction −W⁻¹ C that cancels the completion flow C of the point loads `strengths` at
+/// `centers` on the wall.
+fn completion_traction(
+    ewald: &DirectEwald,
+    w: &super::coupling::WallCoupling,
+    centers: &[Vec3],
+    strengths: &[Singularity],
+) -> Result<Vec<Vec3>, StokesError> {
+    let mut cw = vec![[0.0; 3]; w.nodes().len()];
+    ewald.evaluate_singularities(
+        centers,
+        strengths,
+        w.nodes(),
+        Parallelism::Sequential,
+        &mut cw,
+    )?;
+    Ok(w.traction_for(&cw))
+}
+
+/// The index of the point of `points` nearest `y`.
+pub(crate) fn nearest_point(points: &[Vec3], y: Vec3) -> usize {
+    let mut best = (0, f64::INFINITY);
+    for (k, x) in points.iter().enumerate() {
+        let d = dot(sub(*x, y), sub(*x, y));
+        if d < best.1 {
+            best = (k, d);
+        }
+    }
+    best.0
 }
 
 pub(crate) fn bounding_box(mesh: &TriMesh) -> (Vec3, Vec3) {

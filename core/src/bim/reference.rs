@@ -182,7 +182,7 @@ pub fn wall_normal_drag(
 
 /// A unit sphere at height `h` over the wall of an L × L × L_z box (wall spacing `spacing`, the
 /// channel's kernels, Ewald tolerance 1e-6), centred in the plane.
-fn sphere_over_wall(
+pub(crate) fn sphere_over_wall(
     lat: f64,
     lz: f64,
     h: f64,

@@ -66,3 +66,74 @@ fn free_sphere_in_shear_near_the_wall_matches_goldman_cox_brenner() {
     );
     assert!(eu < 0.02 && ew < 0.02, "{eu} {ew}");
 }
+
+/// The flow a sphere sedimenting toward the wall induces ([`super::periodic::RigidSystem::
+/// velocity_at`], the wall's response included) vanishes on the wall up to the wall's
+/// discretization, and the slip falls as the wall is refined (h/a = 2, 16³ box, level 2; wall
+/// spacing a/2 → a/4, measured over the sphere's foot: 0.01 a above the nodes 3.1 % → 1.6 % of the
+/// sphere's speed, first order, since the accurate local integral used off the wall is not the
+/// point rule of the collocation; on the wall between the nodes 3.4 % → 0.47 %). Just off the
+/// sphere (0.02 a from its surface, above and below) the flow is the sphere's velocity within 5 %
+/// (2.1 %, 2.2 %). A target on a wall node is refused (the point rule is singular there).
+#[test]
+fn the_flow_of_a_sphere_over_the_wall_vanishes_on_the_wall() {
+    use crate::geometry::vec3::{norm, sub};
+    let force = [[0.0, 0.0, -1.0]];
+    let (mut above, mut between) = (Vec::new(), Vec::new());
+    for spacing in [0.5, 0.25] {
+        let sys = super::reference::sphere_over_wall(16.0, 16.0, 2.0, spacing, 2).unwrap();
+        let m = sys.mobility(&force, &[[0.0; 3]], &|_| [0.0; 3]).unwrap();
+        let u = m.bodies[0].0;
+        let speed = u[2].abs();
+        let (mut at_nodes, mut mid) = (Vec::new(), Vec::new());
+        for i in -4..=4 {
+            for j in -4..=4 {
+                let (x, y) = (8.0 + 0.25 * i as f64, 8.0 + 0.25 * j as f64);
+                if ((x / spacing).round() - x / spacing).abs() < 1e-9
+                    && ((y / spacing).round() - y / spacing).abs() < 1e-9
+                {
+                    at_nodes.push([x, y, 0.01]);
+                    mid.push([x + 0.5 * spacing, y + 0.5 * spacing, 0.0]);
+                }
+            }
+        }
+        let near = [[8.0, 8.0, 0.98], [8.0, 8.0, 3.02]];
+        let targets: Vec<_> = at_nodes.iter().chain(&mid).chain(&near).copied().collect();
+        let got = sys
+            .velocity_at(&m.density, &force, &[[0.0; 3]], &targets)
+            .unwrap();
+        let largest = |v: &[[f64; 3]]| v.iter().map(|x| norm(*x)).fold(0.0, f64::max) / speed;
+        let (a, rest) = got.split_at(at_nodes.len());
+        let (b, c) = rest.split_at(mid.len());
+        let off: Vec<f64> = c.iter().map(|v| norm(sub(*v, u)) / speed).collect();
+        eprintln!(
+            "wall spacing {spacing}: sphere at h/a = 2 sinks at {speed:.4e}; largest flow over it 0.01 a above the nodes {:.2e}, between the nodes {:.2e}; just off the sphere {:.2e}, {:.2e}",
+            largest(a), largest(b), off[0], off[1]
+        );
+        assert!(
+            largest(a) < 0.04 && largest(b) < 0.04,
+            "{} {}",
+            largest(a),
+            largest(b)
+        );
+        assert!(off.iter().all(|&e| e < 0.05), "{off:?}");
+        above.push(largest(a));
+        between.push(largest(b));
+        if spacing == 0.5 {
+            let on_node = sys.velocity_at(&m.density, &force, &[[0.0; 3]], &[[8.0, 8.5, 16.0]]);
+            assert!(
+                matches!(
+                    on_node,
+                    Err(super::periodic::RigidError::Stokes(
+                        crate::stokes::StokesError::Coincident { .. }
+                    ))
+                ),
+                "{on_node:?}"
+            );
+        }
+    }
+    assert!(
+        above[1] < 0.6 * above[0] && between[1] < 0.5 * between[0],
+        "{above:?} {between:?}"
+    );
+}

@@ -6,7 +6,9 @@
 
 use std::f64::consts::PI;
 
-use super::ewald::{hasimoto_real_apply, DirectEwald, EwaldParams, Parallelism, PeriodicBox};
+use super::ewald::{
+    hasimoto_real_apply, hasimoto_real_block, DirectEwald, EwaldParams, Parallelism, PeriodicBox,
+};
 use super::kernels::stokeslet_apply;
 use super::StokesError;
 use crate::geometry::vec3::{add, norm, scale, sub, Vec3};
@@ -254,6 +256,26 @@ fn periodic_green_function_symmetries() {
     assert!(worst < tol);
     // 1000 boxes shift coordinates by ~3e3, whose rounding (~5e-13) moves G by |∇G|·5e-13.
     assert!(far_worst < 1e-10 * gmax);
+}
+
+/// The real-space Stokeslet's matrix is its action on the unit vectors, column by column.
+#[test]
+fn hasimoto_real_block_is_the_applied_kernel() {
+    for (r, xi) in [
+        ([0.3, -1.2, 0.7], 0.35),
+        ([2.0, 0.1, -0.4], 0.8),
+        ([0.05, 0.0, 0.02], 2.0),
+    ] {
+        let block = hasimoto_real_block(r, xi);
+        for c in 0..3 {
+            let mut e = [0.0; 3];
+            e[c] = 1.0;
+            let u = hasimoto_real_apply(r, xi, e);
+            for row in 0..3 {
+                assert!((block[row][c] - u[row]).abs() <= 1e-14 * u[row].abs().max(1e-3));
+            }
+        }
+    }
 }
 
 /// The Hasimoto real-space kernel has zero volume integral, ∫ S_R dV = 4π∫₀^∞ r(A + B/3) dr · I = 0
