@@ -162,6 +162,35 @@ fn a_coarse_platelet_platelet_collision_passes_with_rigid_bodies_and_lone_refere
     assert!(f("min_gap") > 0.5 && f("min_wall_gap") > 1.5);
 }
 
+/// A platelet near the center passes a red blood cell nearer the wall, coarse (level 1, wall
+/// spacing 1): as in the seed's Fig. 8, the platelet is displaced and the cell hardly (its lift
+/// subtracted); the cell's area holds, the platelet is rigid.
+#[test]
+fn a_coarse_cell_platelet_collision_displaces_the_platelet_and_hardly_the_cell() {
+    let o = run(
+        "run collision --pair cp --lz 12 --ca 1 --z0 4.5 --dy 0 --dz 2.5 --dx 4 --dx-end 4 --fidelity draft --level 1 --wall-spacing 1 --json",
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}: {}", v[k]));
+    let (dc, dw) = (f("delta_near_center"), f("delta_near_wall"));
+    eprintln!(
+        "cp: Δ {dc:.4} (platelet) / {dw:.4} (cell), z {:.4} / {:.4} (alone {:.4} / {:.4}), {} steps, gap {:.3}, area {:.2e}",
+        f("z_final_near_center"), f("z_final_near_wall"), f("z_lift_near_center"),
+        f("z_lift_near_wall"), v["steps"], f("min_gap"), f("area_drift")
+    );
+    assert_eq!(v["simulated"], true);
+    let traj = v["trajectory"].as_array().unwrap();
+    assert!(traj.last().unwrap()["separation"].as_f64().unwrap() >= 4.0);
+    assert!(f("area_drift") < 5e-3 && f("volume_drift") < 1e-6);
+    assert!(
+        (f("z_lift_near_center") - 4.5).abs() < 1e-2,
+        "a lone platelet does not lift"
+    );
+    assert!(f("z_lift_near_wall") > 2.0, "a lone cell lifts");
+    assert!(dc > 0.02 && dw.abs() < 0.2 * dc, "Δ {dc} {dw}");
+}
+
 #[test]
 fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_cutoff() {
     let dir = std::env::temp_dir().join(format!("hemoflux-collision-bad-{}", std::process::id()));
@@ -177,6 +206,9 @@ fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_c
         ("--pair pp --z0 0.5 --dy 0 --dz 0.1", "z0"),
         ("--pair pp --z0 1 --dy 0 --dz 0.5", "dz"),
         ("--pair pp --z0 6.5 --dy 0 --dz 1", "z0"),
+        ("--pair cp --z0 0.5 --dy 0 --dz 0.1", "z0"),
+        ("--pair cp --z0 2.5 --dy 0 --dz 1.5", "dz"),
+        ("--pair pc --z0 4 --dy 0 --dz 3.5", "dz"),
     ] {
         let o = run(&format!(
             "run collision {base} {args} --out {}",

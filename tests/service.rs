@@ -234,7 +234,7 @@ fn two_workers_run_real_lift_jobs_with_the_results_of_hemoflux_run_lift() {
 /// Collision jobs run the real cell–cell scene in a worker: a quick draft pair (δz = 2.5, δx = 4) by
 /// a single-threaded worker gives bitwise the displacements, heights and step count of
 /// `hemoflux run collision` on every core and keeps the two lone lifts in its cache directory; a pp
-/// sweep is checked by the platelet's rules; a cp job fails as not available, naming why in its
+/// sweep is checked by the platelet's rules; a cs job fails as not available, naming why in its
 /// result.
 #[test]
 fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision() {
@@ -266,13 +266,13 @@ fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision(
         .await;
         assert_eq!(status, 422, "{refused}");
         assert_eq!(refused["field"], "z0[1]", "{refused}");
-        let (_, cp) = post(
+        let (_, cs) = post(
             &url,
             "/v1/sweeps",
-            &json!({"kind": "collision", "pair": "cp", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4, "fidelity": "draft"}),
+            &json!({"kind": "collision", "pair": "cs", "sphere_diameter_um": 1, "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4, "fidelity": "draft"}),
         )
         .await;
-        let cp = cp["id"].as_i64().unwrap();
+        let cs = cs["id"].as_i64().unwrap();
         let cache = dir.join("lifts");
         let cache_arg = cache.display().to_string();
         let _w = worker(&url, "w1", &["--max-idle", "5", "--cache-dir", &cache_arg]);
@@ -280,13 +280,13 @@ fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision(
         assert_eq!(status["counts"]["done"], 1, "{status}");
         let stored = std::fs::read_dir(&cache).unwrap().count();
         assert_eq!(stored, 2, "the worker kept both lone lifts on disk");
-        let failed = wait_for(&url, cp, 60.0, |v| v["complete"] == true).await;
+        let failed = wait_for(&url, cs, 60.0, |v| v["complete"] == true).await;
         assert_eq!(failed["counts"]["failed"], 1, "{failed}");
-        let rows = get(&url, &format!("/v1/sweeps/{cp}/results")).await;
+        let rows = get(&url, &format!("/v1/sweeps/{cs}/results")).await;
         let error = rows["results"][0]["error"].as_str().unwrap_or_default();
         assert!(
             error.contains("not available"),
-            "the cp job names why it failed: {rows}"
+            "the cs job names why it failed: {rows}"
         );
         let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
         let r = &results["results"][0];

@@ -629,7 +629,8 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
     let bodies = match pair {
         Pair::Cc => Bodies::Cc,
         Pair::Pp => Bodies::Pp,
-        Pair::Cp | Pair::Cs => return None,
+        Pair::Cp => Bodies::Cp,
+        Pair::Cs => return None,
     };
     Some(CollisionRun {
         dx: *dx,
@@ -738,7 +739,7 @@ pub fn execute(spec: &JobSpec) -> Result<Value, JobFailure> {
                 return Err(JobFailure {
                     retryable: false,
                     message:
-                        "the cp and cs collision scenes are not available in this build of hemoflux"
+                        "the cs collision scene (a cell and a sphere) is not available in this build of hemoflux"
                             .into(),
                 });
             };

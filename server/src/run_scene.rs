@@ -195,7 +195,7 @@ pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Fa
 /// The scene inputs of `hemoflux run collision`.
 #[derive(Debug, clap::Args)]
 pub(crate) struct CollisionArgs {
-    /// The bodies: cc (two red blood cells) or pp (two platelets, rigid; --ca plays no part).
+    /// The bodies, near-center first: cc (two red blood cells), pp (two rigid platelets; --ca plays no part), cp (a platelet near the center, a cell nearer the wall) or pc (the reverse).
     #[arg(long)]
     pair: String,
     /// Channel height L_z, in a.
@@ -309,7 +309,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
 /// The inputs of `hemoflux run table`.
 #[derive(Debug, clap::Args)]
 pub(crate) struct TableArgs {
-    /// The bodies: cc (two red blood cells) or pp (two platelets, rigid; --ca plays no part).
+    /// The bodies, near-center first: cc (two red blood cells), pp (two rigid platelets; --ca plays no part), cp (a platelet near the center, a cell nearer the wall) or pc (the reverse).
     #[arg(long)]
     pair: String,
     /// Channel height L_z, in a.

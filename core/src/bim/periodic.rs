@@ -443,6 +443,32 @@ impl RigidSystem {
         guess: Option<&[Vec3]>,
         tolerance: f64,
     ) -> Result<Motion, RigidError> {
+        let incident: Vec<Vec3> = self.points.iter().map(|x| background(*x)).collect();
+        self.mobility_in(forces, torques, &incident, guess, tolerance)
+    }
+
+    /// [`RigidSystem::mobility_from`] with the incident flow given at every vertex (bodies in order)
+    /// instead of as a function: u∞ plus the flow of other sources that the solve does not see (a
+    /// membrane's single layer with its wall response), which must itself vanish on the wall.
+    ///
+    /// # Errors
+    /// As [`RigidSystem::mobility_from`]; an incident list of the wrong length is
+    /// [`RigidError::WrongCount`].
+    pub fn mobility_in(
+        &self,
+        forces: &[Vec3],
+        torques: &[Vec3],
+        incident: &[Vec3],
+        guess: Option<&[Vec3]>,
+        tolerance: f64,
+    ) -> Result<Motion, RigidError> {
+        if incident.len() != self.points.len() {
+            return Err(RigidError::WrongCount {
+                field: "incident",
+                expected: self.points.len(),
+                got: incident.len(),
+            });
+        }
         if let Some(g) = guess {
             if g.len() != self.points.len() {
                 return Err(RigidError::WrongCount {
@@ -501,11 +527,8 @@ impl RigidSystem {
         // u = u∞ + D[q] + completion on the surface, = −P q: so A q = −completion − u∞.
         let mut rhs: Vec<f64> = u
             .iter()
-            .zip(&self.points)
-            .flat_map(|(v, x)| {
-                let b = background(*x);
-                [0, 1, 2].map(|d| -v[d] - b[d])
-            })
+            .zip(incident)
+            .flat_map(|(v, b)| [0, 1, 2].map(|d| -v[d] - b[d]))
             .collect();
         let mut wall_force = None;
         let mut f0 = Vec::new();

@@ -120,6 +120,9 @@ impl StepControl {
     }
 }
 
+/// The cells' vertex velocities and their flow at passive meshes' vertices, one list per mesh.
+pub(crate) type CellsFlow = (Vec<Vec<Vec3>>, Vec<Vec<Vec3>>);
+
 /// The cells' numerics, set up once per run, and the step controller's state.
 pub(crate) struct CellsInChannel {
     channel: Channel,
@@ -137,17 +140,19 @@ pub(crate) struct CellsInChannel {
 
 impl CellsInChannel {
     /// The numerics for `cells` cells of the rest shape `rest` at capillary number `ca` in the
-    /// channel of `wall`.
+    /// channel of `wall`, with room in the sums for `passive` more points at which the cells' flow
+    /// is wanted ([`CellsInChannel::flow_with`]).
     pub fn new(
         wall: Arc<WallOperator>,
         tier: &Tier,
         ca: f64,
         rest: &TriMesh,
         cells: usize,
+        passive: usize,
         repulsion: Option<Repulsion>,
     ) -> Result<Self, StokesError> {
         let lz = wall.periodic_box().lengths()[2];
-        let channel = Channel::new(wall, tier.tolerance, cells * rest.n_vertices())?;
+        let channel = Channel::new(wall, tier.tolerance, cells * rest.n_vertices() + passive)?;
         let cell = CellRun {
             integrator: tier.integrator(),
             ..CellRun::rbc_in_shear(ca, tier.level, 1.0, tier.cfl)
@@ -175,6 +180,21 @@ impl CellsInChannel {
         step: usize,
         time: f64,
     ) -> Result<Vec<Vec<Vec3>>, CellError> {
+        self.flow_with(meshes, &[], None, step, time)
+            .map(|(u, _)| u)
+    }
+
+    /// [`CellsInChannel::velocities`], with `extra` forces (µγ̇c a², one list per cell, from bodies
+    /// the cells do not know) added to the cells' vertices, and the cells' perturbation flow
+    /// (1/Ca) u_ch[f] (without u∞) at the vertices of the `passive` meshes, which carry no force.
+    pub fn flow_with(
+        &self,
+        meshes: &[TriMesh],
+        passive: &[&TriMesh],
+        extra: Option<&[Vec<Vec3>]>,
+        step: usize,
+        time: f64,
+    ) -> Result<CellsFlow, CellError> {
         let densities = meshes
             .iter()
             .map(|m| {
@@ -189,8 +209,21 @@ impl CellsInChannel {
         if let Some(r) = self.repulsion {
             self.add_repulsion(&r, meshes, &mut densities);
         }
-        let refs: Vec<&TriMesh> = meshes.iter().collect();
-        let dens: Vec<&[Vec3]> = densities.iter().map(Vec::as_slice).collect();
+        if let Some(extra) = extra {
+            for ((m, d), f) in meshes.iter().zip(densities.iter_mut()).zip(extra) {
+                for ((dj, fj), a) in d.iter_mut().zip(f).zip(m.vertex_areas()) {
+                    for k in 0..3 {
+                        dj[k] += fj[k] * self.cell.ca / a;
+                    }
+                }
+            }
+        }
+        let zeros: Vec<Vec<Vec3>> = passive
+            .iter()
+            .map(|m| vec![[0.0; 3]; m.n_vertices()])
+            .collect();
+        let refs: Vec<&TriMesh> = meshes.iter().chain(passive.iter().copied()).collect();
+        let dens: Vec<&[Vec3]> = densities.iter().chain(&zeros).map(Vec::as_slice).collect();
         let flow = self
             .channel
             .single_layer(&refs, &dens)
@@ -200,7 +233,11 @@ impl CellsInChannel {
                 source,
             })?;
         let (lz, ca) = (self.lz, self.cell.ca);
-        Ok(meshes
+        let at_passive = flow.velocities[meshes.len()..]
+            .iter()
+            .map(|u| u.iter().map(|v| v.map(|c| c / ca)).collect())
+            .collect();
+        let at_cells = meshes
             .iter()
             .zip(&flow.velocities)
             .map(|(m, u)| {
@@ -213,7 +250,8 @@ impl CellsInChannel {
                     })
                     .collect()
             })
-            .collect())
+            .collect();
+        Ok((at_cells, at_passive))
     }
 
     /// Adds the repulsion between every pair of cells to their densities (force per area, in the
@@ -251,10 +289,25 @@ impl CellsInChannel {
         meshes: &mut [TriMesh],
         limit: Option<f64>,
     ) -> Result<f64, StepFailure> {
+        self.advance_with(meshes, limit, |cells, m, step, t| {
+            cells.velocities(m, step, t)
+        })
+    }
+
+    /// [`CellsInChannel::advance`] with the vertex velocities of `velocity` (given these numerics,
+    /// the cells' stage shapes, the step and the time): the cells beside another body. Each attempt
+    /// of the step calls it twice, at the start and at the predicted shapes.
+    pub fn advance_with(
+        &mut self,
+        meshes: &mut [TriMesh],
+        limit: Option<f64>,
+        mut velocity: impl FnMut(&Self, &[TriMesh], usize, f64) -> Result<Vec<Vec<Vec3>>, CellError>,
+    ) -> Result<f64, StepFailure> {
         loop {
             let dt = self.control.trial(limit);
             let (step, t) = (self.control.steps, self.control.t);
-            let velocity = |m: &[TriMesh]| self.velocities(m, step, t);
+            let this = &*self;
+            let velocity = |m: &[TriMesh]| velocity(this, m, step, t);
             let result = self.cell.step_cells(
                 meshes,
                 dt,

@@ -18,8 +18,11 @@
 //! platelets released flat (axis along the gradient, so each tumbles in the flow–gradient plane on
 //! Jeffery's orbit), no membrane mechanics, whose lone references are lone platelets from the same
 //! start ([`LiftCache::platelet_height_at`]): a platelet has no lift, but near the wall its height
-//! oscillates along its orbit. A pair with δy or δz beyond the theory's cutoff R is not simulated:
-//! Δ = 0 by definition.
+//! oscillates along its orbit; [`Pair::Cp`] and [`Pair::Pc`], a platelet and a red blood cell (the
+//! platelet near the center or near the wall), the cell's membrane and the platelet's mobility
+//! problem coupled at every evaluation (`rigid::CellAndBody`), each body's own lone reference
+//! subtracted. A pair with δy or δz beyond the theory's cutoff R is not simulated: Δ = 0 by
+//! definition.
 //!
 //! Checks on every accepted step, besides the cells' own ([`super::cells`]): no vertex of one body
 //! inside the other (winding number, [`TriMesh::winding_number`]); the smallest vertex–vertex
@@ -39,7 +42,7 @@ pub use super::cells::Repulsion;
 use super::cells::{CellsInChannel, StepControl, StepFailure};
 use super::lift::{LiftError, LiftRun, DEFAULT_LATERAL, SAMPLE_INTERVAL};
 pub use super::lift_cache::{LiftCache, ReferenceError};
-use super::rigid::{RigidFailure, RigidInChannel};
+use super::rigid::{CellAndBody, PairFailure, RigidFailure, RigidInChannel};
 use super::{Fidelity, Tier};
 
 /// The starting separation along the flow δx, in a, unless told otherwise: four cell diameters (the
@@ -77,6 +80,19 @@ pub enum Pair {
     Cc,
     /// Two platelets (rigid, no membrane mechanics).
     Pp,
+    /// A platelet near the center, a red blood cell nearer the wall (the seed's Fig. 8).
+    Cp,
+    /// A red blood cell near the center, a platelet nearer the wall.
+    Pc,
+}
+
+/// What a body of a pair is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// A red blood cell (membrane, lifted by the wall).
+    Rbc,
+    /// A rigid platelet.
+    Platelet,
 }
 
 impl Pair {
@@ -85,16 +101,28 @@ impl Pair {
         match name {
             "cc" => Some(Pair::Cc),
             "pp" => Some(Pair::Pp),
+            "cp" => Some(Pair::Cp),
+            "pc" => Some(Pair::Pc),
             _ => None,
         }
     }
 
     /// The names [`Pair::parse`] accepts.
-    pub const NAMES: &'static str = "cc, pp";
+    pub const NAMES: &'static str = "cc, pp, cp, pc";
 
-    /// Whether the bodies are rigid.
+    /// Whether both bodies are rigid.
     pub fn rigid(self) -> bool {
         matches!(self, Pair::Pp)
+    }
+
+    /// The near-center body and the near-wall body.
+    pub fn kinds(self) -> [Kind; 2] {
+        match self {
+            Pair::Cc => [Kind::Rbc, Kind::Rbc],
+            Pair::Pp => [Kind::Platelet, Kind::Platelet],
+            Pair::Cp => [Kind::Platelet, Kind::Rbc],
+            Pair::Pc => [Kind::Rbc, Kind::Platelet],
+        }
     }
 }
 
@@ -378,8 +406,8 @@ impl CollisionRun {
         }
     }
 
-    /// The rest mesh, after every input is checked.
-    fn validated_rest(&self) -> Result<TriMesh, CollisionError> {
+    /// The two bodies' rest meshes (near-center, near-wall), after every input is checked.
+    fn validated_rests(&self) -> Result<[TriMesh; 2], CollisionError> {
         let [lx, ly] = DEFAULT_LATERAL;
         let end = self.end();
         for (field, v) in [
@@ -427,8 +455,11 @@ impl CollisionRun {
                 ));
             }
         }
-        if self.pair.rigid() {
-            return self.validated_rigid();
+        let kinds = self.pair.kinds();
+        let lz_ok = self.lz.is_finite() && (4.0..=100.0).contains(&self.lz);
+        // With a cell, the lift scene's rules check L_z (below).
+        if !kinds.contains(&Kind::Rbc) && !lz_ok {
+            return Err(Self::bad("lz", "must be between 4 and 100"));
         }
         let field_of = |e: LiftError, body: &'static str| match e {
             LiftError::Input { field, reason } => {
@@ -447,10 +478,24 @@ impl CollisionRun {
                 source: other,
             },
         };
-        // The near-center body may start on the centerline; the lift run's rule is z0 < z_stop.
-        self.lift_of(self.z0.min(0.5 * self.lz - 1e-6))
-            .validate()
-            .map_err(|e| field_of(e, "near-center"))?;
+        match kinds[0] {
+            // The near-center body may start on the centerline; the lift run's rule is z0 < z_stop.
+            Kind::Rbc => self
+                .lift_of(self.z0.min(0.5 * self.lz - 1e-6))
+                .validate()
+                .map_err(|e| field_of(e, "near-center"))?,
+            Kind::Platelet => {
+                if !(self.z0.is_finite() && self.z0 >= PLATELET_MIN_Z) {
+                    return Err(Self::bad(
+                        "z0",
+                        format!(
+                            "{} must be at least {PLATELET_MIN_Z} (a platelet's radius and 0.1 a)",
+                            self.z0
+                        ),
+                    ));
+                }
+            }
+        }
         if self.z0 > 0.5 * self.lz {
             return Err(Self::bad(
                 "z0",
@@ -461,11 +506,31 @@ impl CollisionRun {
                 ),
             ));
         }
-        self.lift_of(self.z0 - self.dz)
-            .validate()
-            .map_err(|e| field_of(e, "near-wall"))?;
+        match kinds[1] {
+            Kind::Rbc => self
+                .lift_of(self.z0 - self.dz)
+                .validate()
+                .map_err(|e| field_of(e, "near-wall"))?,
+            Kind::Platelet => {
+                if self.z0 - self.dz < PLATELET_MIN_Z {
+                    return Err(Self::bad(
+                        "dz",
+                        format!(
+                            "near-wall body: z0 − dz = {} is below {PLATELET_MIN_Z} (a platelet's radius and 0.1 a)",
+                            self.z0 - self.dz
+                        ),
+                    ));
+                }
+            }
+        }
         self.check_passing()?;
-        rest_shape(Shape::Rbc, self.tier.level).map_err(|e| Self::bad("level", e.to_string()))
+        let shape = |k: Kind| match k {
+            Kind::Rbc => rest_shape(Shape::Rbc, self.tier.level),
+            Kind::Platelet => platelet(self.tier.level),
+        };
+        let near_center = shape(kinds[0]).map_err(|e| Self::bad("level", e.to_string()))?;
+        let near_wall = shape(kinds[1]).map_err(|e| Self::bad("level", e.to_string()))?;
+        Ok([near_center, near_wall])
     }
 
     /// The bodies must pass: their undisturbed relative velocity δu₀ at least 1e-3 a γ̇c.
@@ -482,35 +547,6 @@ impl CollisionRun {
         Ok(())
     }
 
-    /// The rigid pair's own rules (the channel's as in the lift scene, the heights by
-    /// [`PLATELET_MIN_Z`]) and its reference mesh; the capillary number plays no part.
-    fn validated_rigid(&self) -> Result<TriMesh, CollisionError> {
-        if !(self.lz.is_finite() && (4.0..=100.0).contains(&self.lz)) {
-            return Err(Self::bad("lz", "must be between 4 and 100"));
-        }
-        if !(self.z0.is_finite() && self.z0 >= PLATELET_MIN_Z && self.z0 <= 0.5 * self.lz) {
-            return Err(Self::bad(
-                "z0",
-                format!(
-                    "{} must lie in [{PLATELET_MIN_Z}, L_z/2 = {}] (a platelet's centroid)",
-                    self.z0,
-                    0.5 * self.lz
-                ),
-            ));
-        }
-        if self.z0 - self.dz < PLATELET_MIN_Z {
-            return Err(Self::bad(
-                "dz",
-                format!(
-                    "near-wall body: z0 − dz = {} is below {PLATELET_MIN_Z} (a platelet's radius and 0.1 a)",
-                    self.z0 - self.dz
-                ),
-            ));
-        }
-        self.check_passing()?;
-        platelet(self.tier.level).map_err(|e| Self::bad("level", e.to_string()))
-    }
-
     fn end(&self) -> f64 {
         self.dx_end.unwrap_or(DEFAULT_DX_END)
     }
@@ -525,7 +561,7 @@ impl CollisionRun {
     /// # Errors
     /// [`CollisionError::Input`] naming the first bad field.
     pub fn validate(&self) -> Result<(), CollisionError> {
-        self.validated_rest().map(|_| ())
+        self.validated_rests().map(|_| ())
     }
 
     /// Runs the pair, taking the wall from `walls` and the bodies' own lift trajectories from
@@ -551,29 +587,48 @@ impl CollisionRun {
         lifts: &LiftCache,
         progress: &dyn Fn(&CollisionSample),
     ) -> Result<CollisionReport, CollisionError> {
-        let rest = self.validated_rest()?;
+        let rests = self.validated_rests()?;
         let tier = self.tier;
         if self.beyond_cutoff() {
-            return Ok(self.not_simulated(&rest));
+            return Ok(self.not_simulated(&rests[0]));
         }
+        let kinds = self.pair.kinds();
         let t0 = Instant::now();
         let [lx, ly] = DEFAULT_LATERAL;
         let lz = self.lz;
         let bx = PeriodicBox::new([lx, ly, lz])?;
         let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
         let wall_nodes = wall.nodes().len();
-        let (a0, v0) = (rest.area(), rest.volume());
+        let rest0: [(f64, f64); 2] = [0, 1].map(|k| (rests[k].area(), rests[k].volume()));
         let mut meshes = vec![
-            rest.translated([0.5 * lx, 0.5 * ly, self.z0]),
-            rest.translated([0.5 * lx + self.dx, 0.5 * ly + self.dy, self.z0 - self.dz]),
+            rests[0].translated([0.5 * lx, 0.5 * ly, self.z0]),
+            rests[1].translated([0.5 * lx + self.dx, 0.5 * ly + self.dy, self.z0 - self.dz]),
         ];
-        let repulsion = self.repulsion(&rest);
-        let mut cells = if self.pair.rigid() {
-            Dynamics::Rigid(RigidInChannel::new(wall, &tier, &meshes, repulsion)?)
-        } else {
-            Dynamics::Cells(CellsInChannel::new(
-                wall, &tier, self.ca, &rest, 2, repulsion,
-            )?)
+        // The repulsion's range in edges of the coarser mesh: the cell's, when there is one.
+        let coarse = if kinds[1] == Kind::Rbc { 1 } else { 0 };
+        let repulsion = self.repulsion(&rests[coarse]);
+        let mut cells = match kinds {
+            [Kind::Rbc, Kind::Rbc] => Dynamics::Cells(CellsInChannel::new(
+                wall, &tier, self.ca, &rests[0], 2, 0, repulsion,
+            )?),
+            [Kind::Platelet, Kind::Platelet] => {
+                Dynamics::Rigid(RigidInChannel::new(wall, &tier, &meshes, repulsion)?)
+            }
+            [a, _] => {
+                let (ci, bi) = if a == Kind::Rbc { (0, 1) } else { (1, 0) };
+                let cells = CellsInChannel::new(
+                    wall.clone(),
+                    &tier,
+                    self.ca,
+                    &rests[ci],
+                    1,
+                    rests[bi].n_vertices(),
+                    None,
+                )?;
+                let body =
+                    RigidInChannel::new(wall, &tier, std::slice::from_ref(&meshes[bi]), None)?;
+                Dynamics::Mixed(Box::new(CellAndBody::new(cells, body, repulsion)), ci)
+            }
         };
         let (start_interaction, start_lift) = cells.start_interaction(&meshes)?;
         // Unwrapped x of each body: its current x plus what the recentering took off.
@@ -652,13 +707,14 @@ impl CollisionRun {
                     });
                 }
             }
-            for (m, shift) in meshes.iter_mut().zip(shifts.iter_mut()) {
+            for (k, (m, shift)) in meshes.iter_mut().zip(shifts.iter_mut()).enumerate() {
                 let c = m.centroid();
                 if c[0] >= lx {
                     let d = lx * (c[0] / lx).floor();
                     *m = m.translated([-d, 0.0, 0.0]);
                     *shift += d;
                 }
+                let (a0, v0) = rest0[k];
                 area_drift = area_drift.max((m.area() / a0 - 1.0).abs());
                 volume_drift = volume_drift.max((m.volume() / v0 - 1.0).abs());
                 min_wall_gap = min_wall_gap.min(
@@ -672,8 +728,8 @@ impl CollisionRun {
         let seconds = t0.elapsed().as_secs_f64();
         let last = *trajectory.last().unwrap_or(&trajectory[0]);
         let t = cells.control().t;
-        let lift = |z0: f64, t: f64| {
-            if self.pair.rigid() {
+        let lift = |k: usize, z0: f64, t: f64| {
+            if kinds[k] == Kind::Platelet {
                 lifts
                     .platelet_height_at(walls, lz, z0, tier, t)
                     .map_err(|source| CollisionError::Reference { z0, source })
@@ -683,15 +739,15 @@ impl CollisionRun {
                     .map_err(|source| CollisionError::Lift { z0, source })
             }
         };
-        let (zc, sc) = lift(self.z0, t)?;
-        let (zw, sw) = lift(self.z0 - self.dz, t)?;
+        let (zc, sc) = lift(0, self.z0, t)?;
+        let (zw, sw) = lift(1, self.z0 - self.dz, t)?;
         let deltas =
             |s: &CollisionSample, zc: f64, zw: f64| [s.z_near_center - zc, zw - s.z_near_wall];
         let delta = deltas(&last, zc, zw);
         let delta_change_late = match half_way {
             Some(h) if h.t < t => {
-                let (hc, _) = lift(self.z0, h.t)?;
-                let (hw, _) = lift(self.z0 - self.dz, h.t)?;
+                let (hc, _) = lift(0, self.z0, h.t)?;
+                let (hw, _) = lift(1, self.z0 - self.dz, h.t)?;
                 let before = deltas(&h, hc, hw);
                 [delta[0] - before[0], delta[1] - before[1]]
             }
@@ -699,8 +755,8 @@ impl CollisionRun {
         };
         // Δ along the way, for the settling to be seen (the lone lifts reach 1.25 T: no recomputing).
         for s in &mut trajectory {
-            let (hc, _) = lift(self.z0, s.t)?;
-            let (hw, _) = lift(self.z0 - self.dz, s.t)?;
+            let (hc, _) = lift(0, self.z0, s.t)?;
+            let (hw, _) = lift(1, self.z0 - self.dz, s.t)?;
             let d = deltas(s, hc, hw);
             s.delta_near_center = Some(d[0]);
             s.delta_near_wall = Some(d[1]);
@@ -730,7 +786,7 @@ impl CollisionRun {
             min_wall_gap,
             max_step_estimate: cells.control().max_estimate,
             tier,
-            vertices: rest.n_vertices(),
+            vertices: rests[0].n_vertices(),
             wall_nodes,
             trajectory,
         })
@@ -775,6 +831,8 @@ impl CollisionRun {
 enum Dynamics {
     Cells(CellsInChannel),
     Rigid(RigidInChannel),
+    /// A cell and a rigid body, the cell at this index of the pair.
+    Mixed(Box<CellAndBody>, usize),
 }
 
 /// The body's name in errors.
@@ -791,6 +849,7 @@ impl Dynamics {
         match self {
             Dynamics::Cells(c) => &c.control,
             Dynamics::Rigid(r) => &r.control,
+            Dynamics::Mixed(m, _) => &m.cells.control,
         }
     }
 
@@ -831,6 +890,47 @@ impl Dynamics {
                     z,
                 },
             }),
+            Dynamics::Mixed(m, ci) => {
+                let ci = *ci;
+                let (first, second) = meshes.split_at_mut(1);
+                let (cell, other) = if ci == 0 {
+                    (&mut first[0], &mut second[0])
+                } else {
+                    (&mut second[0], &mut first[0])
+                };
+                m.advance(cell, other, 1 - ci).map_err(|e| match e {
+                    PairFailure::Cell(StepFailure::Cell(e)) => CollisionError::Cell(e),
+                    PairFailure::Cell(StepFailure::WallPenetration {
+                        step,
+                        time,
+                        vertex,
+                        z,
+                        ..
+                    }) => CollisionError::WallPenetration {
+                        step,
+                        time,
+                        body: body(ci),
+                        vertex,
+                        z,
+                    },
+                    PairFailure::Body(RigidFailure::Solve { step, time, source }) => {
+                        CollisionError::Rigid { step, time, source }
+                    }
+                    PairFailure::Body(RigidFailure::WallPenetration {
+                        step,
+                        time,
+                        body: b,
+                        vertex,
+                        z,
+                    }) => CollisionError::WallPenetration {
+                        step,
+                        time,
+                        body: body(b),
+                        vertex,
+                        z,
+                    },
+                })
+            }
         }
     }
 
@@ -863,8 +963,36 @@ impl Dynamics {
                     .iter()
                     .map(|(u, _)| u[2])
                     .collect()),
+                // Handled below, body by body.
+                Dynamics::Mixed(..) => Err(rigid_failed(RigidError::Unsupported(
+                    "the mean velocity of a mixed pair's meshes without their kinds",
+                ))),
             }
         };
+        if let Dynamics::Mixed(pair, ci) = self {
+            let ci = *ci;
+            let (cell, other) = (&meshes[ci], &meshes[1 - ci]);
+            let (uc, ub) = pair.normal_velocities(cell, other).map_err(|e| match e {
+                PairFailure::Cell(StepFailure::Cell(e)) => CollisionError::Cell(e),
+                PairFailure::Body(RigidFailure::Solve { source, .. }) => rigid_failed(source),
+                _ => rigid_failed(RigidError::Unsupported("start interaction")),
+            })?;
+            let alone_cell = {
+                let u = pair.cells.velocities(std::slice::from_ref(cell), 0, 0.0)?;
+                let areas = cell.vertex_areas();
+                let total: f64 = areas.iter().sum();
+                areas.iter().zip(&u[0]).map(|(a, v)| a * v[2]).sum::<f64>() / total
+            };
+            let alone_body = pair
+                .body
+                .velocities(std::slice::from_ref(other))
+                .map_err(rigid_failed)?[0]
+                .0[2];
+            return Ok((
+                (uc - alone_cell).abs().max((ub - alone_body).abs()),
+                alone_cell.abs().max(alone_body.abs()),
+            ));
+        }
         let together = uz(meshes)?;
         let (mut interaction, mut lift) = (0.0f64, 0.0f64);
         for (k, m) in meshes.iter().enumerate() {

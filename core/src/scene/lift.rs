@@ -349,7 +349,7 @@ impl LiftRun {
         let bx = PeriodicBox::new([lx, ly, lz])?;
         let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
         let wall_nodes = wall.nodes().len();
-        let mut cells = CellsInChannel::new(wall, &tier, self.ca, &rest, 1, None)?;
+        let mut cells = CellsInChannel::new(wall, &tier, self.ca, &rest, 1, 0, None)?;
         let (a0, v0) = (rest.area(), rest.volume());
         let mut mesh = rest.translated([0.5 * lx, 0.5 * ly, self.z0]);
         let mut next_sample = SAMPLE_INTERVAL;

@@ -21,6 +21,7 @@
 
 use std::sync::Arc;
 
+use crate::bim::cell::CellError;
 use crate::bim::coupling::LateralMean;
 use crate::bim::periodic::{Body, RigidError, RigidSystem};
 use crate::bim::wall::WallOperator;
@@ -225,20 +226,8 @@ impl RigidInChannel {
     /// Every body's (U, Ω) about its centroid at the poses `meshes`, with the contact repulsion; the
     /// solve starts from `guess` and returns its density.
     fn solve(&self, meshes: &[TriMesh], guess: Option<&[Vec3]>) -> Result<Solved, RigidError> {
-        let bodies: Vec<Body> = meshes
-            .iter()
-            .map(|m| Body {
-                mesh: m.clone(),
-                center: m.centroid(),
-            })
-            .collect();
-        let (forces, torques) = self.repulsion_loads(&bodies);
-        let system = RigidSystem::with_wall(
-            bodies,
-            self.ewald.clone(),
-            self.wall.clone(),
-            LateralMean::Kept,
-        )?;
+        let system = self.system(meshes)?;
+        let (forces, torques) = self.repulsion_loads(system.bodies());
         let lz = self.lz;
         let background = move |x: Vec3| [x[2] * (lz - x[2]) / lz, 0.0, 0.0];
         let motion =
@@ -255,6 +244,33 @@ impl RigidInChannel {
             .into());
         }
         Ok((motion.bodies, motion.density, motion.iterations))
+    }
+
+    /// The assembled mobility problem of the bodies at the poses `meshes` (torques about their
+    /// centroids).
+    fn system(&self, meshes: &[TriMesh]) -> Result<RigidSystem, RigidError> {
+        let bodies: Vec<Body> = meshes
+            .iter()
+            .map(|m| Body {
+                mesh: m.clone(),
+                center: m.centroid(),
+            })
+            .collect();
+        RigidSystem::with_wall(
+            bodies,
+            self.ewald.clone(),
+            self.wall.clone(),
+            LateralMean::Kept,
+        )
+    }
+
+    /// Moves the bodies `meshes` by `dt` at the velocities `v` (U, Ω about the centroid).
+    fn step_poses(&mut self, meshes: &mut [TriMesh], dt: f64, v: &[(Vec3, Vec3)]) {
+        for (k, m) in meshes.iter_mut().enumerate() {
+            let r = compose(&exp_rotation(scale(dt, v[k].1)), &self.rotations[k]);
+            *m = self.posed(k, add(m.centroid(), scale(dt, v[k].0)), &r);
+            self.rotations[k] = r;
+        }
     }
 
     /// Each body's (U, Ω) about its centroid at the poses `meshes` (a fresh solve).
@@ -446,5 +462,264 @@ mod tests {
                 assert!((whole[i][j] - direct[i][j]).abs() < 1e-15);
             }
         }
+    }
+}
+
+/// The contact repulsion between a cell's vertices and a rigid body's, at the nearest lateral
+/// images (as between cells, [`Repulsion`], with h the shortest edge `h`): the forces on the cell's
+/// vertices (µγ̇c a²), and the total force and torque (about its centroid) on the body.
+pub(crate) fn contact_loads(
+    r: &Repulsion,
+    h: f64,
+    lateral: [f64; 2],
+    cell: &TriMesh,
+    body: &TriMesh,
+) -> (Vec<Vec3>, Vec3, Vec3) {
+    let scale_f = r.strength * h * h;
+    let center = body.centroid();
+    let mut on_cell = vec![[0.0; 3]; cell.n_vertices()];
+    let (mut force, mut torque) = ([0.0; 3], [0.0; 3]);
+    for (i, p) in cell.vertices().iter().enumerate() {
+        for q in body.vertices() {
+            let mut d = sub(*p, *q);
+            d[0] -= lateral[0] * (d[0] / lateral[0]).round();
+            d[1] -= lateral[1] * (d[1] / lateral[1]).round();
+            let dist = norm(d);
+            if dist >= r.range || dist == 0.0 {
+                continue;
+            }
+            let f = scale(scale_f * ((r.range / dist).powi(2) - 1.0) / dist, d);
+            on_cell[i] = add(on_cell[i], f);
+            force = sub(force, f);
+            torque = sub(torque, cross(sub(sub(*p, d), center), f));
+        }
+    }
+    (on_cell, force, torque)
+}
+
+/// Why a step of a cell beside a rigid body failed.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum PairFailure {
+    /// The cell's step failed.
+    Cell(super::cells::StepFailure),
+    /// The body's mobility problem failed, or it reached the wall.
+    Body(RigidFailure),
+}
+
+/// What couples a cell to a rigid body: the repulsion (h the cell's shortest rest edge) and the
+/// channel's lateral periods and height.
+#[derive(Debug, Clone, Copy)]
+struct Coupling {
+    repulsion: Option<Repulsion>,
+    h: f64,
+    lateral: [f64; 2],
+    lz: f64,
+}
+
+impl Coupling {
+    /// The cell's vertex velocities, the body's (U, Ω) and its density, with the cell in the shape
+    /// `cell` and the body at the pose of the assembled `system` (`body`).
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate(
+        &self,
+        cells: &super::cells::CellsInChannel,
+        system: &RigidSystem,
+        cell: &TriMesh,
+        body: &TriMesh,
+        guess: Option<&[Vec3]>,
+        step: usize,
+        time: f64,
+    ) -> Result<Result<Evaluated, RigidError>, CellError> {
+        let (on_cell, force, torque) = match &self.repulsion {
+            Some(r) => contact_loads(r, self.h, self.lateral, cell, body),
+            None => (vec![[0.0; 3]; cell.n_vertices()], [0.0; 3], [0.0; 3]),
+        };
+        let (u_cell, at_body) = cells.flow_with(
+            std::slice::from_ref(cell),
+            &[body],
+            Some(std::slice::from_ref(&on_cell)),
+            step,
+            time,
+        )?;
+        let lz = self.lz;
+        let incident: Vec<Vec3> = body
+            .vertices()
+            .iter()
+            .zip(&at_body[0])
+            .map(|(x, u)| add([x[2] * (lz - x[2]) / lz, 0.0, 0.0], *u))
+            .collect();
+        let solved = system
+            .mobility_in(&[force], &[torque], &incident, guess, RIGID_SOLVE_TOLERANCE)
+            .and_then(|motion| {
+                let (ub, wb) = motion.bodies[0];
+                if ub.iter().chain(&wb).any(|c| !c.is_finite()) {
+                    return Err(StokesError::NonFinite {
+                        what: "body velocity",
+                        index: 0,
+                    }
+                    .into());
+                }
+                let disturbance =
+                    system.velocity_at(&motion.density, &[force], &[torque], cell.vertices())?;
+                let u = u_cell[0]
+                    .iter()
+                    .zip(&disturbance)
+                    .map(|(a, b)| add(*a, *b))
+                    .collect();
+                Ok((u, motion.bodies[0], motion.density))
+            });
+        Ok(solved)
+    }
+}
+
+/// A body's (U, Ω) and density at one stage of a cell's step.
+type Stage = ((Vec3, Vec3), Vec<Vec3>);
+
+/// A cell's vertex velocities, a body's (U, Ω) and its density.
+type Evaluated = (Vec<Vec3>, (Vec3, Vec3), Vec<Vec3>);
+
+/// One red blood cell beside one rigid body in the channel (the cell–platelet pair): each cell
+/// velocity is u∞ + (1/Ca) u_ch[f] plus the body's disturbance, and the body's mobility problem sees
+/// u∞ + (1/Ca) u_ch[f] at its vertices as incident flow, so the two are coupled exactly at each
+/// evaluation ([`RigidSystem::mobility_in`], [`RigidSystem::velocity_at`]). In a step the cell
+/// advances by the tier's integrator with the body held at its pose (its mobility problem
+/// assembled once per step), then the body by the mean of its velocities at the cell's two stages:
+/// first order in the body's own motion over a step, whose length is the membrane's (0.05 or less
+/// on draft).
+pub(crate) struct CellAndBody {
+    /// The cell's numerics and the step control.
+    pub cells: super::cells::CellsInChannel,
+    /// The body's.
+    pub body: RigidInChannel,
+    coupling: Coupling,
+}
+
+impl CellAndBody {
+    /// The pair's numerics: `cells` for the one cell (with room for the body's vertices), `body`
+    /// for the body.
+    pub fn new(
+        cells: super::cells::CellsInChannel,
+        body: RigidInChannel,
+        repulsion: Option<Repulsion>,
+    ) -> Self {
+        let l = body.wall.periodic_box().lengths();
+        let coupling = Coupling {
+            repulsion,
+            h: cells.h_min,
+            lateral: [l[0], l[1]],
+            lz: body.lz,
+        };
+        CellAndBody {
+            cells,
+            body,
+            coupling,
+        }
+    }
+
+    /// The cell's mean normal velocity (area-weighted over its vertices) and the body's, together.
+    pub fn normal_velocities(
+        &self,
+        cell: &TriMesh,
+        body: &TriMesh,
+    ) -> Result<(f64, f64), PairFailure> {
+        let failed = |source| {
+            PairFailure::Body(RigidFailure::Solve {
+                step: 0,
+                time: 0.0,
+                source,
+            })
+        };
+        let system = self
+            .body
+            .system(std::slice::from_ref(body))
+            .map_err(failed)?;
+        let (u, (ub, _), _) = self
+            .coupling
+            .evaluate(&self.cells, &system, cell, body, None, 0, 0.0)
+            .map_err(|e| PairFailure::Cell(super::cells::StepFailure::Cell(e)))?
+            .map_err(failed)?;
+        let areas = cell.vertex_areas();
+        let total: f64 = areas.iter().sum();
+        let mean = areas.iter().zip(&u).map(|(a, v)| a * v[2]).sum::<f64>() / total;
+        Ok((mean, ub[2]))
+    }
+
+    /// One accepted step of both: `cell` and `body` are the current shapes, replaced by the new;
+    /// the body's failures name it as body `body_index`.
+    pub fn advance(
+        &mut self,
+        cell: &mut TriMesh,
+        body: &mut TriMesh,
+        body_index: usize,
+    ) -> Result<(), PairFailure> {
+        let (step, time) = (self.cells.control.steps, self.cells.control.t);
+        let failed = |source| PairFailure::Body(RigidFailure::Solve { step, time, source });
+        let system = self
+            .body
+            .system(std::slice::from_ref(body))
+            .map_err(failed)?;
+        // Each stage's (U, Ω) and density.
+        let records: std::cell::RefCell<Vec<Stage>> = Default::default();
+        let body_error: std::cell::RefCell<Option<RigidError>> = Default::default();
+        let guess = self.body.guess.clone();
+        let coupling = self.coupling;
+        let posed = body.clone();
+        let mut cell_meshes = vec![cell.clone()];
+        let stepped = self
+            .cells
+            .advance_with(&mut cell_meshes, None, |c, m, s, t| {
+                let last = records.borrow().last().map(|r| r.1.clone());
+                let start = last.as_deref().or(guess.as_deref());
+                match coupling.evaluate(c, &system, &m[0], &posed, start, s, t)? {
+                    Ok((u, v, q)) => {
+                        records.borrow_mut().push((v, q));
+                        Ok(vec![u])
+                    }
+                    Err(e) => {
+                        *body_error.borrow_mut() = Some(e);
+                        // A carrier only: the body's own error is returned below.
+                        Err(CellError::Flow {
+                            step: s,
+                            strain: t,
+                            source: StokesError::NonFinite {
+                                what: "rigid body",
+                                index: 0,
+                            },
+                        })
+                    }
+                }
+            });
+        if let Some(source) = body_error.into_inner() {
+            return Err(failed(source));
+        }
+        let dt = stepped.map_err(PairFailure::Cell)?;
+        let records = records.into_inner();
+        let n = records.len();
+        let (v1, v2) = (records[n.saturating_sub(2)].0, records[n - 1].0);
+        let mean = (scale(0.5, add(v1.0, v2.0)), scale(0.5, add(v1.1, v2.1)));
+        self.body
+            .step_poses(std::slice::from_mut(body), dt, &[mean]);
+        self.body.guess = Some(records[n - 1].1.clone());
+        self.body.control.accept(dt, 0.0);
+        if let Some(cell_mesh) = cell_meshes.pop() {
+            *cell = cell_mesh;
+        }
+        let lz = self.coupling.lz;
+        if let Some((vertex, z)) = body
+            .vertices()
+            .iter()
+            .map(|x| x[2])
+            .enumerate()
+            .find(|&(_, z)| z <= 0.0 || z >= lz)
+        {
+            return Err(PairFailure::Body(RigidFailure::WallPenetration {
+                step,
+                time: time + dt,
+                body: body_index,
+                vertex,
+                z,
+            }));
+        }
+        Ok(())
     }
 }
