@@ -225,7 +225,10 @@ impl LiftCache {
         let z = traj
             .height(t)
             .or_else(|| traj.z.last().copied())
-            .unwrap_or(f64::NAN);
+            .ok_or_else(|| LiftError::Input {
+                field: "cache",
+                reason: "the reference run returned no samples".into(),
+            })?;
         self.write(&key, &traj);
         self.runs
             .lock()

@@ -293,14 +293,9 @@ impl RigidInChannel {
             for b in a + 1..n {
                 for p in bodies[a].mesh.vertices() {
                     for q in bodies[b].mesh.vertices() {
-                        let mut d = sub(*p, *q);
-                        d[0] -= l[0] * (d[0] / l[0]).round();
-                        d[1] -= l[1] * (d[1] / l[1]).round();
-                        let dist = norm(d);
-                        if dist >= r.range || dist == 0.0 {
+                        let Some((f, d)) = pair_force(&r, scale_f, [l[0], l[1]], *p, *q) else {
                             continue;
-                        }
-                        let f = scale(scale_f * ((r.range / dist).powi(2) - 1.0) / dist, d);
+                        };
                         let q_image = sub(*p, d);
                         forces[a] = add(forces[a], f);
                         forces[b] = sub(forces[b], f);
@@ -465,6 +460,28 @@ mod tests {
     }
 }
 
+/// The repulsion's force on vertex `p` from vertex `q` of another body (ε h² = `scale_f`), and their
+/// separation p − q at the nearest lateral image; `None` beyond the range.
+fn pair_force(
+    r: &Repulsion,
+    scale_f: f64,
+    lateral: [f64; 2],
+    p: Vec3,
+    q: Vec3,
+) -> Option<(Vec3, Vec3)> {
+    let mut d = sub(p, q);
+    d[0] -= lateral[0] * (d[0] / lateral[0]).round();
+    d[1] -= lateral[1] * (d[1] / lateral[1]).round();
+    let dist = norm(d);
+    if dist >= r.range || dist == 0.0 {
+        return None;
+    }
+    Some((
+        scale(scale_f * ((r.range / dist).powi(2) - 1.0) / dist, d),
+        d,
+    ))
+}
+
 /// The contact repulsion between a cell's vertices and a rigid body's, at the nearest lateral
 /// images (as between cells, [`Repulsion`], with h the shortest edge `h`): the forces on the cell's
 /// vertices (µγ̇c a²), and the total force and torque (about its centroid) on the body.
@@ -481,14 +498,9 @@ pub(crate) fn contact_loads(
     let (mut force, mut torque) = ([0.0; 3], [0.0; 3]);
     for (i, p) in cell.vertices().iter().enumerate() {
         for q in body.vertices() {
-            let mut d = sub(*p, *q);
-            d[0] -= lateral[0] * (d[0] / lateral[0]).round();
-            d[1] -= lateral[1] * (d[1] / lateral[1]).round();
-            let dist = norm(d);
-            if dist >= r.range || dist == 0.0 {
+            let Some((f, d)) = pair_force(r, scale_f, lateral, *p, *q) else {
                 continue;
-            }
-            let f = scale(scale_f * ((r.range / dist).powi(2) - 1.0) / dist, d);
+            };
             on_cell[i] = add(on_cell[i], f);
             force = sub(force, f);
             torque = sub(torque, cross(sub(sub(*p, d), center), f));
