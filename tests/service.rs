@@ -672,3 +672,161 @@ fn cancel_and_retry_move_a_sweeps_jobs() {
         );
     });
 }
+
+/// Polls a study until it has ended (any state but `running`) or the deadline passes.
+async fn study_end(url: &str, study: i64, secs: f64) -> Value {
+    let deadline = Instant::now() + Duration::from_secs_f64(secs);
+    loop {
+        if let Ok(r) = reqwest::get(format!("{url}/v1/studies/{study}")).await {
+            if let Ok(v) = r.json::<Value>().await {
+                if v["state"].as_str().is_some_and(|s| s != "running") {
+                    return v;
+                }
+            }
+        }
+        assert!(
+            Instant::now() < deadline,
+            "study {study} did not end in {secs} s"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
+/// A study end to end with real processes: bad studies are refused naming the field with nothing
+/// stored; a study's real lift and collision jobs run in two workers while the coordinator is killed
+/// (kill -9) and restarted on the same file; the profiles are solved exactly once (and not again after
+/// another restart); its profile is served as JSON, CSV and SVG; the same study submitted again runs
+/// nothing and is solved from the stored results alone, to the same profile. The numbers are not a
+/// prediction (a lift run to t* = 6 and one quick collision): they exercise the service.
+#[test]
+fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
+    let dir = scratch("study");
+    let db = dir.join("db.sqlite");
+    let port = free_port();
+    let (mut c, url) = coordinator(&db, port, &["--lease-seconds", "2"]);
+    let study = json!({
+        "lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1, 0.2], "d_bar": 0.05,
+        "grid": {"lift_z0": [2], "t_star_max": 6, "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4}
+    });
+    rt().block_on(async {
+        let with = |k: &str, v: Value| {
+            let mut s = study.clone();
+            match k.split_once('.') {
+                Some((a, b)) => s[a][b] = v,
+                None => s[k] = v,
+            }
+            s
+        };
+        for (body, field) in [
+            (with("ht", json!([0.1, 1.2])), "ht[1]"),
+            (with("ht", json!([])), "ht"),
+            (with("lz", json!(-12)), "lz"),
+            (with("d_bar", json!(-1)), "d_bar"),
+            (
+                with("trace", json!({"species": "sphere", "diameter_um": 1})),
+                "trace.species",
+            ),
+            (with("trace", json!({"species": "blood"})), "trace"),
+            (with("grid.dz", json!([-1])), "grid.dz[0]"),
+            (with("grid.lift_z0", json!([0.1])), "grid.lift_z0[0]"),
+            (with("grid.z0", json!([0.3])), "grid"),
+            (with("colour", json!("red")), "colour"),
+        ] {
+            let (status, answer) = post(&url, "/v1/studies", &body).await;
+            assert_eq!(status, 422, "{field}: {answer}");
+            assert!(
+                answer["field"]
+                    .as_str()
+                    .unwrap_or_default()
+                    .starts_with(field),
+                "{field}: {answer}"
+            );
+        }
+        let missing = reqwest::get(format!("{url}/v1/studies/1")).await.unwrap();
+        assert_eq!(missing.status().as_u16(), 404, "no study was stored");
+        assert_eq!(metric(&url, "hemoflux_jobs{state=\"queued\"}").await, 0.0);
+
+        let (status, created) = post(&url, "/v1/studies", &study).await;
+        assert_eq!(status, 201, "{created}");
+        assert_eq!(
+            (created["jobs"].as_i64(), created["new_jobs"].as_i64()),
+            (Some(2), Some(2))
+        );
+        let id = created["id"].as_i64().unwrap();
+        let _w1 = worker(&url, "w1", &["--max-idle", "60"]);
+        let _w2 = worker(&url, "w2", &["--max-idle", "60"]);
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let v = get(&url, &format!("/v1/studies/{id}")).await;
+            if v["counts"]["leased"].as_i64() == Some(2) {
+                break;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "both jobs never ran at once: {v}"
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        c.kill9();
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let (c2, url2) = coordinator(&db, port, &["--lease-seconds", "2"]);
+        assert_eq!(url, url2);
+        let end = study_end(&url, id, 900.0).await;
+        assert_eq!(end["state"], "done", "{end}");
+        assert_eq!(end["solves"], 1, "{end}");
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 2.0);
+        let summaries = end["summaries"].as_array().unwrap();
+        assert_eq!(summaries.len(), 2);
+        for s in summaries {
+            let l = s["cfl_thickness_a"].as_f64().unwrap();
+            assert!(l.is_finite() && l > 0.0, "{s}");
+        }
+        let profile = get(&url, &format!("/v1/studies/{id}/profile")).await;
+        let curves = profile["curves"].as_array().unwrap();
+        assert_eq!(curves.len(), 2);
+        assert!(curves[0]["phi_c"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|v| v.as_f64().is_some_and(f64::is_finite)));
+        let text = |format: &'static str| {
+            let url = url.clone();
+            async move {
+                reqwest::get(format!("{url}/v1/studies/{id}/profile?format={format}"))
+                    .await
+                    .unwrap()
+                    .text()
+                    .await
+                    .unwrap()
+            }
+        };
+        assert!(text("csv").await.starts_with("ht,z_a,phi_c\n"));
+        assert!(text("svg").await.starts_with("<svg"));
+        let input = get(&url, &format!("/v1/studies/{id}/input")).await;
+        assert_eq!(input["lift"]["kind"], "power_law", "{input}");
+
+        // Another restart does not solve it again.
+        drop(c2);
+        let (_c3, _) = coordinator(&db, port, &["--lease-seconds", "2"]);
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        let again = get(&url, &format!("/v1/studies/{id}")).await;
+        assert_eq!(
+            (again["state"].as_str(), again["solves"].as_i64()),
+            (Some("done"), Some(1))
+        );
+
+        // The same study again: every job from the store, solved at once, the same profile.
+        let (status, second) = post(&url, "/v1/studies", &study).await;
+        assert_eq!(status, 201, "{second}");
+        assert_eq!(
+            (second["new_jobs"].as_i64(), second["cached_jobs"].as_i64()),
+            (Some(0), Some(2))
+        );
+        let id2 = second["id"].as_i64().unwrap();
+        let end2 = study_end(&url, id2, 30.0).await;
+        assert_eq!(end2["state"], "done", "{end2}");
+        let profile2 = get(&url, &format!("/v1/studies/{id2}/profile")).await;
+        assert_eq!(profile2["curves"], profile["curves"]);
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 2.0);
+    });
+}

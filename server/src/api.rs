@@ -16,7 +16,8 @@ use serde_json::{json, Value};
 
 use crate::error::{ApiError, FieldError};
 use crate::jobs::SweepRequest;
-use crate::store::{Completion, Provenance, Store};
+use crate::store::{Completion, Provenance, Store, StudyRow};
+use crate::studies::{self, StudyRequest};
 
 /// Largest request body, bytes.
 pub const BODY_LIMIT: usize = 1 << 20;
@@ -68,6 +69,7 @@ async fn require_token(
 pub fn router(state: AppState) -> Router {
     let protected = Router::new()
         .route("/v1/sweeps", post(submit_sweep))
+        .route("/v1/studies", post(submit_study))
         .route("/v1/sweeps/{id}/cancel", post(cancel_sweep))
         .route("/v1/sweeps/{id}/retry", post(retry_sweep))
         .route("/v1/worker/lease", post(lease))
@@ -82,6 +84,9 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/openapi.json", get(openapi))
         .route("/v1/sweeps/{id}", get(sweep_status))
         .route("/v1/sweeps/{id}/results", get(sweep_results))
+        .route("/v1/studies/{id}", get(study_status))
+        .route("/v1/studies/{id}/profile", get(study_profile))
+        .route("/v1/studies/{id}/input", get(study_input))
         .merge(protected)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .with_state(state)
@@ -171,6 +176,153 @@ async fn sweep_results(
     }
 }
 
+/// Checks the running studies in the background (a job ended).
+pub fn spawn_advance(store: &Store) {
+    let store = store.clone();
+    tokio::spawn(async move {
+        if let Err(e) = studies::advance(&store).await {
+            tracing::error!(error = %e, "checking studies");
+        }
+    });
+}
+
+async fn submit_study(
+    State(s): State<AppState>,
+    body: Bytes,
+) -> Result<(StatusCode, Json<Value>), ApiError> {
+    if body.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
+        return Err(ApiError::BadRequest(FieldError::new(
+            "body",
+            "must be a JSON object",
+        )));
+    }
+    let request = StudyRequest::from_json(&body)?;
+    let plan = request.plan()?;
+    let stored = serde_json::to_value(&request).map_err(anyhow::Error::from)?;
+    let (id, sweeps) = s.store.submit_study(&stored, &plan.sweeps).await?;
+    spawn_advance(&s.store);
+    let jobs: usize = sweeps.iter().map(|(_, c)| c.jobs).sum();
+    let new_jobs: usize = sweeps.iter().map(|(_, c)| c.new_jobs).sum();
+    Ok((
+        StatusCode::CREATED,
+        Json(json!({
+            "id": id,
+            "grid": plan.grid,
+            "sweeps": sweeps.iter().map(|(role, c)| json!({ "role": role, "sweep": c })).collect::<Vec<_>>(),
+            "jobs": jobs,
+            "new_jobs": new_jobs,
+            "cached_jobs": jobs - new_jobs,
+        })),
+    ))
+}
+
+async fn existing_study(s: &AppState, raw: &str) -> Result<StudyRow, ApiError> {
+    let id: i64 = raw.parse().map_err(|_| {
+        ApiError::BadRequest(FieldError::new("id", format!("not a study id: {raw}")))
+    })?;
+    s.store
+        .study(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("study {id}")))
+}
+
+async fn study_status(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let row = existing_study(&s, &id).await?;
+    s.store.expire_leases().await?;
+    let (counts, sweeps) = studies::study_counts(&s.store, row.id).await?;
+    let mut eta = None;
+    for (_, sweep) in s.store.study_sweeps(row.id).await? {
+        let c = s.store.sweep_counts(sweep).await?;
+        if let Some(mean) = s.store.sweep_mean_seconds(sweep).await? {
+            *eta.get_or_insert(0.0) += mean * (c.queued + c.leased) as f64;
+        }
+    }
+    let profile = row.profile.as_ref();
+    Ok(Json(json!({
+        "id": row.id,
+        "state": row.state,
+        "request": row.request,
+        "total": counts.total(),
+        "counts": counts,
+        "sweeps": sweeps,
+        "eta_seconds": if row.state == "running" { eta } else { None },
+        "solves": row.solves,
+        "error": row.error,
+        "lift": profile.and_then(|p| p.get("lift")),
+        "summaries": profile.and_then(|p| p.get("summaries")),
+    })))
+}
+
+/// The study's solved profile, or 409 while it has none.
+fn solved(row: &StudyRow) -> Result<&Value, ApiError> {
+    row.profile.as_ref().ok_or_else(|| {
+        ApiError::Conflict(match &row.error {
+            Some(e) => format!("study {} has no profile: it is {}: {e}", row.id, row.state),
+            None => format!("study {} has no profile yet: it is {}", row.id, row.state),
+        })
+    })
+}
+
+async fn study_profile(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<ResultsQuery>,
+) -> Result<Response, ApiError> {
+    let row = existing_study(&s, &id).await?;
+    let profile = solved(&row)?;
+    let curves: Vec<crate::profile_output::Curve> =
+        serde_json::from_value(profile["curves"].clone()).map_err(anyhow::Error::from)?;
+    match q.format.as_deref().unwrap_or("json") {
+        "json" => Ok(Json(json!({
+            "id": row.id,
+            "lift": profile.get("lift"),
+            "summaries": profile.get("summaries"),
+            "curves": curves,
+        }))
+        .into_response()),
+        "csv" => Ok((
+            [(header::CONTENT_TYPE, "text/csv")],
+            crate::profile_output::curves_csv(&curves),
+        )
+            .into_response()),
+        "svg" => {
+            let r = &row.request;
+            let title = format!(
+                "hemoflux study {}: L_z = {} a, Ca = {}, {} tier",
+                row.id,
+                r["lz"],
+                r["ca"],
+                r["fidelity"].as_str().unwrap_or("?")
+            );
+            Ok((
+                [(header::CONTENT_TYPE, "image/svg+xml")],
+                crate::profile_output::curves_svg(&curves, &title),
+            )
+                .into_response())
+        }
+        other => Err(ApiError::BadRequest(FieldError::new(
+            "format",
+            format!("expected json, csv or svg, got {other}"),
+        ))),
+    }
+}
+
+async fn study_input(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let row = existing_study(&s, &id).await?;
+    row.input.map(Json).ok_or_else(|| {
+        ApiError::Conflict(format!(
+            "study {} has no assembled input: it is {}",
+            row.id, row.state
+        ))
+    })
+}
+
 async fn cancel_sweep(
     State(s): State<AppState>,
     Path(id): Path<String>,
@@ -253,7 +405,10 @@ async fn complete(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>,
         .complete(&req.job_id, &req.lease_token, &req.output, &req.provenance)
         .await?
     {
-        Completion::Accepted => Ok(Json(json!({ "accepted": true }))),
+        Completion::Accepted => {
+            spawn_advance(&s.store);
+            Ok(Json(json!({ "accepted": true })))
+        }
         Completion::AlreadyDone => Err(ApiError::Conflict("the job already has a result".into())),
         Completion::Rejected => Err(ApiError::Conflict("no such lease for this job".into())),
     }
@@ -274,6 +429,7 @@ async fn fail(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, Api
         .fail(&req.job_id, &req.lease_token, &req.message, req.retryable)
         .await?
     {
+        spawn_advance(&s.store);
         Ok(Json(json!({ "recorded": true })))
     } else {
         Err(ApiError::Conflict("the lease is no longer yours".into()))

@@ -57,12 +57,7 @@ pub fn serve(
     if max_attempts < 1 {
         return Err(fail(2, "max_attempts: must be ≥ 1"));
     }
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    hemoflux_server::init_logging();
     runtime()?.block_on(async {
         let mut store = Store::open(db)
             .await
@@ -246,6 +241,243 @@ pub fn bench_protocol(cycles: usize, connections: usize) -> Result<(), Failure> 
         if report.cycles != cycles {
             return Err(fail(1, format!("{} of {cycles} cycles completed", report.cycles)));
         }
+        Ok(())
+    })
+}
+
+async fn get_json(server: &ServerArgs, path: &str) -> Result<Value, Failure> {
+    let resp = request(server, reqwest::Method::GET, path)
+        .send()
+        .await
+        .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
+    json_or_fail(resp).await
+}
+
+async fn get_text(server: &ServerArgs, path: &str) -> Result<String, Failure> {
+    let resp = request(server, reqwest::Method::GET, path)
+        .send()
+        .await
+        .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
+    if !resp.status().is_success() {
+        return Err(json_or_fail(resp)
+            .await
+            .err()
+            .unwrap_or_else(|| fail(1, path)));
+    }
+    resp.text().await.map_err(|e| fail(1, e))
+}
+
+/// Follows a study with a progress bar until it ends; its final status.
+async fn watch_study(server: &ServerArgs, id: i64) -> Result<Value, Failure> {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} {bar:40} {pos}/{len} jobs {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    loop {
+        let v = get_json(server, &format!("/v1/studies/{id}")).await?;
+        let counts = &v["counts"];
+        let n = |k: &str| counts[k].as_u64().unwrap_or(0);
+        bar.set_length(v["total"].as_u64().unwrap_or(0));
+        bar.set_position(n("done") + n("failed") + n("cancelled"));
+        let state = v["state"].as_str().unwrap_or("?");
+        let eta = v["eta_seconds"]
+            .as_f64()
+            .map(|s| format!(", about {s:.0} s of work left"))
+            .unwrap_or_default();
+        bar.set_message(format!("{state}: {} running{eta}", n("leased")));
+        if state != "running" {
+            bar.finish();
+            return Ok(v);
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+}
+
+/// Writes a finished study's files into `out`: profile.csv, profile.svg, summary.json (the lift
+/// law and one summary per hematocrit) and theory-input.json (the assembled input, which
+/// `hemoflux profile` reads), all or none.
+async fn write_study(server: &ServerArgs, id: i64, out: &Path) -> Result<Value, Failure> {
+    let profile = get_json(server, &format!("/v1/studies/{id}/profile")).await?;
+    let input = get_json(server, &format!("/v1/studies/{id}/input")).await?;
+    let csv = get_text(server, &format!("/v1/studies/{id}/profile?format=csv")).await?;
+    let svg = get_text(server, &format!("/v1/studies/{id}/profile?format=svg")).await?;
+    let summary = serde_json::json!({
+        "study": id,
+        "lift": profile["lift"],
+        "summaries": profile["summaries"],
+    });
+    let pretty = |v: &Value| serde_json::to_string_pretty(v).unwrap_or_default() + "\n";
+    hemoflux_server::profile_output::write_files_atomically(
+        out,
+        &[
+            ("profile.csv", csv),
+            ("profile.svg", svg),
+            ("summary.json", pretty(&summary)),
+            ("theory-input.json", pretty(&input)),
+        ],
+    )
+    .map_err(|e| fail(1, format!("{}: {e}", out.display())))?;
+    Ok(summary)
+}
+
+fn print_summaries(summary: &Value) {
+    let lift = &summary["lift"];
+    println!(
+        "lift law: ξ = {:.4}, α = {:.3} (from the run released at z0 = {})",
+        lift["xi"].as_f64().unwrap_or(f64::NAN),
+        lift["alpha"].as_f64().unwrap_or(f64::NAN),
+        lift["z0"]
+    );
+    for s in summary["summaries"].as_array().into_iter().flatten() {
+        println!(
+            "Ht {:.3}: cell-free layer {:.3} a ({:.2} µm), centerline φ {:.4}",
+            s["ht"].as_f64().unwrap_or(f64::NAN),
+            s["cfl_thickness_a"].as_f64().unwrap_or(f64::NAN),
+            s["cfl_thickness_um"].as_f64().unwrap_or(f64::NAN),
+            s["centerline_phi"].as_f64().unwrap_or(f64::NAN),
+        );
+    }
+}
+
+/// `hemoflux study FILE [--watch] [--out DIR]`.
+pub fn study(
+    file: &Path,
+    watch: bool,
+    out: Option<&Path>,
+    server: &ServerArgs,
+) -> Result<(), Failure> {
+    let body = std::fs::read(file).map_err(|e| fail(2, format!("{}: {e}", file.display())))?;
+    runtime()?.block_on(async {
+        let resp = request(server, reqwest::Method::POST, "/v1/studies")
+            .header("content-type", "application/json")
+            .body(body)
+            .send()
+            .await
+            .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
+        let created = json_or_fail(resp).await?;
+        let id = created["id"]
+            .as_i64()
+            .ok_or_else(|| fail(1, "no study id"))?;
+        println!("{created}");
+        if !(watch || out.is_some()) {
+            return Ok(());
+        }
+        let end = watch_study(server, id).await?;
+        if end["state"] != "done" {
+            return Err(fail(
+                1,
+                format!(
+                    "study {id} is {}: {}",
+                    end["state"].as_str().unwrap_or("?"),
+                    end["error"].as_str().unwrap_or("")
+                ),
+            ));
+        }
+        match out {
+            Some(dir) => {
+                let summary = write_study(server, id, dir).await?;
+                print_summaries(&summary);
+                println!("wrote {}", dir.display());
+            }
+            None => println!("{end}"),
+        }
+        Ok(())
+    })
+}
+
+/// The demo's study (docs/api.md "The demo").
+pub const DEMO_STUDY: &str = include_str!("../../examples/demo-study.json");
+
+/// `hemoflux demo [--workers N] [--out DIR]`: a coordinator on `DIR/hemoflux.sqlite`, N worker
+/// processes sharing `DIR/cache`, the demo study with live progress, and its profiles in `DIR`.
+pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
+    if workers == 0 || workers > 64 {
+        return Err(fail(2, "workers: must be 1 to 64"));
+    }
+    std::fs::create_dir_all(out).map_err(|e| fail(1, format!("{}: {e}", out.display())))?;
+    let db = out.join("hemoflux.sqlite");
+    let cache = out.join("cache");
+    let exe = std::env::current_exe().map_err(|e| fail(1, format!("locating hemoflux: {e}")))?;
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
+    let threads = (cores / workers).max(1);
+    runtime()?.block_on(async {
+        let store = Store::open(&db)
+            .await
+            .map_err(|e| fail(1, format!("{}: {e:#}", db.display())))?;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .map_err(|e| fail(1, e))?;
+        let url = format!("http://{}", listener.local_addr().map_err(|e| fail(1, e))?);
+        let state = AppState {
+            store,
+            token: None,
+            lease_ms: 30_000,
+        };
+        tokio::spawn(hemoflux_server::serve(listener, state));
+        let server = ServerArgs {
+            server: url.clone(),
+            token: None,
+        };
+        println!(
+            "coordinator on {url} (database {}); {workers} workers, {threads} thread(s) each",
+            db.display()
+        );
+        let resp = request(&server, reqwest::Method::POST, "/v1/studies")
+            .header("content-type", "application/json")
+            .body(DEMO_STUDY)
+            .send()
+            .await
+            .map_err(|e| fail(1, e))?;
+        let created = json_or_fail(resp).await?;
+        let id = created["id"]
+            .as_i64()
+            .ok_or_else(|| fail(1, "no study id"))?;
+        println!(
+            "study {id}: {} jobs, {} already computed (from earlier runs on this database)",
+            created["jobs"], created["cached_jobs"]
+        );
+        let mut children = Vec::with_capacity(workers);
+        for k in 0..workers {
+            let log = std::fs::File::create(out.join(format!("worker-{k}.log")))
+                .map_err(|e| fail(1, e))?;
+            let child = std::process::Command::new(&exe)
+                .arg("worker")
+                .args(["--server", &url, "--threads", &threads.to_string()])
+                .args(["--name", &format!("demo-worker-{k}"), "--max-idle", "5"])
+                .arg("--cache-dir")
+                .arg(&cache)
+                .stdout(log.try_clone().map_err(|e| fail(1, e))?)
+                .stderr(log)
+                .spawn()
+                .map_err(|e| fail(1, format!("starting a worker: {e}")))?;
+            children.push(child);
+        }
+        let end = watch_study(&server, id).await;
+        for c in &mut children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        let end = end?;
+        if end["state"] != "done" {
+            return Err(fail(
+                1,
+                format!(
+                    "study {id} is {}: {} (worker logs in {})",
+                    end["state"].as_str().unwrap_or("?"),
+                    end["error"].as_str().unwrap_or(""),
+                    out.display()
+                ),
+            ));
+        }
+        let summary = write_study(&server, id, out).await?;
+        print_summaries(&summary);
+        println!(
+            "wrote {0}/profile.csv, profile.svg, summary.json, theory-input.json",
+            out.display()
+        );
         Ok(())
     })
 }

@@ -22,8 +22,10 @@ pub const MAX_SWEEP_JOBS: usize = 20_000;
 pub enum Pair {
     /// Two RBCs.
     Cc,
-    /// An RBC and a platelet.
+    /// A platelet near the center and an RBC nearer the wall.
     Cp,
+    /// An RBC near the center and a platelet nearer the wall (the reverse of `cp`).
+    Pc,
     /// Two platelets.
     Pp,
     /// An RBC and a rigid sphere (`sphere_diameter_um`).
@@ -317,6 +319,7 @@ fn half_extents(pair: Pair, sphere_diameter_um: Option<f64>) -> ([f64; 3], [f64;
     match pair {
         Pair::Cc => (rbc, rbc),
         Pair::Cp => (platelet, rbc),
+        Pair::Pc => (rbc, platelet),
         Pair::Pp => (platelet, platelet),
         Pair::Cs => (sphere, rbc),
     }
@@ -630,6 +633,7 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         Pair::Cc => Bodies::Cc,
         Pair::Pp => Bodies::Pp,
         Pair::Cp => Bodies::Cp,
+        Pair::Pc => Bodies::Pc,
         Pair::Cs => return None,
     };
     Some(CollisionRun {

@@ -7,13 +7,38 @@ pub mod api;
 pub mod error;
 pub mod jobs;
 pub mod load;
+pub mod profile_output;
 pub mod store;
+pub mod studies;
 pub mod transitions;
+pub mod worker;
 
 pub use api::{router, AppState};
 pub use store::Store;
 
-/// Serves the API on `listener` until the process is stopped.
+/// Logs to stderr (level from `RUST_LOG`, default info), in colour only on a terminal.
+pub fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+}
+
+/// Serves the API on `listener` until the process is stopped. Studies are checked for completion at
+/// start (a study whose last job finished just before a restart is solved now), after every job that
+/// ends, and every few seconds.
 pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::io::Result<()> {
+    let store = state.store.clone();
+    tokio::spawn(async move {
+        loop {
+            if let Err(e) = studies::advance(&store).await {
+                tracing::error!(error = %e, "checking studies");
+            }
+            tokio::time::sleep(std::time::Duration::from_secs(2)).await;
+        }
+    });
     axum::serve(listener, router(state)).await
 }

@@ -14,7 +14,7 @@ use hemoflux_core::theory::{
 };
 
 mod client;
-mod profile_output;
+use hemoflux_server::profile_output;
 mod run_scene;
 
 use run_scene::{CollisionArgs, LiftArgs, TableArgs};
@@ -67,6 +67,33 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         max_attempts: i64,
     },
+    /// Run the demo: a coordinator on an embedded SQLite file, worker processes, a draft study on a
+    /// small grid with live progress, and its profiles written as CSV and SVG (docs/api.md).
+    Demo {
+        /// Worker processes to start.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        /// Directory for the database, the caches, the worker logs and the profiles.
+        #[arg(long, default_value = "hemoflux-demo")]
+        out: PathBuf,
+    },
+    /// Submit a study (JSON, see docs/api.md): the sweeps of one prediction, solved when they are done.
+    Study {
+        /// Study request file.
+        file: PathBuf,
+        /// Follow it with a progress bar until it ends.
+        #[arg(long)]
+        watch: bool,
+        /// When it is done, write profile.csv, profile.svg, summary.json and theory-input.json here
+        /// (implies --watch).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        server: client::ServerArgs,
+    },
+    /// A worker, as `hemoflux-worker` (the demo's child processes run this).
+    #[command(hide = true)]
+    Worker(hemoflux_server::worker::WorkerArgs),
     /// Submit a sweep (JSON, see docs/api.md).
     Submit {
         /// Sweep request file.
@@ -340,6 +367,17 @@ fn main() -> ExitCode {
             max_attempts,
         } => client::serve(&db, &bind, token, lease_seconds, max_attempts),
         Command::Submit { file, server } => client::submit(&file, &server),
+        Command::Demo { workers, out } => client::demo(workers, &out),
+        Command::Study {
+            file,
+            watch,
+            out,
+            server,
+        } => client::study(&file, watch, out.as_deref(), &server),
+        Command::Worker(args) => hemoflux_server::worker::main(args).map_err(|e| Failure {
+            code: 1,
+            message: format!("{e:#}"),
+        }),
         Command::Status { id, watch, server } => client::status(id, watch, &server),
         Command::Results { id, format, server } => client::results(id, &format, &server),
         Command::Bim {

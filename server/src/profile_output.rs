@@ -26,32 +26,220 @@ pub fn summaries_json(predictions: &[Prediction], assembly_seconds: f64) -> Valu
     }
 }
 
+/// One hematocrit's profile over the full channel.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Curve {
+    /// The hematocrit.
+    pub ht: f64,
+    /// Node heights over the full channel, in a (the lower half and its mirror image).
+    pub z_a: Vec<f64>,
+    /// RBC center-of-mass volume fraction.
+    pub phi_c: Vec<f64>,
+    /// The trace species' concentration relative to its channel mean, when there is one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trace: Option<Vec<f64>>,
+}
+
+/// The profiles of the predictions over the full channel: the lower half's nodes, then their mirror
+/// images without repeating the centerline.
+pub fn curves(prepared: &PreparedTheory, predictions: &[Prediction]) -> Vec<Curve> {
+    let lz = prepared.input().lz;
+    predictions
+        .iter()
+        .map(|p| {
+            let z = &p.rbc.z;
+            let n = z.len();
+            let rows: Vec<(f64, usize)> = (0..n)
+                .map(|k| (z[k], k))
+                .chain((0..n - 1).rev().map(|k| (lz - z[k], k)))
+                .collect();
+            Curve {
+                ht: p.summary.ht,
+                z_a: rows.iter().map(|r| r.0).collect(),
+                phi_c: rows.iter().map(|r| p.rbc.phi[r.1]).collect(),
+                trace: p
+                    .trace
+                    .as_ref()
+                    .map(|t| rows.iter().map(|r| t.relative_at(r.0)).collect()),
+            }
+        })
+        .collect()
+}
+
 /// The profiles over the full channel, one row per node and hematocrit: `ht,z_a,phi_c[,trace]`, the
 /// trace column being its concentration relative to the channel mean.
 pub fn profile_csv(prepared: &PreparedTheory, predictions: &[Prediction]) -> String {
-    let lz = prepared.input().lz;
-    let has_trace = predictions.iter().any(|p| p.trace.is_some());
+    curves_csv(&curves(prepared, predictions))
+}
+
+/// [`profile_csv`] of curves.
+pub fn curves_csv(curves: &[Curve]) -> String {
+    let has_trace = curves.iter().any(|c| c.trace.is_some());
     let mut out = String::from(if has_trace {
         "ht,z_a,phi_c,trace\n"
     } else {
         "ht,z_a,phi_c\n"
     });
-    for p in predictions {
-        let z = &p.rbc.z;
-        let n = z.len();
-        // Lower half, then the mirrored upper half without repeating the centerline.
-        let rows = (0..n)
-            .map(|k| (z[k], k))
-            .chain((0..n - 1).rev().map(|k| (lz - z[k], k)));
-        for (zz, k) in rows {
-            let _ = write!(out, "{},{:.6},{:.8e}", p.summary.ht, zz, p.rbc.phi[k]);
-            if let Some(t) = &p.trace {
-                let _ = write!(out, ",{:.8e}", t.relative_at(zz));
+    for c in curves {
+        for (k, (z, phi)) in c.z_a.iter().zip(&c.phi_c).enumerate() {
+            let _ = write!(out, "{},{z:.6},{phi:.8e}", c.ht);
+            if let Some(t) = &c.trace {
+                let _ = write!(out, ",{:.8e}", t[k]);
             }
             out.push('\n');
         }
     }
     out
+}
+
+/// An SVG plot of the curves: φ_c against z, one line per hematocrit, and below it the trace
+/// species' relative concentration when there is one.
+pub fn curves_svg(curves: &[Curve], title: &str) -> String {
+    const W: f64 = 640.0;
+    const PANEL: f64 = 300.0;
+    const LEFT: f64 = 70.0;
+    const RIGHT: f64 = 20.0;
+    const TOP: f64 = 40.0;
+    const GAP: f64 = 60.0;
+    const COLORS: [&str; 6] = [
+        "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf",
+    ];
+    let has_trace = curves.iter().any(|c| c.trace.is_some());
+    let panels = if has_trace { 2 } else { 1 };
+    let h = TOP + panels as f64 * (PANEL + GAP);
+    let z_max = curves
+        .iter()
+        .flat_map(|c| c.z_a.iter().copied())
+        .fold(0.0, f64::max)
+        .max(1e-12);
+    let mut out = String::new();
+    let _ = write!(
+        out,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{W}\" height=\"{h}\" viewBox=\"0 0 {W} {h}\" font-family=\"sans-serif\" font-size=\"12\">\n\
+         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
+         <text x=\"{}\" y=\"22\" text-anchor=\"middle\" font-size=\"14\">{}</text>\n",
+        W / 2.0,
+        escape(title)
+    );
+    let series: Vec<(&str, Vec<Line>)> = {
+        let mut s = vec![(
+            "RBC volume fraction φ",
+            curves.iter().map(|c| (c, &c.phi_c)).collect(),
+        )];
+        if has_trace {
+            s.push((
+                "trace concentration / mean",
+                curves
+                    .iter()
+                    .filter_map(|c| c.trace.as_ref().map(|t| (c, t)))
+                    .collect(),
+            ));
+        }
+        s
+    };
+    for (panel, (label, lines)) in series.iter().enumerate() {
+        let y0 = TOP + panel as f64 * (PANEL + GAP);
+        let v_max = lines
+            .iter()
+            .flat_map(|(_, v)| v.iter().copied())
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max);
+        let v_max = nice_ceiling(v_max);
+        let x_of = |z: f64| LEFT + (W - LEFT - RIGHT) * z / z_max;
+        let y_of = |v: f64| y0 + PANEL * (1.0 - v.max(0.0) / v_max);
+        let _ = writeln!(
+            out,
+            "<rect x=\"{LEFT}\" y=\"{y0}\" width=\"{}\" height=\"{PANEL}\" fill=\"none\" stroke=\"black\"/>",
+            W - LEFT - RIGHT
+        );
+        for k in 0..=4 {
+            let v = v_max * k as f64 / 4.0;
+            let y = y_of(v);
+            let _ = writeln!(
+                out,
+                "<line x1=\"{}\" y1=\"{y:.1}\" x2=\"{LEFT}\" y2=\"{y:.1}\" stroke=\"black\"/><text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>",
+                LEFT - 5.0,
+                LEFT - 8.0,
+                y + 4.0,
+                tick_label(v)
+            );
+        }
+        for k in 0..=4 {
+            let z = z_max * k as f64 / 4.0;
+            let x = x_of(z);
+            let _ = writeln!(
+                out,
+                "<line x1=\"{x:.1}\" y1=\"{}\" x2=\"{x:.1}\" y2=\"{}\" stroke=\"black\"/><text x=\"{x:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>",
+                y0 + PANEL,
+                y0 + PANEL + 5.0,
+                y0 + PANEL + 18.0,
+                tick_label(z)
+            );
+        }
+        let _ = writeln!(
+            out,
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">z (a = 2.82 µm)</text>\n\
+             <text x=\"16\" y=\"{}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {})\">{}</text>",
+            LEFT + 0.5 * (W - LEFT - RIGHT),
+            y0 + PANEL + 34.0,
+            y0 + 0.5 * PANEL,
+            y0 + 0.5 * PANEL,
+            escape(label)
+        );
+        for (k, (c, v)) in lines.iter().enumerate() {
+            let color = COLORS[k % COLORS.len()];
+            let points: Vec<String> = c
+                .z_a
+                .iter()
+                .zip(v.iter())
+                .filter(|(_, v)| v.is_finite())
+                .map(|(&z, &v)| format!("{:.2},{:.2}", x_of(z), y_of(v)))
+                .collect();
+            let _ = writeln!(
+                out,
+                "<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"1.5\" points=\"{}\"/>\n\
+                 <text x=\"{}\" y=\"{}\" fill=\"{color}\" text-anchor=\"end\">Ht {}</text>",
+                points.join(" "),
+                W - RIGHT - 8.0,
+                y0 + 16.0 + 15.0 * k as f64,
+                c.ht
+            );
+        }
+    }
+    out.push_str("</svg>\n");
+    out
+}
+
+/// A curve and the values it plots.
+type Line<'a> = (&'a Curve, &'a Vec<f64>);
+
+/// The smallest of 1, 2, 2.5, 5 × 10^k at or above `v` (1 for v ≤ 0).
+fn nice_ceiling(v: f64) -> f64 {
+    if v.is_nan() || v <= 0.0 {
+        return 1.0;
+    }
+    let e = 10f64.powf(v.log10().floor());
+    [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * e)
+        .find(|&c| c >= v * (1.0 - 1e-12))
+        .unwrap_or(10.0 * e)
+}
+
+fn tick_label(v: f64) -> String {
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s.is_empty() || s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// Writes `profile.csv` and `summary.json` into `dir` through temporary files and renames, so that a

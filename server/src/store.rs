@@ -50,6 +50,8 @@ fn new_token() -> String {
 pub struct Store {
     pool: SqlitePool,
     last_expiry: Arc<AtomicI64>,
+    /// Held while studies are checked for completion, so that one solve runs at a time.
+    pub study_lock: Arc<tokio::sync::Mutex<()>>,
     /// Attempts after which a job that keeps crashing or failing is failed for good.
     pub max_attempts: i64,
 }
@@ -156,6 +158,53 @@ pub struct SweepCreated {
     pub cached_jobs: usize,
 }
 
+/// A study as stored.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct StudyRow {
+    /// Study id.
+    pub id: i64,
+    /// The request as submitted.
+    pub request: serde_json::Value,
+    /// `running`, `done`, `failed` or `cancelled`.
+    pub state: String,
+    /// The theory input assembled from the results, once they are all in.
+    pub input: Option<serde_json::Value>,
+    /// The solved profiles, when done.
+    pub profile: Option<serde_json::Value>,
+    /// Why it failed or was cancelled.
+    pub error: Option<String>,
+    /// Profile solves run (0, or 1 once it ended after its input was assembled).
+    pub solves: i64,
+    /// Submission time, ms since the epoch.
+    pub created_ms: i64,
+    /// End time.
+    pub ended_ms: Option<i64>,
+}
+
+/// How a study ends.
+#[derive(Debug, Clone)]
+pub enum StudyEnd {
+    /// The profiles were solved.
+    Done {
+        /// The assembled theory input.
+        input: serde_json::Value,
+        /// The profiles.
+        profile: serde_json::Value,
+    },
+    /// A job failed, or the results could not be assembled or solved.
+    Failed {
+        /// The assembled input, when the failure came after assembly.
+        input: Option<serde_json::Value>,
+        /// Why.
+        error: String,
+    },
+    /// A job of it was cancelled.
+    Cancelled {
+        /// Which.
+        reason: String,
+    },
+}
+
 /// Outcome of a completion report.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -189,6 +238,7 @@ impl Store {
         Ok(Store {
             pool,
             last_expiry: Arc::new(AtomicI64::new(0)),
+            study_lock: Arc::new(tokio::sync::Mutex::new(())),
             max_attempts: 3,
         })
     }
@@ -199,8 +249,19 @@ impl Store {
         request: &SweepRequest,
         jobs: &[JobSpec],
     ) -> anyhow::Result<SweepCreated> {
-        let now = now_ms();
         let mut tx = self.pool.begin().await?;
+        let created = self.insert_sweep(&mut tx, request, jobs, now_ms()).await?;
+        tx.commit().await?;
+        Ok(created)
+    }
+
+    async fn insert_sweep(
+        &self,
+        tx: &mut sqlx::SqliteConnection,
+        request: &SweepRequest,
+        jobs: &[JobSpec],
+        now: i64,
+    ) -> anyhow::Result<SweepCreated> {
         let id: i64 = sqlx::query(
             "INSERT INTO sweeps (request, priority, created_ms) VALUES (?, ?, ?) RETURNING id",
         )
@@ -235,13 +296,128 @@ impl Store {
                 .execute(&mut *tx)
                 .await?;
         }
-        tx.commit().await?;
         Ok(SweepCreated {
             id,
             jobs: jobs.len(),
             new_jobs,
             cached_jobs: jobs.len() - new_jobs,
         })
+    }
+
+    /// Creates a study, its sweeps and their jobs in one transaction: all of it or nothing.
+    pub async fn submit_study(
+        &self,
+        request: &serde_json::Value,
+        sweeps: &[(&str, SweepRequest, Vec<JobSpec>)],
+    ) -> anyhow::Result<(i64, Vec<(String, SweepCreated)>)> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let id: i64 = sqlx::query(
+            "INSERT INTO studies (request, state, created_ms) VALUES (?, 'running', ?) RETURNING id",
+        )
+        .bind(request.to_string())
+        .bind(now)
+        .fetch_one(&mut *tx)
+        .await?
+        .get(0);
+        let mut created = Vec::with_capacity(sweeps.len());
+        for (role, request, jobs) in sweeps {
+            let sweep = self.insert_sweep(&mut tx, request, jobs, now).await?;
+            sqlx::query("INSERT INTO study_sweeps (study_id, sweep_id, role) VALUES (?, ?, ?)")
+                .bind(id)
+                .bind(sweep.id)
+                .bind(role)
+                .execute(&mut *tx)
+                .await?;
+            created.push((role.to_string(), sweep));
+        }
+        tx.commit().await?;
+        Ok((id, created))
+    }
+
+    /// A study's row, if it exists.
+    pub async fn study(&self, id: i64) -> anyhow::Result<Option<StudyRow>> {
+        let r = sqlx::query(
+            "SELECT id, request, state, input, profile, error, solves, created_ms, ended_ms FROM studies WHERE id = ?",
+        )
+        .bind(id)
+        .fetch_optional(&self.pool)
+        .await?;
+        r.map(|r| {
+            let json = |k: usize| -> anyhow::Result<Option<serde_json::Value>> {
+                let v: Option<String> = r.get(k);
+                Ok(v.map(|v| serde_json::from_str(&v)).transpose()?)
+            };
+            Ok(StudyRow {
+                id: r.get(0),
+                request: serde_json::from_str(&r.get::<String, _>(1))?,
+                state: r.get(2),
+                input: json(3)?,
+                profile: json(4)?,
+                error: r.get(5),
+                solves: r.get(6),
+                created_ms: r.get(7),
+                ended_ms: r.get(8),
+            })
+        })
+        .transpose()
+    }
+
+    /// A study's sweeps: (role, sweep id), in submission order.
+    pub async fn study_sweeps(&self, id: i64) -> anyhow::Result<Vec<(String, i64)>> {
+        let rows = sqlx::query(
+            "SELECT role, sweep_id FROM study_sweeps WHERE study_id = ? ORDER BY sweep_id",
+        )
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(rows.into_iter().map(|r| (r.get(0), r.get(1))).collect())
+    }
+
+    /// Ids of the studies still running.
+    pub async fn running_studies(&self) -> anyhow::Result<Vec<i64>> {
+        let rows = sqlx::query("SELECT id FROM studies WHERE state = 'running' ORDER BY id")
+            .fetch_all(&self.pool)
+            .await?;
+        Ok(rows.into_iter().map(|r| r.get(0)).collect())
+    }
+
+    /// Ends a running study (`done` with its input and profile; `failed` or `cancelled` with a
+    /// reason). A study that ends with an assembled input had its profiles solved, and that solve is
+    /// counted. Only a running study changes, so a study ends, and is solved, at most once; returns
+    /// whether this call ended it.
+    pub async fn end_study(&self, id: i64, end: &StudyEnd) -> anyhow::Result<bool> {
+        let (state, input, profile, error) = match end {
+            StudyEnd::Done { input, profile } => (
+                "done",
+                Some(input.to_string()),
+                Some(profile.to_string()),
+                None,
+            ),
+            StudyEnd::Failed { input, error } => (
+                "failed",
+                input.as_ref().map(|v| v.to_string()),
+                None,
+                Some(error.as_str()),
+            ),
+            StudyEnd::Cancelled { reason } => ("cancelled", None, None, Some(reason.as_str())),
+        };
+        let n = sqlx::query(
+            "UPDATE studies SET state = ?, input = ?, profile = ?, error = ?,
+                 solves = solves + (CASE WHEN ? IS NULL THEN 0 ELSE 1 END), ended_ms = ?
+             WHERE id = ? AND state = 'running'",
+        )
+        .bind(state)
+        .bind(&input)
+        .bind(profile)
+        .bind(error)
+        .bind(&input)
+        .bind(now_ms())
+        .bind(id)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(n == 1)
     }
 
     /// Returns expired leases to the queue (or fails the job after `max_attempts`), counting a crash.

@@ -185,37 +185,73 @@ impl TableRun {
     /// The table from the runs (module documentation).
     fn regrid(&self, runs: &[TableEntry]) -> DeltaTable {
         let z = self.z.clone().unwrap_or_else(|| self.z0.clone());
-        let from_wall = |h: f64| h.min(self.lz - h);
-        let mut near_center = vec![vec![vec![0.0; self.dz.len()]; self.dy.len()]; z.len()];
-        let mut near_wall = near_center.clone();
-        for (iy, &dy) in self.dy.iter().enumerate() {
-            for (iz, &dz) in self.dz.iter().enumerate() {
-                let of_pair = || runs.iter().filter(|r| r.dy == dy && r.dz == dz);
-                let center: Vec<(f64, f64)> = of_pair()
-                    .map(|r| {
-                        let p = &r.report;
-                        (from_wall(p.z_final_near_center), p.delta_near_center.abs())
-                    })
-                    .collect();
-                let wall: Vec<(f64, f64)> = of_pair()
-                    .map(|r| {
-                        let p = &r.report;
-                        (from_wall(p.z_final_near_wall), p.delta_near_wall.abs())
-                    })
-                    .collect();
-                for (k, &zk) in z.iter().enumerate() {
-                    near_center[k][iy][iz] = interpolate(&center, zk);
-                    near_wall[k][iy][iz] = interpolate(&wall, zk);
-                }
+        let outcomes: Vec<PairOutcome> = runs.iter().map(PairOutcome::from).collect();
+        regrid(self.lz, &z, &self.dy, &self.dz, &outcomes)
+    }
+}
+
+/// What the table takes from one collision: its separations, and each body's final height and
+/// displacement.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PairOutcome {
+    /// Lateral offset at the start.
+    pub dy: f64,
+    /// Height offset at the start.
+    pub dz: f64,
+    /// The near-center body's final height.
+    pub z_final_near_center: f64,
+    /// The near-wall body's final height.
+    pub z_final_near_wall: f64,
+    /// The near-center body's displacement.
+    pub delta_near_center: f64,
+    /// The near-wall body's displacement.
+    pub delta_near_wall: f64,
+}
+
+impl From<&TableEntry> for PairOutcome {
+    fn from(r: &TableEntry) -> Self {
+        let p = &r.report;
+        PairOutcome {
+            dy: r.dy,
+            dz: r.dz,
+            z_final_near_center: p.z_final_near_center,
+            z_final_near_wall: p.z_final_near_wall,
+            delta_near_center: p.delta_near_center,
+            delta_near_wall: p.delta_near_wall,
+        }
+    }
+}
+
+/// The theory's table on the axes `z`, `dy`, `dz` from collision outcomes in a channel of height
+/// `lz` (module documentation): for each (δy, δz) of the axes, the outcomes with those separations
+/// (within 1e-9 relative) give (final distance from the nearer wall, |Δ|) points of each body, interpolated
+/// linearly onto `z` and held outside their range; a separation without outcomes gives zeros.
+pub fn regrid(lz: f64, z: &[f64], dy: &[f64], dz: &[f64], outcomes: &[PairOutcome]) -> DeltaTable {
+    let from_wall = |h: f64| h.min(lz - h);
+    let mut near_center = vec![vec![vec![0.0; dz.len()]; dy.len()]; z.len()];
+    let mut near_wall = near_center.clone();
+    for (iy, &y) in dy.iter().enumerate() {
+        for (iz, &d) in dz.iter().enumerate() {
+            let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+            let of_pair = || outcomes.iter().filter(|r| same(r.dy, y) && same(r.dz, d));
+            let center: Vec<(f64, f64)> = of_pair()
+                .map(|r| (from_wall(r.z_final_near_center), r.delta_near_center.abs()))
+                .collect();
+            let wall: Vec<(f64, f64)> = of_pair()
+                .map(|r| (from_wall(r.z_final_near_wall), r.delta_near_wall.abs()))
+                .collect();
+            for (k, &zk) in z.iter().enumerate() {
+                near_center[k][iy][iz] = interpolate(&center, zk);
+                near_wall[k][iy][iz] = interpolate(&wall, zk);
             }
         }
-        DeltaTable {
-            z,
-            dy: self.dy.clone(),
-            dz: self.dz.clone(),
-            near_center,
-            near_wall,
-        }
+    }
+    DeltaTable {
+        z: z.to_vec(),
+        dy: dy.to_vec(),
+        dz: dz.to_vec(),
+        near_center,
+        near_wall,
     }
 }
 

@@ -1,0 +1,738 @@
+//! Studies: one prediction end to end. A study names a channel (L_z), a capillary number, a tier,
+//! hematocrits and optionally a trace species; it becomes the sweeps that prediction needs (the lift
+//! of one RBC, and the cc table, with platelets also the cp, pc and pp tables), and when every job
+//! of them is done the coordinator assembles the theory's input from their results and solves the
+//! profiles, once.
+//!
+//! Assembly (seed §II.D, §III.B):
+//! - the lift law is the power-law fit ξ γ̇0/z^α of the lift run from the lowest start that
+//!   produced a fit;
+//! - each table is [`hemoflux_core::scene::table::regrid`] of the collisions on the axes `z` (0.5 to
+//!   the highest start in steps of 0.5), `dy`, `dz` of the grid; tables.cp takes its `near_center`
+//!   (the platelet near the center) from the cp sweep and its `near_wall` (the platelet near the
+//!   wall) from the pc sweep. A grid that stops short of the cutoff R leaves Δ held at its last
+//!   separation out to R, the theory's rule for every table (docs/theory-input.md).
+//!
+//! Grids: a start (z0, δz) whose near-wall body would begin closer to the wall than its scene allows
+//! is left out of that pair's sweep rather than refused, so one grid serves every pair.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+
+use hemoflux_core::scene::table::{regrid, PairOutcome};
+use hemoflux_core::theory::{PreparedTheory, TheoryInput};
+
+use crate::error::FieldError;
+use crate::jobs::{Axis, CollisionSweep, Fidelity, JobSpec, LiftSweep, Pair, SweepRequest};
+use crate::profile_output;
+use crate::store::{ResultRow, Store, StudyEnd, SweepCounts};
+
+/// The trace species of a study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "species", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TraceSpecies {
+    /// Platelets (2.8 × 0.7 µm): adds the cp, pc and pp sweeps.
+    Platelet,
+    /// Rigid spheres: needs the cs scene, which this build does not run.
+    Sphere {
+        /// Diameter in µm.
+        diameter_um: f64,
+    },
+}
+
+/// Grid overrides of a study (every field optional; [`StudyGrid::defaults`] fills the rest).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridRequest {
+    /// Release heights of the lift runs.
+    #[serde(default)]
+    pub lift_z0: Option<Axis>,
+    /// The lift runs' t* budget.
+    #[serde(default)]
+    pub t_star_max: Option<f64>,
+    /// Heights of the near-center body.
+    #[serde(default)]
+    pub z0: Option<Axis>,
+    /// Spanwise offsets.
+    #[serde(default)]
+    pub dy: Option<Axis>,
+    /// Wall-normal offsets.
+    #[serde(default)]
+    pub dz: Option<Axis>,
+    /// Streamwise start offset.
+    #[serde(default)]
+    pub dx: Option<f64>,
+    /// Separation after passing at which a collision stops.
+    #[serde(default)]
+    pub dx_end: Option<f64>,
+}
+
+/// `POST /v1/studies`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyRequest {
+    /// Channel height, in a.
+    pub lz: f64,
+    /// Capillary number.
+    pub ca: f64,
+    /// Fidelity tier of every job.
+    pub fidelity: Fidelity,
+    /// Hematocrits to solve for.
+    pub ht: Vec<f64>,
+    /// Trace species (default none: RBCs only).
+    #[serde(default)]
+    pub trace: Option<TraceSpecies>,
+    /// Grid overrides.
+    #[serde(default)]
+    pub grid: GridRequest,
+    /// The multibody diffusivity D̄ of the theory (D = D̄ a² γ̇; docs/theory-input.md). Default 0.
+    #[serde(default)]
+    pub d_bar: f64,
+    /// Higher runs first. Default 0.
+    #[serde(default)]
+    pub priority: i64,
+}
+
+/// The grid a study runs on.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StudyGrid {
+    /// Lift release heights.
+    pub lift_z0: Vec<f64>,
+    /// Lift t* budget (`None`: the scene's).
+    pub t_star_max: Option<f64>,
+    /// Near-center starts.
+    pub z0: Vec<f64>,
+    /// Spanwise offsets.
+    pub dy: Vec<f64>,
+    /// Wall-normal offsets.
+    pub dz: Vec<f64>,
+    /// Streamwise start offset.
+    pub dx: f64,
+    /// Stop separation (`None`: the scene's).
+    pub dx_end: Option<f64>,
+}
+
+impl StudyGrid {
+    /// The documented default grid of a channel of height `lz`: one lift from z0 = 2 to the scene's
+    /// t* budget; starts z0 = 2, 3, … up to L_z/2 − 1/2; δy = 0, 1, 2; δz = 0.5, 1, …, 3; δx = 8.
+    pub fn defaults(lz: f64) -> Self {
+        let top = (0.5 * lz - 0.5).floor().max(2.0) as usize;
+        StudyGrid {
+            lift_z0: vec![2.0],
+            t_star_max: None,
+            z0: (2..=top).map(|k| k as f64).collect(),
+            dy: vec![0.0, 1.0, 2.0],
+            dz: (1..=6).map(|k| 0.5 * k as f64).collect(),
+            dx: crate::jobs::DEFAULT_DX,
+            dx_end: None,
+        }
+    }
+
+    /// The table's `z` axis: 0.5 to the highest start in steps of 0.5.
+    pub fn table_z(&self) -> Vec<f64> {
+        let top = self.z0.iter().copied().fold(0.5, f64::max);
+        let n = (top / 0.5 + 1e-9).floor() as usize;
+        (1..=n.max(1)).map(|k| 0.5 * k as f64).collect()
+    }
+}
+
+/// A study's roles: the lift, and the pairs whose tables it needs.
+pub const ROLES: [&str; 5] = ["lift", "cc", "cp", "pc", "pp"];
+
+/// What a validated study submits.
+#[derive(Debug, Clone)]
+pub struct StudyPlan {
+    /// The grid in use.
+    pub grid: StudyGrid,
+    /// (role, sweep, its jobs), lift first.
+    pub sweeps: Vec<(&'static str, SweepRequest, Vec<JobSpec>)>,
+}
+
+fn prefixed(e: FieldError, prefix: &str) -> FieldError {
+    FieldError::new(format!("{prefix}{}", e.field), e.reason)
+}
+
+impl StudyRequest {
+    /// Parses a request body, naming a bad field by its path.
+    pub fn from_json(body: &[u8]) -> Result<Self, FieldError> {
+        let v: Value = serde_json::from_slice(body)
+            .map_err(|e| FieldError::new("body", format!("not valid JSON: {e}")))?;
+        if !v.is_object() {
+            return Err(FieldError::new("body", "must be a JSON object"));
+        }
+        serde_path_to_error::deserialize(v).map_err(FieldError::from_path_error)
+    }
+
+    /// Validates every field and plans the sweeps.
+    pub fn plan(&self) -> Result<StudyPlan, FieldError> {
+        for (field, v) in [("lz", self.lz), ("ca", self.ca)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(FieldError::new(
+                    field,
+                    format!("must be a finite number > 0, got {v}"),
+                ));
+            }
+        }
+        if !(self.d_bar.is_finite() && self.d_bar >= 0.0) {
+            return Err(FieldError::new(
+                "d_bar",
+                format!("must be a finite number ≥ 0, got {}", self.d_bar),
+            ));
+        }
+        if self.ht.is_empty() {
+            return Err(FieldError::new("ht", "must not be empty"));
+        }
+        for (k, &h) in self.ht.iter().enumerate() {
+            hemoflux_core::theory::input::validate_ht(h)
+                .map_err(|e| FieldError::new(format!("ht[{k}]"), e.to_string()))?;
+        }
+        if self.ht.len() > 16 {
+            return Err(FieldError::new("ht", "at most 16 hematocrits"));
+        }
+        if let Some(TraceSpecies::Sphere { .. }) = self.trace {
+            return Err(FieldError::new(
+                "trace.species",
+                "sphere studies need the cs collision scene (a cell and a sphere), which is not available in this build of hemoflux",
+            ));
+        }
+        let d = StudyGrid::defaults(self.lz);
+        let g = &self.grid;
+        let axis = |a: &Option<Axis>, field: &str, default: &Vec<f64>| match a {
+            Some(a) => a.values(&format!("grid.{field}")),
+            None => Ok(default.clone()),
+        };
+        let grid = StudyGrid {
+            lift_z0: axis(&g.lift_z0, "lift_z0", &d.lift_z0)?,
+            t_star_max: g.t_star_max.or(d.t_star_max),
+            z0: axis(&g.z0, "z0", &d.z0)?,
+            dy: axis(&g.dy, "dy", &d.dy)?,
+            dz: axis(&g.dz, "dz", &d.dz)?,
+            dx: g.dx.unwrap_or(d.dx),
+            dx_end: g.dx_end.or(d.dx_end),
+        };
+        for (field, axis) in [("dy", &grid.dy), ("dz", &grid.dz)] {
+            if let Some(k) = axis.iter().position(|&v| v < 0.0) {
+                return Err(FieldError::new(
+                    format!("grid.{field}[{k}]"),
+                    "must be ≥ 0 (the table's separations)",
+                ));
+            }
+            if axis.windows(2).any(|w| w[1] <= w[0]) {
+                return Err(FieldError::new(
+                    format!("grid.{field}"),
+                    "must be strictly increasing (a table axis)",
+                ));
+            }
+        }
+        if grid.z0.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(FieldError::new("grid.z0", "must be strictly increasing"));
+        }
+        let lift = SweepRequest::Lift(LiftSweep {
+            lz: self.lz,
+            ca: Axis::List(vec![self.ca]),
+            z0: Axis::List(grid.lift_z0.clone()),
+            fidelity: self.fidelity,
+            t_star_max: grid.t_star_max,
+            priority: self.priority,
+        });
+        let lift_jobs = lift.expand().map_err(|e| {
+            let field = e.field.replace("z0", "lift_z0");
+            let field = match field.as_str() {
+                "ca[0]" => "ca".to_string(),
+                "lz" => field,
+                other => format!("grid.{other}"),
+            };
+            FieldError::new(field, e.reason)
+        })?;
+        let mut sweeps = vec![("lift", lift, lift_jobs)];
+        let pairs: &[(&'static str, Pair)] = match self.trace {
+            Some(TraceSpecies::Platelet) => &[
+                ("cc", Pair::Cc),
+                ("cp", Pair::Cp),
+                ("pc", Pair::Pc),
+                ("pp", Pair::Pp),
+            ],
+            _ => &[("cc", Pair::Cc)],
+        };
+        let mut total = sweeps[0].2.len();
+        for &(role, pair) in pairs {
+            let mut jobs = Vec::new();
+            let mut starts = Vec::new();
+            for &z0 in &grid.z0 {
+                // The δz of this start that its scene accepts; the rest are left out (module docs).
+                let kept: Vec<f64> = grid
+                    .dz
+                    .iter()
+                    .copied()
+                    .filter(|&dz| {
+                        self.collision_sweep(pair, &grid, z0, vec![dz])
+                            .expand()
+                            .is_ok()
+                    })
+                    .collect();
+                if kept.is_empty() {
+                    continue;
+                }
+                let sweep = self.collision_sweep(pair, &grid, z0, kept.clone());
+                jobs.extend(sweep.expand().map_err(|e| prefixed(e, "grid."))?);
+                starts.push((z0, kept));
+            }
+            if jobs.is_empty() {
+                // Say why, from the first start's own refusal.
+                let why = self
+                    .collision_sweep(pair, &grid, grid.z0[0], grid.dz.clone())
+                    .expand()
+                    .err()
+                    .map_or_else(String::new, |e| format!(": {}: {}", e.field, e.reason));
+                return Err(FieldError::new(
+                    "grid",
+                    format!("no start of the grid is valid for the {role} pair{why}"),
+                ));
+            }
+            total += jobs.len();
+            if total > crate::jobs::MAX_SWEEP_JOBS {
+                return Err(FieldError::new(
+                    "grid",
+                    format!(
+                        "expands to more than the cap of {} jobs",
+                        crate::jobs::MAX_SWEEP_JOBS
+                    ),
+                ));
+            }
+            // One sweep per pair: its axes list every start kept, its jobs the valid combinations.
+            let request = SweepRequest::Collision(CollisionSweep {
+                z0: Axis::List(starts.iter().map(|s| s.0).collect()),
+                ..self.collision_fields(pair, &grid, grid.z0[0], grid.dz.clone())
+            });
+            sweeps.push((role, request, jobs));
+        }
+        Ok(StudyPlan { grid, sweeps })
+    }
+
+    fn collision_sweep(&self, pair: Pair, grid: &StudyGrid, z0: f64, dz: Vec<f64>) -> SweepRequest {
+        SweepRequest::Collision(self.collision_fields(pair, grid, z0, dz))
+    }
+
+    fn collision_fields(
+        &self,
+        pair: Pair,
+        grid: &StudyGrid,
+        z0: f64,
+        dz: Vec<f64>,
+    ) -> CollisionSweep {
+        CollisionSweep {
+            pair,
+            lz: self.lz,
+            ca: Axis::List(vec![self.ca]),
+            z0: Axis::List(vec![z0]),
+            dy: Axis::List(grid.dy.clone()),
+            dz: Axis::List(dz),
+            dx: grid.dx,
+            dx_end: grid.dx_end,
+            sphere_diameter_um: None,
+            fidelity: self.fidelity,
+            priority: self.priority,
+        }
+    }
+}
+
+/// The lift law a study uses: the fit of its lowest lift run that produced one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LiftLaw {
+    /// ξ of seed eq. 12.
+    pub xi: f64,
+    /// α.
+    pub alpha: f64,
+    /// The release height of the run it comes from.
+    pub z0: f64,
+}
+
+fn number(v: &Value, key: &str, what: &str) -> Result<f64, String> {
+    v.get(key)
+        .and_then(Value::as_f64)
+        .filter(|x| x.is_finite())
+        .ok_or_else(|| format!("{what}: no finite `{key}`"))
+}
+
+/// The lift law from the lift sweep's results.
+///
+/// # Errors
+/// No run produced a fit.
+pub fn lift_law(rows: &[ResultRow]) -> Result<LiftLaw, String> {
+    let mut best: Option<LiftLaw> = None;
+    for r in rows {
+        let Some(out) = &r.output else { continue };
+        let (Some(xi), Some(alpha)) = (
+            out.get("xi").and_then(Value::as_f64),
+            out.get("alpha").and_then(Value::as_f64),
+        ) else {
+            continue;
+        };
+        let z0 = number(&r.spec, "z0", &format!("lift job {}", r.job_id))?;
+        if xi.is_finite() && alpha.is_finite() && best.is_none_or(|b| z0 < b.z0) {
+            best = Some(LiftLaw { xi, alpha, z0 });
+        }
+    }
+    best.ok_or_else(|| "lift: no lift run produced a fit of seed eq. 12".to_string())
+}
+
+/// The outcomes of a collision sweep's results.
+///
+/// # Errors
+/// A result without the numbers the table needs.
+pub fn outcomes(rows: &[ResultRow]) -> Result<Vec<PairOutcome>, String> {
+    rows.iter()
+        .filter_map(|r| r.output.as_ref().map(|out| (r, out)))
+        .map(|(r, out)| {
+            let what = format!("collision job {}", r.job_id);
+            Ok(PairOutcome {
+                dy: number(&r.spec, "dy", &what)?,
+                dz: number(&r.spec, "dz", &what)?,
+                z_final_near_center: number(out, "z_final_near_center", &what)?,
+                z_final_near_wall: number(out, "z_final_near_wall", &what)?,
+                delta_near_center: number(out, "delta_near_center", &what)?,
+                delta_near_wall: number(out, "delta_near_wall", &what)?,
+            })
+        })
+        .collect()
+}
+
+/// The theory input of a study from its results, by role (module documentation).
+///
+/// # Errors
+/// A role's results are missing or lack a number.
+pub fn assemble(
+    request: &StudyRequest,
+    grid: &StudyGrid,
+    results: &[(String, Vec<ResultRow>)],
+) -> Result<(Value, LiftLaw), String> {
+    let of = |role: &str| -> Vec<ResultRow> {
+        results
+            .iter()
+            .filter(|(r, _)| r == role)
+            .flat_map(|(_, rows)| rows.iter().cloned())
+            .collect()
+    };
+    let lift = lift_law(&of("lift"))?;
+    let z = grid.table_z();
+    let table = |role: &str| -> Result<hemoflux_core::theory::table::DeltaTable, String> {
+        let points = outcomes(&of(role))?;
+        if points.is_empty() {
+            return Err(format!("{role}: no results"));
+        }
+        Ok(regrid(request.lz, &z, &grid.dy, &grid.dz, &points))
+    };
+    let mut tables = serde_json::Map::new();
+    tables.insert("cc".into(), json!(table("cc")?));
+    let mut trace = Value::Null;
+    if let Some(TraceSpecies::Platelet) = request.trace {
+        let (cp, pc) = (table("cp")?, table("pc")?);
+        let combined = hemoflux_core::theory::table::DeltaTable {
+            near_wall: pc.near_wall,
+            ..cp
+        };
+        tables.insert("cp".into(), json!(combined));
+        tables.insert("pp".into(), json!(table("pp")?));
+        trace = json!({ "species": "platelet" });
+    }
+    let mut input = json!({
+        "lz": request.lz,
+        "flow": "poiseuille",
+        "lift": { "kind": "power_law", "xi": lift.xi, "alpha": lift.alpha },
+        "tables": tables,
+        "ht": request.ht[0],
+        "d_bar": request.d_bar,
+        "physics": { "ca": request.ca },
+    });
+    if !trace.is_null() {
+        input["trace"] = trace;
+    }
+    Ok((input, lift))
+}
+
+/// Solves the profiles of `input` at each hematocrit: `{ summaries, curves, assembly_seconds }`.
+///
+/// # Errors
+/// The input is refused, or a solve fails (its typed cause as text).
+pub fn solve(input: &Value, hts: &[f64]) -> Result<Value, String> {
+    let start = std::time::Instant::now();
+    let theory = TheoryInput::from_json(&input.to_string()).map_err(|e| e.to_string())?;
+    theory.validate().map_err(|e| e.to_string())?;
+    let prepared = PreparedTheory::new(&theory).map_err(|e| e.to_string())?;
+    let assembly_seconds = start.elapsed().as_secs_f64();
+    let mut predictions = Vec::with_capacity(hts.len());
+    for &ht in hts {
+        predictions.push(
+            prepared
+                .predict(ht, theory.d_bar)
+                .map_err(|e| format!("Ht {ht}: {e}"))?,
+        );
+    }
+    let summaries: Vec<Value> = predictions
+        .iter()
+        .map(|p| serde_json::to_value(&p.summary).expect("summaries serialize"))
+        .collect();
+    Ok(json!({
+        "summaries": summaries,
+        "curves": profile_output::curves(&prepared, &predictions),
+        "assembly_seconds": assembly_seconds,
+        "seconds": start.elapsed().as_secs_f64(),
+    }))
+}
+
+/// A study's jobs per state, over all its sweeps.
+pub async fn study_counts(store: &Store, id: i64) -> anyhow::Result<(SweepCounts, Vec<Value>)> {
+    let mut all = SweepCounts::default();
+    let mut per = Vec::new();
+    for (role, sweep) in store.study_sweeps(id).await? {
+        let c = store.sweep_counts(sweep).await?;
+        all.queued += c.queued;
+        all.leased += c.leased;
+        all.done += c.done;
+        all.failed += c.failed;
+        all.cancelled += c.cancelled;
+        per.push(json!({ "role": role, "sweep": sweep, "total": c.total(), "counts": c }));
+    }
+    Ok((all, per))
+}
+
+/// Ends every running study whose jobs have all ended: solved when all are done (the input assembled
+/// from their results), failed when one failed, cancelled when one was cancelled. Safe to call at any
+/// time from anywhere; one call at a time does the work, and a study ends once.
+pub async fn advance(store: &Store) -> anyhow::Result<()> {
+    let _one_at_a_time = store.study_lock.lock().await;
+    for id in store.running_studies().await? {
+        let (counts, _) = study_counts(store, id).await?;
+        if counts.queued + counts.leased > 0 {
+            continue;
+        }
+        let sweeps = store.study_sweeps(id).await?;
+        let mut results = Vec::with_capacity(sweeps.len());
+        for (role, sweep) in &sweeps {
+            results.push((role.clone(), store.sweep_results(*sweep).await?));
+        }
+        let end = if counts.failed > 0 {
+            let (role, row) = results
+                .iter()
+                .flat_map(|(role, rows)| rows.iter().map(move |r| (role, r)))
+                .find(|(_, r)| r.state == "failed")
+                .expect("a failed job is counted");
+            StudyEnd::Failed {
+                input: None,
+                error: format!(
+                    "{role} job {} failed: {}",
+                    row.job_id,
+                    row.error.as_deref().unwrap_or("no message")
+                ),
+            }
+        } else if counts.cancelled > 0 {
+            StudyEnd::Cancelled {
+                reason: format!("{} of its jobs were cancelled", counts.cancelled),
+            }
+        } else {
+            let Some(row) = store.study(id).await? else {
+                continue;
+            };
+            let request: StudyRequest = serde_json::from_value(row.request)?;
+            let plan = request
+                .plan()
+                .map_err(|e| anyhow::anyhow!("stored study {id}: {e}"))?;
+            match assemble(&request, &plan.grid, &results) {
+                Err(error) => StudyEnd::Failed { input: None, error },
+                Ok((input, lift)) => {
+                    let hts = request.ht.clone();
+                    let for_solve = input.clone();
+                    let solved =
+                        tokio::task::spawn_blocking(move || solve(&for_solve, &hts)).await?;
+                    match solved {
+                        Ok(mut profile) => {
+                            profile["lift"] = json!(lift);
+                            StudyEnd::Done { input, profile }
+                        }
+                        Err(e) => StudyEnd::Failed {
+                            input: Some(input),
+                            error: format!("profile solve: {e}"),
+                        },
+                    }
+                }
+            }
+        };
+        if store.end_study(id, &end).await? {
+            tracing::info!(study = id, state = ?end_name(&end), "study ended");
+        }
+    }
+    Ok(())
+}
+
+fn end_name(end: &StudyEnd) -> &'static str {
+    match end {
+        StudyEnd::Done { .. } => "done",
+        StudyEnd::Failed { .. } => "failed",
+        StudyEnd::Cancelled { .. } => "cancelled",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request(trace: Option<TraceSpecies>) -> StudyRequest {
+        StudyRequest {
+            lz: 12.0,
+            ca: 1.0,
+            fidelity: Fidelity::Draft,
+            ht: vec![0.1, 0.2],
+            trace,
+            grid: GridRequest::default(),
+            d_bar: 0.0,
+            priority: 0,
+        }
+    }
+
+    #[test]
+    fn default_grids_follow_the_channel() {
+        let g = StudyGrid::defaults(12.0);
+        assert_eq!(g.z0, vec![2.0, 3.0, 4.0, 5.0]);
+        assert_eq!(g.dy, vec![0.0, 1.0, 2.0]);
+        assert_eq!(g.dz, vec![0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
+        assert_eq!(
+            g.table_z(),
+            (1..=10).map(|k| 0.5 * k as f64).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            StudyGrid::defaults(17.73).z0,
+            (2..=8).map(f64::from).collect::<Vec<_>>()
+        );
+    }
+
+    /// Every planned job is one its scene accepts; the starts a pair's scene refuses are left out,
+    /// and a platelet study adds the three platelet pairs.
+    #[test]
+    fn plans_hold_only_valid_starts_and_the_pairs_the_trace_needs() {
+        let rbc = request(None).plan().unwrap();
+        let roles: Vec<&str> = rbc.sweeps.iter().map(|s| s.0).collect();
+        assert_eq!(roles, ["lift", "cc"]);
+        let cc = &rbc.sweeps[1].2;
+        assert!(!cc.is_empty() && cc.len() < 4 * 3 * 6, "{} jobs", cc.len());
+        for job in cc {
+            let run = crate::jobs::collision_run(job).expect("a cc job");
+            assert!(run.validate().is_ok(), "{job:?}");
+        }
+        let platelets = request(Some(TraceSpecies::Platelet)).plan().unwrap();
+        let roles: Vec<&str> = platelets.sweeps.iter().map(|s| s.0).collect();
+        assert_eq!(roles, ["lift", "cc", "cp", "pc", "pp"]);
+        // A platelet comes closer to the wall than a cell: more pp starts than cc.
+        assert!(platelets.sweeps[4].2.len() > cc.len());
+        assert_eq!(platelets.sweeps[1].2, *cc);
+    }
+
+    /// The demo's study (`hemoflux demo`, README): a lift and the three cc starts its grid allows.
+    #[test]
+    fn the_demo_study_plans_four_jobs() {
+        let demo =
+            StudyRequest::from_json(include_bytes!("../../examples/demo-study.json")).unwrap();
+        let plan = demo.plan().unwrap();
+        let jobs: Vec<usize> = plan.sweeps.iter().map(|s| s.2.len()).collect();
+        assert_eq!(jobs, [1, 3], "z0 = 3 with δz = 2 would start the near-wall cell (1.386 a from its centroid to its rim, edge-on) within 0.05 a of the wall");
+    }
+
+    #[test]
+    fn bad_studies_name_their_field() {
+        let with = |f: &dyn Fn(&mut StudyRequest)| {
+            let mut r = request(None);
+            f(&mut r);
+            r.plan().unwrap_err().field
+        };
+        assert_eq!(with(&|r| r.lz = -1.0), "lz");
+        assert_eq!(with(&|r| r.ca = f64::NAN), "ca");
+        assert_eq!(with(&|r| r.ht = vec![]), "ht");
+        assert_eq!(with(&|r| r.d_bar = -0.1), "d_bar");
+        assert_eq!(with(&|r| r.ht = vec![0.1, 1.5]), "ht[1]");
+        assert_eq!(
+            with(&|r| r.trace = Some(TraceSpecies::Sphere { diameter_um: 1.0 })),
+            "trace.species"
+        );
+        assert_eq!(
+            with(&|r| r.grid.dz = Some(Axis::List(vec![-1.0, 1.0]))),
+            "grid.dz[0]"
+        );
+        assert_eq!(
+            with(&|r| r.grid.dy = Some(Axis::List(vec![1.0, 0.0]))),
+            "grid.dy"
+        );
+        assert_eq!(
+            with(&|r| r.grid.lift_z0 = Some(Axis::List(vec![0.1]))),
+            "grid.lift_z0[0]"
+        );
+        assert_eq!(with(&|r| r.grid.z0 = Some(Axis::List(vec![0.2]))), "grid");
+        let unknown = StudyRequest::from_json(
+            br#"{"lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1], "grid": {"dq": [1]}}"#,
+        )
+        .unwrap_err();
+        assert!(unknown.field.starts_with("grid"), "{unknown:?}");
+    }
+
+    fn row(spec: Value, output: Value) -> ResultRow {
+        ResultRow {
+            job_id: "j".into(),
+            spec,
+            state: "done".into(),
+            output: Some(output),
+            worker: None,
+            cpu_seconds: None,
+            error: None,
+        }
+    }
+
+    fn collision(z0: f64, dz: f64, center: f64, wall: f64) -> ResultRow {
+        row(
+            json!({ "z0": z0, "dy": 0.0, "dz": dz }),
+            json!({
+                "z_final_near_center": z0, "z_final_near_wall": z0 - dz,
+                "delta_near_center": center, "delta_near_wall": -wall,
+            }),
+        )
+    }
+
+    /// The lift law comes from the lowest start with a fit; tables.cp takes the platelet's
+    /// displacement near the center from cp and near the wall from pc; |Δ| is tabulated.
+    #[test]
+    fn assembly_takes_each_table_from_its_sweeps() {
+        let mut r = request(Some(TraceSpecies::Platelet));
+        r.grid = GridRequest {
+            z0: Some(Axis::List(vec![3.0])),
+            dy: Some(Axis::List(vec![0.0])),
+            dz: Some(Axis::List(vec![1.0])),
+            ..GridRequest::default()
+        };
+        let plan = r.plan().unwrap();
+        let lift = vec![
+            row(json!({ "z0": 3.0 }), json!({ "xi": 0.2, "alpha": 1.0 })),
+            row(json!({ "z0": 2.0 }), json!({ "xi": 0.07, "alpha": 1.3 })),
+            row(json!({ "z0": 1.5 }), json!({ "xi": null, "alpha": null })),
+        ];
+        let results = vec![
+            ("lift".to_string(), lift),
+            ("cc".to_string(), vec![collision(3.0, 1.0, 0.1, 0.05)]),
+            ("cp".to_string(), vec![collision(3.0, 1.0, 0.3, 0.01)]),
+            ("pc".to_string(), vec![collision(3.0, 1.0, 0.02, 0.2)]),
+            ("pp".to_string(), vec![collision(3.0, 1.0, 0.04, 0.03)]),
+        ];
+        let (input, law) = assemble(&r, &plan.grid, &results).unwrap();
+        assert_eq!((law.xi, law.alpha, law.z0), (0.07, 1.3, 2.0));
+        let t = &input["tables"];
+        // z axis 0.5 … 3; the near-center body ended at 3, the near-wall one at 2.
+        assert_eq!(t["cp"]["z"].as_array().unwrap().len(), 6);
+        assert_eq!(t["cp"]["near_center"][5][0][0], 0.3);
+        assert_eq!(t["cp"]["near_wall"][3][0][0], 0.2);
+        assert_eq!(t["cc"]["near_wall"][0][0][0], 0.05);
+        assert_eq!(t["pp"]["near_center"][0][0][0], 0.04);
+        assert_eq!(input["trace"]["species"], "platelet");
+        TheoryInput::from_json(&input.to_string())
+            .unwrap()
+            .validate()
+            .unwrap();
+        let missing = assemble(&r, &plan.grid, &results[..3]).unwrap_err();
+        assert!(missing.starts_with("pc"), "{missing}");
+    }
+}

@@ -1,0 +1,248 @@
+//! The worker (`hemoflux-worker`, and `hemoflux worker` for the demo's child processes): leases jobs
+//! from a coordinator over HTTP, runs them with the same code as `hemoflux run`, heartbeats while a
+//! job runs, and reports the result with its provenance.
+//!
+//! SIGTERM (or Ctrl-C) lets the current job finish and be reported, then exits; an idle worker exits at
+//! once. Lost connections are retried with exponential backoff; a rejected token is fatal.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crate::jobs::{self, JobFailure};
+use crate::store::{now_ms, Lease, Provenance};
+use anyhow::{bail, Context};
+use reqwest::StatusCode;
+use serde_json::{json, Value};
+
+/// The worker's options.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WorkerArgs {
+    /// Coordinator URL.
+    #[arg(long, env = "HEMOFLUX_SERVER")]
+    pub server: String,
+    /// Bearer token, if the coordinator requires one.
+    #[arg(long, env = "HEMOFLUX_TOKEN")]
+    pub token: Option<String>,
+    /// Threads a job may use.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Exit after this many seconds without work (default: never).
+    #[arg(long)]
+    pub max_idle: Option<f64>,
+    /// Name reported with results (default: host and process id).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Directory for the single-cell lift trajectories that collision jobs subtract, shared by every
+    /// worker using it (default: memory only, per process).
+    #[arg(long, env = "HEMOFLUX_CACHE_DIR")]
+    pub cache_dir: Option<std::path::PathBuf>,
+}
+
+struct Client {
+    http: reqwest::Client,
+    base: String,
+    token: Option<String>,
+}
+
+impl Client {
+    async fn post(&self, path: &str, body: Value) -> reqwest::Result<reqwest::Response> {
+        let mut r = self.http.post(format!("{}{path}", self.base)).json(&body);
+        if let Some(t) = &self.token {
+            r = r.bearer_auth(t);
+        }
+        r.send().await
+    }
+}
+
+fn host_name() -> String {
+    std::env::var("HOSTNAME")
+        .ok()
+        .or_else(|| {
+            std::fs::read_to_string("/etc/hostname")
+                .ok()
+                .map(|s| s.trim().to_string())
+        })
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// CPU seconds of the calling thread (Linux), or `None`.
+fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// Runs a worker until it is stopped (SIGTERM, Ctrl-C) or idle for `max_idle`.
+///
+/// # Errors
+/// Bad options, a rejected token, or a result that could not be reported.
+pub fn main(cli: WorkerArgs) -> anyhow::Result<()> {
+    crate::init_logging();
+    if cli.threads == 0 {
+        bail!("threads: must be ≥ 1");
+    }
+    // The scenes' numerics use this many threads (their results do not depend on it).
+    hemoflux_core::set_threads(std::num::NonZeroUsize::new(cli.threads));
+    if let Some(dir) = &cli.cache_dir {
+        jobs::use_cache_dir(dir)
+            .map_err(|e| anyhow::anyhow!("cache_dir: {}: {e}", dir.display()))?;
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(run(cli))
+}
+
+async fn run(cli: WorkerArgs) -> anyhow::Result<()> {
+    let host = host_name();
+    let name = cli
+        .name
+        .clone()
+        .unwrap_or_else(|| format!("{host}-{}", std::process::id()));
+    let client = Arc::new(Client {
+        http: reqwest::Client::new(),
+        base: cli.server.trim_end_matches('/').to_string(),
+        token: cli.token.clone(),
+    });
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        tokio::spawn(async move {
+            let mut term =
+                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+                    .expect("SIGTERM handler");
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = tokio::signal::ctrl_c() => {}
+            }
+            stop.store(true, Ordering::SeqCst);
+        });
+    }
+    let mut backoff = Duration::from_millis(100);
+    let mut idle_since = Instant::now();
+    tracing::info!(worker = %name, server = %client.base, "worker started");
+    while !stop.load(Ordering::SeqCst) {
+        let resp = match client
+            .post("/v1/worker/lease", json!({ "worker": name, "host": host }))
+            .await
+        {
+            Ok(r) => r,
+            Err(e) => {
+                tracing::warn!(error = %e, "coordinator unreachable; retrying in {backoff:?}");
+                if cli
+                    .max_idle
+                    .is_some_and(|m| idle_since.elapsed().as_secs_f64() > m)
+                {
+                    break;
+                }
+                tokio::time::sleep(backoff).await;
+                backoff = (backoff * 2).min(Duration::from_secs(5));
+                continue;
+            }
+        };
+        backoff = Duration::from_millis(100);
+        match resp.status() {
+            StatusCode::NO_CONTENT => {
+                if cli
+                    .max_idle
+                    .is_some_and(|m| idle_since.elapsed().as_secs_f64() > m)
+                {
+                    tracing::info!("idle for {:?}; exiting", idle_since.elapsed());
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+            StatusCode::OK => {
+                let lease: Lease = resp.json().await.context("reading the lease")?;
+                run_one(&client, &name, &host, lease).await?;
+                idle_since = Instant::now();
+            }
+            StatusCode::UNAUTHORIZED => bail!("the coordinator rejected the token"),
+            other => {
+                tracing::warn!(status = %other, "unexpected answer to a lease request");
+                tokio::time::sleep(backoff).await;
+            }
+        }
+    }
+    tracing::info!("worker stopped");
+    Ok(())
+}
+
+async fn run_one(client: &Arc<Client>, name: &str, host: &str, lease: Lease) -> anyhow::Result<()> {
+    tracing::info!(job = %lease.job_id, attempt = lease.attempt, "running");
+    let started_ms = now_ms();
+    let spec = lease.spec.clone();
+    let job = tokio::task::spawn_blocking(move || {
+        let cpu0 = thread_cpu_seconds();
+        let t0 = Instant::now();
+        let out = jobs::execute(&spec);
+        let cpu = match (cpu0, thread_cpu_seconds()) {
+            (Some(a), Some(b)) => b - a,
+            _ => t0.elapsed().as_secs_f64(),
+        };
+        (out, cpu)
+    });
+    // Heartbeat at a third of the lease while the job runs.
+    let beat = {
+        let client = client.clone();
+        let (job_id, token) = (lease.job_id.clone(), lease.lease_token.clone());
+        let period = Duration::from_millis((lease.lease_ms / 3).max(50) as u64);
+        tokio::spawn(async move {
+            loop {
+                tokio::time::sleep(period).await;
+                match client
+                    .post(
+                        "/v1/worker/heartbeat",
+                        json!({ "job_id": job_id, "lease_token": token }),
+                    )
+                    .await
+                {
+                    Ok(r) if r.status() == StatusCode::CONFLICT => {
+                        tracing::warn!("lease lost; the result will be offered late")
+                    }
+                    Ok(_) => {}
+                    Err(e) => tracing::warn!(error = %e, "heartbeat failed"),
+                }
+            }
+        })
+    };
+    let (outcome, cpu_seconds) = job.await.context("the job thread panicked")?;
+    beat.abort();
+    let ended_ms = now_ms();
+    let (path, body) = match outcome {
+        Ok(output) => (
+            "/v1/worker/complete",
+            json!({
+                "job_id": lease.job_id,
+                "lease_token": lease.lease_token,
+                "output": output,
+                "provenance": Provenance { worker: name.into(), host: host.into(), started_ms, ended_ms, cpu_seconds },
+            }),
+        ),
+        Err(JobFailure { retryable, message }) => (
+            "/v1/worker/fail",
+            json!({ "job_id": lease.job_id, "lease_token": lease.lease_token, "message": message, "retryable": retryable }),
+        ),
+    };
+    // Report, retrying while the coordinator is unreachable.
+    let mut backoff = Duration::from_millis(100);
+    for _ in 0..30 {
+        match client.post(path, body.clone()).await {
+            Ok(r) => {
+                tracing::info!(job = %lease.job_id, status = %r.status(), "reported");
+                return Ok(());
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "report failed; retrying in {backoff:?}");
+                tokio::time::sleep(backoff).await;
+                backoff = (backoff * 2).min(Duration::from_secs(5));
+            }
+        }
+    }
+    bail!("could not report job {} to the coordinator", lease.job_id)
+}
