@@ -804,6 +804,21 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
         assert!(text("svg").await.starts_with("<svg"));
         let input = get(&url, &format!("/v1/studies/{id}/input")).await;
         assert_eq!(input["lift"]["kind"], "power_law", "{input}");
+        // The stored collisions as a table: here exactly the study's.
+        let cached = get(
+            &url,
+            "/v1/tables/cc?lz=12&ca=1&fidelity=draft&dx=4&dx_end=4",
+        )
+        .await;
+        assert_eq!(cached["table"], input["tables"]["cc"], "{cached}");
+        let none = reqwest::get(format!("{url}/v1/tables/cc?lz=12&ca=1&fidelity=draft"))
+            .await
+            .unwrap();
+        assert_eq!(none.status().as_u16(), 404, "nothing stored at dx = 8");
+        let bad = reqwest::get(format!("{url}/v1/tables/cs?lz=12&ca=1&fidelity=draft"))
+            .await
+            .unwrap();
+        assert_eq!(bad.status().as_u16(), 422);
 
         // Another restart does not solve it again.
         drop(c2);

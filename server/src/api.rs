@@ -84,6 +84,7 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/openapi.json", get(openapi))
         .route("/v1/sweeps/{id}", get(sweep_status))
         .route("/v1/sweeps/{id}/results", get(sweep_results))
+        .route("/v1/tables/{pair}", get(cached_table))
         .route("/v1/studies/{id}", get(study_status))
         .route("/v1/studies/{id}/profile", get(study_profile))
         .route("/v1/studies/{id}/input", get(study_input))
@@ -321,6 +322,99 @@ async fn study_input(
             row.id, row.state
         ))
     })
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TableQuery {
+    lz: f64,
+    ca: f64,
+    fidelity: crate::jobs::Fidelity,
+    dx: Option<f64>,
+    dx_end: Option<f64>,
+}
+
+/// `GET /v1/tables/{pair}?lz=&ca=&fidelity=[&dx=][&dx_end=]`: the Δ table of the stored collisions
+/// of that pair in that channel (docs/api.md "Tables").
+async fn cached_table(
+    State(s): State<AppState>,
+    Path(pair): Path<String>,
+    query: Result<Query<TableQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let Query(q) = query.map_err(|e| {
+        let text = e.body_text();
+        // "missing field `fidelity`", "unknown field `x`": name it; else the query as a whole.
+        let field = text
+            .split('`')
+            .nth(1)
+            .filter(|f| !f.is_empty())
+            .unwrap_or("query")
+            .to_string();
+        ApiError::BadRequest(FieldError::new(field, text))
+    })?;
+    let parts: &[&str] = match pair.as_str() {
+        "cc" => &["cc"],
+        "pp" => &["pp"],
+        "cp" => &["cp", "pc"],
+        other => {
+            return Err(ApiError::BadRequest(FieldError::new(
+                "pair",
+                format!("expected cc, cp or pp, got {other}"),
+            )))
+        }
+    };
+    for (field, v) in [("lz", q.lz), ("ca", q.ca)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(ApiError::BadRequest(FieldError::new(
+                field,
+                format!("must be a finite number > 0, got {v}"),
+            )));
+        }
+    }
+    let dx = q.dx.unwrap_or(crate::jobs::DEFAULT_DX);
+    let fidelity = serde_json::to_value(q.fidelity).map_err(anyhow::Error::from)?;
+    let same = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+        (None, None) => true,
+        _ => false,
+    };
+    let mut sets = Vec::with_capacity(parts.len());
+    for part in parts {
+        let rows: Vec<_> = s
+            .store
+            .collision_results(part, fidelity.as_str().unwrap_or_default())
+            .await?
+            .into_iter()
+            .filter(|r| {
+                let f = |k: &str| r.spec.get(k).and_then(Value::as_f64);
+                same(f("lz"), Some(q.lz))
+                    && same(f("ca"), Some(q.ca))
+                    && same(f("dx"), Some(dx))
+                    && same(f("dx_end"), q.dx_end)
+            })
+            .collect();
+        if rows.is_empty() {
+            return Err(ApiError::NotFound(format!(
+                "stored {part} collisions at lz = {}, ca = {}, fidelity {}, dx = {dx}",
+                q.lz,
+                q.ca,
+                fidelity.as_str().unwrap_or_default()
+            )));
+        }
+        sets.push(rows);
+    }
+    let table = studies::cached_table(q.lz, &sets[0], sets.get(1).map(Vec::as_slice))
+        .map_err(|e| anyhow::anyhow!("assembling the {pair} table: {e}"))?;
+    Ok(Json(json!({
+        "pair": pair,
+        "lz": q.lz,
+        "ca": q.ca,
+        "fidelity": q.fidelity,
+        "dx": dx,
+        "dx_end": q.dx_end,
+        "results": sets.iter().map(Vec::len).collect::<Vec<_>>(),
+        "table": table,
+    })))
 }
 
 async fn cancel_sweep(

@@ -704,6 +704,41 @@ impl Store {
             .collect()
     }
 
+    /// The done collision jobs of this solver version with `pair` and `fidelity`, with their results;
+    /// the caller picks the channel and the other parameters from the specs.
+    pub async fn collision_results(
+        &self,
+        pair: &str,
+        fidelity: &str,
+    ) -> anyhow::Result<Vec<ResultRow>> {
+        let rows = sqlx::query(
+            "SELECT j.id, j.spec, j.state, r.output, r.worker, r.cpu_seconds
+             FROM jobs j JOIN results r ON r.job_id = j.id
+             WHERE j.kind = 'collision' AND j.state = 'done' AND r.solver_version = ?
+               AND json_extract(j.spec, '$.pair') = ? AND json_extract(j.spec, '$.fidelity') = ?
+             ORDER BY j.id",
+        )
+        .bind(SOLVER_VERSION)
+        .bind(pair)
+        .bind(fidelity)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.into_iter()
+            .map(|r| {
+                let output: String = r.get(3);
+                Ok(ResultRow {
+                    job_id: r.get(0),
+                    spec: serde_json::from_str(&r.get::<String, _>(1))?,
+                    state: r.get(2),
+                    output: Some(serde_json::from_str(&output)?),
+                    worker: r.get(4),
+                    cpu_seconds: r.get(5),
+                    error: None,
+                })
+            })
+            .collect()
+    }
+
     /// Cancels the sweep's queued jobs that no other live sweep needs.
     pub async fn cancel_sweep(&self, id: i64) -> anyhow::Result<u64> {
         let now = now_ms();

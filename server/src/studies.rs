@@ -128,12 +128,60 @@ impl StudyGrid {
         }
     }
 
-    /// The table's `z` axis: 0.5 to the highest start in steps of 0.5.
+    /// The table's `z` axis: [`table_z`] of the starts.
     pub fn table_z(&self) -> Vec<f64> {
-        let top = self.z0.iter().copied().fold(0.5, f64::max);
-        let n = (top / 0.5 + 1e-9).floor() as usize;
-        (1..=n.max(1)).map(|k| 0.5 * k as f64).collect()
+        table_z(&self.z0)
     }
+}
+
+/// A table's `z` axis for collisions started at `z0`: 0.5 to the highest start in steps of 0.5.
+pub fn table_z(z0: &[f64]) -> Vec<f64> {
+    let top = z0.iter().copied().fold(0.5, f64::max);
+    let n = (top / 0.5 + 1e-9).floor() as usize;
+    (1..=n.max(1)).map(|k| 0.5 * k as f64).collect()
+}
+
+/// The sorted distinct values of `v` (within 1e-9 relative).
+fn distinct(mut v: Vec<f64>) -> Vec<f64> {
+    v.sort_by(f64::total_cmp);
+    v.dedup_by(|a, b| (*a - *b).abs() <= 1e-9 * b.abs().max(1.0));
+    v
+}
+
+/// A Δ table from whatever collisions are stored (`GET /v1/tables/{pair}`): the axes are the distinct
+/// separations of the results, `z` [`table_z`] of their starts. For the theory's cp table pass the cp
+/// results as `rows` and the pc results as `near_wall_rows` (module documentation).
+///
+/// # Errors
+/// No results, or a result without the numbers the table needs.
+pub fn cached_table(
+    lz: f64,
+    rows: &[ResultRow],
+    near_wall_rows: Option<&[ResultRow]>,
+) -> Result<hemoflux_core::theory::table::DeltaTable, String> {
+    let center = outcomes(rows)?;
+    let wall = match near_wall_rows {
+        Some(r) => outcomes(r)?,
+        None => center.clone(),
+    };
+    if center.is_empty() || wall.is_empty() {
+        return Err("no results".into());
+    }
+    let all = || center.iter().chain(&wall);
+    let dy = distinct(all().map(|o| o.dy).collect());
+    let dz = distinct(all().map(|o| o.dz).collect());
+    let starts: Vec<f64> = rows
+        .iter()
+        .chain(near_wall_rows.unwrap_or_default())
+        .filter_map(|r| r.spec.get("z0").and_then(Value::as_f64))
+        .collect();
+    let z = table_z(&starts);
+    let near_center = regrid(lz, &z, &dy, &dz, &center);
+    let near_wall = regrid(lz, &z, &dy, &dz, &wall);
+    Ok(hemoflux_core::theory::table::DeltaTable {
+        near_wall: near_wall.near_wall,
+        ..near_center
+    })
 }
 
 /// A study's roles: the lift, and the pairs whose tables it needs.
