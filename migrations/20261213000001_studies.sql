@@ -13,11 +13,11 @@ CREATE TABLE studies (
     ended_ms   INTEGER
 );
 
--- The sweeps of a study and the part each plays (lift, cc, cp, pc, pp).
+-- The sweeps of a study and the part each plays (lift, cc, cp, pc, pp, cs, sc).
 CREATE TABLE study_sweeps (
     study_id INTEGER NOT NULL REFERENCES studies (id),
     sweep_id INTEGER NOT NULL REFERENCES sweeps (id),
-    role     TEXT NOT NULL CHECK (role IN ('lift', 'cc', 'cp', 'pc', 'pp')),
+    role     TEXT NOT NULL CHECK (role IN ('lift', 'cc', 'cp', 'pc', 'pp', 'cs', 'sc')),
     PRIMARY KEY (study_id, sweep_id)
 );
 CREATE INDEX studies_state ON studies (state);

@@ -191,6 +191,38 @@ fn a_coarse_cell_platelet_collision_displaces_the_platelet_and_hardly_the_cell()
     assert!(dc > 0.02 && dw.abs() < 0.2 * dc, "Δ {dc} {dw}");
 }
 
+/// A 1 µm rigid sphere near the center passes a red blood cell nearer the wall, coarse (level 1,
+/// wall spacing 1): like the platelet, the sphere is displaced and the cell hardly; a lone sphere does
+/// not lift.
+#[test]
+fn a_coarse_cell_sphere_collision_displaces_the_sphere_and_hardly_the_cell() {
+    let o = run(
+        "run collision --pair cs --sphere-diameter-um 1 --lz 12 --ca 1 --z0 4.5 --dy 0 --dz 2.5 --dx 4 --dx-end 4 --fidelity draft --level 1 --wall-spacing 1 --json",
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}: {}", v[k]));
+    let (dc, dw) = (f("delta_near_center"), f("delta_near_wall"));
+    eprintln!(
+        "cs: Δ {dc:.4} (sphere) / {dw:.4} (cell), z {:.4} / {:.4} (alone {:.4} / {:.4}), {} steps, gap {:.3}",
+        f("z_final_near_center"), f("z_final_near_wall"), f("z_lift_near_center"),
+        f("z_lift_near_wall"), v["steps"], f("min_gap")
+    );
+    assert_eq!(v["pair"], "cs");
+    assert!(
+        v["trajectory"].as_array().unwrap().last().unwrap()["separation"]
+            .as_f64()
+            .unwrap()
+            >= 4.0
+    );
+    assert!(f("area_drift") < 5e-3);
+    assert!(
+        (f("z_lift_near_center") - 4.5).abs() < 1e-2,
+        "a lone sphere does not lift"
+    );
+    assert!(dc > 0.02 && dw.abs() < 0.2 * dc, "Δ {dc} {dw}");
+}
+
 #[test]
 fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_cutoff() {
     let dir = std::env::temp_dir().join(format!("hemoflux-collision-bad-{}", std::process::id()));
@@ -209,6 +241,15 @@ fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_c
         ("--pair cp --z0 0.5 --dy 0 --dz 0.1", "z0"),
         ("--pair cp --z0 2.5 --dy 0 --dz 1.5", "dz"),
         ("--pair pc --z0 4 --dy 0 --dz 3.5", "dz"),
+        (
+            "--pair cs --z0 4 --dy 0 --dz 1 --sphere-diameter-um 0.3",
+            "sphere_radius",
+        ),
+        (
+            "--pair cs --z0 4 --dy 0 --dz 1 --sphere-diameter-um 6",
+            "sphere_radius",
+        ),
+        ("--pair sc --z0 4 --dy 0 --dz 3.8", "dz"),
     ] {
         let o = run(&format!(
             "run collision {base} {args} --out {}",

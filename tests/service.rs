@@ -234,8 +234,7 @@ fn two_workers_run_real_lift_jobs_with_the_results_of_hemoflux_run_lift() {
 /// Collision jobs run the real cell–cell scene in a worker: a quick draft pair (δz = 2.5, δx = 4) by
 /// a single-threaded worker gives bitwise the displacements, heights and step count of
 /// `hemoflux run collision` on every core and keeps the two lone lifts in its cache directory; a pp
-/// sweep is checked by the platelet's rules; a cs job fails as not available, naming why in its
-/// result.
+/// sweep is checked by the platelet's rules, a cs sweep by the sphere's size.
 #[test]
 fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision() {
     let dir = scratch("collision-jobs");
@@ -266,13 +265,14 @@ fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision(
         .await;
         assert_eq!(status, 422, "{refused}");
         assert_eq!(refused["field"], "z0[1]", "{refused}");
-        let (_, cs) = post(
+        let (status, refused) = post(
             &url,
             "/v1/sweeps",
-            &json!({"kind": "collision", "pair": "cs", "sphere_diameter_um": 1, "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4, "fidelity": "draft"}),
+            &json!({"kind": "collision", "pair": "cs", "sphere_diameter_um": 0.1, "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4, "fidelity": "draft"}),
         )
         .await;
-        let cs = cs["id"].as_i64().unwrap();
+        assert_eq!(status, 422, "{refused}");
+        assert_eq!(refused["field"], "sphere_diameter_um", "{refused}");
         let cache = dir.join("lifts");
         let cache_arg = cache.display().to_string();
         let _w = worker(&url, "w1", &["--max-idle", "5", "--cache-dir", &cache_arg]);
@@ -280,14 +280,6 @@ fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision(
         assert_eq!(status["counts"]["done"], 1, "{status}");
         let stored = std::fs::read_dir(&cache).unwrap().count();
         assert_eq!(stored, 2, "the worker kept both lone lifts on disk");
-        let failed = wait_for(&url, cs, 60.0, |v| v["complete"] == true).await;
-        assert_eq!(failed["counts"]["failed"], 1, "{failed}");
-        let rows = get(&url, &format!("/v1/sweeps/{cs}/results")).await;
-        let error = rows["results"][0]["error"].as_str().unwrap_or_default();
-        assert!(
-            error.contains("not available"),
-            "the cs job names why it failed: {rows}"
-        );
         let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
         let r = &results["results"][0];
         let out = Command::new(hemoflux_bin())
@@ -723,8 +715,8 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
             (with("lz", json!(-12)), "lz"),
             (with("d_bar", json!(-1)), "d_bar"),
             (
-                with("trace", json!({"species": "sphere", "diameter_um": 1})),
-                "trace.species",
+                with("trace", json!({"species": "sphere", "diameter_um": 0.2})),
+                "trace.diameter_um",
             ),
             (with("trace", json!({"species": "blood"})), "trace"),
             (with("grid.dz", json!([-1])), "grid.dz[0]"),

@@ -332,6 +332,7 @@ struct TableQuery {
     fidelity: crate::jobs::Fidelity,
     dx: Option<f64>,
     dx_end: Option<f64>,
+    sphere_diameter_um: Option<f64>,
 }
 
 /// `GET /v1/tables/{pair}?lz=&ca=&fidelity=[&dx=][&dx_end=]`: the Δ table of the stored collisions
@@ -356,13 +357,29 @@ async fn cached_table(
         "cc" => &["cc"],
         "pp" => &["pp"],
         "cp" => &["cp", "pc"],
+        "cs" => &["cs", "sc"],
         other => {
             return Err(ApiError::BadRequest(FieldError::new(
                 "pair",
-                format!("expected cc, cp or pp, got {other}"),
+                format!("expected cc, cp, cs or pp, got {other}"),
             )))
         }
     };
+    match (pair.as_str(), q.sphere_diameter_um) {
+        ("cs", None) => {
+            return Err(ApiError::BadRequest(FieldError::new(
+                "sphere_diameter_um",
+                "required with pair cs",
+            )))
+        }
+        ("cs", Some(_)) | (_, None) => {}
+        (_, Some(_)) => {
+            return Err(ApiError::BadRequest(FieldError::new(
+                "sphere_diameter_um",
+                "only with pair cs",
+            )))
+        }
+    }
     for (field, v) in [("lz", q.lz), ("ca", q.ca)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(ApiError::BadRequest(FieldError::new(
@@ -391,6 +408,7 @@ async fn cached_table(
                     && same(f("ca"), Some(q.ca))
                     && same(f("dx"), Some(dx))
                     && same(f("dx_end"), q.dx_end)
+                    && same(f("sphere_diameter_um"), q.sphere_diameter_um)
             })
             .collect();
         if rows.is_empty() {

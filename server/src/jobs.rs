@@ -28,8 +28,10 @@ pub enum Pair {
     Pc,
     /// Two platelets.
     Pp,
-    /// An RBC and a rigid sphere (`sphere_diameter_um`).
+    /// A rigid sphere (`sphere_diameter_um`) near the center and an RBC nearer the wall.
     Cs,
+    /// An RBC near the center and a rigid sphere nearer the wall (the reverse of `cs`).
+    Sc,
 }
 
 /// Fidelity tier of a simulation job.
@@ -322,6 +324,7 @@ fn half_extents(pair: Pair, sphere_diameter_um: Option<f64>) -> ([f64; 3], [f64;
         Pair::Pc => (rbc, platelet),
         Pair::Pp => (platelet, platelet),
         Pair::Cs => (sphere, rbc),
+        Pair::Sc => (rbc, sphere),
     }
 }
 
@@ -470,15 +473,18 @@ impl SweepRequest {
                     ));
                 }
                 match (pair, sphere_diameter_um) {
-                    (Pair::Cs, Some(d)) => positive("sphere_diameter_um", *d)?,
-                    (Pair::Cs, None) => {
+                    (Pair::Cs | Pair::Sc, Some(d)) => positive("sphere_diameter_um", *d)?,
+                    (Pair::Cs | Pair::Sc, None) => {
                         return Err(FieldError::new(
                             "sphere_diameter_um",
-                            "required with pair cs",
+                            "required with pairs cs and sc",
                         ))
                     }
                     (_, Some(_)) => {
-                        return Err(FieldError::new("sphere_diameter_um", "only with pair cs"))
+                        return Err(FieldError::new(
+                            "sphere_diameter_um",
+                            "only with pairs cs and sc",
+                        ))
                     }
                     (_, None) => {}
                 }
@@ -524,7 +530,7 @@ impl SweepRequest {
                 }
                 {
                     // The scene's own rules, which are separable: Ca alone, δy alone, (z0, δz)
-                    // together (none for a pair this build does not run: no scene to ask).
+                    // together.
                     let probe = |i: usize, k: usize, y: usize, j: usize| {
                         let spec = JobSpec::Collision {
                             pair: *pair,
@@ -535,7 +541,7 @@ impl SweepRequest {
                             dz: dzs[j],
                             dx: *dx,
                             dx_end: *dx_end,
-                            sphere_diameter_um: None,
+                            sphere_diameter_um: *sphere_diameter_um,
                             fidelity: *fidelity,
                         };
                         let Some(Err(hemoflux_core::scene::collision::CollisionError::Input {
@@ -550,6 +556,7 @@ impl SweepRequest {
                             "z0" => format!("z0[{k}]"),
                             "dy" => format!("dy[{y}]"),
                             "dz" => format!("dz[{j}]"),
+                            "sphere_radius" => "sphere_diameter_um".to_string(),
                             other => other.to_string(),
                         };
                         Err(FieldError::new(path, reason))
@@ -611,7 +618,7 @@ pub fn lift_run(spec: &JobSpec) -> Option<hemoflux_core::scene::lift::LiftRun> {
     Some(run)
 }
 
-/// The scene of a collision job whose pair this build runs (`None` otherwise).
+/// The scene of a collision job (`None` for other kinds).
 pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::CollisionRun> {
     use hemoflux_core::scene::collision::{CollisionRun, Pair as Bodies};
     let JobSpec::Collision {
@@ -623,8 +630,8 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         dz,
         dx,
         dx_end,
+        sphere_diameter_um,
         fidelity,
-        ..
     } = spec
     else {
         return None;
@@ -634,12 +641,17 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         Pair::Pp => Bodies::Pp,
         Pair::Cp => Bodies::Cp,
         Pair::Pc => Bodies::Pc,
-        Pair::Cs => return None,
+        Pair::Cs => Bodies::Cs,
+        Pair::Sc => Bodies::Sc,
     };
+    let defaults = CollisionRun::new(bodies, *lz, *ca, *z0, *dy, *dz, tier_of(*fidelity));
     Some(CollisionRun {
         dx: *dx,
         dx_end: *dx_end,
-        ..CollisionRun::new(bodies, *lz, *ca, *z0, *dy, *dz, tier_of(*fidelity))
+        sphere_radius: sphere_diameter_um.map_or(defaults.sphere_radius, |d| {
+            0.5 * d / hemoflux_core::theory::input::defaults::A_UM
+        }),
+        ..defaults
     })
 }
 
@@ -739,14 +751,7 @@ pub fn execute(spec: &JobSpec) -> Result<Value, JobFailure> {
         }
         JobSpec::Collision { .. } => {
             use hemoflux_core::scene::collision::CollisionError;
-            let Some(run) = collision_run(spec) else {
-                return Err(JobFailure {
-                    retryable: false,
-                    message:
-                        "the cs collision scene (a cell and a sphere) is not available in this build of hemoflux"
-                            .into(),
-                });
-            };
+            let run = collision_run(spec).expect("a collision spec");
             let report = run
                 .run(walls(), LIFTS.get_or_init(Default::default))
                 .map_err(|e| JobFailure {

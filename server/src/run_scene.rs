@@ -192,10 +192,15 @@ pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Fa
     Ok(())
 }
 
+/// A sphere's radius in a from its diameter in µm.
+fn sphere_radius(diameter_um: f64) -> f64 {
+    0.5 * diameter_um / hemoflux_core::theory::input::defaults::A_UM
+}
+
 /// The scene inputs of `hemoflux run collision`.
 #[derive(Debug, clap::Args)]
 pub(crate) struct CollisionArgs {
-    /// The bodies, near-center first: cc (two red blood cells), pp (two rigid platelets; --ca plays no part), cp (a platelet near the center, a cell nearer the wall) or pc (the reverse).
+    /// The bodies, near-center first: cc (two red blood cells), pp (two rigid platelets; --ca plays no part), cp (a platelet near the center, a cell nearer the wall), pc (the reverse), cs (a rigid sphere near the center, a cell nearer the wall) or sc (the reverse).
     #[arg(long)]
     pair: String,
     /// Channel height L_z, in a.
@@ -228,6 +233,9 @@ pub(crate) struct CollisionArgs {
     /// Contact repulsion range, in shortest rest edges of the mesh.
     #[arg(long, default_value_t = hemoflux_core::scene::collision::DEFAULT_REPULSION_RANGE)]
     repulsion_range: f64,
+    /// The sphere's diameter in µm (pairs cs and sc; 0.85 to 5.6).
+    #[arg(long, default_value_t = 1.0)]
+    sphere_diameter_um: f64,
     /// Directory keeping the single-cell lift trajectories subtracted, for the next run to reuse.
     #[arg(long)]
     cache_dir: Option<std::path::PathBuf>,
@@ -248,6 +256,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         cutoff: a.cutoff,
         repulsion_strength: a.repulsion_strength,
         repulsion_range: a.repulsion_range,
+        sphere_radius: sphere_radius(a.sphere_diameter_um),
         tier,
         ..CollisionRun::new(pair, a.lz, a.ca, a.z0, a.dy, a.dz, fidelity)
     };
@@ -309,7 +318,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
 /// The inputs of `hemoflux run table`.
 #[derive(Debug, clap::Args)]
 pub(crate) struct TableArgs {
-    /// The bodies, near-center first: cc (two red blood cells), pp (two rigid platelets; --ca plays no part), cp (a platelet near the center, a cell nearer the wall) or pc (the reverse).
+    /// The bodies, near-center first: cc (two red blood cells), pp (two rigid platelets; --ca plays no part), cp (a platelet near the center, a cell nearer the wall), pc (the reverse), cs (a rigid sphere near the center, a cell nearer the wall) or sc (the reverse).
     #[arg(long)]
     pair: String,
     /// Channel height L_z, in a.
@@ -336,6 +345,9 @@ pub(crate) struct TableArgs {
     /// Separation after passing at which each run stops, in a (default 14).
     #[arg(long)]
     dx_end: Option<f64>,
+    /// The sphere's diameter in µm (pairs cs and sc; 0.85 to 5.6).
+    #[arg(long, default_value_t = 1.0)]
+    sphere_diameter_um: f64,
     /// Directory keeping the single-cell lift trajectories, for the next table to reuse.
     #[arg(long)]
     cache_dir: Option<std::path::PathBuf>,
@@ -366,6 +378,7 @@ pub(crate) fn table(
         z: a.z,
         dx: a.dx,
         dx_end: a.dx_end,
+        sphere_radius: Some(sphere_radius(a.sphere_diameter_um)),
     };
     let input = |e: &TableError| {
         matches!(

@@ -4,13 +4,13 @@
 //! of them is done the coordinator assembles the theory's input from their results and solves the
 //! profiles, once.
 //!
-//! Assembly (seed §II.D, §III.B):
+//! Assembly (seed §II.D, §III.B, §IV.C):
 //! - the lift law is the power-law fit ξ γ̇0/z^α of the lift run from the lowest start that
 //!   produced a fit;
 //! - each table is [`hemoflux_core::scene::table::regrid`] of the collisions on the axes `z` (0.5 to
 //!   the highest start in steps of 0.5), `dy`, `dz` of the grid; tables.cp takes its `near_center`
 //!   (the platelet near the center) from the cp sweep and its `near_wall` (the platelet near the
-//!   wall) from the pc sweep. A grid that stops short of the cutoff R leaves Δ held at its last
+//!   wall) from the pc sweep, and for spheres from the cs and sc sweeps likewise. A grid that stops short of the cutoff R leaves Δ held at its last
 //!   separation out to R, the theory's rule for every table (docs/theory-input.md).
 //!
 //! Grids: a start (z0, δz) whose near-wall body would begin closer to the wall than its scene allows
@@ -33,7 +33,8 @@ use crate::store::{ResultRow, Store, StudyEnd, SweepCounts};
 pub enum TraceSpecies {
     /// Platelets (2.8 × 0.7 µm): adds the cp, pc and pp sweeps.
     Platelet,
-    /// Rigid spheres: needs the cs scene, which this build does not run.
+    /// Rigid spheres: adds the cs and sc sweeps (a sphere of this diameter near the center or near
+    /// the wall, beside a cell).
     Sphere {
         /// Diameter in µm.
         diameter_um: f64,
@@ -185,7 +186,7 @@ pub fn cached_table(
 }
 
 /// A study's roles: the lift, and the pairs whose tables it needs.
-pub const ROLES: [&str; 5] = ["lift", "cc", "cp", "pc", "pp"];
+pub const ROLES: [&str; 7] = ["lift", "cc", "cp", "pc", "pp", "cs", "sc"];
 
 /// What a validated study submits.
 #[derive(Debug, Clone)]
@@ -237,11 +238,19 @@ impl StudyRequest {
         if self.ht.len() > 16 {
             return Err(FieldError::new("ht", "at most 16 hematocrits"));
         }
-        if let Some(TraceSpecies::Sphere { .. }) = self.trace {
-            return Err(FieldError::new(
-                "trace.species",
-                "sphere studies need the cs collision scene (a cell and a sphere), which is not available in this build of hemoflux",
-            ));
+        if let Some(TraceSpecies::Sphere { diameter_um }) = self.trace {
+            // The collision scene's range of sphere sizes.
+            let (r_min, r_max) = hemoflux_core::scene::collision::SPHERE_RADIUS_RANGE;
+            let a = hemoflux_core::theory::input::defaults::A_UM;
+            let (d_min, d_max) = (2.0 * r_min * a, 2.0 * r_max * a);
+            if !(diameter_um.is_finite() && (d_min..=d_max).contains(&diameter_um)) {
+                return Err(FieldError::new(
+                    "trace.diameter_um",
+                    format!(
+                        "must lie in [{d_min:.3}, {d_max:.3}] µm (the spheres the cell–sphere scene resolves), got {diameter_um}"
+                    ),
+                ));
+            }
         }
         let d = StudyGrid::defaults(self.lz);
         let g = &self.grid;
@@ -300,7 +309,10 @@ impl StudyRequest {
                 ("pc", Pair::Pc),
                 ("pp", Pair::Pp),
             ],
-            _ => &[("cc", Pair::Cc)],
+            Some(TraceSpecies::Sphere { .. }) => {
+                &[("cc", Pair::Cc), ("cs", Pair::Cs), ("sc", Pair::Sc)]
+            }
+            None => &[("cc", Pair::Cc)],
         };
         let mut total = sweeps[0].2.len();
         for &(role, pair) in pairs {
@@ -377,7 +389,12 @@ impl StudyRequest {
             dz: Axis::List(dz),
             dx: grid.dx,
             dx_end: grid.dx_end,
-            sphere_diameter_um: None,
+            sphere_diameter_um: match (pair, &self.trace) {
+                (Pair::Cs | Pair::Sc, Some(TraceSpecies::Sphere { diameter_um })) => {
+                    Some(*diameter_um)
+                }
+                _ => None,
+            },
             fidelity: self.fidelity,
             priority: self.priority,
         }
@@ -472,16 +489,27 @@ pub fn assemble(
     };
     let mut tables = serde_json::Map::new();
     tables.insert("cc".into(), json!(table("cc")?));
+    // The trace's table: its displacement near the center from one sweep, near the wall from the
+    // reverse one.
+    let combined = |center: &str, wall: &str| -> Result<Value, String> {
+        let (c, w) = (table(center)?, table(wall)?);
+        Ok(json!(hemoflux_core::theory::table::DeltaTable {
+            near_wall: w.near_wall,
+            ..c
+        }))
+    };
     let mut trace = Value::Null;
-    if let Some(TraceSpecies::Platelet) = request.trace {
-        let (cp, pc) = (table("cp")?, table("pc")?);
-        let combined = hemoflux_core::theory::table::DeltaTable {
-            near_wall: pc.near_wall,
-            ..cp
-        };
-        tables.insert("cp".into(), json!(combined));
-        tables.insert("pp".into(), json!(table("pp")?));
-        trace = json!({ "species": "platelet" });
+    match request.trace {
+        Some(TraceSpecies::Platelet) => {
+            tables.insert("cp".into(), combined("cp", "pc")?);
+            tables.insert("pp".into(), json!(table("pp")?));
+            trace = json!({ "species": "platelet" });
+        }
+        Some(TraceSpecies::Sphere { diameter_um }) => {
+            tables.insert("cp".into(), combined("cs", "sc")?);
+            trace = json!({ "species": "sphere", "diameter_um": diameter_um });
+        }
+        None => {}
     }
     let mut input = json!({
         "lz": request.lz,
@@ -672,6 +700,16 @@ mod tests {
         // A platelet comes closer to the wall than a cell: more pp starts than cc.
         assert!(platelets.sweeps[4].2.len() > cc.len());
         assert_eq!(platelets.sweeps[1].2, *cc);
+        let spheres = request(Some(TraceSpecies::Sphere { diameter_um: 2.0 }))
+            .plan()
+            .unwrap();
+        let roles: Vec<&str> = spheres.sweeps.iter().map(|s| s.0).collect();
+        assert_eq!(roles, ["lift", "cc", "cs", "sc"]);
+        for job in &spheres.sweeps[2].2 {
+            let run = crate::jobs::collision_run(job).expect("a cs job");
+            assert!((run.sphere_radius - 1.0 / 2.82).abs() < 1e-12);
+            assert!(run.validate().is_ok(), "{job:?}");
+        }
     }
 
     /// The demo's study (`hemoflux demo`, README): a lift and the three cc starts its grid allows.
@@ -697,8 +735,12 @@ mod tests {
         assert_eq!(with(&|r| r.d_bar = -0.1), "d_bar");
         assert_eq!(with(&|r| r.ht = vec![0.1, 1.5]), "ht[1]");
         assert_eq!(
-            with(&|r| r.trace = Some(TraceSpecies::Sphere { diameter_um: 1.0 })),
-            "trace.species"
+            with(&|r| r.trace = Some(TraceSpecies::Sphere { diameter_um: -1.0 })),
+            "trace.diameter_um"
+        );
+        assert_eq!(
+            with(&|r| r.trace = Some(TraceSpecies::Sphere { diameter_um: 0.1 })),
+            "trace.diameter_um"
         );
         assert_eq!(
             with(&|r| r.grid.dz = Some(Axis::List(vec![-1.0, 1.0]))),

@@ -17,11 +17,12 @@
 //! the vorticity at release as in the lift scene, no rigid-body unknowns; [`Pair::Pp`], two rigid
 //! platelets released flat (axis along the gradient, so each tumbles in the flow–gradient plane on
 //! Jeffery's orbit), no membrane mechanics, whose lone references are lone platelets from the same
-//! start ([`LiftCache::platelet_height_at`]): a platelet has no lift, but near the wall its height
+//! start ([`LiftCache::rigid_height_at`]): a platelet has no lift, but near the wall its height
 //! oscillates along its orbit; [`Pair::Cp`] and [`Pair::Pc`], a platelet and a red blood cell (the
 //! platelet near the center or near the wall), the cell's membrane and the platelet's mobility
 //! problem coupled at every evaluation (`rigid::CellAndBody`), each body's own lone reference
-//! subtracted. A pair with δy or δz beyond the theory's cutoff R is not simulated: Δ = 0 by
+//! subtracted; [`Pair::Cs`] and [`Pair::Sc`], the same with a rigid sphere of
+//! [`CollisionRun::sphere_radius`] for the platelet. A pair with δy or δz beyond the theory's cutoff R is not simulated: Δ = 0 by
 //! definition.
 //!
 //! Checks on every accepted step, besides the cells' own ([`super::cells`]): no vertex of one body
@@ -34,14 +35,14 @@ use crate::bim::cell::{rest_shape, CellError, Shape};
 use crate::bim::periodic::RigidError;
 use crate::bim::wall::{WallCache, WallError};
 use crate::geometry::mesh::TriMesh;
-use crate::geometry::shapes::platelet;
+use crate::geometry::shapes::{platelet, sphere};
 use crate::geometry::vec3::{norm, Vec3};
 use crate::stokes::{PeriodicBox, StokesError};
 
 pub use super::cells::Repulsion;
 use super::cells::{CellsInChannel, StepControl, StepFailure};
 use super::lift::{LiftError, LiftRun, DEFAULT_LATERAL, SAMPLE_INTERVAL};
-pub use super::lift_cache::{LiftCache, ReferenceError};
+pub use super::lift_cache::{LiftCache, ReferenceError, RigidBody};
 use super::rigid::{CellAndBody, PairFailure, RigidFailure, RigidInChannel};
 use super::{Fidelity, Tier};
 
@@ -72,6 +73,16 @@ pub const RECEDE: f64 = 2.0;
 /// clears the wall when it tumbles edge-on.
 pub const PLATELET_MIN_Z: f64 = 0.6;
 
+/// The radius of a pair's sphere unless told otherwise, in a: a 1 µm sphere.
+pub const DEFAULT_SPHERE_RADIUS: f64 = 0.5 / crate::theory::input::defaults::A_UM;
+
+/// The smallest and largest sphere radius a collision takes, in a (0.85 to 5.6 µm diameter): the
+/// range this scene has been run for. A smaller sphere is under a third of the draft wall spacing
+/// (0.5 a) across and its flow near the wall has not been checked; a larger one is no longer a
+/// trace body beside the cell. The seed (§IV.C) gives smaller spheres the displacements of larger
+/// ones.
+pub const SPHERE_RADIUS_RANGE: (f64, f64) = (0.15, 1.0);
+
 /// Which bodies collide.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -84,6 +95,10 @@ pub enum Pair {
     Cp,
     /// A red blood cell near the center, a platelet nearer the wall.
     Pc,
+    /// A rigid sphere near the center, a red blood cell nearer the wall.
+    Cs,
+    /// A red blood cell near the center, a rigid sphere nearer the wall.
+    Sc,
 }
 
 /// What a body of a pair is.
@@ -93,6 +108,8 @@ pub enum Kind {
     Rbc,
     /// A rigid platelet.
     Platelet,
+    /// A rigid sphere ([`CollisionRun::sphere_radius`]).
+    Sphere,
 }
 
 impl Pair {
@@ -103,12 +120,14 @@ impl Pair {
             "pp" => Some(Pair::Pp),
             "cp" => Some(Pair::Cp),
             "pc" => Some(Pair::Pc),
+            "cs" => Some(Pair::Cs),
+            "sc" => Some(Pair::Sc),
             _ => None,
         }
     }
 
     /// The names [`Pair::parse`] accepts.
-    pub const NAMES: &'static str = "cc, pp, cp, pc";
+    pub const NAMES: &'static str = "cc, pp, cp, pc, cs, sc";
 
     /// Whether both bodies are rigid.
     pub fn rigid(self) -> bool {
@@ -122,6 +141,8 @@ impl Pair {
             Pair::Pp => [Kind::Platelet, Kind::Platelet],
             Pair::Cp => [Kind::Platelet, Kind::Rbc],
             Pair::Pc => [Kind::Rbc, Kind::Platelet],
+            Pair::Cs => [Kind::Sphere, Kind::Rbc],
+            Pair::Sc => [Kind::Rbc, Kind::Sphere],
         }
     }
 }
@@ -156,6 +177,8 @@ pub struct CollisionRun {
     pub repulsion_strength: f64,
     /// The contact repulsion's range, in shortest rest edges of the tier's mesh.
     pub repulsion_range: f64,
+    /// The sphere's radius in a (pairs cs and sc; default [`DEFAULT_SPHERE_RADIUS`]).
+    pub sphere_radius: f64,
 }
 
 impl CollisionRun {
@@ -184,6 +207,7 @@ impl CollisionRun {
             cutoff: crate::theory::input::defaults::CUTOFF,
             repulsion_strength: DEFAULT_REPULSION_STRENGTH,
             repulsion_range: DEFAULT_REPULSION_RANGE,
+            sphere_radius: DEFAULT_SPHERE_RADIUS,
         }
     }
 }
@@ -278,8 +302,8 @@ pub enum CollisionError {
         /// The cause.
         source: LiftError,
     },
-    /// A lone platelet's reference run failed.
-    #[error("collision: lone platelet from z0 = {z0}: {source}")]
+    /// A lone rigid body's reference run failed.
+    #[error("collision: lone rigid body from z0 = {z0}: {source}")]
     Reference {
         /// Its start.
         z0: f64,
@@ -432,6 +456,20 @@ impl CollisionRun {
         if !(self.cutoff.is_finite() && self.cutoff > 0.0) {
             return Err(Self::bad("cutoff", "must be a positive number"));
         }
+        let (r_min, r_max) = SPHERE_RADIUS_RANGE;
+        if self.pair.kinds().contains(&Kind::Sphere)
+            && !(self.sphere_radius.is_finite() && (r_min..=r_max).contains(&self.sphere_radius))
+        {
+            return Err(Self::bad(
+                "sphere_radius",
+                format!(
+                    "{} must lie in [{r_min}, {r_max}] a ({:.2} to {:.2} µm in diameter)",
+                    self.sphere_radius,
+                    2.0 * r_min * 2.82,
+                    2.0 * r_max * 2.82
+                ),
+            ));
+        }
         if !(0.0..=0.5 * ly).contains(&self.dy) {
             return Err(Self::bad(
                 "dy",
@@ -484,14 +522,12 @@ impl CollisionRun {
                 .lift_of(self.z0.min(0.5 * self.lz - 1e-6))
                 .validate()
                 .map_err(|e| field_of(e, "near-center"))?,
-            Kind::Platelet => {
-                if !(self.z0.is_finite() && self.z0 >= PLATELET_MIN_Z) {
+            rigid => {
+                let (min, why) = self.rigid_min_z(rigid);
+                if !(self.z0.is_finite() && self.z0 >= min) {
                     return Err(Self::bad(
                         "z0",
-                        format!(
-                            "{} must be at least {PLATELET_MIN_Z} (a platelet's radius and 0.1 a)",
-                            self.z0
-                        ),
+                        format!("{} must be at least {min} ({why})", self.z0),
                     ));
                 }
             }
@@ -511,12 +547,13 @@ impl CollisionRun {
                 .lift_of(self.z0 - self.dz)
                 .validate()
                 .map_err(|e| field_of(e, "near-wall"))?,
-            Kind::Platelet => {
-                if self.z0 - self.dz < PLATELET_MIN_Z {
+            rigid => {
+                let (min, why) = self.rigid_min_z(rigid);
+                if self.z0 - self.dz < min {
                     return Err(Self::bad(
                         "dz",
                         format!(
-                            "near-wall body: z0 − dz = {} is below {PLATELET_MIN_Z} (a platelet's radius and 0.1 a)",
+                            "near-wall body: z0 − dz = {} is below {min} ({why})",
                             self.z0 - self.dz
                         ),
                     ));
@@ -527,10 +564,30 @@ impl CollisionRun {
         let shape = |k: Kind| match k {
             Kind::Rbc => rest_shape(Shape::Rbc, self.tier.level),
             Kind::Platelet => platelet(self.tier.level),
+            Kind::Sphere => sphere(self.tier.level, self.sphere_radius),
         };
         let near_center = shape(kinds[0]).map_err(|e| Self::bad("level", e.to_string()))?;
         let near_wall = shape(kinds[1]).map_err(|e| Self::bad("level", e.to_string()))?;
         Ok([near_center, near_wall])
+    }
+
+    /// The rigid body a kind is, for its lone reference run (`None` for a cell).
+    fn rigid_body(&self, kind: Kind) -> Option<RigidBody> {
+        match kind {
+            Kind::Rbc => None,
+            Kind::Platelet => Some(RigidBody::Platelet),
+            Kind::Sphere => Some(RigidBody::Sphere {
+                radius: self.sphere_radius,
+            }),
+        }
+    }
+
+    /// The lowest centroid a rigid body may start at, and why.
+    fn rigid_min_z(&self, kind: Kind) -> (f64, &'static str) {
+        match kind {
+            Kind::Sphere => (self.sphere_radius + 0.1, "the sphere's radius and 0.1 a"),
+            _ => (PLATELET_MIN_Z, "a platelet's radius and 0.1 a"),
+        }
     }
 
     /// The bodies must pass: their undisturbed relative velocity δu₀ at least 1e-3 a γ̇c.
@@ -611,7 +668,7 @@ impl CollisionRun {
             [Kind::Rbc, Kind::Rbc] => Dynamics::Cells(CellsInChannel::new(
                 wall, &tier, self.ca, &rests[0], 2, 0, repulsion,
             )?),
-            [Kind::Platelet, Kind::Platelet] => {
+            [a, b] if a != Kind::Rbc && b != Kind::Rbc => {
                 Dynamics::Rigid(RigidInChannel::new(wall, &tier, &meshes, repulsion)?)
             }
             [a, _] => {
@@ -729,9 +786,9 @@ impl CollisionRun {
         let last = *trajectory.last().unwrap_or(&trajectory[0]);
         let t = cells.control().t;
         let lift = |k: usize, z0: f64, t: f64| {
-            if kinds[k] == Kind::Platelet {
+            if let Some(body) = self.rigid_body(kinds[k]) {
                 lifts
-                    .platelet_height_at(walls, lz, z0, tier, t)
+                    .rigid_height_at(walls, lz, z0, tier, t, body)
                     .map_err(|source| CollisionError::Reference { z0, source })
             } else {
                 lifts

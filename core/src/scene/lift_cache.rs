@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use crate::bim::wall::{WallCache, WallError};
-use crate::geometry::shapes::platelet;
+use crate::geometry::shapes::{platelet, sphere};
 use crate::stokes::PeriodicBox;
 
 use super::lift::{LiftError, LiftRun, LiftStop, DEFAULT_LATERAL, SAMPLE_INTERVAL};
@@ -24,6 +24,19 @@ use super::{Fidelity, Tier};
 
 /// The first word of a lone platelet's key (a lift's key is shorter and has no such word).
 const PLATELET_TAG: u64 = u64::from_le_bytes(*b"platelet");
+const SPHERE_TAG: u64 = u64::from_le_bytes(*b"sphere\0\0");
+
+/// A rigid body whose lone trajectory a collision subtracts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RigidBody {
+    /// A platelet released flat (axis along z).
+    Platelet,
+    /// A sphere of this radius, in a.
+    Sphere {
+        /// Radius in a.
+        radius: f64,
+    },
+}
 
 /// Why a lone platelet's reference trajectory could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -157,22 +170,27 @@ impl LiftCache {
         })
     }
 
-    /// The centroid height at time `t` of one platelet released flat (axis along z) with its centroid
-    /// at `z0`, alone in the channel of height `lz` (the collision scenes' release), and the seconds
-    /// spent computing it (0 when cached); computed to [`LIFT_MARGIN`] times `t` like a lift.
+    /// The centroid height at time `t` of one rigid body (a platelet released flat, axis along z, or
+    /// a sphere) with its centroid at `z0`, alone in the channel of height `lz` (the collision
+    /// scenes' release), and the seconds spent computing it (0 when cached); computed to
+    /// [`LIFT_MARGIN`] times `t` like a lift.
     ///
     /// # Errors
     /// The wall, the mesh or the run failed.
-    pub fn platelet_height_at(
+    pub fn rigid_height_at(
         &self,
         walls: &WallCache,
         lz: f64,
         z0: f64,
         tier: Tier,
         t: f64,
+        body: RigidBody,
     ) -> Result<(f64, f64), ReferenceError> {
-        let key: Vec<u64> = [
-            PLATELET_TAG,
+        let mut key: Vec<u64> = match body {
+            RigidBody::Platelet => vec![PLATELET_TAG],
+            RigidBody::Sphere { radius } => vec![SPHERE_TAG, radius.to_bits()],
+        };
+        key.extend([
             lz.to_bits(),
             z0.to_bits(),
             tier.wall_spacing.to_bits(),
@@ -181,16 +199,18 @@ impl LiftCache {
             u64::from(tier.level),
             RIGID_XI.to_bits(),
             RIGID_SOLVE_TOLERANCE.to_bits(),
-        ]
-        .to_vec();
+        ]);
         self.cached(key, t, |t_max| {
             let [lx, ly] = DEFAULT_LATERAL;
             let bx =
                 PeriodicBox::new([lx, ly, lz]).map_err(|e| ReferenceError::Setup(e.to_string()))?;
             let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
-            let mesh = platelet(tier.level)
-                .map_err(|e| ReferenceError::Setup(e.to_string()))?
-                .translated([0.5 * lx, 0.5 * ly, z0]);
+            let mesh = match body {
+                RigidBody::Platelet => platelet(tier.level),
+                RigidBody::Sphere { radius } => sphere(tier.level, radius),
+            }
+            .map_err(|e| ReferenceError::Setup(e.to_string()))?
+            .translated([0.5 * lx, 0.5 * ly, z0]);
             let (t, z) = lone_trajectory(wall, &tier, &mesh, t_max, SAMPLE_INTERVAL)?;
             Ok(Trajectory {
                 stop: LiftStop::Time,
@@ -244,10 +264,10 @@ impl LiftCache {
             h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
         }
         self.dir.as_ref().map(|d| {
-            let kind = if key.first() == Some(&PLATELET_TAG) {
-                "platelet"
-            } else {
-                "lift"
+            let kind = match key.first() {
+                Some(&PLATELET_TAG) => "platelet",
+                Some(&SPHERE_TAG) => "sphere",
+                _ => "lift",
             };
             d.join(format!("{kind}-{h:016x}.json"))
         })

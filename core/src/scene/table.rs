@@ -42,6 +42,8 @@ pub struct TableRun {
     pub dx: Option<f64>,
     /// Separation at which each run stops (`None`: the scene's).
     pub dx_end: Option<f64>,
+    /// The sphere's radius in a, pairs cs and sc (`None`: the scene's).
+    pub sphere_radius: Option<f64>,
 }
 
 /// Why a table was not built.
@@ -102,6 +104,9 @@ impl TableRun {
             run.dx = dx;
         }
         run.dx_end = self.dx_end;
+        if let Some(r) = self.sphere_radius {
+            run.sphere_radius = r;
+        }
         run
     }
 
@@ -308,6 +313,7 @@ mod tests {
             z: None,
             dx: None,
             dx_end: None,
+            sphere_radius: None,
         };
         let walls = WallCache::new();
         let lifts = LiftCache::new();
