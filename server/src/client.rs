@@ -276,6 +276,7 @@ async fn watch_study(server: &ServerArgs, id: i64) -> Result<Value, Failure> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    let mut last: Option<(u64, u64)> = None;
     loop {
         let v = get_json(server, &format!("/v1/studies/{id}")).await?;
         let counts = &v["counts"];
@@ -287,7 +288,17 @@ async fn watch_study(server: &ServerArgs, id: i64) -> Result<Value, Failure> {
             .as_f64()
             .map(|s| format!(", about {s:.0} s of work left"))
             .unwrap_or_default();
-        bar.set_message(format!("{state}: {} running{eta}", n("leased")));
+        let message = format!("{state}: {} running{eta}", n("leased"));
+        // Without a terminal the bar is hidden: a line whenever the counts change instead.
+        if bar.is_hidden() && last != Some((bar.position(), n("leased"))) {
+            eprintln!(
+                "{}/{} jobs, {message}",
+                bar.position(),
+                bar.length().unwrap_or(0)
+            );
+            last = Some((bar.position(), n("leased")));
+        }
+        bar.set_message(message);
         if state != "running" {
             bar.finish();
             return Ok(v);
