@@ -70,6 +70,7 @@ pub fn router(state: AppState) -> Router {
     let protected = Router::new()
         .route("/v1/sweeps", post(submit_sweep))
         .route("/v1/studies", post(submit_study))
+        .route("/v1/studies/{id}/retry", post(retry_study))
         .route("/v1/sweeps/{id}/cancel", post(cancel_sweep))
         .route("/v1/sweeps/{id}/retry", post(retry_sweep))
         .route("/v1/worker/lease", post(lease))
@@ -225,6 +226,25 @@ async fn existing_study(s: &AppState, raw: &str) -> Result<StudyRow, ApiError> {
         .study(id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("study {id}")))
+}
+
+async fn retry_study(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let row = existing_study(&s, &id).await?;
+    match s.store.retry_study(row.id).await? {
+        Some(n) => {
+            spawn_advance(&s.store);
+            Ok(Json(json!({ "id": row.id, "requeued_jobs": n })))
+        }
+        None => Err(ApiError::Conflict(format!(
+            "study {} is {}{}: only a study that failed or was cancelled before its solve is retried",
+            row.id,
+            row.state,
+            if row.solves > 0 { ", solved" } else { "" }
+        ))),
+    }
 }
 
 async fn study_status(

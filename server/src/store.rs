@@ -335,6 +335,38 @@ impl Store {
         Ok((id, created))
     }
 
+    /// Queues a failed or cancelled study's failed and cancelled jobs again and sets it running, when
+    /// it ended before a solve (a solve is deterministic: its inputs would not change). Returns the
+    /// jobs queued, or `None` when the study is not in such a state.
+    pub async fn retry_study(&self, id: i64) -> anyhow::Result<Option<u64>> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let n = sqlx::query(
+            "UPDATE studies SET state = 'running', error = NULL, ended_ms = NULL
+             WHERE id = ? AND state IN ('failed', 'cancelled') AND solves = 0",
+        )
+        .bind(id)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if n == 0 {
+            return Ok(None);
+        }
+        let sweeps: Vec<i64> = sqlx::query("SELECT sweep_id FROM study_sweeps WHERE study_id = ?")
+            .bind(id)
+            .fetch_all(&mut *tx)
+            .await?
+            .into_iter()
+            .map(|r| r.get(0))
+            .collect();
+        let mut jobs = 0;
+        for sweep in sweeps {
+            jobs += self.requeue(&mut tx, sweep, now).await?;
+        }
+        tx.commit().await?;
+        Ok(Some(jobs))
+    }
+
     /// A study's row, if it exists.
     pub async fn study(&self, id: i64) -> anyhow::Result<Option<StudyRow>> {
         let r = sqlx::query(
@@ -765,24 +797,33 @@ impl Store {
 
     /// Queues the sweep's failed and cancelled jobs again with a fresh attempt budget.
     pub async fn retry_sweep(&self, id: i64) -> anyhow::Result<u64> {
-        let now = now_ms();
         let mut tx = self.pool.begin().await?;
+        let n = self.requeue(&mut tx, id, now_ms()).await?;
+        tx.commit().await?;
+        Ok(n)
+    }
+
+    /// Marks a sweep live again and queues its failed and cancelled jobs with a fresh attempt budget.
+    async fn requeue(
+        &self,
+        tx: &mut sqlx::SqliteConnection,
+        sweep: i64,
+        now: i64,
+    ) -> anyhow::Result<u64> {
         sqlx::query("UPDATE sweeps SET cancelled = 0 WHERE id = ?")
-            .bind(id)
+            .bind(sweep)
             .execute(&mut *tx)
             .await?;
-        let n = sqlx::query(
+        Ok(sqlx::query(
             "UPDATE jobs SET state = 'queued', max_attempts = attempts + ?, updated_ms = ?
              WHERE state IN ('failed', 'cancelled') AND id IN (SELECT job_id FROM sweep_jobs WHERE sweep_id = ?)",
         )
         .bind(self.max_attempts)
         .bind(now)
-        .bind(id)
+        .bind(sweep)
         .execute(&mut *tx)
         .await?
-        .rows_affected();
-        tx.commit().await?;
-        Ok(n)
+        .rows_affected())
     }
 
     /// The attempt history of a job: (attempt, worker, outcome, message).

@@ -572,14 +572,17 @@ pub async fn study_counts(store: &Store, id: i64) -> anyhow::Result<(SweepCounts
     Ok((all, per))
 }
 
-/// Ends every running study whose jobs have all ended: solved when all are done (the input assembled
-/// from their results), failed when one failed, cancelled when one was cancelled. Safe to call at any
+/// Ends every running study that can end: failed as soon as one of its jobs failed for good,
+/// cancelled as soon as one was cancelled, solved when all are done (the input assembled from their
+/// results). Safe to call at any
 /// time from anywhere; one call at a time does the work, and a study ends once.
 pub async fn advance(store: &Store) -> anyhow::Result<()> {
     let _one_at_a_time = store.study_lock.lock().await;
     for id in store.running_studies().await? {
         let (counts, _) = study_counts(store, id).await?;
-        if counts.queued + counts.leased > 0 {
+        // A job failed or cancelled for good ends the study at once; its other jobs go on in their
+        // sweeps, their results kept for the next study that needs them.
+        if counts.queued + counts.leased > 0 && counts.failed + counts.cancelled == 0 {
             continue;
         }
         let sweeps = store.study_sweeps(id).await?;
@@ -760,6 +763,65 @@ mod tests {
         )
         .unwrap_err();
         assert!(unknown.field.starts_with("grid"), "{unknown:?}");
+    }
+
+    /// With the real store: a study waits while its jobs are queued; a job that fails for good fails
+    /// the study naming its role and the job's message, once; a retry queues the job again and sets
+    /// the study running; a study whose job failed earlier fails as soon as it is checked.
+    #[tokio::test]
+    async fn a_failed_job_fails_its_study_once_and_a_retry_runs_it_again() {
+        let dir = std::env::temp_dir().join(format!("hemoflux-study-fail-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let mut r = request(None);
+        r.grid = GridRequest {
+            z0: Some(Axis::List(vec![4.0])),
+            dy: Some(Axis::List(vec![0.0])),
+            dz: Some(Axis::List(vec![2.5])),
+            ..GridRequest::default()
+        };
+        let plan = r.plan().unwrap();
+        let stored = serde_json::to_value(&r).unwrap();
+        let (id, _) = store.submit_study(&stored, &plan.sweeps).await.unwrap();
+        advance(&store).await.unwrap();
+        assert_eq!(store.study(id).await.unwrap().unwrap().state, "running");
+        let lease = store.lease("w", "h", 60_000).await.unwrap().unwrap();
+        assert!(store
+            .fail(
+                &lease.job_id,
+                &lease.lease_token,
+                "the cell left the channel",
+                false
+            )
+            .await
+            .unwrap());
+        advance(&store).await.unwrap();
+        let row = store.study(id).await.unwrap().unwrap();
+        assert_eq!((row.state.as_str(), row.solves), ("failed", 0));
+        let error = row.error.unwrap();
+        assert!(
+            error.contains("the cell left the channel") && error.contains(&lease.job_id),
+            "{error}"
+        );
+        let again = StudyEnd::Cancelled {
+            reason: "late".into(),
+        };
+        assert!(
+            !store.end_study(id, &again).await.unwrap(),
+            "a study ends once"
+        );
+        let (second, _) = store.submit_study(&stored, &plan.sweeps).await.unwrap();
+        advance(&store).await.unwrap();
+        assert_eq!(store.study(second).await.unwrap().unwrap().state, "failed");
+        assert_eq!(store.retry_study(id).await.unwrap(), Some(1));
+        assert_eq!(store.study(id).await.unwrap().unwrap().state, "running");
+        assert_eq!(
+            store.retry_study(id).await.unwrap(),
+            None,
+            "running: nothing to retry"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     fn row(spec: Value, output: Value) -> ResultRow {
