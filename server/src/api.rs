@@ -178,10 +178,18 @@ async fn sweep_results(
     }
 }
 
-/// Checks the running studies in the background (a job ended).
+/// Checks the running studies in the background (a job ended); job ends that arrive before a
+/// scheduled check has started share it.
 pub fn spawn_advance(store: &Store) {
+    use std::sync::atomic::Ordering;
+    if store.check_pending.swap(true, Ordering::SeqCst) {
+        return;
+    }
     let store = store.clone();
     tokio::spawn(async move {
+        // Wait for a check in progress to finish; job ends from now on need a new one.
+        drop(store.study_lock.lock().await);
+        store.check_pending.store(false, Ordering::SeqCst);
         if let Err(e) = studies::advance(&store).await {
             tracing::error!(error = %e, "checking studies");
         }
@@ -199,7 +207,11 @@ async fn submit_study(
         )));
     }
     let request = StudyRequest::from_json(&body)?;
-    let plan = request.plan()?;
+    // Planning probes every start's scene rules (meshes are built): off the async threads.
+    let planned = request.clone();
+    let plan = tokio::task::spawn_blocking(move || planned.plan())
+        .await
+        .map_err(anyhow::Error::from)??;
     let stored = serde_json::to_value(&request).map_err(anyhow::Error::from)?;
     let (id, sweeps) = s.store.submit_study(&stored, &plan.sweeps).await?;
     spawn_advance(&s.store);
@@ -293,10 +305,17 @@ async fn study_profile(
     Query(q): Query<ResultsQuery>,
 ) -> Result<Response, ApiError> {
     let row = existing_study(&s, &id).await?;
+    let format = q.format.as_deref().unwrap_or("json");
+    if !["json", "csv", "svg"].contains(&format) {
+        return Err(ApiError::BadRequest(FieldError::new(
+            "format",
+            format!("expected json, csv or svg, got {format}"),
+        )));
+    }
     let profile = solved(&row)?;
     let curves: Vec<crate::profile_output::Curve> =
         serde_json::from_value(profile["curves"].clone()).map_err(anyhow::Error::from)?;
-    match q.format.as_deref().unwrap_or("json") {
+    match format {
         "json" => Ok(Json(json!({
             "id": row.id,
             "lift": profile.get("lift"),
@@ -360,19 +379,22 @@ struct TableQuery {
 async fn cached_table(
     State(s): State<AppState>,
     Path(pair): Path<String>,
-    query: Result<Query<TableQuery>, axum::extract::rejection::QueryRejection>,
+    Query(raw): Query<std::collections::HashMap<String, String>>,
 ) -> Result<Json<Value>, ApiError> {
-    let Query(q) = query.map_err(|e| {
-        let text = e.body_text();
-        // "missing field `fidelity`", "unknown field `x`": name it; else the query as a whole.
-        let field = text
-            .split('`')
-            .nth(1)
-            .filter(|f| !f.is_empty())
-            .unwrap_or("query")
-            .to_string();
-        ApiError::BadRequest(FieldError::new(field, text))
-    })?;
+    // The query as a JSON object (numbers where they parse), read with the field named on error.
+    let object: serde_json::Map<String, Value> = raw
+        .into_iter()
+        .map(|(k, v)| {
+            let value = v
+                .parse::<f64>()
+                .ok()
+                .and_then(serde_json::Number::from_f64)
+                .map_or(Value::String(v), Value::Number);
+            (k, value)
+        })
+        .collect();
+    let q: TableQuery = serde_path_to_error::deserialize(Value::Object(object))
+        .map_err(|e| ApiError::BadRequest(FieldError::from_path_error(e)))?;
     let parts: &[&str] = match pair.as_str() {
         "cc" => &["cc"],
         "pp" => &["pp"],

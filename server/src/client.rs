@@ -267,8 +267,34 @@ async fn get_text(server: &ServerArgs, path: &str) -> Result<String, Failure> {
     resp.text().await.map_err(|e| fail(1, e))
 }
 
-/// Follows a study with a progress bar until it ends; its final status.
-async fn watch_study(server: &ServerArgs, id: i64) -> Result<Value, Failure> {
+/// Worker child processes, killed when dropped.
+struct Children(Vec<std::process::Child>);
+
+impl Children {
+    /// Whether every child has exited.
+    fn all_exited(&mut self) -> bool {
+        self.0
+            .iter_mut()
+            .all(|c| matches!(c.try_wait(), Ok(Some(_))))
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Follows a study with a progress bar until it ends; its final status. With `workers`, fails when
+/// they have all exited while jobs remain (nobody would run them).
+async fn watch_study(
+    server: &ServerArgs,
+    id: i64,
+    mut workers: Option<&mut Children>,
+) -> Result<Value, Failure> {
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -302,6 +328,13 @@ async fn watch_study(server: &ServerArgs, id: i64) -> Result<Value, Failure> {
         if state != "running" {
             bar.finish();
             return Ok(v);
+        }
+        if n("queued") + n("leased") > 0 && workers.as_mut().is_some_and(|w| w.all_exited()) {
+            bar.abandon();
+            return Err(fail(
+                1,
+                format!("study {id}: every worker has exited with jobs left (see the worker logs)"),
+            ));
         }
         tokio::time::sleep(Duration::from_millis(500)).await;
     }
@@ -376,7 +409,7 @@ pub fn study(
         if !(watch || out.is_some()) {
             return Ok(());
         }
-        let end = watch_study(server, id).await?;
+        let end = watch_study(server, id, None).await?;
         if end["state"] != "done" {
             return Err(fail(
                 1,
@@ -414,6 +447,8 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
     let exe = std::env::current_exe().map_err(|e| fail(1, format!("locating hemoflux: {e}")))?;
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let threads = (cores / workers).max(1);
+    // The coordinator's warnings and errors (a study that cannot be checked) beside the progress.
+    hemoflux_server::init_logging_at("warn");
     runtime()?.block_on(async {
         let store = Store::open(&db)
             .await
@@ -450,7 +485,7 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
             "study {id}: {} jobs, {} already computed (from earlier runs on this database)",
             created["jobs"], created["cached_jobs"]
         );
-        let mut children = Vec::with_capacity(workers);
+        let mut children = Children(Vec::with_capacity(workers));
         for k in 0..workers {
             let log = std::fs::File::create(out.join(format!("worker-{k}.log")))
                 .map_err(|e| fail(1, e))?;
@@ -464,13 +499,10 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
                 .stderr(log)
                 .spawn()
                 .map_err(|e| fail(1, format!("starting a worker: {e}")))?;
-            children.push(child);
+            children.0.push(child);
         }
-        let end = watch_study(&server, id).await;
-        for c in &mut children {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
+        let end = watch_study(&server, id, Some(&mut children)).await;
+        drop(children);
         let end = end?;
         if end["state"] != "done" {
             return Err(fail(

@@ -473,7 +473,20 @@ impl SweepRequest {
                     ));
                 }
                 match (pair, sphere_diameter_um) {
-                    (Pair::Cs | Pair::Sc, Some(d)) => positive("sphere_diameter_um", *d)?,
+                    (Pair::Cs | Pair::Sc, Some(d)) => {
+                        let (r_min, r_max) = hemoflux_core::scene::collision::SPHERE_RADIUS_RANGE;
+                        let a = hemoflux_core::theory::input::defaults::A_UM;
+                        if !(d.is_finite() && (2.0 * r_min * a..=2.0 * r_max * a).contains(d)) {
+                            return Err(FieldError::new(
+                                "sphere_diameter_um",
+                                format!(
+                                    "must lie in [{:.3}, {:.3}] µm (the spheres the cell–sphere scene resolves), got {d}",
+                                    2.0 * r_min * a,
+                                    2.0 * r_max * a
+                                ),
+                            ));
+                        }
+                    }
                     (Pair::Cs | Pair::Sc, None) => {
                         return Err(FieldError::new(
                             "sphere_diameter_um",

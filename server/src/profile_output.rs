@@ -51,7 +51,7 @@ pub fn curves(prepared: &PreparedTheory, predictions: &[Prediction]) -> Vec<Curv
             let n = z.len();
             let rows: Vec<(f64, usize)> = (0..n)
                 .map(|k| (z[k], k))
-                .chain((0..n - 1).rev().map(|k| (lz - z[k], k)))
+                .chain((0..n.saturating_sub(1)).rev().map(|k| (lz - z[k], k)))
                 .collect();
             Curve {
                 ht: p.summary.ht,
@@ -81,8 +81,14 @@ pub fn curves_csv(curves: &[Curve]) -> String {
         "ht,z_a,phi_c\n"
     });
     for c in curves {
-        for (k, (z, phi)) in c.z_a.iter().zip(&c.phi_c).enumerate() {
-            let _ = write!(out, "{},{z:.6},{phi:.8e}", c.ht);
+        // As many rows as every column has (they are equal for curves built here).
+        let rows = c
+            .z_a
+            .len()
+            .min(c.phi_c.len())
+            .min(c.trace.as_ref().map_or(usize::MAX, Vec::len));
+        for k in 0..rows {
+            let _ = write!(out, "{},{:.6},{:.8e}", c.ht, c.z_a[k], c.phi_c[k]);
             if let Some(t) = &c.trace {
                 let _ = write!(out, ",{:.8e}", t[k]);
             }
@@ -260,8 +266,9 @@ pub fn write_atomically(
     write_files_atomically(dir, &files)
 }
 
-/// Writes each (name, body) into `dir` (created if missing) through temporary files and renames, so
-/// that a failure leaves no partial file.
+/// Writes each (name, body) into `dir` (created if missing): all bodies to temporary files first,
+/// then each renamed into place, so that a failure while writing leaves none of them and no file is
+/// ever seen half written (a rename failing after the first would leave the earlier ones new).
 pub fn write_files_atomically(dir: &Path, files: &[(&str, String)]) -> io::Result<()> {
     fs::create_dir_all(dir)?;
     let mut staged = Vec::new();

@@ -233,7 +233,7 @@ pub(crate) struct CollisionArgs {
     /// Contact repulsion range, in shortest rest edges of the mesh.
     #[arg(long, default_value_t = hemoflux_core::scene::collision::DEFAULT_REPULSION_RANGE)]
     repulsion_range: f64,
-    /// The sphere's diameter in µm (pairs cs and sc; 0.85 to 5.6).
+    /// The sphere's diameter in µm (pairs cs and sc; 0.846 to 5.64).
     #[arg(long, default_value_t = 1.0)]
     sphere_diameter_um: f64,
     /// Directory keeping the single-cell lift trajectories subtracted, for the next run to reuse.
@@ -345,7 +345,7 @@ pub(crate) struct TableArgs {
     /// Separation after passing at which each run stops, in a (default 14).
     #[arg(long)]
     dx_end: Option<f64>,
-    /// The sphere's diameter in µm (pairs cs and sc; 0.85 to 5.6).
+    /// The sphere's diameter in µm (pairs cs and sc; 0.846 to 5.64).
     #[arg(long, default_value_t = 1.0)]
     sphere_diameter_um: f64,
     /// Directory keeping the single-cell lift trajectories, for the next table to reuse.

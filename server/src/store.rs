@@ -52,6 +52,8 @@ pub struct Store {
     last_expiry: Arc<AtomicI64>,
     /// Held while studies are checked for completion, so that one solve runs at a time.
     pub study_lock: Arc<tokio::sync::Mutex<()>>,
+    /// A check of the studies is scheduled and has not started: more job ends need no other.
+    pub check_pending: Arc<std::sync::atomic::AtomicBool>,
     /// Attempts after which a job that keeps crashing or failing is failed for good.
     pub max_attempts: i64,
 }
@@ -239,11 +241,13 @@ impl Store {
             pool,
             last_expiry: Arc::new(AtomicI64::new(0)),
             study_lock: Arc::new(tokio::sync::Mutex::new(())),
+            check_pending: Arc::new(std::sync::atomic::AtomicBool::new(false)),
             max_attempts: 3,
         })
     }
 
-    /// Creates a sweep and its jobs; a job that exists already (same identity) is linked, not added.
+    /// Creates a sweep and its jobs; a job that exists already (same identity) is linked, not added
+    /// (and queued again if it was cancelled; it then counts as new).
     pub async fn submit(
         &self,
         request: &SweepRequest,
@@ -274,9 +278,13 @@ impl Store {
         let mut new_jobs = 0;
         for (position, job) in jobs.iter().enumerate() {
             let job_id = job.id();
+            // A job cancelled by an earlier sweep is queued again: this sweep needs it.
             let inserted = sqlx::query(
                 "INSERT INTO jobs (id, kind, spec, state, priority, max_attempts, created_ms, updated_ms)
-                 VALUES (?, ?, ?, 'queued', ?, ?, ?, ?) ON CONFLICT (id) DO NOTHING",
+                 VALUES (?, ?, ?, 'queued', ?, ?, ?, ?)
+                 ON CONFLICT (id) DO UPDATE SET state = 'queued', max_attempts = attempts + excluded.max_attempts,
+                     updated_ms = excluded.updated_ms
+                 WHERE jobs.state = 'cancelled'",
             )
             .bind(&job_id)
             .bind(job.kind())
@@ -336,8 +344,8 @@ impl Store {
     }
 
     /// Queues a failed or cancelled study's failed and cancelled jobs again and sets it running, when
-    /// it ended before a solve (a solve is deterministic: its inputs would not change). Returns the
-    /// jobs queued, or `None` when the study is not in such a state.
+    /// it ended before a solve (a solve is deterministic: its inputs would not change) and has such
+    /// jobs. Returns the jobs queued, or `None` (nothing changed) otherwise.
     pub async fn retry_study(&self, id: i64) -> anyhow::Result<Option<u64>> {
         let now = now_ms();
         let mut tx = self.pool.begin().await?;
@@ -362,6 +370,10 @@ impl Store {
         let mut jobs = 0;
         for sweep in sweeps {
             jobs += self.requeue(&mut tx, sweep, now).await?;
+        }
+        if jobs == 0 {
+            // Nothing to run again (it failed in assembly): the same results would fail the same way.
+            return Ok(None);
         }
         tx.commit().await?;
         Ok(Some(jobs))

@@ -197,8 +197,18 @@ pub struct StudyPlan {
     pub sweeps: Vec<(&'static str, SweepRequest, Vec<JobSpec>)>,
 }
 
-fn prefixed(e: FieldError, prefix: &str) -> FieldError {
-    FieldError::new(format!("{prefix}{}", e.field), e.reason)
+/// A collision sweep's refusal as the study's field: the sweep was built for the grid's `k`-th
+/// start and its `j`-th δz (or all of them), with the grid's δy.
+fn grid_field(e: FieldError, k: usize, j: usize) -> FieldError {
+    let field = match e.field.as_str() {
+        f if f.starts_with("dz") => format!("grid.dz[{j}]"),
+        f if f.starts_with("z0") => format!("grid.z0[{k}]"),
+        f if f.starts_with("ca") => "ca".to_string(),
+        "lz" => "lz".to_string(),
+        "sphere_diameter_um" => "trace.diameter_um".to_string(),
+        other => format!("grid.{other}"),
+    };
+    FieldError::new(field, e.reason)
 }
 
 impl StudyRequest {
@@ -281,8 +291,13 @@ impl StudyRequest {
                 ));
             }
         }
-        if grid.z0.windows(2).any(|w| w[1] <= w[0]) {
-            return Err(FieldError::new("grid.z0", "must be strictly increasing"));
+        for (field, axis) in [("z0", &grid.z0), ("lift_z0", &grid.lift_z0)] {
+            if axis.windows(2).any(|w| w[1] <= w[0]) {
+                return Err(FieldError::new(
+                    format!("grid.{field}"),
+                    "must be strictly increasing",
+                ));
+            }
         }
         let lift = SweepRequest::Lift(LiftSweep {
             lz: self.lz,
@@ -314,55 +329,61 @@ impl StudyRequest {
             }
             None => &[("cc", Pair::Cc)],
         };
-        let mut total = sweeps[0].2.len();
+        // The cap on every combination, before any is probed.
+        let combinations =
+            grid.lift_z0.len() + pairs.len() * grid.z0.len() * grid.dy.len() * grid.dz.len();
+        if combinations > crate::jobs::MAX_SWEEP_JOBS {
+            return Err(FieldError::new(
+                "grid",
+                format!(
+                    "expands to {combinations} combinations, more than the cap of {} jobs",
+                    crate::jobs::MAX_SWEEP_JOBS
+                ),
+            ));
+        }
         for &(role, pair) in pairs {
             let mut jobs = Vec::new();
-            let mut starts = Vec::new();
-            for &z0 in &grid.z0 {
-                // The δz of this start that its scene accepts; the rest are left out (module docs).
-                let kept: Vec<f64> = grid
-                    .dz
-                    .iter()
-                    .copied()
-                    .filter(|&dz| {
-                        self.collision_sweep(pair, &grid, z0, vec![dz])
-                            .expand()
-                            .is_ok()
-                    })
-                    .collect();
+            let mut starts: Vec<f64> = Vec::new();
+            let mut kept_dz: Vec<f64> = Vec::new();
+            let mut first_refusal: Option<FieldError> = None;
+            for (k, &z0) in grid.z0.iter().enumerate() {
+                let mut kept = Vec::new();
+                for (j, &dz) in grid.dz.iter().enumerate() {
+                    match self.collision_sweep(pair, &grid, z0, vec![dz]).expand() {
+                        Ok(_) => kept.push(dz),
+                        // A body in or too near a wall, or bodies that barely pass: this pair
+                        // does not run the start (module documentation).
+                        Err(e)
+                            if (e.field.starts_with("dz") || e.field.starts_with("z0"))
+                                && !e.reason.contains("overlapping") =>
+                        {
+                            first_refusal.get_or_insert(e);
+                        }
+                        Err(e) => return Err(grid_field(e, k, j)),
+                    }
+                }
                 if kept.is_empty() {
                     continue;
                 }
                 let sweep = self.collision_sweep(pair, &grid, z0, kept.clone());
-                jobs.extend(sweep.expand().map_err(|e| prefixed(e, "grid."))?);
-                starts.push((z0, kept));
+                jobs.extend(sweep.expand().map_err(|e| grid_field(e, k, 0))?);
+                starts.push(z0);
+                kept_dz.extend(kept);
             }
             if jobs.is_empty() {
-                // Say why, from the first start's own refusal.
-                let why = self
-                    .collision_sweep(pair, &grid, grid.z0[0], grid.dz.clone())
-                    .expand()
-                    .err()
+                let why = first_refusal
                     .map_or_else(String::new, |e| format!(": {}: {}", e.field, e.reason));
                 return Err(FieldError::new(
                     "grid",
                     format!("no start of the grid is valid for the {role} pair{why}"),
                 ));
             }
-            total += jobs.len();
-            if total > crate::jobs::MAX_SWEEP_JOBS {
-                return Err(FieldError::new(
-                    "grid",
-                    format!(
-                        "expands to more than the cap of {} jobs",
-                        crate::jobs::MAX_SWEEP_JOBS
-                    ),
-                ));
-            }
-            // One sweep per pair: its axes list every start kept, its jobs the valid combinations.
+            // One sweep per pair: its axes span the starts kept, its jobs are the valid combinations.
+            kept_dz.sort_by(f64::total_cmp);
+            kept_dz.dedup();
             let request = SweepRequest::Collision(CollisionSweep {
-                z0: Axis::List(starts.iter().map(|s| s.0).collect()),
-                ..self.collision_fields(pair, &grid, grid.z0[0], grid.dz.clone())
+                z0: Axis::List(starts),
+                ..self.collision_fields(pair, &grid, grid.z0[0], kept_dz)
             });
             sweeps.push((role, request, jobs));
         }
@@ -468,7 +489,6 @@ pub fn outcomes(rows: &[ResultRow]) -> Result<Vec<PairOutcome>, String> {
 /// A role's results are missing or lack a number.
 pub fn assemble(
     request: &StudyRequest,
-    grid: &StudyGrid,
     results: &[(String, Vec<ResultRow>)],
 ) -> Result<(Value, LiftLaw), String> {
     let of = |role: &str| -> Vec<ResultRow> {
@@ -479,30 +499,28 @@ pub fn assemble(
             .collect()
     };
     let lift = lift_law(&of("lift"))?;
-    let z = grid.table_z();
-    let table = |role: &str| -> Result<hemoflux_core::theory::table::DeltaTable, String> {
-        let points = outcomes(&of(role))?;
-        if points.is_empty() {
-            return Err(format!("{role}: no results"));
-        }
-        Ok(regrid(request.lz, &z, &grid.dy, &grid.dz, &points))
+    let table = |role: &str| -> Result<Value, String> {
+        Ok(json!(
+            cached_table(request.lz, &of(role), None).map_err(|e| format!("{role}: {e}"))?
+        ))
     };
     let mut tables = serde_json::Map::new();
-    tables.insert("cc".into(), json!(table("cc")?));
+    tables.insert("cc".into(), table("cc")?);
     // The trace's table: its displacement near the center from one sweep, near the wall from the
     // reverse one.
     let combined = |center: &str, wall: &str| -> Result<Value, String> {
-        let (c, w) = (table(center)?, table(wall)?);
-        Ok(json!(hemoflux_core::theory::table::DeltaTable {
-            near_wall: w.near_wall,
-            ..c
-        }))
+        Ok(json!(cached_table(
+            request.lz,
+            &of(center),
+            Some(&of(wall))
+        )
+        .map_err(|e| format!("{center} and {wall}: {e}"))?))
     };
     let mut trace = Value::Null;
     match request.trace {
         Some(TraceSpecies::Platelet) => {
             tables.insert("cp".into(), combined("cp", "pc")?);
-            tables.insert("pp".into(), json!(table("pp")?));
+            tables.insert("pp".into(), table("pp")?);
             trace = json!({ "species": "platelet" });
         }
         Some(TraceSpecies::Sphere { diameter_um }) => {
@@ -579,68 +597,85 @@ pub async fn study_counts(store: &Store, id: i64) -> anyhow::Result<(SweepCounts
 pub async fn advance(store: &Store) -> anyhow::Result<()> {
     let _one_at_a_time = store.study_lock.lock().await;
     for id in store.running_studies().await? {
-        let (counts, _) = study_counts(store, id).await?;
-        // A job failed or cancelled for good ends the study at once; its other jobs go on in their
-        // sweeps, their results kept for the next study that needs them.
-        if counts.queued + counts.leased > 0 && counts.failed + counts.cancelled == 0 {
-            continue;
-        }
-        let sweeps = store.study_sweeps(id).await?;
-        let mut results = Vec::with_capacity(sweeps.len());
-        for (role, sweep) in &sweeps {
-            results.push((role.clone(), store.sweep_results(*sweep).await?));
-        }
-        let end = if counts.failed > 0 {
-            let (role, row) = results
-                .iter()
-                .flat_map(|(role, rows)| rows.iter().map(move |r| (role, r)))
-                .find(|(_, r)| r.state == "failed")
-                .expect("a failed job is counted");
-            StudyEnd::Failed {
-                input: None,
-                error: format!(
-                    "{role} job {} failed: {}",
-                    row.job_id,
-                    row.error.as_deref().unwrap_or("no message")
-                ),
+        if let Some(end) = check(store, id).await? {
+            if store.end_study(id, &end).await? {
+                tracing::info!(study = id, state = end_name(&end), "study ended");
             }
-        } else if counts.cancelled > 0 {
-            StudyEnd::Cancelled {
-                reason: format!("{} of its jobs were cancelled", counts.cancelled),
-            }
-        } else {
-            let Some(row) = store.study(id).await? else {
-                continue;
-            };
-            let request: StudyRequest = serde_json::from_value(row.request)?;
-            let plan = request
-                .plan()
-                .map_err(|e| anyhow::anyhow!("stored study {id}: {e}"))?;
-            match assemble(&request, &plan.grid, &results) {
-                Err(error) => StudyEnd::Failed { input: None, error },
-                Ok((input, lift)) => {
-                    let hts = request.ht.clone();
-                    let for_solve = input.clone();
-                    let solved =
-                        tokio::task::spawn_blocking(move || solve(&for_solve, &hts)).await?;
-                    match solved {
-                        Ok(mut profile) => {
-                            profile["lift"] = json!(lift);
-                            StudyEnd::Done { input, profile }
-                        }
-                        Err(e) => StudyEnd::Failed {
-                            input: Some(input),
-                            error: format!("profile solve: {e}"),
-                        },
-                    }
-                }
-            }
-        };
-        if store.end_study(id, &end).await? {
-            tracing::info!(study = id, state = ?end_name(&end), "study ended");
         }
     }
     Ok(())
+}
+
+/// How a running study ends now, if it does. Errors are the store's (the next check retries); a
+/// study that cannot be assembled or solved ends failed with the reason instead, so that it does not
+/// hold up the others.
+async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
+    let (counts, _) = study_counts(store, id).await?;
+    // A job failed or cancelled for good ends the study at once; its other jobs go on in their
+    // sweeps, their results kept for the next study that needs them.
+    if counts.queued + counts.leased > 0 && counts.failed + counts.cancelled == 0 {
+        return Ok(None);
+    }
+    let sweeps = store.study_sweeps(id).await?;
+    let mut results = Vec::with_capacity(sweeps.len());
+    for (role, sweep) in &sweeps {
+        results.push((role.clone(), store.sweep_results(*sweep).await?));
+    }
+    if counts.failed > 0 {
+        // The failed job's message (the counts were read first: a retry may have queued it since).
+        let error = results
+            .iter()
+            .flat_map(|(role, rows)| rows.iter().map(move |r| (role, r)))
+            .find(|(_, r)| r.state == "failed")
+            .map_or_else(
+                || format!("{} of its jobs failed", counts.failed),
+                |(role, row)| {
+                    format!(
+                        "{role} job {} failed: {}",
+                        row.job_id,
+                        row.error.as_deref().unwrap_or("no message")
+                    )
+                },
+            );
+        return Ok(Some(StudyEnd::Failed { input: None, error }));
+    }
+    if counts.cancelled > 0 {
+        return Ok(Some(StudyEnd::Cancelled {
+            reason: format!("{} of its jobs were cancelled", counts.cancelled),
+        }));
+    }
+    let Some(row) = store.study(id).await? else {
+        return Ok(None);
+    };
+    let request: StudyRequest = match serde_json::from_value(row.request) {
+        Ok(r) => r,
+        Err(e) => {
+            return Ok(Some(StudyEnd::Failed {
+                input: None,
+                error: format!("the stored request does not read: {e}"),
+            }))
+        }
+    };
+    let (input, lift) = match assemble(&request, &results) {
+        Ok(v) => v,
+        Err(error) => return Ok(Some(StudyEnd::Failed { input: None, error })),
+    };
+    let (hts, for_solve) = (request.ht.clone(), input.clone());
+    let end = match tokio::task::spawn_blocking(move || solve(&for_solve, &hts)).await {
+        Ok(Ok(mut profile)) => {
+            profile["lift"] = json!(lift);
+            StudyEnd::Done { input, profile }
+        }
+        Ok(Err(e)) => StudyEnd::Failed {
+            input: Some(input),
+            error: format!("profile solve: {e}"),
+        },
+        Err(e) => StudyEnd::Failed {
+            input: Some(input),
+            error: format!("profile solve: the solver panicked: {e}"),
+        },
+    };
+    Ok(Some(end))
 }
 
 fn end_name(end: &StudyEnd) -> &'static str {
@@ -758,6 +793,16 @@ mod tests {
             "grid.lift_z0[0]"
         );
         assert_eq!(with(&|r| r.grid.z0 = Some(Axis::List(vec![0.2]))), "grid");
+        // Rules that are not a start's height name the grid's field, not "grid".
+        assert_eq!(with(&|r| r.grid.dx = Some(3.0)), "grid.dx");
+        assert_eq!(
+            with(&|r| r.grid.dy = Some(Axis::List(vec![0.0, 20.0]))),
+            "grid.dy[1]"
+        );
+        assert_eq!(
+            with(&|r| r.grid.lift_z0 = Some(Axis::List(vec![2.0, 2.0]))),
+            "grid.lift_z0"
+        );
         let unknown = StudyRequest::from_json(
             br#"{"lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1], "grid": {"dq": [1]}}"#,
         )
@@ -857,7 +902,7 @@ mod tests {
             dz: Some(Axis::List(vec![1.0])),
             ..GridRequest::default()
         };
-        let plan = r.plan().unwrap();
+        r.plan().expect("the study plans");
         let lift = vec![
             row(json!({ "z0": 3.0 }), json!({ "xi": 0.2, "alpha": 1.0 })),
             row(json!({ "z0": 2.0 }), json!({ "xi": 0.07, "alpha": 1.3 })),
@@ -870,7 +915,7 @@ mod tests {
             ("pc".to_string(), vec![collision(3.0, 1.0, 0.02, 0.2)]),
             ("pp".to_string(), vec![collision(3.0, 1.0, 0.04, 0.03)]),
         ];
-        let (input, law) = assemble(&r, &plan.grid, &results).unwrap();
+        let (input, law) = assemble(&r, &results).unwrap();
         assert_eq!((law.xi, law.alpha, law.z0), (0.07, 1.3, 2.0));
         let t = &input["tables"];
         // z axis 0.5 … 3; the near-center body ended at 3, the near-wall one at 2.
@@ -884,7 +929,10 @@ mod tests {
             .unwrap()
             .validate()
             .unwrap();
-        let missing = assemble(&r, &plan.grid, &results[..3]).unwrap_err();
-        assert!(missing.starts_with("pc"), "{missing}");
+        let missing = assemble(&r, &results[..3]).unwrap_err();
+        assert!(
+            missing.contains("pc: no results") || missing.contains("and pc: no results"),
+            "{missing}"
+        );
     }
 }

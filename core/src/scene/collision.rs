@@ -76,7 +76,7 @@ pub const PLATELET_MIN_Z: f64 = 0.6;
 /// The radius of a pair's sphere unless told otherwise, in a: a 1 µm sphere.
 pub const DEFAULT_SPHERE_RADIUS: f64 = 0.5 / crate::theory::input::defaults::A_UM;
 
-/// The smallest and largest sphere radius a collision takes, in a (0.85 to 5.6 µm diameter): the
+/// The smallest and largest sphere radius a collision takes, in a (0.846 to 5.64 µm diameter): the
 /// range this scene has been run for. A smaller sphere is under a third of the draft wall spacing
 /// (0.5 a) across and its flow near the wall has not been checked; a larger one is no longer a
 /// trace body beside the cell. The seed (§IV.C) gives smaller spheres the displacements of larger
@@ -463,10 +463,10 @@ impl CollisionRun {
             return Err(Self::bad(
                 "sphere_radius",
                 format!(
-                    "{} must lie in [{r_min}, {r_max}] a ({:.2} to {:.2} µm in diameter)",
+                    "{} must lie in [{r_min}, {r_max}] a ({:.3} to {:.3} µm in diameter)",
                     self.sphere_radius,
-                    2.0 * r_min * 2.82,
-                    2.0 * r_max * 2.82
+                    2.0 * r_min * crate::theory::input::defaults::A_UM,
+                    2.0 * r_max * crate::theory::input::defaults::A_UM
                 ),
             ));
         }

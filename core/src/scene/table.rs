@@ -229,16 +229,31 @@ impl From<&TableEntry> for PairOutcome {
 
 /// The theory's table on the axes `z`, `dy`, `dz` from collision outcomes in a channel of height
 /// `lz` (module documentation): for each (δy, δz) of the axes, the outcomes with those separations
-/// (within 1e-9 relative) give (final distance from the nearer wall, |Δ|) points of each body, interpolated
-/// linearly onto `z` and held outside their range; a separation without outcomes gives zeros.
+/// (within 1e-9 relative) give (final distance from the nearer wall, |Δ|) points of each body,
+/// interpolated linearly onto `z` and held outside their range. A (δy, δz) without outcomes takes
+/// the column of the nearest δz that has some at the same δy (the theory's own rule of holding a
+/// table at its edge), and zeros when its δy has none at all.
 pub fn regrid(lz: f64, z: &[f64], dy: &[f64], dz: &[f64], outcomes: &[PairOutcome]) -> DeltaTable {
     let from_wall = |h: f64| h.min(lz - h);
+    let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
     let mut near_center = vec![vec![vec![0.0; dz.len()]; dy.len()]; z.len()];
     let mut near_wall = near_center.clone();
     for (iy, &y) in dy.iter().enumerate() {
+        let has = |d: f64| outcomes.iter().any(|r| same(r.dy, y) && same(r.dz, d));
+        let filled: Vec<usize> = (0..dz.len()).filter(|&k| has(dz[k])).collect();
         for (iz, &d) in dz.iter().enumerate() {
-            let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
-            let of_pair = || outcomes.iter().filter(|r| same(r.dy, y) && same(r.dz, d));
+            // The column to read: this δz's, or the nearest one's that has outcomes.
+            let Some(&source) = filled
+                .iter()
+                .min_by(|&&a, &&b| (dz[a] - d).abs().total_cmp(&(dz[b] - d).abs()))
+            else {
+                continue;
+            };
+            let of_pair = || {
+                outcomes
+                    .iter()
+                    .filter(|r| same(r.dy, y) && same(r.dz, dz[source]))
+            };
             let center: Vec<(f64, f64)> = of_pair()
                 .map(|r| (from_wall(r.z_final_near_center), r.delta_near_center.abs()))
                 .collect();
@@ -286,6 +301,30 @@ fn interpolate(points: &[(f64, f64)], x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A separation without outcomes takes its nearest neighbour's column at the same δy; a δy
+    /// without any outcome stays zero.
+    #[test]
+    fn missing_separations_take_the_nearest_column() {
+        let o = |dz: f64, c: f64| PairOutcome {
+            dy: 0.0,
+            dz,
+            z_final_near_center: 4.0,
+            z_final_near_wall: 4.0 - dz,
+            delta_near_center: c,
+            delta_near_wall: -0.5 * c,
+        };
+        let t = regrid(
+            12.0,
+            &[4.0],
+            &[0.0, 1.0],
+            &[0.5, 1.0, 2.0, 3.0],
+            &[o(1.0, 0.2), o(3.0, 0.05)],
+        );
+        assert_eq!(t.near_center[0][0], vec![0.2, 0.2, 0.2, 0.05]);
+        assert_eq!(t.near_wall[0][0][0], 0.1);
+        assert_eq!(t.near_center[0][1], vec![0.0; 4]);
+    }
 
     #[test]
     fn interpolation_is_linear_inside_and_held_outside() {
