@@ -114,13 +114,19 @@ pub struct StudyGrid {
 }
 
 impl StudyGrid {
-    /// The documented default grid of a channel of height `lz`: one lift from z0 = 2 to the scene's
-    /// t* budget; starts z0 = 2, 3, … up to L_z/2 − 1/2; δy = 0, 1, 2; δz = 0.5, 1, …, 3; δx = 8.
+    /// The documented default grid of a channel of height `lz`: one lift from z0 = 2 to t* = 60;
+    /// starts z0 = 2, 3, … up to L_z/2 − 1/2; δy = 0, 1, 2; δz = 0.5, 1, …, 3; δx = 8.
+    ///
+    /// The lift stops at t* = 60 because the power law of seed eq. 12 holds only away from the
+    /// centerline: at L_z = 12 the cell reaches z ≈ 3.3 by then, the draft and standard rises agree
+    /// within 5 %, and the fits are (ξ, α) = (0.058, 0.99) on standard and between (0.055, 0.96) and
+    /// (0.064, 1.09) on draft (windows z ≤ 3 and 3.5), against the seed's (0.069, 1.3); a fit over
+    /// the whole run to the centerline gives (0.019, 0.15) (docs/lift.md).
     pub fn defaults(lz: f64) -> Self {
         let top = (0.5 * lz - 0.5).floor().max(2.0) as usize;
         StudyGrid {
             lift_z0: vec![2.0],
-            t_star_max: None,
+            t_star_max: Some(60.0),
             z0: (2..=top).map(|k| k as f64).collect(),
             dy: vec![0.0, 1.0, 2.0],
             dz: (1..=6).map(|k| 0.5 * k as f64).collect(),
