@@ -267,10 +267,9 @@ async fn study_status(
     s.store.expire_leases().await?;
     let (counts, sweeps) = studies::study_counts(&s.store, row.id).await?;
     let mut eta = None;
-    for (_, sweep) in s.store.study_sweeps(row.id).await? {
-        let c = s.store.sweep_counts(sweep).await?;
-        if let Some(mean) = s.store.sweep_mean_seconds(sweep).await? {
-            *eta.get_or_insert(0.0) += mean * (c.queued + c.leased) as f64;
+    for sweep in &sweeps {
+        if let Some(mean) = s.store.sweep_mean_seconds(sweep.sweep).await? {
+            *eta.get_or_insert(0.0) += mean * (sweep.counts.queued + sweep.counts.leased) as f64;
         }
     }
     let profile = row.profile.as_ref();

@@ -113,14 +113,7 @@ async fn json_or_fail(resp: reqwest::Response) -> Result<Value, Failure> {
 pub fn submit(file: &Path, server: &ServerArgs) -> Result<(), Failure> {
     let body = std::fs::read(file).map_err(|e| fail(2, format!("{}: {e}", file.display())))?;
     runtime()?.block_on(async {
-        let resp = request(server, reqwest::Method::POST, "/v1/sweeps")
-            .header("content-type", "application/json")
-            .body(body)
-            .send()
-            .await
-            .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
-        let v = json_or_fail(resp).await?;
-        println!("{v}");
+        println!("{}", post_json(server, "/v1/sweeps", body).await?);
         Ok(())
     })
 }
@@ -128,13 +121,8 @@ pub fn submit(file: &Path, server: &ServerArgs) -> Result<(), Failure> {
 /// `hemoflux status ID [--watch]`.
 pub fn status(id: i64, watch: bool, server: &ServerArgs) -> Result<(), Failure> {
     runtime()?.block_on(async {
-        let get = || async {
-            let resp = request(server, reqwest::Method::GET, &format!("/v1/sweeps/{id}"))
-                .send()
-                .await
-                .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
-            json_or_fail(resp).await
-        };
+        let path = format!("/v1/sweeps/{id}");
+        let get = || get_json(server, &path);
         if !watch {
             println!("{}", get().await?);
             return Ok(());
@@ -170,19 +158,12 @@ pub fn results(id: i64, format: &str, server: &ServerArgs) -> Result<(), Failure
         ));
     }
     runtime()?.block_on(async {
-        let resp = request(
-            server,
-            reqwest::Method::GET,
-            &format!("/v1/sweeps/{id}/results?format={format}"),
-        )
-        .send()
-        .await
-        .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
-        if format == "csv" && resp.status().is_success() {
-            print!("{}", resp.text().await.map_err(|e| fail(1, e))?);
-            return Ok(());
+        let path = format!("/v1/sweeps/{id}/results?format={format}");
+        if format == "csv" {
+            print!("{}", get_text(server, &path).await?);
+        } else {
+            println!("{}", get_json(server, &path).await?);
         }
-        println!("{}", json_or_fail(resp).await?);
         Ok(())
     })
 }
@@ -243,6 +224,21 @@ pub fn bench_protocol(cycles: usize, connections: usize) -> Result<(), Failure> 
         }
         Ok(())
     })
+}
+
+/// POSTs a JSON body; the reply's JSON, or the server's error as a failure.
+async fn post_json(
+    server: &ServerArgs,
+    path: &str,
+    body: impl Into<reqwest::Body>,
+) -> Result<Value, Failure> {
+    let resp = request(server, reqwest::Method::POST, path)
+        .header("content-type", "application/json")
+        .body(body)
+        .send()
+        .await
+        .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
+    json_or_fail(resp).await
 }
 
 async fn get_json(server: &ServerArgs, path: &str) -> Result<Value, Failure> {
@@ -395,13 +391,7 @@ pub fn study(
 ) -> Result<(), Failure> {
     let body = std::fs::read(file).map_err(|e| fail(2, format!("{}: {e}", file.display())))?;
     runtime()?.block_on(async {
-        let resp = request(server, reqwest::Method::POST, "/v1/studies")
-            .header("content-type", "application/json")
-            .body(body)
-            .send()
-            .await
-            .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
-        let created = json_or_fail(resp).await?;
+        let created = post_json(server, "/v1/studies", body).await?;
         let id = created["id"]
             .as_i64()
             .ok_or_else(|| fail(1, "no study id"))?;
@@ -471,13 +461,7 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
             "coordinator on {url} (database {}); {workers} workers, {threads} thread(s) each",
             db.display()
         );
-        let resp = request(&server, reqwest::Method::POST, "/v1/studies")
-            .header("content-type", "application/json")
-            .body(DEMO_STUDY)
-            .send()
-            .await
-            .map_err(|e| fail(1, e))?;
-        let created = json_or_fail(resp).await?;
+        let created = post_json(&server, "/v1/studies", DEMO_STUDY).await?;
         let id = created["id"]
             .as_i64()
             .ok_or_else(|| fail(1, "no study id"))?;

@@ -7,10 +7,12 @@
 //! Assembly (seed §II.D, §III.B, §IV.C):
 //! - the lift law is the power-law fit ξ γ̇0/z^α of the lift run from the lowest start that
 //!   produced a fit;
-//! - each table is [`hemoflux_core::scene::table::regrid`] of the collisions on the axes `z` (0.5 to
-//!   the highest start in steps of 0.5), `dy`, `dz` of the grid; tables.cp takes its `near_center`
-//!   (the platelet near the center) from the cp sweep and its `near_wall` (the platelet near the
-//!   wall) from the pc sweep, and for spheres from the cs and sc sweeps likewise. A grid that stops short of the cutoff R leaves Δ held at its last
+//! - each table is [`cached_table`]: [`hemoflux_core::scene::table::regrid`] of the collisions that
+//!   ran, on the axes `z` (0.5 to the highest start in steps of 0.5) and `dy`, `dz` (the distinct
+//!   separations of the results, so a start the grid left out for a pair leaves no column of
+//!   zeros); tables.cp takes its `near_center` (the platelet near the center) from the cp sweep and
+//!   its `near_wall` (the platelet near the wall) from the pc sweep, and for spheres from the cs and
+//!   sc sweeps likewise. A grid that stops short of the cutoff R leaves Δ held at its last
 //!   separation out to R, the theory's rule for every table (docs/theory-input.md).
 //!
 //! Grids: a start (z0, δz) whose near-wall body would begin closer to the wall than its scene allows
@@ -134,11 +136,6 @@ impl StudyGrid {
             dx_end: None,
         }
     }
-
-    /// The table's `z` axis: [`table_z`] of the starts.
-    pub fn table_z(&self) -> Vec<f64> {
-        table_z(&self.z0)
-    }
 }
 
 /// A table's `z` axis for collisions started at `z0`: 0.5 to the highest start in steps of 0.5.
@@ -167,14 +164,11 @@ pub fn cached_table(
     near_wall_rows: Option<&[ResultRow]>,
 ) -> Result<hemoflux_core::theory::table::DeltaTable, String> {
     let center = outcomes(rows)?;
-    let wall = match near_wall_rows {
-        Some(r) => outcomes(r)?,
-        None => center.clone(),
-    };
-    if center.is_empty() || wall.is_empty() {
+    let wall = near_wall_rows.map(outcomes).transpose()?;
+    if center.is_empty() || wall.as_ref().is_some_and(Vec::is_empty) {
         return Err("no results".into());
     }
-    let all = || center.iter().chain(&wall);
+    let all = || center.iter().chain(wall.iter().flatten());
     let dy = distinct(all().map(|o| o.dy).collect());
     let dz = distinct(all().map(|o| o.dz).collect());
     let starts: Vec<f64> = rows
@@ -184,15 +178,14 @@ pub fn cached_table(
         .collect();
     let z = table_z(&starts);
     let near_center = regrid(lz, &z, &dy, &dz, &center);
-    let near_wall = regrid(lz, &z, &dy, &dz, &wall);
-    Ok(hemoflux_core::theory::table::DeltaTable {
-        near_wall: near_wall.near_wall,
-        ..near_center
+    Ok(match wall {
+        Some(wall) => hemoflux_core::theory::table::DeltaTable {
+            near_wall: regrid(lz, &z, &dy, &dz, &wall).near_wall,
+            ..near_center
+        },
+        None => near_center,
     })
 }
-
-/// A study's roles: the lift, and the pairs whose tables it needs.
-pub const ROLES: [&str; 7] = ["lift", "cc", "cp", "pc", "pp", "cs", "sc"];
 
 /// What a validated study submits.
 #[derive(Debug, Clone)]
@@ -353,10 +346,15 @@ impl StudyRequest {
             let mut kept_dz: Vec<f64> = Vec::new();
             let mut first_refusal: Option<FieldError> = None;
             for (k, &z0) in grid.z0.iter().enumerate() {
+                // Each δz on its own: its jobs (one per δy) or why the scene refuses it.
                 let mut kept = Vec::new();
+                let mut by_dz: Vec<Vec<JobSpec>> = Vec::new();
                 for (j, &dz) in grid.dz.iter().enumerate() {
                     match self.collision_sweep(pair, &grid, z0, vec![dz]).expand() {
-                        Ok(_) => kept.push(dz),
+                        Ok(per_dy) => {
+                            kept.push(dz);
+                            by_dz.push(per_dy);
+                        }
                         // A body in or too near a wall, or bodies that barely pass: this pair
                         // does not run the start (module documentation).
                         Err(e)
@@ -371,8 +369,10 @@ impl StudyRequest {
                 if kept.is_empty() {
                     continue;
                 }
-                let sweep = self.collision_sweep(pair, &grid, z0, kept.clone());
-                jobs.extend(sweep.expand().map_err(|e| grid_field(e, k, 0))?);
+                // In the order the start's sweep would expand them: δy outer, δz inner.
+                for y in 0..grid.dy.len() {
+                    jobs.extend(by_dz.iter().map(|per_dy| per_dy[y].clone()));
+                }
                 starts.push(z0);
                 kept_dz.extend(kept);
             }
@@ -580,8 +580,24 @@ pub fn solve(input: &Value, hts: &[f64]) -> Result<Value, String> {
     }))
 }
 
-/// A study's jobs per state, over all its sweeps.
-pub async fn study_counts(store: &Store, id: i64) -> anyhow::Result<(SweepCounts, Vec<Value>)> {
+/// One sweep of a study and its jobs per state.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudySweep {
+    /// lift, cc, cp, pc, pp, cs or sc.
+    pub role: String,
+    /// The sweep's id.
+    pub sweep: i64,
+    /// Its jobs.
+    pub total: i64,
+    /// Its jobs per state.
+    pub counts: SweepCounts,
+}
+
+/// A study's jobs per state, over all its sweeps, and per sweep.
+pub async fn study_counts(
+    store: &Store,
+    id: i64,
+) -> anyhow::Result<(SweepCounts, Vec<StudySweep>)> {
     let mut all = SweepCounts::default();
     let mut per = Vec::new();
     for (role, sweep) in store.study_sweeps(id).await? {
@@ -591,7 +607,12 @@ pub async fn study_counts(store: &Store, id: i64) -> anyhow::Result<(SweepCounts
         all.done += c.done;
         all.failed += c.failed;
         all.cancelled += c.cancelled;
-        per.push(json!({ "role": role, "sweep": sweep, "total": c.total(), "counts": c }));
+        per.push(StudySweep {
+            role,
+            sweep,
+            total: c.total(),
+            counts: c,
+        });
     }
     Ok((all, per))
 }
@@ -616,16 +637,15 @@ pub async fn advance(store: &Store) -> anyhow::Result<()> {
 /// study that cannot be assembled or solved ends failed with the reason instead, so that it does not
 /// hold up the others.
 async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
-    let (counts, _) = study_counts(store, id).await?;
+    let (counts, sweeps) = study_counts(store, id).await?;
     // A job failed or cancelled for good ends the study at once; its other jobs go on in their
     // sweeps, their results kept for the next study that needs them.
     if counts.queued + counts.leased > 0 && counts.failed + counts.cancelled == 0 {
         return Ok(None);
     }
-    let sweeps = store.study_sweeps(id).await?;
     let mut results = Vec::with_capacity(sweeps.len());
-    for (role, sweep) in &sweeps {
-        results.push((role.clone(), store.sweep_results(*sweep).await?));
+    for s in sweeps {
+        results.push((s.role, store.sweep_results(s.sweep).await?));
     }
     if counts.failed > 0 {
         // The failed job's message (the counts were read first: a retry may have queued it since).
@@ -716,7 +736,7 @@ mod tests {
         assert_eq!(g.dy, vec![0.0, 1.0, 2.0]);
         assert_eq!(g.dz, vec![0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
         assert_eq!(
-            g.table_z(),
+            table_z(&g.z0),
             (1..=10).map(|k| 0.5 * k as f64).collect::<Vec<_>>()
         );
         assert_eq!(
@@ -738,6 +758,23 @@ mod tests {
             let run = crate::jobs::collision_run(job).expect("a cc job");
             assert!(run.validate().is_ok(), "{job:?}");
         }
+        // Start by start, in the order that start's own sweep expands (δy outer, δz inner).
+        let mut expected = Vec::new();
+        for &z0 in &rbc.grid.z0 {
+            let kept = distinct(
+                cc.iter()
+                    .filter_map(|j| match j {
+                        JobSpec::Collision { z0: z, dz, .. } if *z == z0 => Some(*dz),
+                        _ => None,
+                    })
+                    .collect(),
+            );
+            if !kept.is_empty() {
+                let sweep = request(None).collision_sweep(Pair::Cc, &rbc.grid, z0, kept);
+                expected.extend(sweep.expand().unwrap());
+            }
+        }
+        assert_eq!(*cc, expected);
         let platelets = request(Some(TraceSpecies::Platelet)).plan().unwrap();
         let roles: Vec<&str> = platelets.sweeps.iter().map(|s| s.0).collect();
         assert_eq!(roles, ["lift", "cc", "cp", "pc", "pp"]);
