@@ -365,7 +365,13 @@ impl WallCoupling {
         targets: &[Vec3],
         out: &mut [Vec3],
     ) -> Result<(), StokesError> {
-        ewald.fourier_part(&self.nodes, forces, targets, Parallelism::Sequential, out)
+        ewald.fourier_part(
+            &self.nodes,
+            forces,
+            targets,
+            Parallelism::Threads(crate::threads()),
+            out,
+        )
     }
 }
 

@@ -346,7 +346,7 @@ impl RigidSystem {
             &self.points,
             &strengths,
             &self.points,
-            Parallelism::Sequential,
+            Parallelism::Threads(crate::threads()),
             &mut u,
         )?;
         for (j, uj) in u.iter().enumerate() {
@@ -388,7 +388,7 @@ impl RigidSystem {
             &self.points,
             strengths,
             w.nodes(),
-            Parallelism::Sequential,
+            Parallelism::Threads(crate::threads()),
             &mut g,
         )?;
         w.add_double_layer(q, &mut g);
@@ -494,7 +494,7 @@ impl RigidSystem {
                 &centers,
                 &strengths,
                 &self.points,
-                Parallelism::Sequential,
+                Parallelism::Threads(crate::threads()),
                 &mut u,
             )?,
             Domain::Free => {
@@ -772,14 +772,14 @@ impl RigidSystem {
             &self.points,
             &stresslets,
             targets,
-            Parallelism::Sequential,
+            Parallelism::Threads(crate::threads()),
             &mut far,
         )?;
         ewald.evaluate_singularities(
             &centers,
             &strengths,
             targets,
-            Parallelism::Sequential,
+            Parallelism::Threads(crate::threads()),
             &mut completion,
         )?;
         for ((a, b), c) in u.iter_mut().zip(&far).zip(&completion) {
@@ -831,7 +831,7 @@ fn completion_traction(
         centers,
         strengths,
         w.nodes(),
-        Parallelism::Sequential,
+        Parallelism::Threads(crate::threads()),
         &mut cw,
     )?;
     Ok(w.traction_for(&cw))
