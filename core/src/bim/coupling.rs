@@ -25,7 +25,7 @@ use super::periodic::{bounding_box, near_row, near_shifts, nearest_point, remain
 use super::wall::WallOperator;
 use crate::geometry::vec3::{norm, sub, Vec3};
 use crate::linalg::Dense;
-use crate::stokes::ewald::{hasimoto_real_block, Singularity};
+use crate::stokes::ewald::hasimoto_real_block;
 use crate::stokes::kernels::stokeslet;
 use crate::stokes::{DirectEwald, Parallelism, StokesError};
 
@@ -271,16 +271,11 @@ impl WallCoupling {
 
     /// Adds to `y` (3n) the dense part of the wall's single layer of the nodal traction `f` at the
     /// body vertices, and returns the point forces h² f_j for the wave sum.
-    pub fn add_single_layer(&self, f: &[Vec3], y: &mut [f64]) -> Vec<Singularity> {
+    pub fn add_single_layer(&self, f: &[Vec3], y: &mut [f64]) -> Vec<Vec3> {
         let fa: Vec<f64> = self.active.iter().flat_map(|&j| f[j]).collect();
         self.sl.mul_add(&fa, y);
         let area = self.wall.spacing().powi(2);
-        f.iter()
-            .map(|v| Singularity {
-                force: v.map(|c| c * area),
-                ..Default::default()
-            })
-            .collect()
+        f.iter().map(|v| v.map(|c| c * area)).collect()
     }
 
     /// The wall's single layer of the nodal traction `f` at any points `targets`: the point rule
@@ -340,13 +335,7 @@ impl WallCoupling {
             u
         };
         let mut u = super::single_layer::rows_in_parallel(targets.len(), |t| near(targets[t]));
-        let forces: Vec<Singularity> = f
-            .iter()
-            .map(|v| Singularity {
-                force: v.map(|c| c * area),
-                ..Default::default()
-            })
-            .collect();
+        let forces: Vec<Vec3> = f.iter().map(|v| v.map(|c| c * area)).collect();
         let mut far = vec![[0.0; 3]; targets.len()];
         self.fourier_single_layer(ewald, &forces, targets, &mut far)?;
         for (a, b) in u.iter_mut().zip(&far) {
@@ -357,16 +346,17 @@ impl WallCoupling {
         Ok(u)
     }
 
-    /// The wave sum of the wall's point forces at `targets`.
+    /// The wave sum of the wall's point forces (one per node) at `targets`, the nodes' structure
+    /// factors by FFT ([`DirectEwald::fourier_part_from_plane`]).
     pub(crate) fn fourier_single_layer(
         &self,
         ewald: &DirectEwald,
-        forces: &[Singularity],
+        forces: &[Vec3],
         targets: &[Vec3],
         out: &mut [Vec3],
     ) -> Result<(), StokesError> {
-        ewald.fourier_part(
-            &self.nodes,
+        ewald.fourier_part_from_plane(
+            self.wall.plane(),
             forces,
             targets,
             Parallelism::Threads(crate::threads()),

@@ -383,13 +383,11 @@ impl RigidSystem {
         q: &[f64],
         strengths: &[Singularity],
     ) -> Result<Vec<Vec3>, StokesError> {
-        let mut g = vec![[0.0; 3]; w.nodes().len()];
-        ewald.fourier_part(
+        let mut g = ewald.fourier_part_on_plane(
             &self.points,
             strengths,
-            w.nodes(),
+            w.wall().plane(),
             Parallelism::Threads(crate::threads()),
-            &mut g,
         )?;
         w.add_double_layer(q, &mut g);
         Ok(w.traction_for(&g))

@@ -25,10 +25,10 @@ use std::f64::consts::PI;
 use std::sync::{Arc, Mutex};
 
 use rustfft::num_complex::Complex64;
-use rustfft::{Fft, FftPlanner};
 
 use crate::geometry::vec3::Vec3;
 use crate::linalg::Dense;
+use crate::stokes::ewald::PlaneGrid;
 use crate::stokes::{DirectEwald, EwaldParams, Parallelism, PeriodicBox, StokesError};
 
 /// −4 ζ(1/2) β(1/2): the regularized Σ' 1/|n| over the square lattice Z², with its sign changed.
@@ -79,8 +79,8 @@ pub struct WallOperator {
     inverse: Vec<[[f64; 3]; 3]>,
     /// The transformed blocks themselves.
     symbol: Vec<[[f64; 3]; 3]>,
-    fft: [Arc<dyn Fft<f64>>; 2],
-    ifft: [Arc<dyn Fft<f64>>; 2],
+    /// The nodes as a plane of points, with its 2-D FFT plans.
+    plane: PlaneGrid,
 }
 
 impl std::fmt::Debug for WallOperator {
@@ -141,9 +141,6 @@ impl WallOperator {
                     area * u0[0][r] + if r == c { singular / (8.0 * PI) } else { 0.0 };
             }
         }
-        let mut planner = FftPlanner::<f64>::new();
-        let fft = [planner.plan_fft_forward(nx), planner.plan_fft_forward(ny)];
-        let ifft = [planner.plan_fft_inverse(nx), planner.plan_fft_inverse(ny)];
         let mut op = WallOperator {
             bx,
             nx,
@@ -152,8 +149,7 @@ impl WallOperator {
             weights,
             inverse: Vec::new(),
             symbol: Vec::new(),
-            fft,
-            ifft,
+            plane: PlaneGrid::new(nx, ny, [h, h], 0.0),
         };
         // The blocks are even in m and symmetric, so their transforms are real and symmetric.
         let mut symbol = vec![[[0.0; 3]; 3]; nx * ny];
@@ -215,15 +211,7 @@ impl WallOperator {
 
     /// Node positions, row-major (i·N_y + j).
     pub fn nodes(&self) -> Vec<Vec3> {
-        (0..self.nx * self.ny)
-            .map(|m| {
-                [
-                    (m / self.ny) as f64 * self.h,
-                    (m % self.ny) as f64 * self.h,
-                    0.0,
-                ]
-            })
-            .collect()
+        self.plane.points()
     }
 
     /// The block w(m) between nodes whose index difference is m (1/8π included).
@@ -317,22 +305,15 @@ impl WallOperator {
         out
     }
 
+    /// The nodes as a plane of points (the wave sums to and from them by FFT,
+    /// [`DirectEwald::fourier_part_on_plane`]).
+    pub fn plane(&self) -> &PlaneGrid {
+        &self.plane
+    }
+
     /// In-place 2-D DFT of row-major (N_x × N_y) data, unnormalized.
     fn transform(&self, data: &mut [Complex64], inverse: bool) {
-        let plans = if inverse { &self.ifft } else { &self.fft };
-        for row in data.chunks_mut(self.ny) {
-            plans[1].process(row);
-        }
-        let mut column = vec![Complex64::new(0.0, 0.0); self.nx];
-        for j in 0..self.ny {
-            for i in 0..self.nx {
-                column[i] = data[i * self.ny + j];
-            }
-            plans[0].process(&mut column);
-            for i in 0..self.nx {
-                data[i * self.ny + j] = column[i];
-            }
-        }
+        self.plane.transform(data, inverse);
     }
 }
 

@@ -28,6 +28,9 @@ pub enum StokesError {
         /// The value given.
         value: f64,
     },
+    /// A plane of points that does not tile the box's x-y period.
+    #[error("plane grid: {0}")]
+    Plane(String),
     /// A particle-mesh B-spline order outside the even orders 4..=16.
     #[error("B-spline order {order}: must be even and in 4..=16")]
     InvalidSplineOrder {

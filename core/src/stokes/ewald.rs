@@ -8,6 +8,10 @@
 //! Σ_n f_n e^{−ik·x_n}, and the k = 0 term is excluded: the cell-mean velocity is zero.
 
 use std::f64::consts::PI;
+use std::sync::Arc;
+
+use rustfft::num_complex::Complex64;
+use rustfft::{Fft, FftPlanner};
 
 use super::error::StokesError;
 use super::special::erfc;
@@ -649,7 +653,6 @@ impl DirectEwald {
     /// # Panics
     /// If `sources` and `strengths`, or `targets` and `velocities`, differ in length.
     #[track_caller]
-    #[allow(clippy::needless_range_loop)] // components of small fixed arrays, indexed together
     pub fn fourier_part(
         &self,
         sources: &[Vec3],
@@ -661,29 +664,146 @@ impl DirectEwald {
         assert_eq!(sources.len(), strengths.len(), "one strength per source");
         assert_eq!(targets.len(), velocities.len(), "one velocity per target");
         for (what, set) in [("point", sources), ("target", targets)] {
-            if let Some(index) = set.iter().position(|x| x.iter().any(|c| !c.is_finite())) {
-                return Err(StokesError::NonFinite { what, index });
+            finite_points(what, set)?;
+        }
+        finite_strengths(strengths)?;
+        let g = self.wave_amplitudes(sources, strengths, par)?;
+        self.evaluate_waves(&g, targets, par, velocities)
+    }
+
+    /// [`DirectEwald::fourier_part`] at the points of `plane` (its velocities in the plane's order),
+    /// the sum over the plane's points by one inverse 2-D FFT per component instead of a phase per
+    /// point and wave: the same sum up to rounding, in O(N_s·waves + N log N).
+    ///
+    /// # Errors
+    /// A non-finite coordinate or strength, or a plane that does not fit the box.
+    ///
+    /// # Panics
+    /// If `sources` and `strengths` differ in length.
+    #[track_caller]
+    pub fn fourier_part_on_plane(
+        &self,
+        sources: &[Vec3],
+        strengths: &[Singularity],
+        plane: &PlaneGrid,
+        par: Parallelism,
+    ) -> Result<Vec<Vec3>, StokesError> {
+        assert_eq!(sources.len(), strengths.len(), "one strength per source");
+        finite_points("point", sources)?;
+        finite_strengths(strengths)?;
+        self.check_plane(plane)?;
+        let g = self.wave_amplitudes(sources, strengths, par)?;
+        let n = plane.nx * plane.ny;
+        let mut grids: [Vec<Complex64>; 3] =
+            std::array::from_fn(|_| vec![Complex64::new(0.0, 0.0); n]);
+        for (w, gw) in self.waves.iter().zip(&g) {
+            let (m, p) = self.on_plane(plane, w);
+            for c in 0..3 {
+                grids[c][m] += Complex64::new(gw[c].0, gw[c].1) * p;
             }
         }
-        if let Some(index) = strengths.iter().position(|s| {
-            s.force
-                .iter()
-                .chain(s.torque.iter())
-                .chain(s.stresslet.iter().flatten())
-                .any(|c| !c.is_finite())
-        }) {
+        let inv_8pi = 1.0 / (8.0 * PI);
+        let mut out = vec![[0.0; 3]; n];
+        for (c, grid) in grids.iter_mut().enumerate() {
+            plane.transform(grid, true);
+            for (o, v) in out.iter_mut().zip(grid.iter()) {
+                o[c] = v.re * inv_8pi;
+            }
+        }
+        Ok(out)
+    }
+
+    /// [`DirectEwald::fourier_part`] of point forces `forces` at the points of `plane` (in the
+    /// plane's order), their structure factors by one forward 2-D FFT per component instead of a
+    /// phase per point and wave: the same sum up to rounding, in O(N log N + (waves + N_t)·waves).
+    ///
+    /// # Errors
+    /// A non-finite coordinate or force, or a plane that does not fit the box.
+    ///
+    /// # Panics
+    /// If `forces` is not one per plane point, or `targets` and `velocities` differ in length.
+    #[track_caller]
+    pub fn fourier_part_from_plane(
+        &self,
+        plane: &PlaneGrid,
+        forces: &[Vec3],
+        targets: &[Vec3],
+        par: Parallelism,
+        velocities: &mut [Vec3],
+    ) -> Result<(), StokesError> {
+        assert_eq!(
+            forces.len(),
+            plane.nx * plane.ny,
+            "one force per plane point"
+        );
+        assert_eq!(targets.len(), velocities.len(), "one velocity per target");
+        finite_points("target", targets)?;
+        if let Some(index) = forces.iter().position(|f| f.iter().any(|c| !c.is_finite())) {
             return Err(StokesError::NonFinite {
                 what: "strength",
                 index,
             });
         }
+        self.check_plane(plane)?;
+        let hat: [Vec<Complex64>; 3] = std::array::from_fn(|c| {
+            let mut d: Vec<Complex64> = forces.iter().map(|f| Complex64::new(f[c], 0.0)).collect();
+            plane.transform(&mut d, false);
+            d
+        });
+        let zero = [C(0.0, 0.0); 3];
+        let g: Vec<[C; 3]> = self
+            .waves
+            .iter()
+            .map(|w| {
+                let (m, p) = self.on_plane(plane, w);
+                let fh = std::array::from_fn(|c| {
+                    let v = hat[c][m] * p.conj();
+                    C(v.re, v.im)
+                });
+                self.amplitude(w, fh, [zero; 3], zero, false)
+            })
+            .collect();
+        self.evaluate_waves(&g, targets, par, velocities)
+    }
+
+    /// A plane's grid must tile the box's x-y period.
+    fn check_plane(&self, plane: &PlaneGrid) -> Result<(), StokesError> {
+        let [lx, ly, _] = self.bx.lengths();
+        let fits = |l: f64, n: usize, h: f64| (n as f64 * h - l).abs() <= 1e-9 * l;
+        if fits(lx, plane.nx, plane.h[0]) && fits(ly, plane.ny, plane.h[1]) && plane.z.is_finite() {
+            Ok(())
+        } else {
+            Err(StokesError::Plane(format!(
+                "{} × {} points at spacing {:?} and height {} do not tile the box's {lx} × {ly}",
+                plane.nx, plane.ny, plane.h, plane.z
+            )))
+        }
+    }
+
+    /// Where wave `w` lands on the plane's transform, and its phase e^{i k_z z} at the plane's
+    /// height: on the plane's points e^{ik·x} = e^{i k_z z} e^{2πi(a i/N_x + b j/N_y)}.
+    fn on_plane(&self, plane: &PlaneGrid, w: &Wave) -> (usize, Complex64) {
+        let lz = self.bx.lengths()[2];
+        let m = w.n[0].rem_euclid(plane.nx as i64) as usize * plane.ny
+            + w.n[1].rem_euclid(plane.ny as i64) as usize;
+        let theta = 2.0 * PI * (plane.z / lz).rem_euclid(1.0) * w.n[2] as f64;
+        (m, Complex64::new(theta.cos(), theta.sin()))
+    }
+
+    /// Per half-space wave, the amplitude g(k) of [`DirectEwald::fourier_part`] (the kernels and the
+    /// 2 of the ±k pair folded in) from the structure factors of the sources.
+    #[allow(clippy::needless_range_loop)] // components of small fixed arrays, indexed together
+    fn wave_amplitudes(
+        &self,
+        sources: &[Vec3],
+        strengths: &[Singularity],
+        par: Parallelism,
+    ) -> Result<Vec<[C; 3]>, StokesError> {
         let src_tab: Vec<[Vec<C>; 3]> = sources.iter().map(|x| self.phase_table(*x)).collect();
         let has_stresslets = strengths
             .iter()
             .any(|s| s.stresslet.iter().flatten().any(|c| *c != 0.0));
         let has_torques = strengths.iter().any(|s| s.torque != [0.0; 3]);
-        let quarter_xi2 = 0.25 / (self.params.xi * self.params.xi);
-        let vol = self.bx.volume();
         let mut g = vec![[C(0.0, 0.0); 3]; self.waves.len()];
         for_chunks(par, &mut g, |offset, chunk| {
             for (w, gw) in self.waves[offset..].iter().zip(chunk.iter_mut()) {
@@ -711,44 +831,61 @@ impl DirectEwald {
                         }
                     }
                 }
-                let k2 = dot(w.k, w.k);
-                let rot_scalar = if has_torques {
-                    4.0 * PI / k2 * (-k2 * quarter_xi2).exp() / vol
-                } else {
-                    0.0
-                };
-                let re = |c: C| c.0;
-                let im = |c: C| c.1;
-                // û = (M_r + i M_i) ŝ with M_r the Stokeslet and M_i the stresslet and rotlet kernels.
-                let (r_re, i_re) = wave_kernels(
-                    w.k,
-                    w.scalar,
-                    rot_scalar,
-                    fh.map(re),
-                    sh.map(|row| row.map(re)),
-                    th.map(re),
-                );
-                let (r_im, i_im) = wave_kernels(
-                    w.k,
-                    w.scalar,
-                    rot_scalar,
-                    fh.map(im),
-                    sh.map(|row| row.map(im)),
-                    th.map(im),
-                );
-                // The ±k pair contributes 2 Re(û e^{ik·x}): the 2 is folded in here.
-                *gw = std::array::from_fn(|i| {
-                    C(2.0 * (r_re[i] - i_im[i]), 2.0 * (r_im[i] + i_re[i]))
-                });
+                *gw = self.amplitude(w, fh, sh, th, has_torques);
             }
             Ok(())
         })?;
+        Ok(g)
+    }
+
+    /// The amplitude of one wave from its structure factors f̂, ŝ, t̂.
+    fn amplitude(
+        &self,
+        w: &Wave,
+        fh: [C; 3],
+        sh: [[C; 3]; 3],
+        th: [C; 3],
+        has_torques: bool,
+    ) -> [C; 3] {
+        let quarter_xi2 = 0.25 / (self.params.xi * self.params.xi);
+        let k2 = dot(w.k, w.k);
+        let rot_scalar = if has_torques {
+            4.0 * PI / k2 * (-k2 * quarter_xi2).exp() / self.bx.volume()
+        } else {
+            0.0
+        };
+        // û = (M_r + i M_i) ŝ with M_r the Stokeslet and M_i the stresslet and rotlet kernels,
+        // applied to the real and the imaginary parts of ŝ.
+        let part = |pick: fn(C) -> f64| {
+            wave_kernels(
+                w.k,
+                w.scalar,
+                rot_scalar,
+                fh.map(pick),
+                sh.map(|row| row.map(pick)),
+                th.map(pick),
+            )
+        };
+        let (r_re, i_re) = part(|c| c.0);
+        let (r_im, i_im) = part(|c| c.1);
+        // The ±k pair contributes 2 Re(û e^{ik·x}): the 2 is folded in here.
+        std::array::from_fn(|i| C(2.0 * (r_re[i] - i_im[i]), 2.0 * (r_im[i] + i_re[i])))
+    }
+
+    /// The velocities Σ_k Re(g(k) e^{ik·x}) / 8π at `targets`.
+    fn evaluate_waves(
+        &self,
+        g: &[[C; 3]],
+        targets: &[Vec3],
+        par: Parallelism,
+        velocities: &mut [Vec3],
+    ) -> Result<(), StokesError> {
         let inv_8pi = 1.0 / (8.0 * PI);
         for_chunks(par, velocities, |offset, chunk| {
             for (dt, vt) in chunk.iter_mut().enumerate() {
                 let tab = self.phase_table(targets[offset + dt]);
                 let mut ut = [0.0; 3];
-                for (w, gw) in self.waves.iter().zip(&g) {
+                for (w, gw) in self.waves.iter().zip(g) {
                     let e = phase(&tab, w.n);
                     for i in 0..3 {
                         ut[i] += gw[i].0 * e.0 - gw[i].1 * e.1;
@@ -758,6 +895,98 @@ impl DirectEwald {
             }
             Ok(())
         })
+    }
+}
+
+fn finite_points(what: &'static str, set: &[Vec3]) -> Result<(), StokesError> {
+    match set.iter().position(|x| x.iter().any(|c| !c.is_finite())) {
+        Some(index) => Err(StokesError::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
+fn finite_strengths(strengths: &[Singularity]) -> Result<(), StokesError> {
+    match strengths.iter().position(|s| {
+        s.force
+            .iter()
+            .chain(s.torque.iter())
+            .chain(s.stresslet.iter().flatten())
+            .any(|c| !c.is_finite())
+    }) {
+        Some(index) => Err(StokesError::NonFinite {
+            what: "strength",
+            index,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// A uniform grid of points (i h_x, j h_y, z), i < N_x, j < N_y, that tiles one x-y period of a box
+/// (a wall's nodes), in row-major order i·N_y + j, with the 2-D FFT plans for it.
+pub struct PlaneGrid {
+    nx: usize,
+    ny: usize,
+    h: [f64; 2],
+    z: f64,
+    fft: [Arc<dyn Fft<f64>>; 2],
+    ifft: [Arc<dyn Fft<f64>>; 2],
+}
+
+impl std::fmt::Debug for PlaneGrid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PlaneGrid")
+            .field("nx", &self.nx)
+            .field("ny", &self.ny)
+            .field("h", &self.h)
+            .field("z", &self.z)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PlaneGrid {
+    /// `nx` × `ny` points at spacings `h` and height `z`.
+    pub fn new(nx: usize, ny: usize, h: [f64; 2], z: f64) -> Self {
+        let mut planner = FftPlanner::<f64>::new();
+        PlaneGrid {
+            nx,
+            ny,
+            h,
+            z,
+            fft: [planner.plan_fft_forward(nx), planner.plan_fft_forward(ny)],
+            ifft: [planner.plan_fft_inverse(nx), planner.plan_fft_inverse(ny)],
+        }
+    }
+
+    /// The points, in order.
+    pub fn points(&self) -> Vec<Vec3> {
+        (0..self.nx * self.ny)
+            .map(|m| {
+                [
+                    (m / self.ny) as f64 * self.h[0],
+                    (m % self.ny) as f64 * self.h[1],
+                    self.z,
+                ]
+            })
+            .collect()
+    }
+
+    /// In-place 2-D DFT of row-major (N_x × N_y) data, unnormalized (e^{∓2πi(ai/N_x + bj/N_y)},
+    /// the minus sign forward).
+    pub fn transform(&self, data: &mut [Complex64], inverse: bool) {
+        let plans = if inverse { &self.ifft } else { &self.fft };
+        for row in data.chunks_mut(self.ny) {
+            plans[1].process(row);
+        }
+        let mut column = vec![Complex64::new(0.0, 0.0); self.nx];
+        for j in 0..self.ny {
+            for i in 0..self.nx {
+                column[i] = data[i * self.ny + j];
+            }
+            plans[0].process(&mut column);
+            for i in 0..self.nx {
+                data[i * self.ny + j] = column[i];
+            }
+        }
     }
 }
 

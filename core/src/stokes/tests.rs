@@ -524,3 +524,104 @@ fn threads_agree_with_sequential_bitwise() {
     assert!(matches!(e1, Err(StokesError::Coincident { .. })));
     assert_eq!(e1, e2);
 }
+
+/// The wave sums to and from a plane of points by FFT are the direct sums over the same points:
+/// general singularities (forces, stresslets, torques) onto a plane at z = 0 and at z = 1.3, and
+/// the plane's point forces onto scattered targets.
+#[test]
+fn plane_wave_sums_by_fft_are_the_direct_sums() {
+    use super::ewald::{PlaneGrid, Singularity};
+    let l = [6.0, 4.5, 5.0];
+    let bx = PeriodicBox::new(l).expect("box");
+    let ew =
+        DirectEwald::new(bx, EwaldParams::balanced(1e-10, &bx, 40).expect("p")).expect("ewald");
+    let sources: Vec<Vec3> = (0..7)
+        .map(|k| {
+            let t = k as f64;
+            [
+                (1.7 * t + 0.3) % 6.0,
+                (0.9 * t + 1.1) % 4.5,
+                0.4 + (0.6 * t) % 4.0,
+            ]
+        })
+        .collect();
+    let strengths: Vec<Singularity> = (0..7)
+        .map(|k| {
+            let t = k as f64;
+            Singularity {
+                force: [t.sin(), (2.0 * t).cos(), 0.5 - 0.1 * t],
+                stresslet: std::array::from_fn(|r| {
+                    std::array::from_fn(|c| ((r * 3 + c) as f64 + t).sin())
+                }),
+                torque: [0.2 * t, -(t.cos()), 0.3],
+            }
+        })
+        .collect();
+    let worst = |a: &[Vec3], b: &[Vec3]| {
+        let scale = b.iter().map(|v| norm(*v)).fold(0.0, f64::max);
+        let err = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| norm(sub(*x, *y)))
+            .fold(0.0, f64::max);
+        err / scale
+    };
+    for z in [0.0, 1.3] {
+        let plane = PlaneGrid::new(12, 9, [0.5, 0.5], z);
+        let points = plane.points();
+        let by_fft = ew
+            .fourier_part_on_plane(&sources, &strengths, &plane, Parallelism::Sequential)
+            .expect("plane sum");
+        let mut direct = vec![[0.0; 3]; points.len()];
+        ew.fourier_part(
+            &sources,
+            &strengths,
+            &points,
+            Parallelism::Sequential,
+            &mut direct,
+        )
+        .expect("direct sum");
+        let e = worst(&by_fft, &direct);
+        assert!(e < 1e-12, "onto the plane at z = {z}: {e:e}");
+
+        let forces: Vec<Vec3> = (0..points.len())
+            .map(|m| {
+                let t = m as f64;
+                [(0.37 * t).sin(), (0.11 * t).cos(), (0.05 * t).sin() - 0.2]
+            })
+            .collect();
+        let as_points: Vec<Singularity> = forces
+            .iter()
+            .map(|f| Singularity {
+                force: *f,
+                ..Default::default()
+            })
+            .collect();
+        let mut by_fft = vec![[0.0; 3]; sources.len()];
+        ew.fourier_part_from_plane(
+            &plane,
+            &forces,
+            &sources,
+            Parallelism::Sequential,
+            &mut by_fft,
+        )
+        .expect("plane sum");
+        let mut direct = vec![[0.0; 3]; sources.len()];
+        ew.fourier_part(
+            &points,
+            &as_points,
+            &sources,
+            Parallelism::Sequential,
+            &mut direct,
+        )
+        .expect("direct sum");
+        let e = worst(&by_fft, &direct);
+        assert!(e < 1e-12, "from the plane at z = {z}: {e:e}");
+    }
+    // A plane that does not tile the box is refused.
+    let wrong = PlaneGrid::new(10, 9, [0.5, 0.5], 0.0);
+    assert!(matches!(
+        ew.fourier_part_on_plane(&sources, &strengths, &wrong, Parallelism::Sequential),
+        Err(StokesError::Plane(_))
+    ));
+}
