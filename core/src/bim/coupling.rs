@@ -119,15 +119,18 @@ impl WallCoupling {
         let rc = ewald.params().r_cut;
         let boxes: Vec<(Vec3, Vec3)> = bodies.iter().map(|b| bounding_box(&b.mesh)).collect();
         // Active nodes: within the cutoff of some vertex (minimum image), or near a body.
+        let mut within = vec![false; nodes.len()];
+        for x in points {
+            for j in nodes_within(&wall, *x, rc) {
+                within[j] = within[j] || norm(bx.minimum_image(sub(*x, nodes[j]))) < rc;
+            }
+        }
         let active: Vec<usize> = (0..nodes.len())
             .filter(|&j| {
-                let y = nodes[j];
-                points
-                    .iter()
-                    .any(|x| norm(bx.minimum_image(sub(*x, y))) < rc)
+                within[j]
                     || boxes
                         .iter()
-                        .any(|bb| !near_shifts((y, y), *bb, l).is_empty())
+                        .any(|bb| !near_shifts((nodes[j], nodes[j]), *bb, l).is_empty())
             })
             .collect();
         let na = active.len();
@@ -315,10 +318,12 @@ impl WallCoupling {
         }
         let area = h * h;
         let xi = ewald.params().xi;
+        let rc = ewald.params().r_cut;
         let near = |x: Vec3| -> Vec3 {
             let mut u = [0.0; 3];
-            for (y, fj) in self.nodes.iter().zip(f) {
-                for r in ewald.real_space_separations(sub(x, *y)) {
+            for j in nodes_within(&self.wall, x, rc) {
+                let (y, fj) = (self.nodes[j], f[j]);
+                for r in ewald.real_space_separations(sub(x, y)) {
                     let b = hasimoto_real_block(r, xi);
                     for rr in 0..3 {
                         u[rr] += area * (b[rr][0] * fj[0] + b[rr][1] * fj[1] + b[rr][2] * fj[2])
@@ -363,6 +368,29 @@ impl WallCoupling {
             out,
         )
     }
+}
+
+/// In increasing order, the wall nodes whose lateral offset from `x` (periodically) is within
+/// `r` along both axes, and one more on each side: every node that can lie within a distance r
+/// of x.
+fn nodes_within(wall: &WallOperator, x: Vec3, r: f64) -> Vec<usize> {
+    let [lx, ly, _] = wall.periodic_box().lengths();
+    let (nx, ny) = wall.shape();
+    let h = wall.spacing();
+    let window = |p: f64, l: f64, n: usize| -> Vec<usize> {
+        let p = p.rem_euclid(l);
+        let (lo, hi) = (((p - r) / h).floor() as i64, ((p + r) / h).ceil() as i64);
+        if hi - lo + 1 >= n as i64 {
+            return (0..n).collect();
+        }
+        let mut v: Vec<usize> = (lo..=hi).map(|i| i.rem_euclid(n as i64) as usize).collect();
+        v.sort_unstable();
+        v
+    };
+    let (is, js) = (window(x[0], lx, nx), window(x[1], ly, ny));
+    is.iter()
+        .flat_map(|&i| js.iter().map(move |&j| i * ny + j))
+        .collect()
 }
 
 /// The local correction of the wall's single layer at a point `x` closer than [`LOCAL_HEIGHT`]
