@@ -3,14 +3,10 @@
 //! the periodic kernels kept or excluded (docs/bim-spec.md "Motion parallel to the wall"). Release:
 //! `cargo run --release -p hemoflux-core --example gcb_lateral -- H LZ SPACING LEVEL L...`.
 use std::f64::consts::PI;
-use std::sync::Arc;
 use std::time::Instant;
 
 use hemoflux_core::bim::coupling::LateralMean;
-use hemoflux_core::bim::periodic::{Body, RigidSystem, XI_POINT_RULE};
-use hemoflux_core::bim::wall::WallOperator;
-use hemoflux_core::geometry::shapes::sphere;
-use hemoflux_core::stokes::{DirectEwald, EwaldParams, PeriodicBox};
+use hemoflux_core::bim::reference::sphere_over_wall;
 
 fn main() {
     let args: Vec<f64> = std::env::args()
@@ -23,15 +19,7 @@ fn main() {
     for &lat in &args[4..] {
         for mean in [LateralMean::Kept, LateralMean::Excluded] {
             let t0 = Instant::now();
-            let bx = PeriodicBox::new([lat, lat, lz]).unwrap();
-            let params = EwaldParams::from_tolerance(1e-6, XI_POINT_RULE).unwrap();
-            let ewald = DirectEwald::new(bx, params).unwrap();
-            let wall = WallOperator::new(bx, spacing, 1e-10).unwrap();
-            let c = [0.5 * lat, 0.5 * lat, h];
-            let mesh = sphere(level, 1.0).unwrap().translated(c);
-            let sys =
-                RigidSystem::with_wall(vec![Body { mesh, center: c }], ewald, Arc::new(wall), mean)
-                    .unwrap();
+            let sys = sphere_over_wall(lat, lz, h, spacing, level, mean).unwrap();
             let a = sys
                 .mobility(&[[1.0, 0.0, 0.0]], &[[0.0; 3]], &|_| [0.0; 3])
                 .unwrap();

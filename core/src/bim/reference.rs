@@ -173,7 +173,14 @@ pub fn wall_normal_drag(
     spacing: f64,
     level: u32,
 ) -> Result<(f64, usize), String> {
-    let sys = sphere_over_wall(lat, lz, h, spacing, level)?;
+    let sys = sphere_over_wall(
+        lat,
+        lz,
+        h,
+        spacing,
+        level,
+        super::coupling::LateralMean::Kept,
+    )?;
     let m = sys
         .mobility(&[[0.0, 0.0, -1.0]], &[[0.0; 3]], &|_| [0.0; 3])
         .map_err(|e| e.to_string())?;
@@ -181,15 +188,15 @@ pub fn wall_normal_drag(
 }
 
 /// A unit sphere at height `h` over the wall of an L × L × L_z box (wall spacing `spacing`, the
-/// channel's kernels, Ewald tolerance 1e-6), centred in the plane.
-pub(crate) fn sphere_over_wall(
+/// lateral mean `mean`, Ewald tolerance 1e-6), centred in the plane.
+pub fn sphere_over_wall(
     lat: f64,
     lz: f64,
     h: f64,
     spacing: f64,
     level: u32,
+    mean: super::coupling::LateralMean,
 ) -> Result<super::periodic::RigidSystem, String> {
-    use super::coupling::LateralMean;
     use super::periodic::{Body, RigidSystem, XI_POINT_RULE};
     use super::wall::WallOperator;
     use crate::stokes::{DirectEwald, EwaldParams, PeriodicBox};
@@ -203,7 +210,7 @@ pub(crate) fn sphere_over_wall(
         vec![Body { mesh, center: c }],
         ewald,
         std::sync::Arc::new(wall),
-        LateralMean::Kept,
+        mean,
     )
     .map_err(|e| e.to_string())
 }
@@ -287,7 +294,14 @@ pub fn wall_parallel(
     spacing: f64,
     level: u32,
 ) -> Result<([f64; 7], usize), String> {
-    let sys = sphere_over_wall(lat, lat, h, spacing, level)?;
+    let sys = sphere_over_wall(
+        lat,
+        lat,
+        h,
+        spacing,
+        level,
+        super::coupling::LateralMean::Kept,
+    )?;
     let solve = |f: [f64; 3], t: [f64; 3], shear: bool| {
         sys.mobility(&[f], &[t], &|x| {
             if shear {

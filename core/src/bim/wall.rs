@@ -160,7 +160,7 @@ impl WallOperator {
                     .iter()
                     .map(|w| Complex64::new(w[r][c], 0.0))
                     .collect();
-                op.transform(&mut data, false);
+                op.plane.transform(&mut data, false);
                 for (s, d) in symbol.iter_mut().zip(&data) {
                     s[r][c] = d.re;
                 }
@@ -280,7 +280,7 @@ impl WallOperator {
         assert_eq!(x.len(), n, "one vector per wall node");
         let mut hat: [Vec<Complex64>; 3] = std::array::from_fn(|c| {
             let mut d: Vec<Complex64> = x.iter().map(|v| Complex64::new(v[c], 0.0)).collect();
-            self.transform(&mut d, false);
+            self.plane.transform(&mut d, false);
             d
         });
         let mut out_hat: [Vec<Complex64>; 3] =
@@ -297,7 +297,7 @@ impl WallOperator {
         let scale = 1.0 / n as f64;
         let mut out = vec![[0.0; 3]; n];
         for (r, data) in out_hat.iter_mut().enumerate() {
-            self.transform(data, true);
+            self.plane.transform(data, true);
             for (o, d) in out.iter_mut().zip(data.iter()) {
                 o[r] = d.re * scale;
             }
@@ -309,11 +309,6 @@ impl WallOperator {
     /// [`DirectEwald::fourier_part_on_plane`]).
     pub fn plane(&self) -> &PlaneGrid {
         &self.plane
-    }
-
-    /// In-place 2-D DFT of row-major (N_x × N_y) data, unnormalized.
-    fn transform(&self, data: &mut [Complex64], inverse: bool) {
-        self.plane.transform(data, inverse);
     }
 }
 

@@ -81,7 +81,15 @@ fn the_flow_of_a_sphere_over_the_wall_vanishes_on_the_wall() {
     let force = [[0.0, 0.0, -1.0]];
     let (mut above, mut between) = (Vec::new(), Vec::new());
     for spacing in [0.5, 0.25] {
-        let sys = super::reference::sphere_over_wall(16.0, 16.0, 2.0, spacing, 2).unwrap();
+        let sys = super::reference::sphere_over_wall(
+            16.0,
+            16.0,
+            2.0,
+            spacing,
+            2,
+            super::coupling::LateralMean::Kept,
+        )
+        .unwrap();
         let m = sys.mobility(&force, &[[0.0; 3]], &|_| [0.0; 3]).unwrap();
         let u = m.bodies[0].0;
         let speed = u[2].abs();
