@@ -282,10 +282,12 @@ fn a_worker_runs_a_real_collision_job_with_the_result_of_hemoflux_run_collision(
         assert_eq!(stored, 2, "the worker kept both lone lifts on disk");
         let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
         let r = &results["results"][0];
+        // The local run reads the worker's lone lifts from the shared cache (read-back is bitwise,
+        // tested in the core crate) and computes the pair itself.
         let out = Command::new(hemoflux_bin())
             .args(["run", "collision", "--pair", "cc", "--lz", "12", "--ca", "1", "--z0", "4"])
             .args(["--dy", "0", "--dz", "2.5", "--dx", "4", "--dx-end", "4"])
-            .args(["--fidelity", "draft", "--json"])
+            .args(["--fidelity", "draft", "--json", "--cache-dir", &cache_arg])
             .output()
             .unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
