@@ -24,7 +24,7 @@
 
 use std::f64::consts::PI;
 
-use super::quadrature::rule;
+use super::quadrature::rule_into;
 use crate::geometry::mesh::TriMesh;
 use crate::geometry::vec3::{add, dot, sub, Vec3};
 use crate::linalg::{gmres, Dense, GmresError};
@@ -910,26 +910,47 @@ pub(crate) fn near_row(
     row: &mut [f64],
 ) {
     let at = |r: usize, col: usize| r * 3 * n + col;
+    // The stresslet's factor −6/(8π) of (r·n) r ⊗ r / r⁵.
+    const FACTOR: f64 = -6.0 / (8.0 * PI);
+    let mut points = Vec::with_capacity(64);
+    // The density subtraction's block at the target: minus the sum of every block added, once.
+    let mut subtracted = [[0.0; 3]; 3];
     for (t, tri) in mesh.triangles().iter().enumerate() {
         if own.is_some_and(|k| tri.contains(&k)) {
             continue;
         }
         let v = mesh.triangle_vertices(t).map(|p| add(p, shift));
         let nt = normals[t];
-        for p in rule(&v, x, None, NEAR_DEPTH) {
+        rule_into(&v, x, None, NEAR_DEPTH, &mut points);
+        // The 3 × 3 blocks of the triangle's three vertices, summed over its points in registers
+        // (independent of `row`, so the points' divisions and square roots overlap).
+        let mut blocks = [[[0.0; 3]; 3]; 3];
+        for p in &points {
             let r = sub(p.x, x);
             let r2 = dot(r, r);
-            let c = -6.0 * dot(r, nt) / (r2 * r2 * r2.sqrt()) * p.w / (8.0 * PI);
-            for (ci, &k) in tri.iter().enumerate() {
-                let w = c * p.bary[ci];
+            let c = FACTOR * dot(r, nt) * p.w / (r2 * r2 * r2.sqrt());
+            for (block, &b) in blocks.iter_mut().zip(&p.bary) {
+                let w = c * b;
                 for rr in 0..3 {
+                    let wr = w * r[rr];
                     for cc in 0..3 {
-                        let val = w * r[rr] * r[cc];
-                        row[at(rr, 3 * (col0 + k) + cc)] += val;
-                        row[at(rr, 3 * i + cc)] -= val;
+                        block[rr][cc] += wr * r[cc];
                     }
                 }
             }
+        }
+        for (block, &k) in blocks.iter().zip(tri) {
+            for rr in 0..3 {
+                for cc in 0..3 {
+                    row[at(rr, 3 * (col0 + k) + cc)] += block[rr][cc];
+                    subtracted[rr][cc] += block[rr][cc];
+                }
+            }
+        }
+    }
+    for rr in 0..3 {
+        for cc in 0..3 {
+            row[at(rr, 3 * i + cc)] -= subtracted[rr][cc];
         }
     }
 }

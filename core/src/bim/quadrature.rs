@@ -128,11 +128,24 @@ pub fn rule(
     max_depth: u32,
 ) -> Vec<TriPoint> {
     let mut out = Vec::with_capacity(64);
-    match singular_vertex {
-        Some(k) => duffy_into(v, k, &mut out),
-        None => subdivided_into(v, &IDENTITY, target, max_depth, &mut out),
-    }
+    rule_into(v, target, singular_vertex, max_depth, &mut out);
     out
+}
+
+/// [`rule`] into a caller's buffer (cleared first), for loops over many triangles that would
+/// otherwise allocate a vector per triangle.
+pub fn rule_into(
+    v: &[Vec3; 3],
+    target: Vec3,
+    singular_vertex: Option<usize>,
+    max_depth: u32,
+    out: &mut Vec<TriPoint>,
+) {
+    out.clear();
+    match singular_vertex {
+        Some(k) => duffy_into(v, k, out),
+        None => subdivided_into(v, &IDENTITY, target, max_depth, out),
+    }
 }
 
 fn duffy_into(v: &[Vec3; 3], k: usize, out: &mut Vec<TriPoint>) {

@@ -14,7 +14,7 @@
 
 use std::f64::consts::PI;
 
-use super::quadrature::{rule, TriPoint};
+use super::quadrature::{rule, rule_into, TriPoint};
 use crate::geometry::mesh::TriMesh;
 use crate::geometry::vec3::{norm, sub, Vec3};
 use crate::linalg::Dense;
@@ -165,6 +165,7 @@ fn correction_at(
             u[a] += w * (s[a][0] * fy[0] + s[a][1] * fy[1] + s[a][2] * fy[2]);
         }
     };
+    let mut points = Vec::with_capacity(64);
     for (t, tri) in mesh.triangles().iter().enumerate() {
         let (v, c, third, r2) = &geometry[t];
         let d = sub(*c, x);
@@ -177,7 +178,8 @@ fn correction_at(
                 add(-third, xs[k], f[k]);
             }
         }
-        for p in rule(v, x, singular, NEAR_DEPTH) {
+        rule_into(v, x, singular, NEAR_DEPTH, &mut points);
+        for p in &points {
             let mut fy = [0.0; 3];
             for (b, &k) in tri.iter().enumerate() {
                 for e in 0..3 {
