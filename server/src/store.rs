@@ -45,6 +45,56 @@ fn new_token() -> String {
         .collect()
 }
 
+/// The schema's migrations (`migrations/`, one file per migration), embedded in the binary: version,
+/// description (the file name's, as sqlx reads it) and SQL. sqlx checks each applied migration's
+/// checksum against this text, so an edited landed migration stops the store at startup.
+/// `embedded_migrations_are_the_directory` keeps the list equal to the directory.
+const MIGRATIONS: [(i64, &str, &str); 2] = [
+    (
+        20261212000001,
+        "sweeps",
+        include_str!("../../migrations/20261212000001_sweeps.sql"),
+    ),
+    (
+        20261213000001,
+        "studies",
+        include_str!("../../migrations/20261213000001_studies.sql"),
+    ),
+];
+
+/// [`MIGRATIONS`] as a source for sqlx's migrator (the `migrate!` macro would read the directory at
+/// compile time, at the cost of building sqlx a second time for the host).
+#[derive(Debug)]
+struct EmbeddedMigrations;
+
+impl<'s> sqlx::migrate::MigrationSource<'s> for EmbeddedMigrations {
+    fn resolve(
+        self,
+    ) -> std::pin::Pin<
+        Box<
+            dyn std::future::Future<
+                    Output = Result<Vec<sqlx::migrate::Migration>, sqlx::error::BoxDynError>,
+                > + Send
+                + 's,
+        >,
+    > {
+        Box::pin(async {
+            Ok(MIGRATIONS
+                .iter()
+                .map(|&(version, description, sql)| {
+                    sqlx::migrate::Migration::new(
+                        version,
+                        description.into(),
+                        sqlx::migrate::MigrationType::Simple,
+                        sql.into(),
+                        sql.starts_with("-- no-transaction"),
+                    )
+                })
+                .collect())
+        })
+    }
+}
+
 /// The store.
 #[derive(Debug, Clone)]
 pub struct Store {
@@ -233,7 +283,9 @@ impl Store {
             .connect_with(opts)
             .await
             .context("opening the database")?;
-        sqlx::migrate!("../migrations")
+        sqlx::migrate::Migrator::new(EmbeddedMigrations)
+            .await
+            .context("reading the embedded migrations")?
             .run(&pool)
             .await
             .context("applying migrations")?;
@@ -877,5 +929,35 @@ impl Store {
             .fetch_optional(&self.pool)
             .await?;
         Ok(r.map(|r| (r.get(0), r.get(1), r.get(2))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::MIGRATIONS;
+
+    /// Every `VERSION_DESCRIPTION.sql` of `migrations/` is embedded, in order of version, with its
+    /// description read as sqlx reads a file name (`_` as spaces) and its text unchanged.
+    #[test]
+    fn embedded_migrations_are_the_directory() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../migrations");
+        let mut files: Vec<(i64, String, String)> = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|entry| {
+                let path = entry.unwrap().path();
+                let name = path.file_name()?.to_str()?.to_owned();
+                let (version, rest) = name.split_once('_')?;
+                let description = rest.strip_suffix(".sql")?.replace('_', " ");
+                let sql = std::fs::read_to_string(&path).unwrap();
+                Some((version.parse().unwrap(), description, sql))
+            })
+            .collect();
+        files.sort_by_key(|f| f.0);
+        let embedded: Vec<(i64, String, String)> = MIGRATIONS
+            .iter()
+            .map(|&(v, d, s)| (v, d.to_owned(), s.to_owned()))
+            .collect();
+        assert_eq!(embedded, files);
+        assert!(MIGRATIONS.windows(2).all(|w| w[0].0 < w[1].0));
     }
 }
