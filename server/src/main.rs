@@ -183,6 +183,9 @@ enum BimCommand {
         /// Mesh level of the cell.
         #[arg(long, default_value_t = 3)]
         level: u32,
+        /// Helfrich bending modulus in Gs a² (0: none; the seed's cell has 3.3e-3).
+        #[arg(long, default_value_t = 0.0)]
+        bending: f64,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
@@ -412,9 +415,10 @@ fn main() -> ExitCode {
                     force_pn,
                     c,
                     level,
+                    bending,
                     json,
                 },
-        } => stretch(force_pn, c, level, json),
+        } => stretch(force_pn, c, level, bending, json),
         Command::Validate {
             what: ValidateCommand::Rigid { level, json },
         } => validate(level, json, hemoflux_core::bim::reference::all_rigid_cases),
@@ -584,12 +588,13 @@ pub(crate) fn print_pretty_json(value: &impl serde::Serialize) -> Result<(), Fai
     Ok(())
 }
 
-fn stretch(force_pn: f64, c: f64, level: u32, json: bool) -> Result<(), Failure> {
+fn stretch(force_pn: f64, c: f64, level: u32, bending: f64, json: bool) -> Result<(), Failure> {
     use hemoflux_core::membrane::stretch::{Stretch, StretchError};
     let report = Stretch {
         force_pn,
         c,
         level,
+        bending,
         ..Stretch::default()
     }
     .run()

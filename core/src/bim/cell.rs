@@ -34,6 +34,7 @@ use crate::geometry::mesh::TriMesh;
 use crate::geometry::shapes::{rbc, sphere};
 use crate::geometry::vec3::{norm, sub, symmetric_eigen, Vec3};
 use crate::membrane::bending::{curvatures_by_fit_on, TwoRings};
+use crate::membrane::relax::{Fire, Relaxed};
 use crate::membrane::{Law, Membrane, MembraneError};
 
 /// The step factor, half the measured stability limit (docs/membrane.md).
@@ -87,6 +88,16 @@ pub enum CellError {
         strain: f64,
         /// The cause.
         source: crate::stokes::StokesError,
+    },
+    /// The membrane's equilibrium at rest was not reached ([`CellRun::equilibrium`]).
+    #[error("cell: no equilibrium at rest after {iterations} iterations (largest residual force {residual:.3e}, tolerance {tolerance:.1e})")]
+    NoEquilibrium {
+        /// Iterations run.
+        iterations: usize,
+        /// The largest out-of-balance nodal force at the end, in Gs a.
+        residual: f64,
+        /// The tolerance, in Gs a.
+        tolerance: f64,
     },
     /// A linear solve of the implicit stages did not converge at this step.
     #[error("cell: step {step} (time {strain:.4}): implicit stage: {source}")]
@@ -196,6 +207,20 @@ impl CellRun {
         }
     }
 
+    /// The seed's red blood cell (as [`CellRun::rbc_in_shear`] at Ca = 1: Ks = 100 Gs, bending
+    /// [`RBC_BENDING`]) in quiescent fluid for `duration` µa/Gs, stepped by ROS2 at dt = 0.1 (or the
+    /// bending limit, if smaller).
+    pub fn rbc_at_rest(level: u32, duration: f64) -> Self {
+        CellRun {
+            background: Background::Quiescent,
+            integrator: Integrator::Ros2 {
+                mobility: ROS2_MOBILITY,
+                dt: 0.1,
+            },
+            ..CellRun::rbc_in_shear(1.0, level, duration, DEFAULT_CFL)
+        }
+    }
+
     /// A spherical capsule without bending in simple shear.
     pub fn capsule(law: Law, ca: f64, level: u32, strain: f64, cfl: f64) -> Self {
         CellRun {
@@ -262,6 +287,9 @@ pub struct CellReport {
     pub seconds: f64,
     /// The shape every tenth of a strain unit.
     pub history: Vec<ShapeSample>,
+    /// The vertices at the end (not serialized).
+    #[serde(skip)]
+    pub final_vertices: Vec<Vec3>,
 }
 
 /// Taylor's D and the inclination of the equivalent ellipsoid of `mesh` in the x–z plane: the
@@ -419,12 +447,78 @@ impl CellRun {
         rest_shape(self.shape, self.level)
     }
 
+    /// The shape this run's membrane rests at in quiescent fluid: the rest shape relaxed at its
+    /// volume ([`Fire::relax`]) until the elastic force (the rest shape being its stress-free state),
+    /// the bending force and a uniform pressure balance at every vertex to `tolerance` (a nodal
+    /// force, in Gs a). Without bending that is the rest shape itself; with the seed's bending and
+    /// zero spontaneous curvature the Evans–Fung shape is not a bending equilibrium and moves about
+    /// 1e-2 a to reach it (docs/membrane.md, "At rest").
+    ///
+    /// # Errors
+    /// Bad input; an inverted triangle; no balance within 200 000 iterations
+    /// ([`CellError::NoEquilibrium`]).
+    pub fn equilibrium(&self, tolerance: f64) -> Result<Relaxed, CellError> {
+        self.check()?;
+        if !(tolerance.is_finite() && tolerance > 0.0) {
+            return Err(CellError::Input {
+                field: "tolerance",
+                reason: "must be a positive number".into(),
+            });
+        }
+        let mesh_error = |source, step| CellError::Mesh {
+            step,
+            strain: 0.0,
+            source,
+        };
+        let rest = self.rest_mesh().map_err(|e| mesh_error(e, 0))?;
+        let force = MembraneForce::new(&rest, self.law, self.bending);
+        let ks = match self.law {
+            Law::Skalak { gs, c } => gs * (1.0 + 2.0 * c),
+            Law::NeoHookean { es } => es,
+        };
+        let fire = Fire::for_area_modulus(ks, tolerance, 200_000);
+        let relaxed = fire.relax(
+            &rest,
+            |mesh, step| {
+                let density = force.density(mesh).map_err(|source| CellError::Membrane {
+                    step,
+                    strain: 0.0,
+                    source,
+                })?;
+                Ok(density
+                    .iter()
+                    .zip(mesh.vertex_areas())
+                    .map(|(d, a)| d.map(|c| c * a))
+                    .collect())
+            },
+            mesh_error,
+        )?;
+        if !relaxed.converged {
+            return Err(CellError::NoEquilibrium {
+                iterations: relaxed.iterations,
+                residual: relaxed.residual,
+                tolerance,
+            });
+        }
+        Ok(relaxed)
+    }
+
     /// Runs the cell from its rest shape for the requested duration.
     ///
     /// # Errors
     /// Bad input before anything runs; during the run, an inverted triangle or a broken mesh, naming
     /// the step.
     pub fn run(&self) -> Result<CellReport, CellError> {
+        self.run_from(None)
+    }
+
+    /// Runs the cell from `start` (a shape of the rest mesh's connectivity, such as its
+    /// [`CellRun::equilibrium`]; `None`: the rest shape), the rest shape staying the membrane's
+    /// stress-free state; displacements are measured from the start.
+    ///
+    /// # Errors
+    /// As [`CellRun::run`]; a start of another vertex count.
+    pub fn run_from(&self, start: Option<&TriMesh>) -> Result<CellReport, CellError> {
         self.check()?;
         let t0 = Instant::now();
         let rest = self.rest_mesh().map_err(|source| CellError::Mesh {
@@ -433,13 +527,23 @@ impl CellRun {
             source,
         })?;
         let force = MembraneForce::new(&rest, self.law, self.bending);
-        let (a0, v0) = (rest.area(), rest.volume());
-        let h_min = rest.quality().min_edge;
+        let start = match start {
+            None => rest,
+            Some(s) => rest
+                .moved(s.vertices().to_vec())
+                .map_err(|source| CellError::Mesh {
+                    step: 0,
+                    strain: 0.0,
+                    source,
+                })?,
+        };
+        let (a0, v0) = (start.area(), start.volume());
+        let h_min = start.quality().min_edge;
         let dt0 = self.dt(h_min);
         let steps = (self.strain / dt0).ceil() as usize;
         let dt = self.strain / steps as f64;
         let sample_every = ((0.1 / dt).round() as usize).max(1);
-        let mut mesh = rest.clone();
+        let mut mesh = start.clone();
         let sample = |mesh: &TriMesh, strain: f64| {
             let (taylor_d, inclination_rad) = deformation(mesh);
             ShapeSample {
@@ -452,8 +556,8 @@ impl CellRun {
         };
         let mut history = vec![sample(&mesh, 0.0)];
         // The rim marker: the vertex farthest along +x; its angle about the centroid in x–z, unwrapped.
-        let marker = (0..rest.n_vertices())
-            .max_by(|&i, &j| rest.vertices()[i][0].total_cmp(&rest.vertices()[j][0]))
+        let marker = (0..start.n_vertices())
+            .max_by(|&i, &j| start.vertices()[i][0].total_cmp(&start.vertices()[j][0]))
             .unwrap_or(0);
         let angle = |mesh: &TriMesh| {
             let c = mesh.centroid();
@@ -471,7 +575,7 @@ impl CellRun {
                     strain,
                     source,
                 })?;
-                let s = apply_local(mesh, &density);
+                let s = apply_local(mesh, &without_pressure(mesh, &density));
                 let ca = self.ca();
                 let shear = f64::from(u8::from(self.background == Background::Shear));
                 Ok(mesh
@@ -515,13 +619,13 @@ impl CellRun {
         let max_displacement = mesh
             .vertices()
             .iter()
-            .zip(rest.vertices())
+            .zip(start.vertices())
             .map(|(x, x0)| norm(sub(*x, *x0)))
             .fold(0.0, f64::max);
         Ok(CellReport {
             last,
             min_angle_deg: mesh.quality().min_angle.to_degrees(),
-            rest_min_angle_deg: rest.quality().min_angle.to_degrees(),
+            rest_min_angle_deg: start.quality().min_angle.to_degrees(),
             max_displacement,
             revolution_period,
             max_area_change: max_da,
@@ -531,11 +635,41 @@ impl CellRun {
             d_change_last_unit: last.taylor_d - before.taylor_d,
             steps,
             dt,
-            vertices: rest.n_vertices(),
+            vertices: start.n_vertices(),
             seconds: t0.elapsed().as_secs_f64(),
             history,
+            final_vertices: mesh.vertices().to_vec(),
         })
     }
+}
+
+/// `density` (a force density at the vertices of the closed surface `mesh`) less the uniform
+/// pressure that best fits it: p g_j/A_j with p = Σ (A_j f_j)·g_j / Σ g_j·g_j (g the volume
+/// gradient, A the vertex areas). A uniform normal load drives no flow (the single layer of n
+/// vanishes on a closed surface, in free space, periodic boxes and walled channels alike), but the
+/// discrete single layer of one is not zero: on the red blood cell at level 2 it leaves 5e-3 of
+/// p, a creep that the membrane's balance cannot stop (docs/membrane.md, "At rest"). Removing it
+/// before the single layer changes the flow by that quadrature error only.
+pub fn without_pressure(mesh: &TriMesh, density: &[Vec3]) -> Vec<Vec3> {
+    let g = mesh.volume_gradient();
+    let areas = mesh.vertex_areas();
+    let g2: f64 = g
+        .iter()
+        .map(|gj| gj.iter().map(|c| c * c).sum::<f64>())
+        .sum();
+    let p = density
+        .iter()
+        .zip(&areas)
+        .zip(&g)
+        .map(|((f, a), gj)| a * (f[0] * gj[0] + f[1] * gj[1] + f[2] * gj[2]))
+        .sum::<f64>()
+        / g2;
+    density
+        .iter()
+        .zip(&areas)
+        .zip(&g)
+        .map(|((f, a), gj)| [0, 1, 2].map(|d| f[d] - p * gj[d] / a))
+        .collect()
 }
 
 /// The rest mesh of `shape` at icosphere `level`, centred at the origin; the red blood cell with its

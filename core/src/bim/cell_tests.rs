@@ -4,6 +4,7 @@
 use std::f64::consts::FRAC_PI_4;
 
 use super::cell::{small_deformation_d, CellError, CellReport, CellRun, DEFAULT_CFL};
+use crate::geometry::vec3::{norm, sub};
 use crate::membrane::Law;
 
 fn run(law: Law, ca: f64, level: u32, strain: f64, cfl: f64) -> Result<CellReport, CellError> {
@@ -106,6 +107,34 @@ fn a_resting_cell_keeps_its_shape_without_bending_and_creeps_with_it() {
     assert!(plain.max_displacement < 1e-12, "{}", plain.max_displacement);
     assert!(bent.max_displacement > 1e-6 && bent.max_displacement < 1e-2);
     assert!(bent.last.area_change.abs() < 1e-3 && bent.last.volume_change.abs() < 1e-9);
+}
+
+/// Issue 4's cell at rest: the seed's red blood cell (Skalak, Ks = 100 Gs, bending 3.3e-3 Gs a²)
+/// at its equilibrium in quiescent fluid, the Evans–Fung shape relaxed at fixed volume until the
+/// elastic, bending and pressure forces balance (it moves 1.7e-2 a to get there), keeps its shape
+/// for 100 time units µa/Gs: largest vertex displacement below 1e-3 a (measured 1.6e-7), area and
+/// volume unchanged.
+#[test]
+fn a_cell_at_its_equilibrium_keeps_its_shape_for_100_time_units() {
+    use super::cell::{rest_shape, Shape};
+    let run = CellRun::rbc_at_rest(2, 100.0);
+    let eq = run.equilibrium(1e-8).unwrap();
+    let rest = rest_shape(Shape::Rbc, 2).unwrap();
+    let shift = eq
+        .mesh
+        .vertices()
+        .iter()
+        .zip(rest.vertices())
+        .map(|(x, x0)| norm(sub(*x, *x0)))
+        .fold(0.0, f64::max);
+    let r = run.run_from(Some(&eq.mesh)).unwrap();
+    eprintln!(
+        "RBC at its equilibrium ({} iterations, residual {:.1e}, {:.2e} a from Evans–Fung, pressure {:.3e}): largest displacement {:.1e} over t = 100 ({} steps), ΔA {:.1e}, ΔV {:.1e}",
+        eq.iterations, eq.residual, shift, eq.pressure, r.max_displacement, r.steps, r.max_area_change, r.max_volume_change
+    );
+    assert!(shift > 1e-2 && shift < 3e-2, "{shift}");
+    assert!(r.max_displacement < 1e-3, "{}", r.max_displacement);
+    assert!(r.max_area_change < 1e-6 && r.max_volume_change < 1e-9);
 }
 
 /// A red blood cell in shear at Ca = 1 runs with area and volume kept (area modulus 100 µγ̇a).

@@ -540,6 +540,29 @@ pub fn membrane_cases(level: u32) -> Result<Vec<Case>, String> {
     }
     let r = capsule(nh, 0.15, 12.0)?;
     out.push(Case::new("capsule in shear, neo-Hookean, Ca_E = 0.05 (Ca_G = 0.15), strain 12: D (Ramanujan & Pozrikidis 1998)".into(), 0.261, r.last.taylor_d, level, r.seconds));
+    {
+        let t0 = Instant::now();
+        let run = CellRun::rbc_at_rest(level, 100.0);
+        let eq = run
+            .equilibrium(1e-8)
+            .map_err(|e| format!("red blood cell at rest: {e}"))?;
+        let r = run
+            .run_from(Some(&eq.mesh))
+            .map_err(|e| format!("red blood cell at rest: {e}"))?;
+        let diameter = |x: &[crate::geometry::vec3::Vec3]| {
+            let (lo, hi) = x
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p[0]), hi.max(p[0]))
+                });
+            hi - lo
+        };
+        let end = eq
+            .mesh
+            .moved(r.final_vertices.clone())
+            .map_err(mesh_error)?;
+        out.push(Case::new(format!("red blood cell at rest from its equilibrium, t = 100 µa/Gs: diameter, a (at t = 0; largest vertex displacement {:.1e} a, must stay < 1e-3)", r.max_displacement), diameter(eq.mesh.vertices()), diameter(end.vertices()), level, t0.elapsed().as_secs_f64()));
+    }
     for (force_pn, axial, transverse) in crate::membrane::stretch::MILLS_2004 {
         let s = crate::membrane::stretch::Stretch {
             force_pn,

@@ -11,6 +11,7 @@ use crate::geometry::mesh::TriMesh;
 use crate::geometry::vec3::{dot, sub, Vec3};
 
 pub mod bending;
+pub mod relax;
 pub mod stretch;
 
 #[cfg(test)]

@@ -5,19 +5,21 @@
 //! vertices within a contact radius of the rim's extreme points in proportion to their areas. The
 //! stretched shape is the equilibrium of the Skalak membrane at fixed enclosed volume: the state where
 //! the membrane's nodal forces, the bead forces and a pressure (the Lagrange multiplier of the volume)
-//! balance at every vertex. It is found by FIRE (Bitzek et al. 2006), damped dynamics that needs only
-//! the forces, with the volume restored along its gradient after every move; converged when the
-//! largest out-of-balance vertex force is below a tolerance. Bending is left out: with κ_b ≈ 4e-3 Gs a²
-//! it is a small correction to a test dominated by shear (Mills et al. fit with the shear modulus
-//! alone).
+//! balance at every vertex. It is found by FIRE ([`super::relax`]); converged when the largest
+//! out-of-balance vertex force is below a tolerance. Bending is off unless asked for (Mills et
+//! al. fit with the shear modulus alone); the seed's κ_b = 3.3e-3 Gs a² is not negligible here: at
+//! 16 pN it shortens the axial diameter by 0.17 µm and widens the transverse one by 0.27 µm
+//! (docs/membrane.md).
 //!
 //! Units: a = 2.8215 µm (the Evans–Fung cell's volume-equivalent radius), Gs = 5.3 µN/m, so the force
 //! unit is Gs a = 14.95 pN.
 
+use super::bending::{curvatures_by_fit_on, TwoRings};
+use super::relax::Fire;
 use super::{Law, Membrane, MembraneError};
 use crate::geometry::error::GeometryError;
 use crate::geometry::shapes::rbc;
-use crate::geometry::vec3::{dot, norm, sub, Vec3};
+use crate::geometry::vec3::{norm, sub, Vec3};
 
 /// The length unit a, in µm.
 pub const A_UM: f64 = 2.8215;
@@ -69,6 +71,9 @@ pub struct Stretch {
     pub c: f64,
     /// Mesh level of the Evans–Fung cell.
     pub level: u32,
+    /// Helfrich bending modulus κ_b in Gs a² (0: none), the fitted force of
+    /// [`super::bending::curvatures_by_fit`] along the vertex normals.
+    pub bending: f64,
     /// Largest out-of-balance vertex force at convergence, relative to the force per contact vertex.
     pub tolerance: f64,
     /// Iteration limit.
@@ -81,6 +86,7 @@ impl Default for Stretch {
             force_pn: 0.0,
             c: 100.0,
             level: 3,
+            bending: 0.0,
             tolerance: 5e-4,
             max_iterations: 400_000,
         }
@@ -138,6 +144,9 @@ impl Stretch {
         if !(1..=5).contains(&self.level) {
             return bad("level", "must be 1 to 5");
         }
+        if !(self.bending.is_finite() && self.bending >= 0.0) {
+            return bad("bending", "must be a non-negative number");
+        }
         if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
             return bad("tolerance", "must be positive");
         }
@@ -182,89 +191,53 @@ impl Stretch {
         } else {
             1.0
         };
-        let tolerance = self.tolerance * per_vertex;
-        // FIRE (Bitzek et al. 2006) with unit masses.
-        let (dt0, dt_max) = (
-            0.05 / (1.0 + 2.0 * self.c).sqrt(),
-            0.5 / (1.0 + 2.0 * self.c).sqrt(),
+        let fire = Fire::for_area_modulus(
+            1.0 + 2.0 * self.c,
+            self.tolerance * per_vertex,
+            self.max_iterations,
         );
-        let (mut dt, mut alpha, mut since_reset) = (dt0, 0.1, 0usize);
-        let mut x = xs.to_vec();
-        let mut v = vec![[0.0; 3]; n];
-        let mut mesh = rest.clone();
-        let mut residual = f64::INFINITY;
-        let mut iterations = 0;
-        while iterations < self.max_iterations {
-            let elastic = membrane
-                .forces(&x)
-                .map_err(|source| StretchError::Membrane {
-                    iteration: iterations,
-                    source,
-                })?;
-            let g = mesh.volume_gradient();
-            let mut f: Vec<Vec3> = (0..n)
-                .map(|j| [0, 1, 2].map(|d| elastic[j][d] + external[j][d]))
-                .collect();
-            // The pressure: remove the force's component along the volume gradient.
-            let g2: f64 = g.iter().map(|gj| dot(*gj, *gj)).sum();
-            let p = f.iter().zip(&g).map(|(fj, gj)| dot(*fj, *gj)).sum::<f64>() / g2;
-            for (fj, gj) in f.iter_mut().zip(&g) {
-                for d in 0..3 {
-                    fj[d] -= p * gj[d];
-                }
-            }
-            residual = f.iter().map(|fj| norm(*fj)).fold(0.0, f64::max);
-            if residual <= tolerance {
-                break;
-            }
-            let power: f64 = f.iter().zip(&v).map(|(fj, vj)| dot(*fj, *vj)).sum();
-            let fnorm = f.iter().map(|fj| dot(*fj, *fj)).sum::<f64>().sqrt();
-            let vnorm = v.iter().map(|vj| dot(*vj, *vj)).sum::<f64>().sqrt();
-            if power > 0.0 {
-                for (vj, fj) in v.iter_mut().zip(&f) {
-                    for d in 0..3 {
-                        vj[d] = (1.0 - alpha) * vj[d] + alpha * vnorm * fj[d] / fnorm;
+        let rings = TwoRings::new(&rest);
+        let relaxed = fire.relax(
+            &rest,
+            |mesh, iteration| {
+                let mut f = membrane
+                    .forces(mesh.vertices())
+                    .map_err(|source| StretchError::Membrane { iteration, source })?;
+                if self.bending > 0.0 {
+                    let b = curvatures_by_fit_on(mesh, &rings).force;
+                    let (normals, areas) = (mesh.vertex_normals(), mesh.vertex_areas());
+                    for j in 0..n {
+                        for d in 0..3 {
+                            f[j][d] += self.bending * b[j] * normals[j][d] * areas[j];
+                        }
                     }
                 }
-                since_reset += 1;
-                if since_reset > 5 {
-                    dt = (dt * 1.1).min(dt_max);
-                    alpha *= 0.99;
+                for (fj, ej) in f.iter_mut().zip(&external) {
+                    for d in 0..3 {
+                        fj[d] += ej[d];
+                    }
                 }
-            } else {
-                v.iter_mut().for_each(|vj| *vj = [0.0; 3]);
-                dt *= 0.5;
-                alpha = 0.1;
-                since_reset = 0;
-            }
-            for j in 0..n {
-                for d in 0..3 {
-                    v[j][d] += dt * f[j][d];
-                    x[j][d] += dt * v[j][d];
-                }
-            }
-            // Back to the rest volume along its gradient (one Newton step).
-            let (restored, _) = mesh.moved(x)?.volume_restored(v0);
-            x = restored;
-            mesh = mesh.moved(x.clone())?;
-            iterations += 1;
-        }
-        if residual > tolerance {
+                Ok(f)
+            },
+            |e, _| StretchError::Mesh(e),
+        )?;
+        if !relaxed.converged {
             return Err(StretchError::NotConverged {
-                iterations,
-                residual,
-                tolerance,
+                iterations: relaxed.iterations,
+                residual: relaxed.residual,
+                tolerance: fire.tolerance,
             });
         }
+        let (mesh, x) = (&relaxed.mesh, relaxed.mesh.vertices());
         Ok(StretchReport {
-            axial_um: extent(&x, 0) * A_UM,
-            transverse_um: extent(&x, 1) * A_UM,
+            axial_um: extent(x, 0) * A_UM,
+            transverse_um: extent(x, 1) * A_UM,
             rest_axial_um: extent(xs, 0) * A_UM,
             area_change: mesh.area() / rest.area() - 1.0,
             volume_change: mesh.volume() / v0 - 1.0,
             contact_vertices: contacts,
-            iterations,
-            residual,
+            iterations: relaxed.iterations,
+            residual: relaxed.residual,
             vertices: n,
             seconds: t0.elapsed().as_secs_f64(),
         })

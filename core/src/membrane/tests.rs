@@ -239,6 +239,31 @@ fn stretching_lengthens_and_narrows_the_cell_at_fixed_volume() {
     }
 }
 
+/// The seed's bending modulus in the stretch: at 16 pN the cell is wider across the pull than with
+/// the shear membrane alone (level 2: +0.07 µm; level 3: +0.27 µm, and 0.17 µm shorter along it,
+/// docs/membrane.md), at the rest volume.
+#[test]
+fn bending_widens_the_stretched_cell() {
+    use super::stretch::Stretch;
+    let at = |bending| {
+        Stretch {
+            force_pn: 16.0,
+            level: 2,
+            bending,
+            ..Stretch::default()
+        }
+        .run()
+        .unwrap()
+    };
+    let (plain, bent) = (at(0.0), at(3.3e-3));
+    eprintln!(
+        "16 pN, level 2: axial {:.3} / {:.3} µm, transverse {:.3} / {:.3} µm without / with bending",
+        plain.axial_um, bent.axial_um, plain.transverse_um, bent.transverse_um
+    );
+    assert!(bent.transverse_um > plain.transverse_um + 0.05);
+    assert!(bent.volume_change.abs() < 1e-12);
+}
+
 #[test]
 fn a_bad_stretch_names_the_field() {
     use super::stretch::{Stretch, StretchError};
@@ -270,6 +295,13 @@ fn a_bad_stretch_names_the_field() {
                 ..Stretch::default()
             },
             "level",
+        ),
+        (
+            Stretch {
+                bending: f64::NAN,
+                ..Stretch::default()
+            },
+            "bending",
         ),
     ] {
         match s.run() {
