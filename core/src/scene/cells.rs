@@ -31,6 +31,12 @@ pub const MAX_STEP_HALVINGS: f64 = 64.0;
 /// grows by a quarter, back up to the tier's.
 pub const GROW_BELOW: f64 = 0.2;
 
+/// The largest relative change of a cell's area a scene accepts, ±0.5 % (issue 4's and 5's bound;
+/// the seed's area modulus Ks = 100 µγ̇a was chosen to keep each element within 1 %). A step that
+/// leaves a cell outside it stops the run with a typed error: a displacement from a cell whose area
+/// is not held must not enter a table.
+pub const AREA_CHANGE_LIMIT: f64 = 5e-3;
+
 /// A short-range repulsion between the vertices of different cells, for approaches closer than the
 /// quadrature resolves: vertices i and j of two cells a distance d < `range` apart push each other
 /// apart along their separation with the force ε h² ((range/d)² − 1) (µγ̇c a² units, ε =
@@ -55,6 +61,14 @@ pub(crate) enum StepFailure {
         cell: usize,
         vertex: usize,
         z: f64,
+    },
+    /// A cell's area left ±[`AREA_CHANGE_LIMIT`] of its rest area.
+    AreaChange {
+        step: usize,
+        time: f64,
+        cell: usize,
+        /// A/A₀ − 1.
+        change: f64,
     },
 }
 
@@ -134,6 +148,8 @@ pub(crate) struct CellsInChannel {
     pub h_min: f64,
     /// The rest volume.
     pub v0: f64,
+    /// The rest area.
+    pub a0: f64,
     /// The step controller (its largest step is the tier's).
     pub control: StepControl,
 }
@@ -169,6 +185,7 @@ impl CellsInChannel {
             repulsion,
             h_min,
             v0: rest.volume(),
+            a0: rest.area(),
             control: StepControl::new(dt_max),
         })
     }
@@ -344,6 +361,15 @@ impl CellsInChannel {
                         cell,
                         vertex,
                         z,
+                    });
+                }
+                let change = m.area() / self.a0 - 1.0;
+                if change.abs() > AREA_CHANGE_LIMIT {
+                    return Err(StepFailure::AreaChange {
+                        step,
+                        time: self.control.t,
+                        cell,
+                        change,
                     });
                 }
             }

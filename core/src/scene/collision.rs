@@ -40,7 +40,7 @@ use crate::geometry::vec3::{norm, Vec3};
 use crate::stokes::{PeriodicBox, StokesError};
 
 pub use super::cells::Repulsion;
-use super::cells::{CellsInChannel, StepControl, StepFailure};
+use super::cells::{CellsInChannel, StepControl, StepFailure, AREA_CHANGE_LIMIT};
 use super::lift::{LiftError, LiftRun, DEFAULT_LATERAL, SAMPLE_INTERVAL};
 pub use super::lift_cache::{LiftCache, ReferenceError, RigidBody};
 use super::rigid::{CellAndBody, PairFailure, RigidFailure, RigidInChannel};
@@ -255,6 +255,20 @@ pub enum CollisionError {
         vertex: usize,
         /// Its height.
         z: f64,
+    },
+    /// A cell's area left ±[`AREA_CHANGE_LIMIT`] of its rest area.
+    #[error("collision: step {step} (t {time:.4}): {body} cell: area change {change:+.3e} beyond ±{limit:.1e}: the membrane does not hold its area here")]
+    AreaChange {
+        /// The step after which it was outside.
+        step: usize,
+        /// Time at its end.
+        time: f64,
+        /// "near-center" or "near-wall".
+        body: &'static str,
+        /// A/A₀ − 1.
+        change: f64,
+        /// The bound, [`AREA_CHANGE_LIMIT`].
+        limit: f64,
     },
     /// A vertex of one body entered the other.
     #[error("collision: step {step} (t {time:.4}): overlap: vertex {vertex} of the {body} body lies inside the other")]
@@ -928,6 +942,18 @@ impl Dynamics {
                     vertex,
                     z,
                 },
+                StepFailure::AreaChange {
+                    step,
+                    time,
+                    cell,
+                    change,
+                } => CollisionError::AreaChange {
+                    step,
+                    time,
+                    body: body(cell),
+                    change,
+                    limit: AREA_CHANGE_LIMIT,
+                },
             }),
             Dynamics::Rigid(r) => r.advance(meshes, None).map(|_| ()).map_err(|e| match e {
                 RigidFailure::Solve { step, time, source } => {
@@ -969,6 +995,15 @@ impl Dynamics {
                         body: body(ci),
                         vertex,
                         z,
+                    },
+                    PairFailure::Cell(StepFailure::AreaChange {
+                        step, time, change, ..
+                    }) => CollisionError::AreaChange {
+                        step,
+                        time,
+                        body: body(ci),
+                        change,
+                        limit: AREA_CHANGE_LIMIT,
                     },
                     PairFailure::Body(RigidFailure::Solve { step, time, source }) => {
                         CollisionError::Rigid { step, time, source }

@@ -27,7 +27,7 @@ use crate::bim::wall::{WallCache, WallError};
 use crate::geometry::mesh::TriMesh;
 use crate::stokes::{PeriodicBox, StokesError};
 
-use super::cells::{CellsInChannel, StepFailure};
+use super::cells::{CellsInChannel, StepFailure, AREA_CHANGE_LIMIT};
 use super::{Fidelity, Tier};
 
 /// The box's in-plane sides (seed §II.D).
@@ -125,6 +125,18 @@ pub enum LiftError {
         vertex: usize,
         /// Its height (≤ 0 or ≥ L_z).
         z: f64,
+    },
+    /// The cell's area left ±[`AREA_CHANGE_LIMIT`] of its rest area.
+    #[error("lift: step {step} (t {time:.4}): area change {change:+.3e} beyond ±{limit:.1e}: the membrane does not hold its area here (the change goes as 1/Ks, docs/lift.md)")]
+    AreaChange {
+        /// The step after which it was outside.
+        step: usize,
+        /// Time at its end.
+        time: f64,
+        /// A/A₀ − 1.
+        change: f64,
+        /// The bound, [`AREA_CHANGE_LIMIT`].
+        limit: f64,
     },
 }
 
@@ -398,6 +410,14 @@ impl LiftRun {
                         vertex,
                         z,
                     },
+                    StepFailure::AreaChange {
+                        step, time, change, ..
+                    } => LiftError::AreaChange {
+                        step,
+                        time,
+                        change,
+                        limit: AREA_CHANGE_LIMIT,
+                    },
                 })?;
             let t = cells.control.t;
             let c = mesh.centroid();
@@ -636,5 +656,32 @@ mod tests {
         flat.t_star_max = 1e-9;
         let report = flat.run(&walls).unwrap();
         assert_eq!(report.steps, 1);
+    }
+
+    /// Issue 5's hard case z0 = 1.2: a cell released flat there rises off the wall, its area growing
+    /// as it turns (the elastic dilation under the seed's area modulus, which goes as 1/Ks,
+    /// docs/lift.md), and once the change passes 0.5 % the run stops with the typed error naming
+    /// the step, not with a trajectory that would feed a fit.
+    #[test]
+    fn a_cell_whose_area_is_not_held_stops_the_run_naming_the_step() {
+        let mut flat = LiftRun::new(12.0, 1.0, 1.2, Fidelity::Draft);
+        flat.orientation = Orientation::WallNormal;
+        flat.t_star_max = 10.0;
+        match flat.run(&WallCache::new()) {
+            Err(LiftError::AreaChange {
+                step,
+                time,
+                change,
+                limit,
+            }) => {
+                eprintln!(
+                    "z0 = 1.2, flat: stopped at step {step} (t {time:.2}), ΔA/A {change:+.3e}"
+                );
+                assert_eq!(limit, AREA_CHANGE_LIMIT);
+                assert!(change > limit && change < 1.2 * limit, "{change}");
+                assert!(step > 100 && time > 5.0, "{step} {time}");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }
