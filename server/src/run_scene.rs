@@ -186,8 +186,8 @@ pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Fa
         show(report.xi), show(report.alpha), report.z_final, report.t_star_final, report.steps, report.seconds, report.area_drift, report.volume_drift
     );
     println!(
-        "(stopped by {:?} at t = {:.2}; dt {:.3e}, smallest {:.3e}, {} steps rejected; fit rms {} a; smallest gap {:.3} a; {} vertices, {} wall nodes; step estimate / h_min {:.1e})",
-        report.stop, report.t_final, report.dt, report.min_dt, report.rejected_steps, show(report.fit_rms), report.min_gap, report.vertices, report.wall_nodes, report.max_step_estimate
+        "(stopped by {:?} at t = {:.2}; dt {:.3e}, smallest {:.3e}, {} steps rejected; fit rms {} a, ξ–α correlation {}; smallest gap {:.3} a; {} vertices, {} wall nodes; step estimate / h_min {:.1e})",
+        report.stop, report.t_final, report.dt, report.min_dt, report.rejected_steps, show(report.fit_rms), show(report.fit_xi_alpha_correlation), report.min_gap, report.vertices, report.wall_nodes, report.max_step_estimate
     );
     Ok(())
 }

@@ -178,6 +178,8 @@ pub struct LiftReport {
     pub alpha: Option<f64>,
     /// Root-mean-square residual of the fit in z, in a.
     pub fit_rms: Option<f64>,
+    /// The correlation of the fitted ξ and α ([`LiftFit::xi_alpha_correlation`]).
+    pub fit_xi_alpha_correlation: Option<f64>,
     /// Final centroid height.
     pub z_final: f64,
     /// Final time.
@@ -451,6 +453,7 @@ impl LiftRun {
             xi: fit.map(|f| f.xi),
             alpha: fit.map(|f| f.alpha),
             fit_rms: fit.map(|f| f.rms),
+            fit_xi_alpha_correlation: fit.map(|f| f.xi_alpha_correlation),
             z_final: last.z,
             t_final: t,
             t_star_final: t_star,
@@ -483,6 +486,10 @@ pub struct LiftFit {
     pub z_start: f64,
     /// Root-mean-square residual in z.
     pub rms: f64,
+    /// The correlation of the fitted ξ and α, from the inverse of JᵀJ at the fit (J the Jacobian of
+    /// the residuals in ξ, α, z_start): near 1 when the samples fix only a ridge ξ ≈ c z^α, so
+    /// that windows of the same run give pairs far apart along it (docs/lift.md).
+    pub xi_alpha_correlation: f64,
 }
 
 /// z(t*) of dz/dt* = ξ z^{−α} from z_start at t*_0: (z_start^{α+1} + (α+1) ξ (t* − t*_0))^{1/(α+1)}.
@@ -517,8 +524,8 @@ pub fn fit_lift(points: &[(f64, f64)]) -> Option<LiftFit> {
     let mut r = residuals(p);
     let mut c = cost(&r);
     let mut lambda = 1e-3;
-    for _ in 0..200 {
-        // Jacobian by central differences.
+    // JᵀJ and Jᵀr at p, the Jacobian by central differences.
+    let normal_equations = |p: [f64; 3], r: &[f64]| {
         let mut jac = vec![[0.0; 3]; points.len()];
         for k in 0..3 {
             let h = 1e-6 * p[k].abs().max(1e-3);
@@ -532,7 +539,7 @@ pub fn fit_lift(points: &[(f64, f64)]) -> Option<LiftFit> {
         }
         let mut jtj = [[0.0; 3]; 3];
         let mut jtr = [0.0; 3];
-        for (row, ri) in jac.iter().zip(&r) {
+        for (row, ri) in jac.iter().zip(r) {
             for a in 0..3 {
                 jtr[a] += row[a] * ri;
                 for b in 0..3 {
@@ -540,6 +547,10 @@ pub fn fit_lift(points: &[(f64, f64)]) -> Option<LiftFit> {
                 }
             }
         }
+        (jtj, jtr)
+    };
+    for _ in 0..200 {
+        let (jtj, jtr) = normal_equations(p, &r);
         let mut improved = false;
         while lambda < 1e12 {
             let mut m = jtj;
@@ -571,12 +582,18 @@ pub fn fit_lift(points: &[(f64, f64)]) -> Option<LiftFit> {
         }
     }
     let rms = (c / points.len() as f64).sqrt();
-    (p.iter().all(|x| x.is_finite()) && rms.is_finite()).then_some(LiftFit {
-        xi: p[0],
-        alpha: p[1],
-        z_start: p[2],
-        rms,
-    })
+    let (jtj, _) = normal_equations(p, &r);
+    let column = |k: usize| solve3(jtj, std::array::from_fn(|a| f64::from(u8::from(a == k))));
+    let (c0, c1) = (column(0)?, column(1)?);
+    let xi_alpha_correlation = c0[1] / (c0[0] * c1[1]).sqrt();
+    (p.iter().all(|x| x.is_finite()) && rms.is_finite() && xi_alpha_correlation.is_finite())
+        .then_some(LiftFit {
+            xi: p[0],
+            alpha: p[1],
+            z_start: p[2],
+            rms,
+            xi_alpha_correlation,
+        })
 }
 
 /// Solves the 3 × 3 system m x = b by Cramer's rule; `None` if singular.
@@ -616,9 +633,11 @@ mod tests {
             .collect();
         let fit = fit_lift(&exact).unwrap();
         eprintln!(
-            "exact: ξ {:.6} α {:.6} rms {:.2e}",
-            fit.xi, fit.alpha, fit.rms
+            "exact: ξ {:.6} α {:.6} rms {:.2e}, ξ–α correlation {:.4}",
+            fit.xi, fit.alpha, fit.rms, fit.xi_alpha_correlation
         );
+        // A rise from 1.8 to about 3.4: the samples pin a ridge, not the pair.
+        assert!(fit.xi_alpha_correlation > 0.99 && fit.xi_alpha_correlation <= 1.0);
         assert!((fit.xi / xi - 1.0).abs() < 1e-6 && (fit.alpha - alpha).abs() < 1e-6);
         let wobbly: Vec<(f64, f64)> = exact
             .iter()
