@@ -81,7 +81,15 @@ impl Fire {
                     fj[d] -= pressure * gj[d];
                 }
             }
-            let residual = f.iter().map(|fj| norm(*fj)).fold(0.0, f64::max);
+            // NaN-propagating: a non-finite force never passes for balance (it moves the mesh to a
+            // non-finite vertex, which `moved` refuses).
+            let residual = f.iter().map(|fj| norm(*fj)).fold(0.0, |m: f64, x| {
+                if m.is_nan() || x.is_nan() {
+                    f64::NAN
+                } else {
+                    m.max(x)
+                }
+            });
             if residual <= self.tolerance || iterations >= self.max_iterations {
                 break (residual, pressure);
             }
@@ -124,5 +132,68 @@ impl Fire {
             residual,
             pressure,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::shapes::sphere;
+
+    fn fire() -> Fire {
+        Fire::for_area_modulus(1.0, 1e-10, 1000)
+    }
+
+    /// No force: balanced at once, the start unchanged.
+    #[test]
+    fn a_force_free_shape_is_its_own_equilibrium() {
+        let start = sphere(1, 1.0).unwrap();
+        let r = fire()
+            .relax(
+                &start,
+                |m, _| Ok::<_, GeometryError>(vec![[0.0; 3]; m.n_vertices()]),
+                |e, _| e,
+            )
+            .unwrap();
+        assert!(r.converged && r.iterations == 0 && r.residual == 0.0);
+        assert_eq!(r.mesh.vertices(), start.vertices());
+    }
+
+    /// A uniform pressure alone is balanced by the volume's multiplier, and found as it.
+    #[test]
+    fn a_uniform_pressure_is_balanced_by_the_volume() {
+        let start = sphere(2, 1.0).unwrap();
+        let r = fire()
+            .relax(
+                &start,
+                |m, _| {
+                    Ok::<_, GeometryError>(
+                        m.volume_gradient()
+                            .iter()
+                            .map(|g| g.map(|c| 0.3 * c))
+                            .collect(),
+                    )
+                },
+                |e, _| e,
+            )
+            .unwrap();
+        assert!(r.converged && r.iterations == 0);
+        assert!((r.pressure - 0.3).abs() < 1e-12, "{}", r.pressure);
+    }
+
+    /// A non-finite force is not taken for balance: the run stops with the mesh error of the
+    /// iteration that met it.
+    #[test]
+    fn a_non_finite_force_stops_the_relaxation() {
+        let start = sphere(1, 1.0).unwrap();
+        let r = fire().relax(
+            &start,
+            |m, _| Ok::<_, (GeometryError, usize)>(vec![[f64::NAN; 3]; m.n_vertices()]),
+            |e, k| (e, k),
+        );
+        match r {
+            Err((GeometryError::NonFiniteVertex { .. }, 0)) => {}
+            other => panic!("{other:?}"),
+        }
     }
 }
