@@ -549,14 +549,7 @@ pub fn membrane_cases(level: u32) -> Result<Vec<Case>, String> {
         let r = run
             .run_from(Some(&eq.mesh))
             .map_err(|e| format!("red blood cell at rest: {e}"))?;
-        let diameter = |x: &[crate::geometry::vec3::Vec3]| {
-            let (lo, hi) = x
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                    (lo.min(p[0]), hi.max(p[0]))
-                });
-            hi - lo
-        };
+        let diameter = |x: &[crate::geometry::vec3::Vec3]| crate::membrane::stretch::extent(x, 0);
         let end = eq
             .mesh
             .moved(r.final_vertices.clone())

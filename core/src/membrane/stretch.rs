@@ -118,7 +118,8 @@ pub struct StretchReport {
     pub seconds: f64,
 }
 
-fn extent(x: &[Vec3], d: usize) -> f64 {
+/// The extent of the points `x` along axis `d`.
+pub(crate) fn extent(x: &[Vec3], d: usize) -> f64 {
     let (lo, hi) = x
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
