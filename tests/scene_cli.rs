@@ -36,8 +36,21 @@ fn a_short_draft_lift_rises_and_writes_its_trajectory() {
     assert!(z > 2.02, "the cell rises: {z}");
     assert!(da < 5e-3 && dv < 1e-6, "drifts {da} {dv}");
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
-    assert!(csv.starts_with("t,t_star,z,gap,area_change,volume_change\n"));
+    assert!(csv.starts_with("t,t_star,z,gap,area_change,volume_change,extent_y,extent_z\n"));
     assert!(csv.lines().count() > 10);
+    // Released with its symmetry axis along the vorticity: at first the cell is as thin in y as
+    // the rest shape (0.92 a) and as tall in z as its diameter (2.77 a).
+    let first: Vec<f64> = csv
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(|x| x.parse().unwrap())
+        .collect();
+    assert!(
+        (0.85..0.95).contains(&first[6]) && (2.7..2.8).contains(&first[7]),
+        "extents at release: {first:?}"
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["steps"], v["steps"]);
@@ -107,7 +120,7 @@ fn a_quick_draft_cell_cell_collision_passes_and_reports_both_displacements() {
     );
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     assert!(csv.starts_with(
-        "t,separation,z_near_center,z_near_wall,dy,gap,delta_near_center,delta_near_wall\n"
+        "t,separation,z_near_center,z_near_wall,dy,gap,delta_near_center,delta_near_wall,extent_y_near_center,extent_y_near_wall,extent_z_near_center,extent_z_near_wall\n"
     ));
     // The last sample's Δ is the reported one; the first is zero (both start where their lone
     // references do).

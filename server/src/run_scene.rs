@@ -172,11 +172,11 @@ pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Fa
         .map_err(|e| scene_failure(matches!(e, LiftError::Input { .. }), e))?;
     let rows = report.trajectory.iter().map(|s| {
         format!(
-            "{},{},{},{},{:e},{:e}",
-            s.t, s.t_star, s.z, s.gap, s.area_change, s.volume_change
+            "{},{},{},{},{:e},{:e},{},{}",
+            s.t, s.t_star, s.z, s.gap, s.area_change, s.volume_change, s.extent_y, s.extent_z
         )
     });
-    let header = "t,t_star,z,gap,area_change,volume_change";
+    let header = "t,t_star,z,gap,area_change,volume_change,extent_y,extent_z";
     if write_outputs(out, header, rows, &report, json)? {
         return Ok(());
     }
@@ -285,7 +285,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
     let show = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     let rows = report.trajectory.iter().map(|s| {
         format!(
-            "{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
             s.t,
             s.separation,
             s.z_near_center,
@@ -293,10 +293,14 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
             s.dy,
             s.gap,
             show(s.delta_near_center),
-            show(s.delta_near_wall)
+            show(s.delta_near_wall),
+            s.extent_y[0],
+            s.extent_y[1],
+            s.extent_z[0],
+            s.extent_z[1]
         )
     });
-    let header = "t,separation,z_near_center,z_near_wall,dy,gap,delta_near_center,delta_near_wall";
+    let header = "t,separation,z_near_center,z_near_wall,dy,gap,delta_near_center,delta_near_wall,extent_y_near_center,extent_y_near_wall,extent_z_near_center,extent_z_near_wall";
     if write_outputs(out, header, rows, &report, json)? {
         return Ok(());
     }

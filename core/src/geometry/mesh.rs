@@ -378,6 +378,20 @@ impl TriMesh {
         m
     }
 
+    /// max − min of the vertices' coordinate `axis` (0, 1, 2 for x, y, z): the body's extent
+    /// along that axis. A red blood cell rolling with its symmetry axis along y is thin in y
+    /// (0.92 a at rest) and as tall as its diameter in z (2.77 a); one tumbling or tank-treading
+    /// in the x–z plane is as wide as its diameter in y.
+    pub fn extent(&self, axis: usize) -> f64 {
+        let (lo, hi) = self
+            .vertices
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x[axis]), hi.max(x[axis]))
+            });
+        hi - lo
+    }
+
     /// The winding number of the surface about `p`: Σ_t Ω_t(p)/4π, with each triangle's solid angle
     /// from Van Oosterom & Strackee's formula (IEEE Trans. Biomed. Eng. 30, 1983). For a closed,
     /// outward-oriented surface it is 1 inside, 0 outside (to rounding), and between on the surface.

@@ -327,3 +327,42 @@ fn second_moment_of_an_ellipsoid_converges_to_its_closed_form() {
         assert!((w[0] / w[1]).log2() > 1.8, "{errors:?}");
     }
 }
+
+/// A box-aligned ellipsoid's extents are its diameters (the icosphere has a vertex on each
+/// axis, at every level); turned by 45° about z its extent in x approaches the closed form
+/// 2√((a² + b²)/2) from below as vertices come nearer the extreme point; the red blood cell's
+/// extents are its thickness along its axis and its diameter across.
+#[test]
+fn a_mesh_extent_is_its_diameter() {
+    let (a, b, c) = (1.3, 1.0, 0.6);
+    let mut shortfall = Vec::new();
+    for level in 2..=5 {
+        let mesh = shapes::ellipsoid(level, a, b, c)
+            .unwrap()
+            .translated([0.4, -2.0, 1.0]);
+        for (axis, want) in [(0, 2.0 * a), (1, 2.0 * b), (2, 2.0 * c)] {
+            assert!(
+                (mesh.extent(axis) - want).abs() < 1e-12,
+                "level {level} axis {axis}"
+            );
+        }
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let turned = mesh
+            .mapped(|x| [h * (x[0] - x[1]), h * (x[0] + x[1]), x[2]])
+            .unwrap();
+        let want = 2.0 * (0.5 * (a * a + b * b)).sqrt();
+        let e = 1.0 - turned.extent(0) / want;
+        assert!(e > -1e-12, "level {level}: {e}");
+        shortfall.push(e);
+    }
+    eprintln!("extent of a turned ellipsoid, relative shortfall at levels 2-5: {shortfall:?}");
+    // A finer icosphere keeps the coarser one's vertices, so its extent can only grow.
+    assert!(
+        shortfall[1] < 5e-3 && shortfall.windows(2).all(|w| w[1] <= w[0]),
+        "{shortfall:?}"
+    );
+    let cell = shapes::rbc(3).unwrap();
+    let (thickness, diameter) = (cell.extent(2), cell.extent(0));
+    eprintln!("red blood cell at rest: thickness {thickness:.4} a, diameter {diameter:.4} a");
+    assert!((0.85..0.95).contains(&thickness) && (2.7..2.8).contains(&diameter));
+}

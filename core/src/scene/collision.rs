@@ -341,6 +341,11 @@ pub struct CollisionSample {
     pub dy: f64,
     /// Smallest vertex–vertex distance between the bodies.
     pub gap: f64,
+    /// Each body's extent along y, near-center then near-wall (as in
+    /// [`LiftSample::extent_y`](super::lift::LiftSample::extent_y)).
+    pub extent_y: [f64; 2],
+    /// Each body's extent along z.
+    pub extent_z: [f64; 2],
     /// Δ_c so far (each body's lone lift at this time subtracted, module documentation): filled in
     /// when the run has finished, `None` in the samples passed to a progress callback.
     pub delta_near_center: Option<f64>,
@@ -715,6 +720,8 @@ impl CollisionRun {
                 z_near_wall: w[2],
                 dy: w[1] - c[1],
                 gap: f64::INFINITY,
+                extent_y: [0, 1].map(|k| meshes[k].extent(1)),
+                extent_z: [0, 1].map(|k| meshes[k].extent(2)),
                 delta_near_center: None,
                 delta_near_wall: None,
             }

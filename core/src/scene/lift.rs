@@ -167,6 +167,12 @@ pub struct LiftSample {
     pub area_change: f64,
     /// V/V₀ − 1.
     pub volume_change: f64,
+    /// The cell's extent across the flow along the vorticity, y ([`TriMesh::extent`]), in a:
+    /// its thickness (0.92 a at rest) while it rolls with its symmetry axis along y, about its
+    /// diameter once that axis lies in the shear plane.
+    pub extent_y: f64,
+    /// Its extent along the gradient, z, in a.
+    pub extent_z: f64,
 }
 
 /// What a lift run produced.
@@ -378,6 +384,8 @@ impl LiftRun {
                 .fold(f64::INFINITY, f64::min),
             area_change: mesh.area() / a0 - 1.0,
             volume_change: mesh.volume() / v0 - 1.0,
+            extent_y: mesh.extent(1),
+            extent_z: mesh.extent(2),
         };
         let mut trajectory = vec![sample(&mesh, 0.0, 0.0)];
         let mut t_star = 0.0;
