@@ -136,18 +136,22 @@ fn write_outputs(
     Ok(json)
 }
 
+/// A cell's release orientation from its command-line name.
+fn orientation(name: &str) -> Result<hemoflux_core::scene::lift::Orientation, Failure> {
+    use hemoflux_core::scene::lift::Orientation;
+    match name {
+        "vorticity" => Ok(Orientation::Vorticity),
+        "wall-normal" => Ok(Orientation::WallNormal),
+        other => Err(bad(format!(
+            "orientation: {other:?} is not one of vorticity, wall-normal"
+        ))),
+    }
+}
+
 pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Failure> {
-    use hemoflux_core::scene::lift::{LiftError, LiftRun, Orientation};
+    use hemoflux_core::scene::lift::{LiftError, LiftRun};
     let (fidelity, tier) = a.tier.tier()?;
-    let orientation = match a.orientation.as_str() {
-        "vorticity" => Orientation::Vorticity,
-        "wall-normal" => Orientation::WallNormal,
-        other => {
-            return Err(bad(format!(
-                "orientation: {other:?} is not one of vorticity, wall-normal"
-            )))
-        }
-    };
+    let orientation = orientation(&a.orientation)?;
     let run = LiftRun {
         orientation,
         t_star_max: a.t_star_max,
@@ -236,6 +240,10 @@ pub(crate) struct CollisionArgs {
     /// The sphere's diameter in µm (pairs cs and sc; 0.846 to 5.64).
     #[arg(long, default_value_t = 1.0)]
     sphere_diameter_um: f64,
+    /// Each red blood cell's orientation at release: vorticity (symmetry axis along y) or
+    /// wall-normal (lying flat); the lone lifts subtracted are released the same way.
+    #[arg(long, default_value = "vorticity")]
+    orientation: String,
     /// Directory keeping the single-cell lift trajectories subtracted, for the next run to reuse.
     #[arg(long)]
     cache_dir: Option<std::path::PathBuf>,
@@ -257,6 +265,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         repulsion_strength: a.repulsion_strength,
         repulsion_range: a.repulsion_range,
         sphere_radius: sphere_radius(a.sphere_diameter_um),
+        orientation: orientation(&a.orientation)?,
         tier,
         ..CollisionRun::new(pair, a.lz, a.ca, a.z0, a.dy, a.dz, fidelity)
     };

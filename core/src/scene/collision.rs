@@ -41,7 +41,7 @@ use crate::stokes::{PeriodicBox, StokesError};
 
 pub use super::cells::Repulsion;
 use super::cells::{CellsInChannel, StepControl, StepFailure, AREA_CHANGE_LIMIT};
-use super::lift::{LiftError, LiftRun, DEFAULT_LATERAL, SAMPLE_INTERVAL};
+use super::lift::{LiftError, LiftRun, Orientation, DEFAULT_LATERAL, SAMPLE_INTERVAL};
 pub use super::lift_cache::{LiftCache, ReferenceError, RigidBody};
 use super::rigid::{CellAndBody, PairFailure, RigidFailure, RigidInChannel};
 use super::{Fidelity, Tier};
@@ -179,6 +179,9 @@ pub struct CollisionRun {
     pub repulsion_range: f64,
     /// The sphere's radius in a (pairs cs and sc; default [`DEFAULT_SPHERE_RADIUS`]).
     pub sphere_radius: f64,
+    /// How each red blood cell's symmetry axis points at release (default along the vorticity, as
+    /// in the lift scene); the lone lifts subtracted are released the same way.
+    pub orientation: Orientation,
 }
 
 impl CollisionRun {
@@ -208,6 +211,7 @@ impl CollisionRun {
             repulsion_strength: DEFAULT_REPULSION_STRENGTH,
             repulsion_range: DEFAULT_REPULSION_RANGE,
             sphere_radius: DEFAULT_SPHERE_RADIUS,
+            orientation: Orientation::Vorticity,
         }
     }
 }
@@ -445,6 +449,7 @@ impl CollisionRun {
         LiftRun {
             tier: self.tier,
             z_stop: Some(0.5 * self.lz),
+            orientation: self.orientation,
             ..LiftRun::new(self.lz, self.ca, z0, self.fidelity)
         }
     }
@@ -581,7 +586,8 @@ impl CollisionRun {
         }
         self.check_passing()?;
         let shape = |k: Kind| match k {
-            Kind::Rbc => rest_shape(Shape::Rbc, self.tier.level),
+            Kind::Rbc => rest_shape(Shape::Rbc, self.tier.level)
+                .and_then(|shape| self.orientation.turned(shape)),
             Kind::Platelet => platelet(self.tier.level),
             Kind::Sphere => sphere(self.tier.level, self.sphere_radius),
         };
@@ -813,7 +819,7 @@ impl CollisionRun {
                     .map_err(|source| CollisionError::Reference { z0, source })
             } else {
                 lifts
-                    .height_at(walls, lz, self.ca, z0, tier, t)
+                    .height_at(walls, &self.lift_of(z0), t)
                     .map_err(|source| CollisionError::Lift { z0, source })
             }
         };
@@ -1198,5 +1204,30 @@ mod tests {
         let report = far.run(&walls, &lifts).unwrap();
         assert!(!report.simulated && report.delta_near_center == 0.0 && report.steps == 0);
         assert_eq!(walls.len(), 0);
+    }
+
+    /// Cells released flat reach 0.46 a below their centroids instead of 1.39 a, so the near-wall
+    /// cell may start lower; both rest meshes are turned, their volumes unchanged.
+    #[test]
+    fn a_flat_release_turns_both_cells_and_lets_the_near_wall_one_start_lower() {
+        let rolling = CollisionRun::new(Pair::Cc, 12.0, 1.0, 2.0, 0.0, 1.2, Fidelity::Draft);
+        match rolling.validate() {
+            Err(CollisionError::Input { field, .. }) => assert_eq!(field, "dz"),
+            other => panic!("{other:?}"),
+        }
+        let flat = CollisionRun {
+            orientation: Orientation::WallNormal,
+            ..rolling
+        };
+        flat.validate().unwrap();
+        let [c, w] = flat.validated_rests().unwrap();
+        let [r, _] = CollisionRun { dz: 0.5, ..rolling }
+            .validated_rests()
+            .unwrap();
+        for m in [&c, &w] {
+            assert!((m.extent(2) - r.extent(1)).abs() < 1e-12, "thin in z");
+            assert!((m.extent(1) - r.extent(2)).abs() < 1e-12, "wide in y");
+            assert!((m.volume() / r.volume() - 1.0).abs() < 1e-12);
+        }
     }
 }

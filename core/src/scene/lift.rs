@@ -51,6 +51,20 @@ pub enum Orientation {
     WallNormal,
 }
 
+impl Orientation {
+    /// The cell's rest mesh `shape` (symmetry axis along y) turned to this orientation.
+    ///
+    /// # Errors
+    /// If the turned mesh is invalid (it never is: the turn is a rotation).
+    pub fn turned(self, shape: TriMesh) -> Result<TriMesh, crate::geometry::GeometryError> {
+        match self {
+            Orientation::Vorticity => Ok(shape),
+            // Back from y to z: (x, y, z) ↦ (x, z, −y).
+            Orientation::WallNormal => shape.mapped(|[x, y, z]| [x, z, -y]),
+        }
+    }
+}
+
 /// One lift run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LiftRun {
@@ -247,13 +261,9 @@ impl LiftRun {
 
     fn rest(&self, level: u32) -> Result<TriMesh, LiftError> {
         let shape = rest_shape(Shape::Rbc, level).map_err(|e| Self::bad("level", e.to_string()))?;
-        Ok(match self.orientation {
-            Orientation::Vorticity => shape,
-            // Back from y to z: (x, y, z) ↦ (x, z, −y).
-            Orientation::WallNormal => shape
-                .mapped(|[x, y, z]| [x, z, -y])
-                .map_err(|e| Self::bad("orientation", e.to_string()))?,
-        })
+        self.orientation
+            .turned(shape)
+            .map_err(|e| Self::bad("orientation", e.to_string()))
     }
 
     fn z_stop(&self) -> f64 {

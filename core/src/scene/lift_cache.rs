@@ -20,7 +20,7 @@ use crate::stokes::PeriodicBox;
 
 use super::lift::{LiftError, LiftRun, LiftStop, DEFAULT_LATERAL, SAMPLE_INTERVAL};
 use super::rigid::{lone_trajectory, RigidFailure, RIGID_SOLVE_TOLERANCE, RIGID_XI};
-use super::{Fidelity, Tier};
+use super::Tier;
 
 /// The first word of a lone platelet's key (a lift's key is shorter and has no such word).
 const PLATELET_TAG: u64 = u64::from_le_bytes(*b"platelet");
@@ -132,7 +132,8 @@ impl LiftCache {
         key
     }
 
-    /// The height at time `t` of one RBC released at `z0` (the lift scene's release), and the seconds
+    /// The height at time `t` of one RBC released as `release` says (its channel, capillary
+    /// number, start, tier and orientation; its stopping rules are replaced), and the seconds
     /// spent computing it (0 when cached). A trajectory shorter than `t` is recomputed, to
     /// [`LIFT_MARGIN`] times `t`; between samples the height is interpolated linearly. On the
     /// centerline the lift vanishes by symmetry and the cell stays.
@@ -142,22 +143,19 @@ impl LiftCache {
     pub fn height_at(
         &self,
         walls: &WallCache,
-        lz: f64,
-        ca: f64,
-        z0: f64,
-        tier: Tier,
+        release: &LiftRun,
         t: f64,
     ) -> Result<(f64, f64), LiftError> {
-        if z0 >= 0.5 * lz {
-            return Ok((z0, 0.0));
+        if release.z0 >= 0.5 * release.lz {
+            return Ok((release.z0, 0.0));
         }
         let run = LiftRun {
-            tier,
             // Stopped by time, or on reaching the centerline, where it stays.
-            z_stop: Some(0.5 * lz),
+            z_stop: Some(0.5 * release.lz),
             t_star_max: 1e4,
             t_max: Some(LIFT_MARGIN * t),
-            ..LiftRun::new(lz, ca, z0, Fidelity::Draft)
+            fit_z_max: None,
+            ..*release
         };
         let key = Self::key(&run);
         self.cached(key, t, |_| {
@@ -325,6 +323,8 @@ impl Trajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::lift::Orientation;
+    use crate::scene::Fidelity;
 
     /// The trajectory is read between its samples, and past its end only at the centerline.
     #[test]
@@ -349,21 +349,29 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("hemoflux-lift-cache-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let walls = WallCache::new();
-        let tier = Fidelity::Draft.tier();
+        let release = LiftRun::new(12.0, 1.0, 2.0, Fidelity::Draft);
         let first = LiftCache::with_dir(&dir).unwrap();
-        let (z, seconds) = first.height_at(&walls, 12.0, 1.0, 2.0, tier, 0.3).unwrap();
+        let (z, seconds) = first.height_at(&walls, &release, 0.3).unwrap();
         assert!(seconds > 0.0 && z > 1.9 && z < 2.1, "{z}");
         let files: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
         assert_eq!(files.len(), 1, "one file, no temporary left");
         let second = LiftCache::with_dir(&dir).unwrap();
-        let (again, seconds) = second.height_at(&walls, 12.0, 1.0, 2.0, tier, 0.3).unwrap();
+        let (again, seconds) = second.height_at(&walls, &release, 0.3).unwrap();
         assert_eq!((again.to_bits(), seconds), (z.to_bits(), 0.0));
         let path = files[0].as_ref().unwrap().path();
         std::fs::write(&path, "{ not json").unwrap();
         let third = LiftCache::with_dir(&dir).unwrap();
-        let (recomputed, seconds) = third.height_at(&walls, 12.0, 1.0, 2.0, tier, 0.3).unwrap();
+        let (recomputed, seconds) = third.height_at(&walls, &release, 0.3).unwrap();
         assert_eq!(recomputed.to_bits(), z.to_bits());
         assert!(seconds > 0.0, "the corrupt file was recomputed");
+        // The same start lying flat is another trajectory, kept beside the first.
+        let flat = LiftRun {
+            orientation: Orientation::WallNormal,
+            ..release
+        };
+        let (z_flat, seconds) = third.height_at(&walls, &flat, 0.3).unwrap();
+        assert!(seconds > 0.0 && z_flat != z, "{z_flat} {z}");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
