@@ -39,7 +39,7 @@ fn a_short_draft_lift_rises_and_writes_its_trajectory() {
     assert!(csv.starts_with("t,t_star,z,gap,area_change,volume_change,extent_y,extent_z\n"));
     assert!(csv.lines().count() > 10);
     // Released with its symmetry axis along the vorticity: at first the cell is as thin in y as
-    // the rest shape (0.92 a) and as tall in z as its diameter (2.77 a).
+    // the rest shape (0.91 a) and as tall in z as its diameter (2.77 a).
     let first: Vec<f64> = csv
         .lines()
         .nth(1)

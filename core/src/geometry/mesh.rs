@@ -380,7 +380,7 @@ impl TriMesh {
 
     /// max − min of the vertices' coordinate `axis` (0, 1, 2 for x, y, z): the body's extent
     /// along that axis. A red blood cell rolling with its symmetry axis along y is thin in y
-    /// (0.92 a at rest) and as tall as its diameter in z (2.77 a); one tumbling or tank-treading
+    /// (0.91 a at rest) and as tall as its diameter in z (2.77 a); one tumbling or tank-treading
     /// in the x–z plane is as wide as its diameter in y.
     pub fn extent(&self, axis: usize) -> f64 {
         let (lo, hi) = self

@@ -182,8 +182,8 @@ pub struct LiftSample {
     /// V/V₀ − 1.
     pub volume_change: f64,
     /// The cell's extent across the flow along the vorticity, y ([`TriMesh::extent`]), in a:
-    /// its thickness (0.92 a at rest) while it rolls with its symmetry axis along y, about its
-    /// diameter once that axis lies in the shear plane.
+    /// its thickness (0.91 a at rest) while it rolls with its symmetry axis along y, up to
+    /// about its diameter once that axis lies in the shear plane.
     pub extent_y: f64,
     /// Its extent along the gradient, z, in a.
     pub extent_z: f64,
