@@ -192,9 +192,9 @@ fn two_workers_complete_a_sweep_with_the_results_of_local_runs() {
     });
 }
 
-/// Lift jobs run the real boundary-integral scene in the workers: two short draft lifts (t* ≤ 1)
-/// by two single-threaded worker processes give bitwise the heights, t*, step counts and drifts of
-/// `hemoflux run lift` on every core.
+/// Lift jobs run the real boundary-integral scene in the workers: three short draft lifts (t* ≤ 1),
+/// one of them released lying flat, by two single-threaded worker processes give bitwise the
+/// heights, t*, step counts and drifts of `hemoflux run lift` on every core.
 #[test]
 fn two_workers_run_real_lift_jobs_with_the_results_of_hemoflux_run_lift() {
     let dir = scratch("lift-jobs");
@@ -209,25 +209,48 @@ fn two_workers_run_real_lift_jobs_with_the_results_of_hemoflux_run_lift() {
         assert_eq!(status, 201, "{created}");
         assert_eq!(created["new_jobs"], 2);
         let id = created["id"].as_i64().unwrap();
+        // The same start released lying flat is another job.
+        let (status, flat) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "lift", "lz": 12, "ca": [1], "z0": [2], "fidelity": "draft", "t_star_max": 1, "orientation": "wall-normal"}),
+        )
+        .await;
+        assert_eq!(status, 201, "{flat}");
+        assert_eq!(flat["new_jobs"], 1, "{flat}");
+        let flat = flat["id"].as_i64().unwrap();
         let _w1 = worker(&url, "w1", &["--max-idle", "5"]);
         let _w2 = worker(&url, "w2", &["--max-idle", "5"]);
-        let status = wait_for(&url, id, 300.0, |v| v["complete"] == true).await;
-        assert_eq!(status["counts"]["done"], 2, "{status}");
-        let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
-        for r in results["results"].as_array().unwrap() {
-            let z0 = r["spec"]["z0"].as_f64().unwrap();
-            let out = Command::new(hemoflux_bin())
-                .args(["run", "lift", "--lz", "12", "--ca", "1", "--z0", &z0.to_string()])
-                .args(["--fidelity", "draft", "--t-star-max", "1", "--json"])
-                .output()
-                .unwrap();
-            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-            let local: Value = serde_json::from_slice(&out.stdout).unwrap();
-            for key in ["z_final", "t_star_final", "steps", "area_drift", "volume_drift"] {
-                assert_eq!(r["output"][key], local[key], "z0 = {z0}: {key}");
-            }
-            assert!(r["output"]["z_final"].as_f64().unwrap() > z0, "z0 = {z0}: the cell rises");
+        for (sweep, jobs) in [(id, 2), (flat, 1)] {
+            let status = wait_for(&url, sweep, 300.0, |v| v["complete"] == true).await;
+            assert_eq!(status["counts"]["done"], jobs, "{status}");
         }
+        let mut finals = Vec::new();
+        for sweep in [id, flat] {
+            let results = get(&url, &format!("/v1/sweeps/{sweep}/results")).await;
+            for r in results["results"].as_array().unwrap() {
+                let z0 = r["spec"]["z0"].as_f64().unwrap();
+                let orientation = r["spec"]["orientation"].as_str().unwrap_or("vorticity");
+                let out = Command::new(hemoflux_bin())
+                    .args(["run", "lift", "--lz", "12", "--ca", "1", "--z0", &z0.to_string()])
+                    .args(["--fidelity", "draft", "--t-star-max", "1", "--json"])
+                    .args(["--orientation", orientation])
+                    .output()
+                    .unwrap();
+                assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+                let local: Value = serde_json::from_slice(&out.stdout).unwrap();
+                for key in ["z_final", "t_star_final", "steps", "area_drift", "volume_drift"] {
+                    assert_eq!(r["output"][key], local[key], "z0 = {z0}, {orientation}: {key}");
+                }
+                let z = r["output"]["z_final"].as_f64().unwrap();
+                assert!(z > z0, "z0 = {z0}, {orientation}: the cell rises");
+                if z0 == 2.0 {
+                    finals.push(z);
+                }
+            }
+        }
+        assert_eq!(finals.len(), 2);
+        assert_ne!(finals[0], finals[1], "the flat cell follows its own trajectory");
     });
 }
 
@@ -809,6 +832,21 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
             .await
             .unwrap();
         assert_eq!(none.status().as_u16(), 404, "nothing stored at dx = 8");
+        // Only the cells' release the query names: the study's were released rolling.
+        let rolling = get(
+            &url,
+            "/v1/tables/cc?lz=12&ca=1&fidelity=draft&dx=4&dx_end=4&orientation=vorticity",
+        )
+        .await;
+        assert_eq!(rolling["table"], cached["table"], "{rolling}");
+        for (orientation, code) in [("wall-normal", 404), ("sideways", 422)] {
+            let answer = reqwest::get(format!(
+                "{url}/v1/tables/cc?lz=12&ca=1&fidelity=draft&dx=4&dx_end=4&orientation={orientation}"
+            ))
+            .await
+            .unwrap();
+            assert_eq!(answer.status().as_u16(), code, "{orientation}");
+        }
         let bad = reqwest::get(format!("{url}/v1/tables/cs?lz=12&ca=1&fidelity=draft"))
             .await
             .unwrap();

@@ -371,10 +371,12 @@ struct TableQuery {
     dx: Option<f64>,
     dx_end: Option<f64>,
     sphere_diameter_um: Option<f64>,
+    #[serde(default)]
+    orientation: crate::jobs::Orientation,
 }
 
-/// `GET /v1/tables/{pair}?lz=&ca=&fidelity=[&dx=][&dx_end=]`: the Δ table of the stored collisions
-/// of that pair in that channel (docs/api.md "Tables").
+/// `GET /v1/tables/{pair}?lz=&ca=&fidelity=[&dx=][&dx_end=][&orientation=]`: the Δ table of the
+/// stored collisions of that pair in that channel (docs/api.md "Tables").
 async fn cached_table(
     State(s): State<AppState>,
     Path(pair): Path<String>,
@@ -436,6 +438,19 @@ async fn cached_table(
         (None, None) => true,
         _ => false,
     };
+    // Platelet pairs have no cell to orient: their jobs always carry the default.
+    let orientation = match pair.as_str() {
+        "pp" => crate::jobs::Orientation::default(),
+        _ => q.orientation,
+    };
+    let released = |r: &crate::store::ResultRow| {
+        r.spec
+            .get("orientation")
+            .map_or(Ok(crate::jobs::Orientation::default()), |v| {
+                serde_json::from_value(v.clone())
+            })
+            .is_ok_and(|o| o == orientation)
+    };
     let mut sets = Vec::with_capacity(parts.len());
     for part in parts {
         let rows: Vec<_> = s
@@ -450,6 +465,7 @@ async fn cached_table(
                     && same(f("dx"), Some(dx))
                     && same(f("dx_end"), q.dx_end)
                     && same(f("sphere_diameter_um"), q.sphere_diameter_um)
+                    && released(r)
             })
             .collect();
         if rows.is_empty() {
@@ -471,6 +487,7 @@ async fn cached_table(
         "fidelity": q.fidelity,
         "dx": dx,
         "dx_end": q.dx_end,
+        "orientation": orientation,
         "results": sets.iter().map(Vec::len).collect::<Vec<_>>(),
         "table": table,
     })))

@@ -10,6 +10,8 @@ use sha2::{Digest, Sha256};
 
 use crate::error::FieldError;
 
+pub use hemoflux_core::scene::lift::Orientation;
+
 /// Version of the numerics that produce results; part of every job's identity.
 pub const SOLVER_VERSION: &str = concat!("hemoflux-core ", env!("CARGO_PKG_VERSION"));
 
@@ -75,6 +77,10 @@ pub enum JobSpec {
         /// The t* budget (default: the scene's, 400; it also stops at L_z/2 − 1/2).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         t_star_max: Option<f64>,
+        /// The cell's orientation at release (default vorticity; left out of the identity when
+        /// default, so jobs specified before the field existed keep theirs).
+        #[serde(default, skip_serializing_if = "Orientation::is_default")]
+        orientation: Orientation,
     },
     /// Two bodies passing each other in Poiseuille flow.
     Collision {
@@ -100,6 +106,10 @@ pub enum JobSpec {
         sphere_diameter_um: Option<f64>,
         /// Fidelity tier.
         fidelity: Fidelity,
+        /// Each red blood cell's orientation at release, and its lone lift's (default vorticity,
+        /// left out of the identity when default; always default for `pp`, which has no cell).
+        #[serde(default, skip_serializing_if = "Orientation::is_default")]
+        orientation: Orientation,
     },
 }
 
@@ -268,6 +278,9 @@ pub struct LiftSweep {
     /// The t* budget of every job (default: the scene's).
     #[serde(default)]
     pub t_star_max: Option<f64>,
+    /// The cell's orientation at release. Default vorticity.
+    #[serde(default)]
+    pub orientation: Orientation,
     /// Higher runs first. Default 0.
     #[serde(default)]
     pub priority: i64,
@@ -300,6 +313,10 @@ pub struct CollisionSweep {
     pub sphere_diameter_um: Option<f64>,
     /// Fidelity tier.
     pub fidelity: Fidelity,
+    /// Each red blood cell's orientation at release. Default vorticity; a `pp` sweep, which has no
+    /// cell, ignores it (its jobs are the same with either).
+    #[serde(default)]
+    pub orientation: Orientation,
     /// Higher runs first. Default 0.
     #[serde(default)]
     pub priority: i64,
@@ -412,6 +429,7 @@ impl SweepRequest {
                 z0,
                 fidelity,
                 t_star_max,
+                orientation,
                 ..
             }) => {
                 positive("lz", *lz)?;
@@ -432,6 +450,7 @@ impl SweepRequest {
                             z0,
                             fidelity: *fidelity,
                             t_star_max: *t_star_max,
+                            orientation: *orientation,
                         };
                         // The scene's own checks, with the field's path in the sweep.
                         if let Err(hemoflux_core::scene::lift::LiftError::Input { field, reason }) =
@@ -460,9 +479,15 @@ impl SweepRequest {
                 dx_end,
                 sphere_diameter_um,
                 fidelity,
+                orientation,
                 ..
             }) => {
                 positive("lz", *lz)?;
+                // Platelets have no release orientation: one pp job whatever the sweep says.
+                let orientation = match pair {
+                    Pair::Pp => Orientation::default(),
+                    _ => *orientation,
+                };
                 if !(dx.is_finite() && dx.abs() <= 0.5 * BOX_LX) {
                     return Err(FieldError::new(
                         "dx",
@@ -556,6 +581,7 @@ impl SweepRequest {
                             dx_end: *dx_end,
                             sphere_diameter_um: *sphere_diameter_um,
                             fidelity: *fidelity,
+                            orientation,
                         };
                         let Some(Err(hemoflux_core::scene::collision::CollisionError::Input {
                             field,
@@ -600,6 +626,7 @@ impl SweepRequest {
                                     dx_end: *dx_end,
                                     sphere_diameter_um: *sphere_diameter_um,
                                     fidelity: *fidelity,
+                                    orientation,
                                 });
                             }
                         }
@@ -620,6 +647,7 @@ pub fn lift_run(spec: &JobSpec) -> Option<hemoflux_core::scene::lift::LiftRun> {
         z0,
         fidelity,
         t_star_max,
+        orientation,
     } = spec
     else {
         return None;
@@ -628,6 +656,7 @@ pub fn lift_run(spec: &JobSpec) -> Option<hemoflux_core::scene::lift::LiftRun> {
     if let Some(t) = t_star_max {
         run.t_star_max = *t;
     }
+    run.orientation = *orientation;
     Some(run)
 }
 
@@ -645,6 +674,7 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         dx_end,
         sphere_diameter_um,
         fidelity,
+        orientation,
     } = spec
     else {
         return None;
@@ -664,6 +694,7 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         sphere_radius: sphere_diameter_um.map_or(defaults.sphere_radius, |d| {
             0.5 * d / hemoflux_core::theory::input::defaults::A_UM
         }),
+        orientation: *orientation,
         ..defaults
     })
 }
@@ -810,6 +841,60 @@ mod tests {
         }
         .values("z0")
         .is_err());
+    }
+
+    /// A job released rolling keeps the identity it had before the release was a field; a flat
+    /// release is another job, reaches the scene, and admits a start the rolling cell is refused;
+    /// platelet pairs, which have no cell, ignore it; a bad value is refused naming the field.
+    #[test]
+    fn the_release_orientation_is_part_of_a_cell_jobs_identity() {
+        let sweep = |extra: &str| {
+            SweepRequest::from_json(
+                format!(r#"{{"kind": "lift", "lz": 12, "ca": [1], "z0": [1.2, 2], "fidelity": "draft"{extra}}}"#)
+                    .as_bytes(),
+            )
+        };
+        let bare: JobSpec =
+            serde_json::from_str(r#"{"kind":"lift","lz":12,"ca":1,"z0":2,"fidelity":"draft"}"#)
+                .unwrap();
+        assert!(!bare.canonical_json().contains("orientation"));
+        let rolling: JobSpec = serde_json::from_str(
+            r#"{"kind":"lift","lz":12,"ca":1,"z0":2,"fidelity":"draft","orientation":"vorticity"}"#,
+        )
+        .unwrap();
+        assert_eq!(rolling.id(), bare.id());
+        // Edge-on, the cell at z0 = 1.2 would reach into the wall; lying flat it starts there.
+        let refused = sweep("").unwrap().expand().unwrap_err();
+        assert_eq!(refused.field, "z0[0]", "{refused:?}");
+        let flat = sweep(r#", "orientation": "wall-normal""#)
+            .unwrap()
+            .expand()
+            .unwrap();
+        assert_eq!(flat.len(), 2);
+        assert_ne!(flat[1].id(), bare.id());
+        assert!(flat[1]
+            .canonical_json()
+            .contains(r#""orientation":"wall-normal""#));
+        let run = lift_run(&flat[0]).unwrap();
+        assert_eq!(run.orientation, Orientation::WallNormal);
+        assert!(run.validate().is_ok());
+        let bad = sweep(r#", "orientation": "sideways""#).unwrap_err();
+        assert_eq!(bad.field, "orientation", "{bad:?}");
+        // Cells of a collision are released as asked, platelets are the same job either way.
+        let pairs = |pair: &str, extra: &str| {
+            SweepRequest::from_json(
+                format!(r#"{{"kind": "collision", "pair": "{pair}", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [2], "fidelity": "draft"{extra}}}"#)
+                    .as_bytes(),
+            )
+            .unwrap()
+            .expand()
+            .unwrap()
+        };
+        let flat = r#", "orientation": "wall-normal""#;
+        assert_ne!(pairs("cc", flat)[0].id(), pairs("cc", "")[0].id());
+        let cc = collision_run(&pairs("cc", flat)[0]).unwrap();
+        assert_eq!(cc.orientation, Orientation::WallNormal);
+        assert_eq!(pairs("pp", flat), pairs("pp", ""));
     }
 
     #[test]

@@ -361,6 +361,10 @@ pub(crate) struct TableArgs {
     /// The sphere's diameter in µm (pairs cs and sc; 0.846 to 5.64).
     #[arg(long, default_value_t = 1.0)]
     sphere_diameter_um: f64,
+    /// Each red blood cell's orientation at release: vorticity (symmetry axis along y) or
+    /// wall-normal (lying flat); the lone lifts subtracted are released the same way.
+    #[arg(long, default_value = "vorticity")]
+    orientation: String,
     /// Directory keeping the single-cell lift trajectories, for the next table to reuse.
     #[arg(long)]
     cache_dir: Option<std::path::PathBuf>,
@@ -392,6 +396,7 @@ pub(crate) fn table(
         dx: a.dx,
         dx_end: a.dx_end,
         sphere_radius: Some(sphere_radius(a.sphere_diameter_um)),
+        orientation: orientation(&a.orientation)?,
     };
     let input = |e: &TableError| {
         matches!(

@@ -25,7 +25,9 @@ use hemoflux_core::scene::table::{regrid, PairOutcome};
 use hemoflux_core::theory::{PreparedTheory, TheoryInput};
 
 use crate::error::FieldError;
-use crate::jobs::{Axis, CollisionSweep, Fidelity, JobSpec, LiftSweep, Pair, SweepRequest};
+use crate::jobs::{
+    Axis, CollisionSweep, Fidelity, JobSpec, LiftSweep, Orientation, Pair, SweepRequest,
+};
 use crate::profile_output;
 use crate::store::{ResultRow, Store, StudyEnd, SweepCounts};
 
@@ -68,6 +70,9 @@ pub struct GridRequest {
     /// Separation after passing at which a collision stops.
     #[serde(default)]
     pub dx_end: Option<f64>,
+    /// The cells' orientation at release, in the lift and in every collision with a cell.
+    #[serde(default)]
+    pub orientation: Option<Orientation>,
 }
 
 /// `POST /v1/studies`.
@@ -113,6 +118,8 @@ pub struct StudyGrid {
     pub dx: f64,
     /// Stop separation (`None`: the scene's).
     pub dx_end: Option<f64>,
+    /// The cells' orientation at release.
+    pub orientation: Orientation,
 }
 
 impl StudyGrid {
@@ -134,6 +141,7 @@ impl StudyGrid {
             dz: (1..=6).map(|k| 0.5 * k as f64).collect(),
             dx: crate::jobs::DEFAULT_DX,
             dx_end: None,
+            orientation: Orientation::default(),
         }
     }
 }
@@ -275,6 +283,7 @@ impl StudyRequest {
             dz: axis(&g.dz, "dz", &d.dz)?,
             dx: g.dx.unwrap_or(d.dx),
             dx_end: g.dx_end.or(d.dx_end),
+            orientation: g.orientation.unwrap_or(d.orientation),
         };
         for (field, axis) in [("dy", &grid.dy), ("dz", &grid.dz)] {
             if let Some(k) = axis.iter().position(|&v| v < 0.0) {
@@ -304,6 +313,7 @@ impl StudyRequest {
             z0: Axis::List(grid.lift_z0.clone()),
             fidelity: self.fidelity,
             t_star_max: grid.t_star_max,
+            orientation: grid.orientation,
             priority: self.priority,
         });
         let lift_jobs = lift.expand().map_err(|e| {
@@ -423,6 +433,7 @@ impl StudyRequest {
                 _ => None,
             },
             fidelity: self.fidelity,
+            orientation: grid.orientation,
             priority: self.priority,
         }
     }
@@ -791,6 +802,34 @@ mod tests {
             assert!((run.sphere_radius - 1.0 / 2.82).abs() < 1e-12);
             assert!(run.validate().is_ok(), "{job:?}");
         }
+    }
+
+    /// `grid.orientation` releases the cells of the lift and of every cell pair so, and only
+    /// them; lying flat, a near-wall cell may start lower, so the grid keeps more starts.
+    #[test]
+    fn a_studys_release_orientation_reaches_every_cell_job() {
+        let mut flat = request(Some(TraceSpecies::Platelet));
+        flat.grid.orientation = Some(Orientation::WallNormal);
+        let flat = flat.plan().unwrap();
+        let rolling = request(Some(TraceSpecies::Platelet)).plan().unwrap();
+        assert_eq!(flat.grid.orientation, Orientation::WallNormal);
+        let released = |job: &JobSpec| match job {
+            JobSpec::Lift { orientation, .. } | JobSpec::Collision { orientation, .. } => {
+                *orientation
+            }
+            JobSpec::Probe { .. } => panic!("a probe in a study"),
+        };
+        for ((role, _, jobs), (_, _, before)) in flat.sweeps.iter().zip(&rolling.sweeps) {
+            let expected = match *role {
+                "pp" => Orientation::Vorticity,
+                _ => Orientation::WallNormal,
+            };
+            assert!(jobs.iter().all(|j| released(j) == expected), "{role}");
+            if *role == "pp" {
+                assert_eq!(jobs, before);
+            }
+        }
+        assert!(flat.sweeps[1].2.len() > rolling.sweeps[1].2.len());
     }
 
     /// The demo's study (`hemoflux demo`, README): a lift and the three cc starts its grid allows.

@@ -42,16 +42,22 @@ pub use super::cells::{GROW_BELOW, MAX_STEP_HALVINGS, STEP_TOLERANCE};
 pub const FIT_SKIP_T_STAR: f64 = 2.0;
 
 /// How the cell's symmetry axis points at release.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Orientation {
-    /// Along the vorticity (y).
+    /// Along the vorticity (y): the default.
+    #[default]
     Vorticity,
     /// Along the wall normal (z): the cell lies flat on the wall.
     WallNormal,
 }
 
 impl Orientation {
+    /// Whether this is the default release (for leaving it out of serialized job specs).
+    pub fn is_default(&self) -> bool {
+        *self == Orientation::default()
+    }
+
     /// The cell's rest mesh `shape` (symmetry axis along y) turned to this orientation.
     ///
     /// # Errors

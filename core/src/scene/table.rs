@@ -15,6 +15,7 @@ use crate::bim::wall::WallCache;
 use crate::theory::table::DeltaTable;
 
 use super::collision::{CollisionError, CollisionReport, CollisionRun, LiftCache, Pair};
+use super::lift::Orientation;
 use super::{Fidelity, Tier};
 
 /// One table to build.
@@ -44,6 +45,8 @@ pub struct TableRun {
     pub dx_end: Option<f64>,
     /// The sphere's radius in a, pairs cs and sc (`None`: the scene's).
     pub sphere_radius: Option<f64>,
+    /// Each red blood cell's orientation at release, and its lone lift's.
+    pub orientation: Orientation,
 }
 
 /// Why a table was not built.
@@ -107,6 +110,7 @@ impl TableRun {
         if let Some(r) = self.sphere_radius {
             run.sphere_radius = r;
         }
+        run.orientation = self.orientation;
         run
     }
 
@@ -353,6 +357,7 @@ mod tests {
             dx: None,
             dx_end: None,
             sphere_radius: None,
+            orientation: Orientation::Vorticity,
         };
         let walls = WallCache::new();
         let lifts = LiftCache::new();
