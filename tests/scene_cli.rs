@@ -58,6 +58,98 @@ fn a_short_draft_lift_rises_and_writes_its_trajectory() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `hemoflux compare-lifts` reads two short draft lifts (Ca = 1 and 2, t* ≤ 1) back from their
+/// directories: the rise it reports at each station is the runs' own trajectory interpolated there,
+/// the spread is (largest − smallest) over the mean, lifts.svg draws both runs and the law, and a
+/// directory without the run's inputs, or a single run, is refused with exit code 2.
+#[test]
+fn compare_lifts_reads_runs_back_and_reports_the_spread_of_their_rise() {
+    let base = std::env::temp_dir().join(format!("hemoflux-compare-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let dirs: Vec<_> = ["1", "2"]
+        .iter()
+        .map(|ca| base.join(format!("ca{ca}")))
+        .collect();
+    for (ca, dir) in ["1", "2"].iter().zip(&dirs) {
+        let o = run(&format!(
+            "run lift --lz 12 --ca {ca} --z0 2 --fidelity draft --t-star-max 1 --out {}",
+            dir.display()
+        ));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(summary["inputs"]["ca"].as_f64(), ca.parse().ok());
+        assert_eq!(summary["inputs"]["orientation"], "vorticity");
+    }
+    let plot = base.join("plot");
+    let o = run(&format!(
+        "compare-lifts {} {} --every 0.25 --law 0.069,1.3 --json --out {}",
+        dirs[0].display(),
+        dirs[1].display(),
+        plot.display()
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let stations = v["stations"].as_array().unwrap();
+    assert_eq!(stations.len(), 4, "{v}");
+    // Each run's rise at t* = 0.5 from its own samples, interpolated linearly.
+    let rise_at = |dir: &std::path::Path, t: f64| {
+        let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+        let rows: Vec<(f64, f64)> = csv
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let c: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+                (c[1], c[2])
+            })
+            .collect();
+        let k = rows.iter().position(|r| r.0 >= t).unwrap();
+        let ((t0, z0), (t1, z1)) = (rows[k - 1], rows[k]);
+        z0 + (z1 - z0) * (t - t0) / (t1 - t0) - rows[0].1
+    };
+    let s = &stations[1];
+    assert_eq!(s["t_star"], 0.5);
+    let expected = [rise_at(&dirs[0], 0.5), rise_at(&dirs[1], 0.5)];
+    for (k, e) in expected.iter().enumerate() {
+        let got = s["rise"][k].as_f64().unwrap();
+        assert!((got - e).abs() < 1e-12, "run {k}: {got} against {e}");
+    }
+    let mean = 0.5 * (expected[0] + expected[1]);
+    assert!(mean > 0.0, "both cells rise");
+    let spread = (expected[0] - expected[1]).abs() / mean;
+    assert!((s["spread"].as_f64().unwrap() - spread).abs() < 1e-9);
+    let svg = std::fs::read_to_string(plot.join("lifts.svg")).unwrap();
+    assert!(svg.starts_with("<svg"));
+    assert_eq!(svg.matches("<polyline").count(), 3, "two runs and the law");
+    assert_eq!(
+        svg.matches("stroke-dasharray").count(),
+        1,
+        "the law is dashed"
+    );
+    // Refusals: one run only; a directory whose summary has no inputs.
+    let o = run(&format!("compare-lifts {}", dirs[0].display()));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("dirs"));
+    let summary = dirs[1].join("summary.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    v.as_object_mut().unwrap().remove("inputs");
+    std::fs::write(&summary, v.to_string()).unwrap();
+    let o = run(&format!(
+        "compare-lifts {} {}",
+        dirs[0].display(),
+        dirs[1].display()
+    ));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("inputs") && err.contains("summary.json"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&base).unwrap();
+}
+
 #[test]
 fn run_lift_refuses_bad_input_naming_the_field() {
     let dir = std::env::temp_dir().join(format!("hemoflux-lift-bad-{}", std::process::id()));

@@ -14,6 +14,7 @@ use hemoflux_core::theory::{
 };
 
 mod client;
+mod compare;
 use hemoflux_server::profile_output;
 mod run_scene;
 
@@ -140,6 +141,26 @@ enum Command {
     Run {
         #[command(subcommand)]
         job: RunCommand,
+    },
+    /// Lift runs (`run lift --out DIR`) against t*, as the seed's Fig. 6 plots them: each run's rise
+    /// z − z0 at equal t*, the spread of the rises over their mean, and lifts.svg of the rise
+    /// against t* (docs/lift.md).
+    CompareLifts {
+        /// Run directories, each with summary.json and trajectory.csv.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Compare the rises every this much t*.
+        #[arg(long, default_value_t = 10.0)]
+        every: f64,
+        /// Also draw the law dz/dt* = ξ/z^α integrated from the first run's start (XI,ALPHA).
+        #[arg(long, value_delimiter = ',')]
+        law: Option<Vec<f64>>,
+        /// Directory for lifts.svg.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the comparison as JSON.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -450,6 +471,13 @@ fn main() -> ExitCode {
                     json,
                 },
         } => run_scene::table(*args, &out, runs.as_deref(), json),
+        Command::CompareLifts {
+            dirs,
+            every,
+            law,
+            out,
+            json,
+        } => compare::compare_lifts(&dirs, every, law.as_deref(), out.as_deref(), json),
         Command::Run {
             job: RunCommand::Probe { work, seed },
         } => client::run_job(&hemoflux_server::jobs::JobSpec::Probe {

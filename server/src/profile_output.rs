@@ -101,6 +101,54 @@ pub fn curves_csv(curves: &[Curve]) -> String {
 /// An SVG plot of the curves: φ_c against z, one line per hematocrit, and below it the trace
 /// species' relative concentration when there is one.
 pub fn curves_svg(curves: &[Curve], title: &str) -> String {
+    let has_trace = curves.iter().any(|c| c.trace.is_some());
+    let line = |c: &Curve, v: &[f64]| Series {
+        label: format!("Ht {}", c.ht),
+        points: c.z_a.iter().copied().zip(v.iter().copied()).collect(),
+        dashed: false,
+    };
+    let mut panels = vec![Panel {
+        x_label: "z (a = 2.82 µm)".into(),
+        y_label: "RBC volume fraction φ".into(),
+        lines: curves.iter().map(|c| line(c, &c.phi_c)).collect(),
+    }];
+    if has_trace {
+        panels.push(Panel {
+            x_label: "z (a = 2.82 µm)".into(),
+            y_label: "trace concentration / mean".into(),
+            lines: curves
+                .iter()
+                .filter_map(|c| c.trace.as_ref().map(|t| line(c, t)))
+                .collect(),
+        });
+    }
+    panels_svg(title, &panels)
+}
+
+/// One line of a plot.
+#[derive(Debug, Clone)]
+pub struct Series {
+    /// Legend text.
+    pub label: String,
+    /// (x, y) points; those with a non-finite y are left out.
+    pub points: Vec<(f64, f64)>,
+    /// Drawn dashed (a reference rather than a result).
+    pub dashed: bool,
+}
+
+/// One panel of a plot: axes from 0 to the data's largest x and a round ceiling of its largest y.
+#[derive(Debug, Clone)]
+pub struct Panel {
+    /// Label under the x axis.
+    pub x_label: String,
+    /// Label beside the y axis.
+    pub y_label: String,
+    /// Its lines.
+    pub lines: Vec<Series>,
+}
+
+/// An SVG of panels stacked one under the other, each with its own axes and legend.
+pub fn panels_svg(title: &str, panels: &[Panel]) -> String {
     const W: f64 = 640.0;
     const PANEL: f64 = 300.0;
     const LEFT: f64 = 70.0;
@@ -110,14 +158,7 @@ pub fn curves_svg(curves: &[Curve], title: &str) -> String {
     const COLORS: [&str; 6] = [
         "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf",
     ];
-    let has_trace = curves.iter().any(|c| c.trace.is_some());
-    let panels = if has_trace { 2 } else { 1 };
-    let h = TOP + panels as f64 * (PANEL + GAP);
-    let z_max = curves
-        .iter()
-        .flat_map(|c| c.z_a.iter().copied())
-        .fold(0.0, f64::max)
-        .max(1e-12);
+    let h = TOP + panels.len() as f64 * (PANEL + GAP);
     let mut out = String::new();
     let _ = write!(
         out,
@@ -127,31 +168,17 @@ pub fn curves_svg(curves: &[Curve], title: &str) -> String {
         W / 2.0,
         escape(title)
     );
-    let series: Vec<(&str, Vec<Line>)> = {
-        let mut s = vec![(
-            "RBC volume fraction φ",
-            curves.iter().map(|c| (c, &c.phi_c)).collect(),
-        )];
-        if has_trace {
-            s.push((
-                "trace concentration / mean",
-                curves
-                    .iter()
-                    .filter_map(|c| c.trace.as_ref().map(|t| (c, t)))
-                    .collect(),
-            ));
-        }
-        s
-    };
-    for (panel, (label, lines)) in series.iter().enumerate() {
+    for (panel, p) in panels.iter().enumerate() {
         let y0 = TOP + panel as f64 * (PANEL + GAP);
-        let v_max = lines
-            .iter()
-            .flat_map(|(_, v)| v.iter().copied())
-            .filter(|v| v.is_finite())
-            .fold(0.0, f64::max);
-        let v_max = nice_ceiling(v_max);
-        let x_of = |z: f64| LEFT + (W - LEFT - RIGHT) * z / z_max;
+        let finite = || {
+            p.lines
+                .iter()
+                .flat_map(|l| l.points.iter().copied())
+                .filter(|(x, y)| x.is_finite() && y.is_finite())
+        };
+        let x_max = finite().map(|(x, _)| x).fold(0.0, f64::max).max(1e-12);
+        let v_max = nice_ceiling(finite().map(|(_, y)| y).fold(0.0, f64::max));
+        let x_of = |x: f64| LEFT + (W - LEFT - RIGHT) * x / x_max;
         let y_of = |v: f64| y0 + PANEL * (1.0 - v.max(0.0) / v_max);
         let _ = writeln!(
             out,
@@ -171,7 +198,7 @@ pub fn curves_svg(curves: &[Curve], title: &str) -> String {
             );
         }
         for k in 0..=4 {
-            let z = z_max * k as f64 / 4.0;
+            let z = x_max * k as f64 / 4.0;
             let x = x_of(z);
             let _ = writeln!(
                 out,
@@ -184,40 +211,42 @@ pub fn curves_svg(curves: &[Curve], title: &str) -> String {
         }
         let _ = writeln!(
             out,
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">z (a = 2.82 µm)</text>\n\
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n\
              <text x=\"16\" y=\"{}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {})\">{}</text>",
             LEFT + 0.5 * (W - LEFT - RIGHT),
             y0 + PANEL + 34.0,
+            escape(&p.x_label),
             y0 + 0.5 * PANEL,
             y0 + 0.5 * PANEL,
-            escape(label)
+            escape(&p.y_label)
         );
-        for (k, (c, v)) in lines.iter().enumerate() {
+        for (k, line) in p.lines.iter().enumerate() {
             let color = COLORS[k % COLORS.len()];
-            let points: Vec<String> = c
-                .z_a
+            let points: Vec<String> = line
+                .points
                 .iter()
-                .zip(v.iter())
-                .filter(|(_, v)| v.is_finite())
-                .map(|(&z, &v)| format!("{:.2},{:.2}", x_of(z), y_of(v)))
+                .filter(|(x, y)| x.is_finite() && y.is_finite())
+                .map(|&(x, y)| format!("{:.2},{:.2}", x_of(x), y_of(y)))
                 .collect();
+            let dash = if line.dashed {
+                " stroke-dasharray=\"6 4\""
+            } else {
+                ""
+            };
             let _ = writeln!(
                 out,
-                "<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"1.5\" points=\"{}\"/>\n\
-                 <text x=\"{}\" y=\"{}\" fill=\"{color}\" text-anchor=\"end\">Ht {}</text>",
+                "<polyline fill=\"none\" stroke=\"{color}\" stroke-width=\"1.5\"{dash} points=\"{}\"/>\n\
+                 <text x=\"{}\" y=\"{}\" fill=\"{color}\" text-anchor=\"end\">{}</text>",
                 points.join(" "),
                 W - RIGHT - 8.0,
                 y0 + 16.0 + 15.0 * k as f64,
-                c.ht
+                escape(&line.label)
             );
         }
     }
     out.push_str("</svg>\n");
     out
 }
-
-/// A curve and the values it plots.
-type Line<'a> = (&'a Curve, &'a Vec<f64>);
 
 /// The smallest of 1, 2, 2.5, 5 × 10^k at or above `v` (1 for v ≤ 0).
 fn nice_ceiling(v: f64) -> f64 {

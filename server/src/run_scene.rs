@@ -107,6 +107,7 @@ fn write_outputs(
     header: &str,
     rows: impl Iterator<Item = String>,
     report: &impl serde::Serialize,
+    inputs: serde_json::Value,
     json: bool,
 ) -> Result<bool, Failure> {
     if let Some(dir) = out {
@@ -122,6 +123,7 @@ fn write_outputs(
         let mut summary = serde_json::to_value(report).map_err(failure)?;
         if let Some(m) = summary.as_object_mut() {
             m.remove("trajectory");
+            m.insert("inputs".into(), inputs);
         }
         let text = serde_json::to_string_pretty(&summary).map_err(failure)? + "\n";
         profile_output::write_files_atomically(
@@ -181,7 +183,11 @@ pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Fa
         )
     });
     let header = "t,t_star,z,gap,area_change,volume_change,extent_y,extent_z";
-    if write_outputs(out, header, rows, &report, json)? {
+    let inputs = serde_json::json!({
+        "lz": run.lz, "ca": run.ca, "z0": run.z0, "orientation": run.orientation,
+        "fidelity": a.tier.fidelity, "t_star_max": run.t_star_max,
+    });
+    if write_outputs(out, header, rows, &report, inputs, json)? {
         return Ok(());
     }
     let show = |v: Option<f64>| v.map_or("none".to_string(), |x| format!("{x:.4}"));
@@ -310,7 +316,12 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         )
     });
     let header = "t,separation,z_near_center,z_near_wall,dy,gap,delta_near_center,delta_near_wall,extent_y_near_center,extent_y_near_wall,extent_z_near_center,extent_z_near_wall";
-    if write_outputs(out, header, rows, &report, json)? {
+    let inputs = serde_json::json!({
+        "pair": a.pair, "lz": run.lz, "ca": run.ca, "z0": run.z0, "dy": run.dy, "dz": run.dz,
+        "dx": run.dx, "dx_end": end, "orientation": run.orientation, "fidelity": a.tier.fidelity,
+        "sphere_diameter_um": a.sphere_diameter_um,
+    });
+    if write_outputs(out, header, rows, &report, inputs, json)? {
         return Ok(());
     }
     println!(
