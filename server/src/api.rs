@@ -470,10 +470,14 @@ async fn cached_table(
             .collect();
         if rows.is_empty() {
             return Err(ApiError::NotFound(format!(
-                "stored {part} collisions at lz = {}, ca = {}, fidelity {}, dx = {dx}",
+                "stored {part} collisions at lz = {}, ca = {}, fidelity {}, dx = {dx}, release {}",
                 q.lz,
                 q.ca,
-                fidelity.as_str().unwrap_or_default()
+                fidelity.as_str().unwrap_or_default(),
+                serde_json::to_value(orientation)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_owned))
+                    .unwrap_or_default()
             )));
         }
         sets.push(rows);
