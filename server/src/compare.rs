@@ -111,7 +111,7 @@ impl LiftTrace {
         let i = &self.inputs;
         let text = |k: &str| match i.get(k) {
             Some(Value::String(s)) => s.clone(),
-            Some(v) => v.to_string(),
+            Some(v) => v.as_f64().map_or_else(|| v.to_string(), |x| x.to_string()),
             None => "?".into(),
         };
         format!(

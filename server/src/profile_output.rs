@@ -197,8 +197,11 @@ pub fn panels_svg(title: &str, panels: &[Panel]) -> String {
                 tick_label(v)
             );
         }
-        for k in 0..=4 {
-            let z = x_max * k as f64 / 4.0;
+        // Ticks at a round step, about five over the axis.
+        let step = nice_ceiling(x_max / 5.0);
+        let ticks = (x_max / step * (1.0 + 1e-9)).floor() as usize;
+        for k in 0..=ticks {
+            let z = step * k as f64;
             let x = x_of(z);
             let _ = writeln!(
                 out,
