@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
-use crate::{io_failure, Failure};
+use crate::{bad, io_failure, Failure};
 use hemoflux_server::profile_output::{self, Panel, Series};
 
 /// One run as read back from its directory.
@@ -19,10 +19,6 @@ pub(crate) struct LiftTrace {
     pub inputs: Value,
     /// (t*, z) of every sample, t* increasing.
     pub samples: Vec<(f64, f64)>,
-}
-
-fn bad(message: String) -> Failure {
-    Failure { code: 2, message }
 }
 
 impl LiftTrace {

@@ -367,6 +367,11 @@ impl From<TheoryError> for Failure {
     }
 }
 
+/// Bad input: exit code 2 with `message`.
+pub(crate) fn bad(message: String) -> Failure {
+    Failure { code: 2, message }
+}
+
 pub(crate) fn io_failure(path: &Path, e: std::io::Error) -> Failure {
     Failure {
         code: 1,

@@ -6,11 +6,7 @@ use std::path::Path;
 use hemoflux_core::bim::wall::WallCache;
 use hemoflux_core::scene::{Fidelity, Tier};
 
-use crate::{io_failure, print_pretty_json, profile_output, Failure};
-
-fn bad(message: String) -> Failure {
-    Failure { code: 2, message }
-}
+use crate::{bad, io_failure, print_pretty_json, profile_output, Failure};
 
 /// Overrides of a tier's parameters.
 #[derive(Debug, clap::Args)]
@@ -138,16 +134,13 @@ fn write_outputs(
     Ok(json)
 }
 
-/// A cell's release orientation from its command-line name.
+/// A cell's release orientation from its command-line name, the enum's own serialized name.
 fn orientation(name: &str) -> Result<hemoflux_core::scene::lift::Orientation, Failure> {
-    use hemoflux_core::scene::lift::Orientation;
-    match name {
-        "vorticity" => Ok(Orientation::Vorticity),
-        "wall-normal" => Ok(Orientation::WallNormal),
-        other => Err(bad(format!(
-            "orientation: {other:?} is not one of vorticity, wall-normal"
-        ))),
-    }
+    serde_json::from_value(serde_json::Value::String(name.to_owned())).map_err(|_| {
+        bad(format!(
+            "orientation: {name:?} is not one of vorticity, wall-normal"
+        ))
+    })
 }
 
 pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Failure> {
