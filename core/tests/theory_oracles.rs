@@ -240,9 +240,9 @@ fn trace_species_matches_the_local_quadrature() {
     assert!(err < 0.02, "trace profile error {err}");
 }
 
-/// Lift against multibody diffusion alone (no collisions): u φ = D̄ γ̇ φ′, a smooth exact profile.
-fn lift_diffusion_input(element: f64) -> TheoryInput {
-    let mut input = synthetic::input(12.0, FlowKind::Poiseuille, None);
+/// Lift against multibody diffusion alone (a zero Δ table): u φ = D̄ γ̇ φ′, a smooth exact profile.
+fn lift_diffusion_input(element: f64, flow: FlowKind) -> TheoryInput {
+    let mut input = synthetic::input(12.0, flow, None);
     let zero = DeltaTable::from_fn(
         vec![0.0, 10.0],
         vec![0.0, 3.0],
@@ -258,10 +258,11 @@ fn lift_diffusion_input(element: f64) -> TheoryInput {
     input
 }
 
-fn l2_error(sol: &RbcSolution, exact: &dyn Fn(f64) -> f64) -> f64 {
+/// The L2 error of the P1 interpolant of `sol` over the elements that start at or above `from`.
+fn l2_error(sol: &RbcSolution, exact: &dyn Fn(f64) -> f64, from: f64) -> f64 {
     let mesh = Mesh::from_nodes(sol.z.clone());
     let mut e2 = 0.0;
-    for e in 0..mesh.n {
+    for e in (0..mesh.n).filter(|&e| mesh.node(e) >= from - 1e-12) {
         for (z, w) in mesh.element_rule(e, 4, false) {
             let d = mesh.eval(&sol.phi, z) - exact(z);
             e2 += w * d * d;
@@ -270,39 +271,82 @@ fn l2_error(sol: &RbcSolution, exact: &dyn Fn(f64) -> f64) -> f64 {
     e2.sqrt()
 }
 
-/// P1 rate under refinement a/8 → a/16 → a/32 on smooth data.
-#[test]
-fn p1_converges_at_second_order_on_smooth_data() {
-    let (ht, d_bar) = (0.2, 0.05);
-    let input = lift_diffusion_input(1.0 / 8.0);
-    let channel = Channel::new(&input);
-    // ln φ(z) − ln φ(L) = −∫_z^L u/(D̄γ̇) ds, by composite Simpson, then normalized to the hematocrit.
-    let log_shape = |z: f64| {
-        let n = 2000;
-        let h = (6.0 - z) / n as f64;
-        let f = |y: f64| channel.lift(y) / (d_bar * channel.gamma(y));
-        -(0..n)
-            .map(|i| {
-                let a = z + i as f64 * h;
-                h / 6.0 * (f(a) + 4.0 * f(a + 0.5 * h) + f(a + h))
-            })
-            .sum::<f64>()
-    };
-    let shape = |z: f64| if z <= 0.0 { 0.0 } else { log_shape(z).exp() };
+/// The closed form of lift against multibody diffusion, φ ∝ exp(−∫_z^L u_lift/(D̄γ̇) ds) normalized to
+/// the hematocrit: the integral accumulated by Simpson's rule on a grid graded toward the wall
+/// (s_i = L (i/M)⁴), plus one Simpson panel from z to the grid point above it; the mass by a fine
+/// midpoint rule.
+fn lift_diffusion_exact(input: &TheoryInput, ht: f64, d_bar: f64) -> impl Fn(f64) -> f64 {
+    let channel = Channel::new(input);
+    let half = channel.half;
+    let rate = move |y: f64| channel.lift(y) / (d_bar * channel.gamma(y));
+    let simpson =
+        move |a: f64, b: f64| (b - a) / 6.0 * (rate(a) + 4.0 * rate(0.5 * (a + b)) + rate(b));
     let m = 20000;
-    let mass: f64 = (0..m)
-        .map(|i| shape((i as f64 + 0.5) * 6.0 / m as f64) * 6.0 / m as f64)
-        .sum::<f64>()
-        / 6.0;
-    let exact = |z: f64| ht * shape(z) / mass;
-    let mut errs = Vec::new();
-    for h in [1.0 / 8.0, 1.0 / 16.0, 1.0 / 32.0] {
-        let prepared = PreparedTheory::new(&lift_diffusion_input(h)).unwrap();
-        let sol = prepared.solve_rbc(ht, d_bar).unwrap();
-        errs.push(l2_error(&sol, &exact));
+    let grid: Vec<f64> = (0..=m)
+        .map(|i| half * (i as f64 / m as f64).powi(4))
+        .collect();
+    // above[i] = ∫_{grid[i]}^L.
+    let mut above = vec![0.0; m + 1];
+    for i in (1..m).rev() {
+        above[i] = above[i + 1] + simpson(grid[i], grid[i + 1]);
     }
-    let r1 = (errs[0] / errs[1]).log2();
-    let r2 = (errs[1] / errs[2]).log2();
-    eprintln!("P1 convergence: L2 errors {errs:?}, rates {r1:.2}, {r2:.2}");
-    assert!(r1 > 1.8 && r2 > 1.8, "rates {r1}, {r2} ({errs:?})");
+    let shape = move |z: f64| {
+        if z <= 0.0 {
+            return 0.0;
+        }
+        let k = grid.partition_point(|&g| g <= z).min(m);
+        (-(above[k] + simpson(z, grid[k]))).exp()
+    };
+    let n = 20000;
+    let mass: f64 = (0..n)
+        .map(|i| shape((i as f64 + 0.5) * half / n as f64) * half / n as f64)
+        .sum::<f64>()
+        / half;
+    move |z: f64| ht * shape(z) / mass
+}
+
+/// The closed form of lift + D̄ in Poiseuille and wall-bounded shear flow at D̄ = 0.05, 0.2, 0.5, 1.
+/// The exponentially fitted flux makes the nodal ratios exact and the fitted profile's mass exact up
+/// to its quadrature, so the nodes match the closed form to the reference's own accuracy at every
+/// element size (asserted: 1e-5 of max φ, against the 1e-2), and refinement has nothing to
+/// show there. Between the nodes the P1 interpolant converges at second order away from the wall
+/// element (asserted over z ≥ a/8 for a/8 → a/16 → a/32); inside the wall element, where the layer
+/// exp(−c z^{1−α}/D̄) is thinner than the element at large D̄, no P1 function follows it (printed).
+#[test]
+fn lift_against_multibody_diffusion_matches_its_closed_form() {
+    let ht = 0.2;
+    for flow in [FlowKind::Poiseuille, FlowKind::Shear] {
+        for d_bar in [0.05, 0.2, 0.5, 1.0] {
+            let exact = lift_diffusion_exact(&lift_diffusion_input(1.0 / 16.0, flow), ht, d_bar);
+            let (mut nodal, mut l2, mut l2_wall) = (Vec::new(), Vec::new(), Vec::new());
+            for h in [1.0 / 8.0, 1.0 / 16.0, 1.0 / 32.0] {
+                let prepared = PreparedTheory::new(&lift_diffusion_input(h, flow)).unwrap();
+                let sol = prepared.solve_rbc(ht, d_bar).unwrap();
+                let peak = sol.z.iter().map(|&z| exact(z)).fold(0.0, f64::max);
+                nodal.push(
+                    sol.z
+                        .iter()
+                        .zip(&sol.phi)
+                        .map(|(&z, p)| (p - exact(z)).abs() / peak)
+                        .fold(0.0, f64::max),
+                );
+                l2.push(l2_error(&sol, &exact, 1.0 / 8.0));
+                l2_wall.push(l2_error(&sol, &exact, 0.0));
+            }
+            let r1 = (l2[0] / l2[1]).log2();
+            let r2 = (l2[1] / l2[2]).log2();
+            eprintln!(
+                "{flow:?}, D̄ = {d_bar}: max nodal error / max φ {:.1e} {:.1e} {:.1e} (a/8, a/16, a/32); L2 of the interpolant over z ≥ a/8 {:.2e} {:.2e} {:.2e}, rates {r1:.2}, {r2:.2}; with the wall element {:.2e} {:.2e} {:.2e}",
+                nodal[0], nodal[1], nodal[2], l2[0], l2[1], l2[2], l2_wall[0], l2_wall[1], l2_wall[2]
+            );
+            assert!(
+                nodal.iter().all(|&e| e < 1e-5),
+                "{flow:?}, D̄ = {d_bar}: {nodal:?}"
+            );
+            assert!(
+                r1 > 1.8 && r2 > 1.8,
+                "{flow:?}, D̄ = {d_bar}: rates {r1}, {r2} ({l2:?})"
+            );
+        }
+    }
 }

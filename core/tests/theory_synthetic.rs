@@ -33,7 +33,9 @@ fn analytic_jacobian_matches_finite_differences() {
     let (r, j) = p.rbc_flux_residual(&phi, d_bar, true);
     let j = j.unwrap();
     let mut worst: f64 = 0.0;
-    let scale = (0..n)
+    // One row per element, one column per node.
+    let rows = n - 1;
+    let scale = (0..rows)
         .flat_map(|i| (0..n).map(move |c| (i, c)))
         .map(|(i, c)| j[(i, c)].abs())
         .fold(0.0, f64::max);
@@ -45,13 +47,14 @@ fn analytic_jacobian_matches_finite_differences() {
         minus[col] -= h;
         let (rp, _) = p.rbc_flux_residual(&plus, d_bar, false);
         let (rm, _) = p.rbc_flux_residual(&minus, d_bar, false);
-        for i in 0..n {
+        for i in 0..rows {
             let fd = (rp[i] - rm[i]) / (2.0 * h);
             worst = worst.max((fd - j[(i, col)]).abs());
         }
     }
     eprintln!("Jacobian: max |FD − analytic| = {worst:.3e} (largest entry {scale:.3e}); residual norm {:.3e}", r.iter().fold(0.0f64, |m, v| m.max(v.abs())));
-    // Central differences of a quadratic are exact up to rounding.
+    // The collision part is quadratic, so its central differences are exact up to rounding; the
+    // fitted lift weight is smooth in φ, its differences are second order in h.
     assert!(worst < 1e-8 * scale, "{worst} vs {scale}");
 }
 

@@ -283,6 +283,14 @@ impl CollisionTensor {
         }
     }
 
+    /// out_i += Σ_jm |f_ijm s_j q_m|: the magnitude of the terms that sum to row i of [`Self::apply`],
+    /// for a residual's scale.
+    pub fn apply_abs(&self, s: &[f64], q: &[f64], out: &mut [f64]) {
+        for &(i, j, m, v) in &self.entries {
+            out[i as usize] += (v * s[j as usize] * q[m as usize]).abs();
+        }
+    }
+
     /// The matrix C_ij = Σ_m f_ijm q_m: the flux as a linear map of the crossing species' profile for a
     /// fixed partner profile.
     pub fn contract_partner(&self, q: &[f64], cols: usize) -> Dense {

@@ -15,13 +15,27 @@ pub enum TheoryError {
         /// What is wrong with it.
         reason: String,
     },
-    /// Newton's method did not reach the tolerance: the last iteration and the residual it left.
-    #[error("Newton iteration diverged at iteration {iteration} with residual {residual:.3e}")]
+    /// Newton's method did not reach the tolerance and could not lower the residual any further
+    /// while it was still above round-off: the last iteration and the relative residual it left.
+    #[error(
+        "Newton iteration diverged at iteration {iteration} with relative residual {residual:.3e}"
+    )]
     Diverged {
         /// Newton iteration at which the solve was abandoned (1-based).
         iteration: usize,
-        /// Max-norm of the residual at that iteration (may be infinite, never NaN).
+        /// Relative residual at that iteration (may be infinite, never NaN).
         residual: f64,
+    },
+    /// Newton's method reached the round-off floor of its residual, which is above the tolerance
+    /// asked for: the tolerance is below what double precision resolves (raise `newton.tolerance`).
+    #[error("Newton iteration stalled at round-off at iteration {iteration}: relative residual {residual:.3e} cannot reach the tolerance {tolerance:.1e} (raise newton.tolerance)")]
+    Stalled {
+        /// Newton iteration at which the solve stopped (1-based).
+        iteration: usize,
+        /// Relative residual it reached.
+        residual: f64,
+        /// The tolerance asked for.
+        tolerance: f64,
     },
     /// The converged profile packs more than the maximum center-of-mass volume fraction (1) at `z`:
     /// the nonlocal shear correction is too weak to remove the centerline singularity (the seed's
@@ -33,14 +47,28 @@ pub enum TheoryError {
         /// Center-of-mass volume fraction there.
         phi: f64,
     },
-    /// The converged profile dips below zero by more than 1 % of its maximum at `z`: the mesh does not
-    /// resolve a thin layer of the profile (refine `element_size`).
-    #[error("the profile is negative ({relative:.2e} of its maximum) at z = {z:.4} a: refine element_size")]
+    /// The converged profile dips below zero by more than 1 % of its maximum at `z`. `cause` names
+    /// the likely reason: a Δ table whose collision operator is not diffusive at some wavelength (see
+    /// [`crate::theory::symbol`]), or a layer thinner than the mesh resolves.
+    #[error("the profile is negative ({relative:.2e} of its maximum) at z = {z:.4} a: {cause}")]
     NegativeConcentration {
         /// Position in units of a.
         z: f64,
         /// The value there relative to the profile's maximum.
         relative: f64,
+        /// The likely cause and what to change.
+        cause: String,
+    },
+    /// `--fit-d-bar`: no multibody diffusivity in the searched range gives the target cell-free
+    /// layer; `reason` says which end of the range misses it and by how much.
+    #[error("fit_d_bar: no D̄ in [0, {d_max}] gives a cell-free layer of {target:.4} a: {reason}")]
+    FitUnreachable {
+        /// The target layer in a.
+        target: f64,
+        /// The largest D̄ searched.
+        d_max: f64,
+        /// What the range gives instead.
+        reason: String,
     },
 }
 

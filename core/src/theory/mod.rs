@@ -4,7 +4,8 @@
 //! that fixed RBC profile.
 //!
 //! Owns: the input types and their validation ([`input`], [`table`]), the pointwise channel fields
-//! ([`channel`]), the collisional flux and its Galerkin tensors ([`collision`]), the P1 discretization and
+//! ([`channel`]), the collisional flux and its Galerkin tensors ([`collision`]) and the check that a
+//! table makes it diffusive ([`symbol`]), the P1 discretization and
 //! Newton solve ([`mesh`], [`solver`], [`newton`]) and the summary quantities ([`summary`]). It must not
 //! touch the boundary-integral code: its inputs arrive as data.
 //!
@@ -20,6 +21,7 @@ pub mod mesh;
 pub mod newton;
 pub mod solver;
 pub mod summary;
+pub mod symbol;
 pub mod synthetic;
 pub mod table;
 

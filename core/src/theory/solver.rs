@@ -1,21 +1,26 @@
-//! The steady flux balance, seed eqs. (1)–(7), discretized by P1 Galerkin and solved by Newton.
+//! The steady flux balance, seed eqs. (1)–(7), discretized on P1 elements and solved by Newton.
 //!
-//! **Discretization.** Profiles are center-of-mass volume fractions φ on a uniform mesh of the half
-//! channel, symmetric about the centerline. At steady state the total flux
-//! J = u_lift φ + F − D φ′ vanishes everywhere (seed eq. 4); it is tested against the hats ψ_i:
-//! ⟨ψ_i, J⟩ = 0 (seed eqs. 6–7). J is antisymmetric about the centerline for a symmetric profile, so the
-//! test with the centerline hat (symmetric on the full channel) holds identically and is replaced by the
-//! volume-fraction constraint: the system is square, as in the seed ("N quadratic equations subject to
-//! the total volume fraction constraint").
+//! **Discretization.** Profiles are center-of-mass volume fractions φ on a mesh of the half channel,
+//! symmetric about the centerline. At steady state the total flux J = u_lift φ + F − D φ′ vanishes
+//! everywhere (seed eq. 4: ∂_z J = 0 with no-flux walls). Both species are solved in the conservation
+//! form ∫_e J dz = 0 on every element (the P1 Galerkin form ⟨ψ_i′, J⟩ = 0), with the mean volume
+//! fraction as the last equation. Tested this way, J = 0 is a one-step relation between the two nodes of
+//! an element, which has no odd–even mode; the seed's hat-tested form ⟨ψ_i, J⟩ = 0 (eqs. 6–7) is a
+//! centred two-step relation whose spurious alternating solution the lift excites at the wall
+//! (docs/theory.md "Why not the seed's hat test").
 //!
-//! - RBCs (eq. 1/6): the mesh starts at the wall, where the lift z^−α diverges, so φ(0) = 0 and the wall
-//!   hat is not tested. Unknowns φ_1 … φ_N; equations ⟨ψ_i, J⟩ = 0 for 1 ≤ i < N and the hematocrit
-//!   (1/L)∫₀^L φ dz = Ht.
-//! - Trace species (eq. 2/7): the mesh starts at the body's closest center approach z0, where the flux
-//!   vanishes naturally. Unknowns φ_0 … φ_N; equations for 0 ≤ i < N and the mean volume fraction.
+//! - RBCs (eq. 1): the lift and multibody-diffusion part of J is exponentially fitted on each element
+//!   (Scharfetter–Gummel): J_e = F̄_e + A_e φ_e − C_e φ_{e+1} with A_e = (D̄/g_e) B(−P_e),
+//!   C_e = (D̄/g_e) B(P_e), B(x) = x/(eˣ − 1), P_e = ∫_e u_lift/(D̄γ̇) dz and g_e = ∫_e dz/γ̇. Without
+//!   collisions this reproduces φ_{e+1}/φ_e = exp ∫_e u_lift/D exactly, for every D̄ > 0 and lift law;
+//!   as D̄ → 0 it becomes the upwind flux u_e φ_e, and it stays positive for every cell Péclet number.
+//!   F̄_e is the element mean of the collision flux. Where the lift is not integrable at the wall (a
+//!   power law with α ≥ 1) P_0 is infinite, φ(0) = 0, and the wall element's equation is that one.
+//! - Trace species (eq. 2): the mesh starts at the body's closest center approach z0, where the flux
+//!   vanishes naturally; see [`PreparedTheory::solve_trace`].
 //!
-//! **Reuse.** [`PreparedTheory::new`] assembles the lift and diffusion matrices and the collision tensors
-//! once; every hematocrit, D̄ and trace solve reuses them.
+//! **Reuse.** [`PreparedTheory::new`] assembles the element integrals of the lift and the collision
+//! tensors once; every hematocrit, D̄ and trace solve reuses them.
 
 use std::f64::consts::PI;
 
@@ -24,9 +29,10 @@ use serde::{Deserialize, Serialize};
 use super::channel::Channel;
 use super::collision::{CollisionTensor, PairKernel, TestSpace};
 use super::error::TheoryError;
-use super::input::{defaults, validate_ht, TheoryInput, Trace};
-use super::mesh::Mesh;
-use super::newton::{self, NewtonStep};
+use super::input::{defaults, validate_ht, LiftLaw, TheoryInput, Trace};
+use super::mesh::{gauss_unit, Mesh};
+use super::newton::{self, Evaluation, NewtonStep};
+use super::symbol;
 use super::table::Interpolator;
 use crate::linalg::Dense;
 
@@ -51,7 +57,7 @@ pub struct RbcSolution {
     pub z: Vec<f64>,
     /// Center-of-mass volume fraction at each node.
     pub phi: Vec<f64>,
-    /// Max-norm of the final scaled residual.
+    /// Final relative residual (newton module documentation).
     pub residual: f64,
     /// Newton history.
     pub history: Vec<NewtonStep>,
@@ -101,12 +107,165 @@ pub struct PreparedTheory {
     input: TheoryInput,
     channel: Channel,
     mesh: Mesh,
-    /// U_ij = ⟨ψ_i, u_lift ψ_j⟩.
-    lift: Dense,
-    /// ⟨ψ_i, γ̇ ψ_j′⟩: D = D̄ γ̇, so the diffusion matrix is D̄ times this.
-    diffusion: Dense,
+    /// The lift integrals of each element, for the exponentially fitted flux.
+    lift: Vec<LiftElement>,
+    /// ∫_e F dz of the cell–cell collision flux, per element.
     cc: CollisionTensor,
     trace: Option<TraceSetup>,
+    /// What the input's tables do that a user should know (the collision symbol check).
+    warnings: Vec<String>,
+}
+
+/// The lift and multibody-diffusion flux of one RBC element (module documentation):
+/// L_e = u_e [θ φ_e + (1 − θ) φ_{e+1}] − (D̄/g_e)(φ_{e+1} − φ_e), u_e = q_e/g_e, with the exponentially
+/// fitted weight θ = θ(P_e), P_e = q_e/(D̄ + c_e φ̄_e).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiftElement {
+    /// g_e = ∫_e dz / γ̇.
+    pub g: f64,
+    /// q_e = ∫_e u_lift / γ̇ dz; infinite where the lift is not integrable at the wall.
+    pub q: f64,
+    /// c_e: the collisions' own diffusivity per unit volume fraction at the element's middle, in units
+    /// of D̄ ((2K1 + K2)/V_C of the local limit, [`symbol::local_moment`]).
+    pub c: f64,
+    /// The element's Gauss points as (weight / h, ∫ from the element's start to the point of
+    /// u_lift/γ̇): the exponent of the fitted profile inside the element, for its mass.
+    pub shape: [(f64, f64); 4],
+}
+
+/// One element's flux and its derivatives with respect to its two nodal values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ElementFlux {
+    /// L_e.
+    pub value: f64,
+    /// ∂L_e/∂φ_e.
+    pub d_left: f64,
+    /// ∂L_e/∂φ_{e+1}.
+    pub d_right: f64,
+    /// Σ of the absolute values of its terms, for the residual's scale.
+    pub magnitude: f64,
+}
+
+/// θ(P) = 1/(1 − e^{−P}) − 1/P: ½ for P → 0 (centred), 1 for P → ∞ (upwind), 0 for P → −∞.
+fn theta(p: f64) -> f64 {
+    if p.is_infinite() {
+        return if p > 0.0 { 1.0 } else { 0.0 };
+    }
+    if p.abs() < 1e-3 {
+        return 0.5 + p / 12.0 - p * p * p / 720.0;
+    }
+    -1.0 / (-p).exp_m1() - 1.0 / p
+}
+
+/// θ′(P) = 1/P² − 1/(4 sinh²(P/2)).
+fn theta_slope(p: f64) -> f64 {
+    if p.is_infinite() {
+        return 0.0;
+    }
+    if p.abs() < 1e-2 {
+        let p2 = p * p;
+        return 1.0 / 12.0 - p2 / 240.0 + p2 * p2 / 6048.0;
+    }
+    let s = (0.5 * p).sinh();
+    1.0 / (p * p) - 1.0 / (4.0 * s * s)
+}
+
+impl LiftElement {
+    /// The element's flux at multibody diffusivity `d_bar` for nodal values `left`, `right`. Without
+    /// collisions (c = 0) it is the Scharfetter–Gummel flux, exact for lift against diffusion; at
+    /// D̄ = 0 the collisions' diffusivity sets the weight, which is the upwind one where the element
+    /// does not resolve the balance. Not defined for an element whose lift is not integrable.
+    pub fn flux(&self, d_bar: f64, left: f64, right: f64) -> ElementFlux {
+        let u = self.q / self.g;
+        let (th, dth) = self.weight(d_bar, left, right);
+        let k = d_bar / self.g;
+        let through_theta = u * (left - right) * dth;
+        ElementFlux {
+            value: u * (th * left + (1.0 - th) * right) - k * (right - left),
+            d_left: u * th + k + through_theta,
+            d_right: u * (1.0 - th) - k + through_theta,
+            magnitude: (u * th * left).abs()
+                + (u * (1.0 - th) * right).abs()
+                + (k * right).abs()
+                + (k * left).abs(),
+        }
+    }
+
+    /// The element's mass ∫_e φ dz of the fitted profile
+    /// φ(z) = φ_e + (φ_{e+1} − φ_e)(e^{W(z)} − 1)/(e^{W_e} − 1), W(z) = ∫_{z_e}^z u_lift/(D γ̇) with
+    /// D = D̄ + c φ̄ (the profile of lift against diffusion, exact without collisions; linear where the
+    /// element resolves it, flat at the upwind value where it does not), and its derivatives with
+    /// respect to the two nodal values.
+    pub fn mass(&self, d_bar: f64, left: f64, right: f64, h: f64) -> (f64, f64, f64) {
+        let mean = (0.5 * (left + right)).max(0.0);
+        let diffusivity = d_bar + self.c * mean;
+        let w = self.right_weight(diffusivity);
+        // ∂ω/∂φ at either node through D: central difference in D (the mass row only).
+        let dw = if mean > 0.0 && self.c > 0.0 && diffusivity > 0.0 {
+            let dd = 1e-6 * diffusivity;
+            0.5 * self.c
+                * (self.right_weight(diffusivity + dd) - self.right_weight(diffusivity - dd))
+                / (2.0 * dd)
+        } else {
+            0.0
+        };
+        let through = h * (right - left) * dw;
+        (
+            h * ((1.0 - w) * left + w * right),
+            h * (1.0 - w) + through,
+            h * w + through,
+        )
+    }
+
+    /// ω(D) = (1/h) ∫_e (e^{W(z)} − 1)/(e^{W_e} − 1) dz, the weight of φ_{e+1} in the element's mass.
+    fn right_weight(&self, diffusivity: f64) -> f64 {
+        if self.q == 0.0 {
+            // No lift: the linear profile.
+            return 0.5;
+        }
+        if diffusivity <= 0.0 {
+            return if self.q > 0.0 { 0.0 } else { 1.0 };
+        }
+        let b = self.q / diffusivity;
+        self.shape
+            .iter()
+            .map(|&(w, qz)| {
+                let a = qz / diffusivity;
+                // For a large positive exponent e^{a−b} (1 − e^{−a})/(1 − e^{−b}) avoids overflow.
+                let ratio = if b > 1.0 {
+                    (a - b).exp() * (-a).exp_m1() / (-b).exp_m1()
+                } else {
+                    a.exp_m1() / b.exp_m1()
+                };
+                w * ratio
+            })
+            .sum()
+    }
+
+    /// θ(P_e) and ∂θ/∂φ at either node (through the mean φ̄ in P_e = q/(D̄ + c φ̄)).
+    fn weight(&self, d_bar: f64, left: f64, right: f64) -> (f64, f64) {
+        let mean = (0.5 * (left + right)).max(0.0);
+        let diffusivity = d_bar + self.c * mean;
+        let p = if diffusivity > 0.0 {
+            self.q / diffusivity
+        } else if self.q >= 0.0 {
+            f64::INFINITY
+        } else {
+            f64::NEG_INFINITY
+        };
+        // ∂P/∂φ at either node, through the mean: −P c/(2(D̄ + c φ̄)).
+        let dp = if mean > 0.0 && diffusivity > 0.0 {
+            -p * 0.5 * self.c / diffusivity
+        } else {
+            0.0
+        };
+        (theta(p), theta_slope(p) * dp)
+    }
+
+    /// Whether the lift is not integrable over the element (φ = 0 at the wall).
+    pub fn blocked(&self) -> bool {
+        self.q.is_infinite()
+    }
 }
 
 /// Volume of a trace body in a³.
@@ -172,15 +331,57 @@ impl PreparedTheory {
         let channel = Channel::new(input);
         let half = channel.half;
         let mesh = Mesh::new(0.0, half, input.element_size);
-        let lift = weighted_matrix(&mesh, |z| channel.lift(z), false, true, TestSpace::Hats);
-        let diffusion = weighted_matrix(&mesh, |z| channel.gamma(z), true, false, TestSpace::Hats);
         let cc_table = Interpolator::new(&input.tables.cc, input.cutoff);
+        let wall_singular = matches!(input.lift, LiftLaw::PowerLaw { alpha, .. } if alpha >= 1.0);
+        let lift = (0..mesh.n)
+            .map(|e| {
+                let rule = mesh.element_rule(e, 4, true);
+                let g = rule.iter().map(|&(z, w)| w / channel.gamma(z)).sum();
+                let q = if e == 0 && wall_singular {
+                    f64::INFINITY
+                } else {
+                    rule.iter()
+                        .map(|&(z, w)| w * channel.lift(z) / channel.gamma(z))
+                        .sum()
+                };
+                let z_mid = mesh.node(e) + 0.5 * mesh.size(e);
+                let c =
+                    symbol::local_moment(&cc_table, z_mid, input.integration_step) / CELL_VOLUME;
+                let (lo, he) = (mesh.node(e), mesh.size(e));
+                let rate = |z: f64| channel.lift(z) / channel.gamma(z);
+                let mut shape = [(0.0, 0.0); 4];
+                if q.is_finite() {
+                    for (slot, &(x, w)) in shape.iter_mut().zip(gauss_unit(4)) {
+                        let zp = lo + he * x;
+                        let inner: f64 = if e == 0 {
+                            // The lift is singular at the wall: halving subintervals toward it.
+                            (0..40)
+                                .map(|k| {
+                                    let b = zp * 0.5f64.powi(k);
+                                    gauss_unit(4)
+                                        .iter()
+                                        .map(|&(y, wy)| 0.5 * b * wy * rate(0.5 * b * (1.0 + y)))
+                                        .sum::<f64>()
+                                })
+                                .sum()
+                        } else {
+                            gauss_unit(4)
+                                .iter()
+                                .map(|&(y, wy)| (zp - lo) * wy * rate(lo + (zp - lo) * y))
+                                .sum()
+                        };
+                        *slot = (w, inner);
+                    }
+                }
+                LiftElement { g, q, c, shape }
+            })
+            .collect();
         let kernel = PairKernel {
             channel: &channel,
             table: &cc_table,
             step: input.integration_step,
         };
-        let cc = CollisionTensor::assemble(&kernel, &mesh, &mesh, CELL_VOLUME, TestSpace::Hats);
+        let cc = CollisionTensor::assemble(&kernel, &mesh, &mesh, CELL_VOLUME, TestSpace::Elements);
 
         let trace = match &input.trace {
             None => None,
@@ -264,15 +465,53 @@ impl PreparedTheory {
                 })
             }
         };
+        let mut warnings = Vec::new();
+        let mut check = |name: &str, table: &super::table::DeltaTable| {
+            let interp = Interpolator::new(table, input.cutoff);
+            if let Some(m) = symbol::minimum(&interp, interp.z_axis(), input.integration_step) {
+                if m.value < symbol::SYMBOL_WARNING {
+                    warnings.push(format!(
+                        "tables.{name}: the collision operator is anti-diffusive at wavelength {:.2} a \
+                         (its symbol D(k)/D(0) = {:.4} at z = {:.2} a): Δ does not decay smoothly to \
+                         zero at the cutoff R = {}, and the profile may carry spikes spaced about that \
+                         far apart",
+                        2.0 * PI / m.k,
+                        m.value,
+                        m.z,
+                        input.cutoff
+                    ));
+                }
+            }
+        };
+        check("cc", &input.tables.cc);
+        if input.trace.is_some() {
+            if let Some(t) = &input.tables.cp {
+                check("cp", t);
+            }
+            if let Some(t) = &input.tables.pp {
+                check("pp", t);
+            }
+        }
         Ok(PreparedTheory {
+            warnings,
             input: input.clone(),
             channel,
             mesh,
             lift,
-            diffusion,
             cc,
             trace,
         })
+    }
+
+    /// Warnings about the input found while preparing it: a table whose collision operator is not
+    /// diffusive at some wavelength ([`symbol`]).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// The first warning, for the cause of a negative profile.
+    fn collision_symbol_warning(&self) -> Option<String> {
+        self.warnings.first().cloned()
     }
 
     /// The validated input.
@@ -310,30 +549,96 @@ impl PreparedTheory {
         &self.cc
     }
 
-    /// Full RBC Galerkin residual ⟨ψ_i, J⟩ for every node i, for nodal values `phi`, and optionally its
-    /// Jacobian with respect to every nodal value.
+    /// The lift integrals of each RBC element.
+    pub fn lift_elements(&self) -> &[LiftElement] {
+        &self.lift
+    }
+
+    /// The element-mean flux J_e of the RBC balance (module documentation) for nodal values `phi`,
+    /// one row per element, and optionally its Jacobian with respect to every nodal value. On a wall
+    /// element whose lift is not integrable φ_0 must be 0, and its row is the collision part alone.
     pub fn rbc_flux_residual(
         &self,
         phi: &[f64],
         d_bar: f64,
         want_jacobian: bool,
     ) -> (Vec<f64>, Option<Dense>) {
-        let n = self.mesh.nodes();
+        let (r, _, jac) = self.rbc_flux(phi, d_bar, want_jacobian);
+        (r, jac)
+    }
+
+    /// [`Self::rbc_flux_residual`] and the magnitude of each row's terms (Σ of their absolute values).
+    fn rbc_flux(
+        &self,
+        phi: &[f64],
+        d_bar: f64,
+        want_jacobian: bool,
+    ) -> (Vec<f64>, Vec<f64>, Option<Dense>) {
+        let n = self.mesh.n;
         let mut r = vec![0.0; n];
-        self.lift.mul_add(phi, &mut r);
+        let mut mag = vec![0.0; n];
         self.cc.apply(phi, phi, &mut r);
-        if d_bar != 0.0 {
-            let mut d = vec![0.0; n];
-            self.diffusion.mul_add(phi, &mut d);
-            r.iter_mut().zip(d).for_each(|(ri, di)| *ri -= d_bar * di);
-        }
-        let jac = want_jacobian.then(|| {
-            let mut j = self.lift.clone();
-            j.add_scaled(-d_bar, &self.diffusion);
+        self.cc.apply_abs(phi, phi, &mut mag);
+        let mut jac = want_jacobian.then(|| {
+            let mut j = Dense::zeros(n, n + 1);
             self.cc.add_self_jacobian(phi, &mut j);
             j
         });
-        (r, jac)
+        for (e, cell) in self.lift.iter().enumerate() {
+            let he = self.mesh.size(e);
+            r[e] /= he;
+            mag[e] /= he;
+            if let Some(j) = jac.as_mut() {
+                for col in 0..=n {
+                    j[(e, col)] /= he;
+                }
+            }
+            if cell.blocked() {
+                continue;
+            }
+            let f = cell.flux(d_bar, phi[e], phi[e + 1]);
+            r[e] += f.value;
+            mag[e] += f.magnitude;
+            if let Some(j) = jac.as_mut() {
+                j[(e, e)] += f.d_left;
+                j[(e, e + 1)] += f.d_right;
+            }
+        }
+        (r, mag, jac)
+    }
+
+    /// The mean over the wall element [0, h] of exp(−∫_z^h u_lift/(D̄γ̇) ds): the shape of the profile
+    /// there relative to φ_1 where lift balances multibody diffusion (0 at D̄ = 0). Graded rule in z,
+    /// 4-point Gauss for each inner integral.
+    fn wall_shape_mean(&self, d_bar: f64) -> f64 {
+        if d_bar == 0.0 {
+            return 0.0;
+        }
+        let h = self.mesh.size(0);
+        let rate = |z: f64| self.channel.lift(z) / (d_bar * self.channel.gamma(z));
+        let gauss = |a: f64, b: f64| -> f64 {
+            super::mesh::gauss_unit(4)
+                .iter()
+                .map(|&(x, w)| (b - a) * w * rate(a + (b - a) * x))
+                .sum()
+        };
+        // Subintervals [h 2^−(k+1), h 2^−k] from the top; `above` is the integral from the top of
+        // subinterval k to h.
+        let mut above = 0.0;
+        let mut total = 0.0;
+        for k in 0..40 {
+            let b = h * 0.5f64.powi(k);
+            let a = 0.5 * b;
+            for &(x, w) in super::mesh::gauss_unit(4) {
+                let z = a + (b - a) * x;
+                total += (b - a) * w * (-(above + gauss(z, b))).exp();
+            }
+            above += gauss(a, b);
+            if above / d_bar > 745.0 * d_bar.max(1.0) {
+                break;
+            }
+        }
+        total / h
     }
 
     /// Solves for the RBC profile at hematocrit `ht` with multibody diffusivity `d_bar`, from a uniform
@@ -347,41 +652,74 @@ impl PreparedTheory {
             ));
         }
         let nn = self.mesh.nodes();
-        let n_unknown = nn - 1;
-        let h = self.mesh.h;
+        // With a lift that is not integrable at the wall, φ_0 = 0 and the wall element has no equation.
+        let k0 = usize::from(self.lift[0].blocked());
+        let n_unknown = nn - k0;
         let half = self.mesh.center;
-        let weights = self.mesh.hat_integrals();
+        // The wall element's mass where φ_0 = 0: φ_1 times the lift–diffusion shape there.
+        let wall_mass = if k0 == 1 {
+            self.mesh.size(0) * self.wall_shape_mean(d_bar)
+        } else {
+            0.0
+        };
+        // The mean of the profile, (1/L) Σ_e ∫_e φ, and its gradient over the nodes.
+        let mean_of = |phi: &[f64], grad: Option<&mut Vec<f64>>| -> f64 {
+            let mut total = wall_mass * phi[1];
+            let mut g = vec![0.0; nn];
+            g[1] = wall_mass;
+            for (e, cell) in self.lift.iter().enumerate().skip(k0) {
+                let (m, dl, dr) = cell.mass(d_bar, phi[e], phi[e + 1], self.mesh.size(e));
+                total += m;
+                g[e] += dl;
+                g[e + 1] += dr;
+            }
+            if let Some(out) = grad {
+                *out = g.iter().map(|v| v / half).collect();
+            }
+            total / half
+        };
         let full = |x: &[f64]| {
-            let mut phi = Vec::with_capacity(nn);
-            phi.push(0.0);
+            let mut phi = vec![0.0; k0];
             phi.extend_from_slice(x);
             phi
         };
         let system = |x: &[f64], want_jac: bool| {
             let phi = full(x);
-            let (r_full, j_full) = self.rbc_flux_residual(&phi, d_bar, want_jac);
-            let mut r: Vec<f64> = r_full[1..nn - 1].iter().map(|v| v / h).collect();
-            let mass: f64 = phi.iter().zip(&weights).map(|(p, w)| p * w).sum();
-            r.push((mass - ht * half) / half);
-            let jac = j_full.map(|jf| {
+            let (r_full, mag, j_full) = self.rbc_flux(&phi, d_bar, want_jac);
+            let flux_scale = mag
+                .iter()
+                .copied()
+                .fold(0.0, f64::max)
+                .max(f64::MIN_POSITIVE);
+            let mut residual = r_full[k0..].to_vec();
+            let mut scale = vec![flux_scale; residual.len()];
+            let mut grad = Vec::new();
+            residual.push(mean_of(&phi, want_jac.then_some(&mut grad)) - ht);
+            scale.push(ht);
+            let jacobian = j_full.map(|jf| {
                 let mut j = Dense::zeros(n_unknown, n_unknown);
                 for row in 0..n_unknown - 1 {
                     for col in 0..n_unknown {
-                        j[(row, col)] = jf[(row + 1, col + 1)] / h;
+                        j[(row, col)] = jf[(row + k0, col + k0)];
                     }
                 }
                 for col in 0..n_unknown {
-                    j[(n_unknown - 1, col)] = weights[col + 1] / half;
+                    j[(n_unknown - 1, col)] = grad[col + k0];
                 }
                 j
             });
-            (r, jac)
+            Evaluation {
+                residual,
+                scale,
+                jacobian,
+            }
         };
-        let x0 = vec![ht * half / (half - 0.5 * h); n_unknown];
-        let out = newton::solve(x0, &self.input.newton, system)?;
+        let weights = self.mesh.hat_integrals();
+        let uniform = ht * half / weights[k0..].iter().sum::<f64>();
+        let out = newton::solve(vec![uniform; n_unknown], &self.input.newton, system)?;
         let phi = full(&out.x);
         check_packing(&self.mesh, &phi)?;
-        check_positive(&self.mesh, &phi)?;
+        check_positive(&self.mesh, &phi, self.collision_symbol_warning())?;
         Ok(RbcSolution {
             ht,
             d_bar,
@@ -438,18 +776,31 @@ impl PreparedTheory {
             move |w: &[f64], want_jac: bool| {
                 let x: Vec<f64> = w.to_vec();
                 let mut r_full = vec![0.0; nn - 1];
+                let mut mag = vec![0.0; nn - 1];
                 linear.mul_add(&x, &mut r_full);
+                for (row, m) in mag.iter_mut().enumerate() {
+                    *m = (0..nn).map(|col| (linear[(row, col)] * x[col]).abs()).sum();
+                }
                 if let Some(own) = &t.own {
                     own.apply(&x, &x, &mut r_full);
+                    own.apply_abs(&x, &x, &mut mag);
                 }
-                let mut r: Vec<f64> = r_full
+                let mut residual: Vec<f64> = r_full
                     .iter()
                     .zip(sizes)
                     .map(|(v, he)| v / (he * scale))
                     .collect();
+                let flux_scale = mag
+                    .iter()
+                    .zip(sizes)
+                    .map(|(v, he)| v / (he * scale))
+                    .fold(0.0, f64::max)
+                    .max(f64::MIN_POSITIVE);
+                let mut row_scale = vec![flux_scale; nn - 1];
                 let mass: f64 = x.iter().zip(weights).map(|(p, w)| p * w).sum();
-                r.push((mass - scale * half) / (scale * half));
-                let jac = want_jac.then(|| {
+                residual.push((mass - scale * half) / (scale * half));
+                row_scale.push(1.0);
+                let jacobian = want_jac.then(|| {
                     let mut jf = linear.clone();
                     if let Some(own) = &t.own {
                         own.add_self_jacobian(&x, &mut jf);
@@ -465,7 +816,11 @@ impl PreparedTheory {
                     }
                     j
                 });
-                (r, jac)
+                Evaluation {
+                    residual,
+                    scale: row_scale,
+                    jacobian,
+                }
             }
         };
         // Continuation in the diffusivity, from a large one at which the uniform start is nearly the
@@ -509,7 +864,7 @@ impl PreparedTheory {
             }
         };
         let phi: Vec<f64> = out.x.clone();
-        check_positive(&t.mesh, &phi)?;
+        check_positive(&t.mesh, &phi, self.collision_symbol_warning())?;
         for (k, step) in history.iter_mut().enumerate() {
             step.iteration = k + 1;
         }
@@ -523,10 +878,10 @@ impl PreparedTheory {
     }
 }
 
-/// The Galerkin solution undershoots slightly where a profile drops to zero (up to about 1 % of its
-/// maximum at the unresolved kink of a D̄ = 0 front one element wide); an undershoot beyond 1 % means
-/// the mesh does not resolve the profile.
-fn check_positive(mesh: &Mesh, phi: &[f64]) -> Result<(), TheoryError> {
+/// A profile may dip slightly below zero where it drops to zero within one element (the collision
+/// flux is not monotone there); a dip beyond 1 % of its maximum is refused, naming the likely cause:
+/// the table's collision operator where its symbol check warned, an unresolved layer otherwise.
+fn check_positive(mesh: &Mesh, phi: &[f64], symbol: Option<String>) -> Result<(), TheoryError> {
     let max = phi.iter().copied().fold(0.0, f64::max);
     let (k, &p) =
         phi.iter().enumerate().fold(
@@ -534,9 +889,17 @@ fn check_positive(mesh: &Mesh, phi: &[f64]) -> Result<(), TheoryError> {
             |best, c| if c.1 < best.1 { c } else { best },
         );
     if p < -1e-2 * max {
+        let cause = match symbol {
+            Some(w) => format!("the collision operator is not diffusive ({w})"),
+            None => format!(
+                "a layer thinner than the mesh resolves near z = {:.3} a: refine element_size",
+                mesh.node(k)
+            ),
+        };
         return Err(TheoryError::NegativeConcentration {
             z: mesh.node(k),
             relative: p / max,
+            cause,
         });
     }
     Ok(())

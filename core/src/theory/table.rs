@@ -4,9 +4,13 @@
 //! body and of the near-wall body after they have passed each other (seed §II.D). `z` is the body's
 //! final distance from its nearer wall, `dy` and `dz` the initial separations (both ≥ 0; Δ is even in
 //! δy). Inside the axes the table is interpolated trilinearly; beyond the last `z` it is held at the end
-//! value (clamped), and beyond the cutoff R in δy or δz it is zero by definition. Between the last
-//! tabulated separation and R the table is held at its edge value, so a table should end at or beyond
-//! the separations where Δ has decayed.
+//! value (clamped), and beyond the cutoff R in δy or δz it is zero by definition.
+//!
+//! **Extension to the cutoff.** Between the last tabulated separation below R and R itself, Δ decays
+//! linearly to zero at R (in δy and δz alike), so the table the flux reads is continuous and vanishes at
+//! the cutoff; entries at separations ≥ R are not read. Holding Δ at its edge value out to R and
+//! dropping it there instead makes the collision operator anti-diffusive at wavelengths near R
+//! ([`super::symbol`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -152,6 +156,18 @@ pub struct Interpolator {
     max_delta: f64,
 }
 
+/// A separation axis as the flux reads it: the nodes below `cutoff` (at least the first), then the
+/// cutoff itself, where Δ is zero, if the last kept node is below it. Returns the axis and the number
+/// of tabulated nodes kept.
+fn extended_axis(axis: &[f64], cutoff: f64) -> (Vec<f64>, usize) {
+    let kept = axis.iter().take_while(|&&x| x < cutoff).count().max(1);
+    let mut out = axis[..kept].to_vec();
+    if out[kept - 1] < cutoff {
+        out.push(cutoff);
+    }
+    (out, kept)
+}
+
 /// Position of `x` on `axis`: the lower index and the weight of the upper one, clamped to the ends.
 #[inline]
 fn locate(axis: &[f64], x: f64) -> (usize, f64) {
@@ -169,22 +185,45 @@ fn locate(axis: &[f64], x: f64) -> (usize, f64) {
 }
 
 impl Interpolator {
-    /// Flattens a validated table; entries beyond `cutoff` in δy or δz read as zero.
+    /// Flattens a validated table, extended to zero at `cutoff` (module documentation); entries
+    /// beyond `cutoff` in δy or δz read as zero.
     pub fn new(table: &DeltaTable, cutoff: f64) -> Self {
+        let (dy, ny) = extended_axis(&table.dy, cutoff);
+        let (dz, nd) = extended_axis(&table.dz, cutoff);
         let flat = |v: &Vec<Vec<Vec<f64>>>| {
-            v.iter()
-                .flat_map(|p| p.iter().flat_map(|r| r.iter().copied()))
-                .collect()
+            let mut out = Vec::with_capacity(v.len() * dy.len() * dz.len());
+            for plane in v {
+                for iy in 0..dy.len() {
+                    let row = plane.get(iy).filter(|_| iy < ny);
+                    out.extend((0..dz.len()).map(|id| match row {
+                        Some(r) if id < nd => r[id],
+                        _ => 0.0,
+                    }));
+                }
+            }
+            out
         };
+        let near_center: Vec<f64> = flat(&table.near_center);
+        let near_wall: Vec<f64> = flat(&table.near_wall);
+        let max_delta = near_center
+            .iter()
+            .chain(&near_wall)
+            .copied()
+            .fold(0.0, f64::max);
         Interpolator {
             z: table.z.clone(),
-            dy: table.dy.clone(),
-            dz: table.dz.clone(),
-            near_center: flat(&table.near_center),
-            near_wall: flat(&table.near_wall),
+            dy,
+            dz,
+            near_center,
+            near_wall,
             cutoff,
-            max_delta: table.max_delta(),
+            max_delta,
         }
+    }
+
+    /// The table's z axis.
+    pub fn z_axis(&self) -> &[f64] {
+        &self.z
     }
 
     /// The cutoff R.
@@ -321,11 +360,26 @@ mod tests {
         assert_eq!(t.delta(Role::NearCenter, 10.0, 1.0, 1.0), end);
         assert_eq!(t.delta(Role::NearCenter, 1.0, 2.9, 1.0), 0.0);
         assert_eq!(t.delta(Role::NearCenter, 1.0, 1.0, 2.81), 0.0);
-        // Between the last tabulated separation and the cutoff the edge value holds.
-        assert_eq!(
-            t.delta(Role::NearCenter, 1.0, 1.0, 2.7),
-            t.delta(Role::NearCenter, 1.0, 1.0, 2.5)
-        );
+        // Between the last tabulated separation and the cutoff Δ decays linearly to zero at R.
+        let edge = t.delta(Role::NearCenter, 1.0, 1.0, 2.5);
+        for d in [2.6, 2.7, 2.79] {
+            let want = edge * (2.8 - d) / (2.8 - 2.5);
+            assert!(
+                (t.delta(Role::NearCenter, 1.0, 1.0, d) - want).abs() < 1e-14,
+                "δz = {d}"
+            );
+        }
+        assert!(t.delta(Role::NearCenter, 1.0, 1.0, 2.8).abs() < 1e-15);
+        // The same in δy, from the last tabulated δy = 2 to R.
+        let edge = t.delta(Role::NearWall, 1.0, 2.0, 1.0);
+        let want = edge * (2.8 - 2.4) / 0.8;
+        assert!((t.delta(Role::NearWall, 1.0, 2.4, 1.0) - want).abs() < 1e-14);
+        // Entries at separations beyond R are not read: with R = 2 the δz = 2.5 column is dropped and
+        // Δ falls from its δz = 1 value to zero at 2.
+        let t = Interpolator::new(&linear_table(), 2.0);
+        let at_one = t.delta(Role::NearCenter, 1.0, 0.5, 1.0);
+        let mid = t.delta(Role::NearCenter, 1.0, 0.5, 1.5);
+        assert!((mid - 0.5 * at_one).abs() < 1e-14, "{mid} vs {at_one}");
     }
 
     #[test]
