@@ -79,13 +79,15 @@ fn profile_writes_csv_and_summary_and_prints_json() {
     assert_eq!(rows[0][1], 0.0);
     assert!((rows[192][1] - 12.0).abs() < 1e-9);
     assert!((rows[10][2] - rows[182][2]).abs() < 1e-15);
-    // The channel mean of φ is the hematocrit.
+    // The channel mean of φ is the hematocrit. The solver holds the mean of its exponentially fitted
+    // profile to Ht (docs/theory.md); the trapezoid rule over the nodes written here differs from it
+    // by O(h²) where the profile bends within an element: 7e-4 relative on this input at a/16.
     let mean: f64 = rows
         .windows(2)
         .map(|w| 0.5 * (w[0][2] + w[1][2]) * (w[1][1] - w[0][1]))
         .sum::<f64>()
         / 12.0;
-    assert!((mean - 0.2).abs() < 1e-9, "mean {mean}");
+    assert!((mean - 0.2).abs() < 1e-3 * 0.2, "mean {mean}");
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["cfl_thickness_a"], v["cfl_thickness_a"]);
@@ -236,4 +238,102 @@ fn bad_input_is_refused_naming_the_field_and_writes_nothing() {
     .unwrap();
     std::fs::write(&path, text.replace("12345.5", "NaN")).unwrap();
     refused_file("nan", &path, &[], "tables.cc.near_wall[2][1][4]");
+}
+
+/// `--ht 0.05,…,0.5` on the synthetic input: the hematocrits that solve are written (profile.csv
+/// and one summary each), the ones beyond packing are named on stderr and in summary.json, and the
+/// exit code is 3 (some solved, some did not).
+#[test]
+fn a_hematocrit_scan_writes_what_solves_and_names_what_does_not() {
+    let dir = scratch("partial");
+    let hts = "0.05,0.1,0.15,0.2,0.25,0.3,0.35,0.4,0.45,0.5";
+    let o = run(&[
+        "profile",
+        example("theory-poiseuille.json").to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--ht",
+        hts,
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "stderr: {stderr}");
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let entries = v.as_array().unwrap();
+    assert_eq!(entries.len(), 10);
+    let failed: Vec<f64> = entries
+        .iter()
+        .filter(|e| e.get("error").is_some())
+        .map(|e| e["ht"].as_f64().unwrap())
+        .collect();
+    assert!(!failed.is_empty() && failed.len() < 10, "{v}");
+    for h in &failed {
+        assert!(stderr.contains(&format!("error: Ht {h}: ")), "{stderr}");
+        assert!(stderr.contains("exceeds the maximum packing"), "{stderr}");
+    }
+    let solved: Vec<f64> = entries
+        .iter()
+        .filter(|e| e.get("cfl_thickness_a").is_some())
+        .map(|e| e["ht"].as_f64().unwrap())
+        .collect();
+    assert_eq!(solved.len() + failed.len(), 10);
+    let csv = std::fs::read_to_string(dir.join("profile.csv")).unwrap();
+    for h in &solved {
+        assert!(
+            csv.lines().any(|l| l.starts_with(&format!("{h},"))),
+            "Ht {h} missing"
+        );
+    }
+    for h in &failed {
+        assert!(
+            !csv.lines().any(|l| l.starts_with(&format!("{h},"))),
+            "Ht {h} written"
+        );
+    }
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary, v);
+}
+
+/// `--fit-d-bar` on the synthetic Poiseuille input for targets 0.1, 0.5, 0.8 and 1.2 a: a fitted
+/// layer is its target within 0.1 %, and a target no D̄ in [0, 1] gives exits 2 naming why, with
+/// nothing written.
+#[test]
+fn the_d_bar_fit_hits_its_target_or_says_why_not() {
+    for target in [0.1, 0.5, 0.8, 1.2] {
+        let dir = scratch(&format!("fit-{target}"));
+        let out = dir.join("result");
+        let o = run(&[
+            "profile",
+            example("theory-poiseuille.json").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--fit-d-bar",
+            &target.to_string(),
+            "--json",
+        ]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        match o.status.code() {
+            Some(0) => {
+                let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+                let l = v["cfl_thickness_a"].as_f64().unwrap();
+                eprintln!("target {target} a: D̄ = {}, l = {l}", v["d_bar"]);
+                assert!(
+                    (l - target).abs() <= 1e-3 * target,
+                    "target {target}: l = {l}"
+                );
+            }
+            Some(2) => {
+                eprintln!("target {target} a: {stderr}");
+                assert!(
+                    stderr
+                        .starts_with("error: fit_d_bar: no D̄ in [0, 1] gives a cell-free layer of"),
+                    "{stderr}"
+                );
+                assert!(stderr.contains("the layers found lie between"), "{stderr}");
+                assert!(!out.exists(), "target {target}: wrote {}", out.display());
+            }
+            code => panic!("target {target}: exit {code:?}: {stderr}"),
+        }
+    }
 }

@@ -285,6 +285,7 @@ async fn study_status(
         "error": row.error,
         "lift": profile.and_then(|p| p.get("lift")),
         "summaries": profile.and_then(|p| p.get("summaries")),
+        "failed": profile.and_then(|p| p.get("failed")),
     })))
 }
 
@@ -319,6 +320,7 @@ async fn study_profile(
             "id": row.id,
             "lift": profile.get("lift"),
             "summaries": profile.get("summaries"),
+            "failed": profile.get("failed"),
             "curves": curves,
         }))
         .into_response()),

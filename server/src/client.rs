@@ -348,6 +348,7 @@ async fn write_study(server: &ServerArgs, id: i64, out: &Path) -> Result<Value, 
         "study": id,
         "lift": profile["lift"],
         "summaries": profile["summaries"],
+        "failed": profile["failed"],
     });
     let pretty = |v: &Value| serde_json::to_string_pretty(v).unwrap_or_default() + "\n";
     hemoflux_server::profile_output::write_files_atomically(
@@ -378,6 +379,16 @@ fn print_summaries(summary: &Value) {
             s["cfl_thickness_a"].as_f64().unwrap_or(f64::NAN),
             s["cfl_thickness_um"].as_f64().unwrap_or(f64::NAN),
             s["centerline_phi"].as_f64().unwrap_or(f64::NAN),
+        );
+        for w in s["warnings"].as_array().into_iter().flatten() {
+            println!("         warning: {}", w.as_str().unwrap_or(""));
+        }
+    }
+    for f in summary["failed"].as_array().into_iter().flatten() {
+        println!(
+            "Ht {:.3}: not solved: {}",
+            f["ht"].as_f64().unwrap_or(f64::NAN),
+            f["error"].as_str().unwrap_or("")
         );
     }
 }

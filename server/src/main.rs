@@ -6,6 +6,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+use serde_json::Value;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
@@ -355,7 +357,10 @@ pub(crate) struct Failure {
 
 impl From<TheoryError> for Failure {
     fn from(e: TheoryError) -> Self {
-        let code = if matches!(e, TheoryError::InvalidInput { .. }) {
+        let code = if matches!(
+            e,
+            TheoryError::InvalidInput { .. } | TheoryError::FitUnreachable { .. }
+        ) {
             2
         } else {
             1
@@ -537,15 +542,50 @@ fn run_profile(
     let start = Instant::now();
     let prepared = PreparedTheory::new(&input)?;
     let assembly_seconds = start.elapsed().as_secs_f64();
+    // Each hematocrit is solved on its own: the ones that solve are written, each failure is named.
     let mut predictions: Vec<Prediction> = Vec::with_capacity(hts.len());
+    let mut failures: Vec<(f64, Failure)> = Vec::new();
     for &h in &hts {
         let p = match fit_d_bar {
-            Some(l) => prepared.fit_d_bar(h, l)?,
-            None => prepared.predict(h, input.d_bar)?,
+            Some(l) => prepared.fit_d_bar(h, l),
+            None => prepared.predict(h, input.d_bar),
         };
-        predictions.push(p);
+        match p {
+            Ok(p) => predictions.push(p),
+            Err(e) => failures.push((h, e.into())),
+        }
     }
-    let summaries = profile_output::summaries_json(&predictions, assembly_seconds);
+    if predictions.is_empty() {
+        let (code, message) = match failures.as_slice() {
+            [(_, f)] => (f.code, f.message.clone()),
+            _ => (
+                failures.iter().map(|(_, f)| f.code).max().unwrap_or(1),
+                failures
+                    .iter()
+                    .map(|(h, f)| format!("Ht {h}: {}", f.message))
+                    .collect::<Vec<_>>()
+                    .join("\nerror: "),
+            ),
+        };
+        return Err(Failure { code, message });
+    }
+    let mut summaries = profile_output::summaries_json(&predictions, assembly_seconds);
+    if !failures.is_empty() {
+        // One entry per hematocrit asked for, in order: its summary, or its error.
+        let mut solved = match summaries {
+            Value::Array(items) => items,
+            one => vec![one],
+        }
+        .into_iter();
+        let entries: Vec<Value> = hts
+            .iter()
+            .map(|&h| match failures.iter().find(|(fh, _)| *fh == h) {
+                Some((_, f)) => serde_json::json!({ "ht": h, "error": f.message }),
+                None => solved.next().expect("one summary per solved hematocrit"),
+            })
+            .collect();
+        summaries = Value::Array(entries);
+    }
     profile_output::write_atomically(out, &prepared, &predictions, &summaries)
         .map_err(|e| io_failure(out, e))?;
     if json {
@@ -560,11 +600,35 @@ fn run_profile(
             if let (Some(z), Some(w)) = (s.trace_peak_z_a, s.trace_wall_ratio) {
                 println!("         trace peak at {z:.3} a, near-wall (200 nm) concentration {w:.3} × mean");
             }
+            for w in &s.warnings {
+                println!("         warning: {w}");
+            }
         }
         println!("wrote {}", out.display());
     }
-    Ok(())
+    for w in predictions.iter().flat_map(|p| &p.summary.warnings) {
+        if json {
+            eprintln!("warning: {w}");
+        }
+    }
+    if failures.is_empty() {
+        return Ok(());
+    }
+    for (h, f) in &failures {
+        eprintln!("error: Ht {h}: {}", f.message);
+    }
+    Err(Failure {
+        code: PARTIAL_EXIT,
+        message: format!(
+            "{} of {} hematocrits did not solve; the others were written",
+            failures.len(),
+            hts.len()
+        ),
+    })
 }
+
+/// Exit code of `hemoflux profile` when some hematocrits solved (and were written) and others did not.
+const PARTIAL_EXIT: u8 = 3;
 
 fn bim_solve(path: &Path, json: bool) -> Result<(), Failure> {
     use hemoflux_core::bim::spec::BimSpec;

@@ -561,23 +561,33 @@ pub fn assemble(
     Ok((input, lift))
 }
 
-/// Solves the profiles of `input` at each hematocrit: `{ summaries, curves, assembly_seconds }`.
+/// Solves the profiles of `input` at each hematocrit: `{ summaries, failed, curves, assembly_seconds }`,
+/// `failed` listing `{ ht, error }` for each hematocrit that did not solve.
 ///
 /// # Errors
-/// The input is refused, or a solve fails (its typed cause as text).
+/// The input is refused, or no hematocrit solves (each one's typed cause as text).
 pub fn solve(input: &Value, hts: &[f64]) -> Result<Value, String> {
     let start = std::time::Instant::now();
     let theory = TheoryInput::from_json(&input.to_string()).map_err(|e| e.to_string())?;
     theory.validate().map_err(|e| e.to_string())?;
     let prepared = PreparedTheory::new(&theory).map_err(|e| e.to_string())?;
     let assembly_seconds = start.elapsed().as_secs_f64();
+    // Each hematocrit on its own: the profiles that solve are kept, the others named in `failed`; the
+    // solve fails only when none does.
     let mut predictions = Vec::with_capacity(hts.len());
+    let mut failed = Vec::new();
     for &ht in hts {
-        predictions.push(
-            prepared
-                .predict(ht, theory.d_bar)
-                .map_err(|e| format!("Ht {ht}: {e}"))?,
-        );
+        match prepared.predict(ht, theory.d_bar) {
+            Ok(p) => predictions.push(p),
+            Err(e) => failed.push(json!({ "ht": ht, "error": e.to_string() })),
+        }
+    }
+    if predictions.is_empty() {
+        return Err(failed
+            .iter()
+            .map(|f| format!("Ht {}: {}", f["ht"], f["error"].as_str().unwrap_or("")))
+            .collect::<Vec<_>>()
+            .join("; "));
     }
     let summaries: Vec<Value> = predictions
         .iter()
@@ -585,6 +595,7 @@ pub fn solve(input: &Value, hts: &[f64]) -> Result<Value, String> {
         .collect();
     Ok(json!({
         "summaries": summaries,
+        "failed": failed,
         "curves": profile_output::curves(&prepared, &predictions),
         "assembly_seconds": assembly_seconds,
         "seconds": start.elapsed().as_secs_f64(),

@@ -53,9 +53,35 @@ pub struct Summary {
     /// Trace species: Newton iterations.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trace_newton_iterations: Option<usize>,
-    /// Trace species: final scaled residual.
+    /// Trace species: final relative residual.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trace_residual: Option<f64>,
+    /// The largest |φ_i − (φ_{i−1} + φ_{i+1})/2| of the RBC profile over its maximum: grid-scale
+    /// structure (an oscillation, or a peak one or two elements wide).
+    pub grid_oscillation: f64,
+    /// What makes this profile suspicious, in words (empty when nothing does): a table whose collision
+    /// operator is not diffusive, a peak beside the table's last height, grid-scale structure above
+    /// [`OSCILLATION_WARNING`], no cell-free layer.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
+}
+
+/// [`Summary::grid_oscillation`] above this is reported: 0.5 % of the profile's maximum.
+pub const OSCILLATION_WARNING: f64 = 5e-3;
+
+/// A peak of the profile this close (in a) to the cc table's last height, with the table ending short
+/// of the centerline, is reported: Δ is held at its last height beyond it.
+pub const EDGE_PEAK_DISTANCE: f64 = 0.5;
+
+/// The largest |φ_i − (φ_{i−1} + φ_{i+1})/2| over max φ, and where.
+pub fn grid_oscillation(z: &[f64], phi: &[f64]) -> (f64, f64) {
+    let max = phi.iter().copied().fold(0.0, f64::max);
+    if max <= 0.0 {
+        return (0.0, 0.0);
+    }
+    (1..phi.len().saturating_sub(1))
+        .map(|i| ((phi[i] - 0.5 * (phi[i - 1] + phi[i + 1])).abs() / max, z[i]))
+        .fold((0.0, 0.0), |best, c| if c.0 > best.0 { c } else { best })
 }
 
 /// A full prediction at one hematocrit.
@@ -143,7 +169,45 @@ impl PreparedTheory {
             t_it = Some(t.history.len());
             t_res = Some(t.residual);
         }
+        let (oscillation, oscillation_z) = grid_oscillation(&rbc.z, &rbc.phi);
+        let mut warnings: Vec<String> = self.warnings().to_vec();
+        if oscillation > OSCILLATION_WARNING {
+            warnings.push(format!(
+                "grid-scale structure: φ_i departs from the mean of its neighbours by {:.2} % of max φ \
+                 at z = {oscillation_z:.3} a (threshold {} %); refine element_size to tell a sharp peak \
+                 from an oscillation",
+                100.0 * oscillation,
+                100.0 * OSCILLATION_WARNING
+            ));
+        }
+        let table_top = input.tables.cc.z.last().copied().unwrap_or(0.0);
+        let half = self.mesh().center;
+        if table_top < half - EDGE_PEAK_DISTANCE {
+            let max = rbc.phi.iter().copied().fold(0.0, f64::max);
+            let n = rbc.phi.len();
+            if let Some(k) = (1..n - 1).find(|&k| {
+                rbc.phi[k] >= 0.25 * max
+                    && rbc.phi[k] > rbc.phi[k - 1]
+                    && rbc.phi[k] >= rbc.phi[k + 1]
+                    && (rbc.z[k] - table_top).abs() <= EDGE_PEAK_DISTANCE
+            }) {
+                warnings.push(format!(
+                    "a peak at z = {:.3} a beside the cc table's last height {table_top} a: Δ is held at \
+                     that height's values up to the centerline {half} a; extend the table there",
+                    rbc.z[k]
+                ));
+            }
+        }
+        if l <= 0.0 {
+            warnings.push(format!(
+                "no cell-free layer: the first peak ({peak:.3} a) is no farther from the wall than the \
+                 cell's half extent ({} a), so the layer l = {l:.3} a is not a thickness",
+                input.cell_half_extent
+            ));
+        }
         Summary {
+            grid_oscillation: oscillation,
+            warnings,
             ht: rbc.ht,
             d_bar: rbc.d_bar,
             kappa: self.channel().kappa,
@@ -165,8 +229,17 @@ impl PreparedTheory {
         }
     }
 
-    /// Finds D̄ ≥ 0 whose cell-free layer is `target_l` (in a) at hematocrit `ht`, by bisection on the
-    /// bracket [0, D̄max] (D̄ thins the layer). Returns the fitted prediction.
+    /// Finds D̄ ∈ [0, [`FIT_D_BAR_MAX`]] whose cell-free layer is `target_l` (in a) at hematocrit `ht`,
+    /// within [`FIT_TOLERANCE`] of it.
+    ///
+    /// l(D̄) need be neither monotone nor continuous (the first peak can jump between peaks), so the
+    /// fit scans the grid [`FIT_D_BAR_GRID`] for the first pair of neighbours whose layers bracket the
+    /// target, bisects it, and accepts only a profile whose layer is the target within the tolerance;
+    /// a bracket that closes on a jump is left for the next. A solve that fails on the grid is skipped.
+    ///
+    /// # Errors
+    /// An invalid target; [`TheoryError::FitUnreachable`] when no D̄ in the range gives the target,
+    /// saying what the range gives instead.
     pub fn fit_d_bar(&self, ht: f64, target_l: f64) -> Result<Prediction, TheoryError> {
         if !(target_l.is_finite() && target_l > 0.0) {
             return Err(TheoryError::invalid(
@@ -175,46 +248,106 @@ impl PreparedTheory {
             ));
         }
         let l_of = |d: f64| self.predict(ht, d).map(|p| (p.summary.cfl_thickness_a, p));
-        let (l0, p0) = l_of(0.0)?;
-        if (l0 - target_l).abs() <= 1e-4 * target_l {
-            return Ok(p0);
-        }
-        if target_l > l0 {
-            return Err(TheoryError::invalid(
-                "fit_d_bar",
-                format!("target {target_l:.4} a is thicker than the layer without multibody diffusion ({l0:.4} a)"),
+        let hits = |l: f64| (l - target_l).abs() <= FIT_TOLERANCE * target_l;
+        let scan: Vec<(f64, Result<(f64, Prediction), TheoryError>)> =
+            FIT_D_BAR_GRID.iter().map(|&d| (d, l_of(d))).collect();
+        let mut jumps = Vec::new();
+        for pair in scan.windows(2) {
+            let (lo, hi) = (&pair[0], &pair[1]);
+            let (Ok((l_lo, p_lo)), Ok((l_hi, p_hi))) = (&lo.1, &hi.1) else {
+                continue;
+            };
+            if hits(*l_lo) {
+                return Ok(p_lo.clone());
+            }
+            if hits(*l_hi) {
+                return Ok(p_hi.clone());
+            }
+            if (l_lo - target_l) * (l_hi - target_l) > 0.0 {
+                continue;
+            }
+            // Bisection on [a, b] with l(a) and l(b) on opposite sides of the target.
+            let (mut a, mut b) = (lo.0, hi.0);
+            let above_at_a = *l_lo > target_l;
+            let (mut la, mut lb) = (*l_lo, *l_hi);
+            for _ in 0..60 {
+                let mid = 0.5 * (a + b);
+                let Ok((l, p)) = l_of(mid) else {
+                    break;
+                };
+                if hits(l) {
+                    return Ok(p);
+                }
+                if (l > target_l) == above_at_a {
+                    a = mid;
+                    la = l;
+                } else {
+                    b = mid;
+                    lb = l;
+                }
+                if b - a <= 1e-12 * b.max(1e-12) {
+                    break;
+                }
+            }
+            jumps.push(format!(
+                "l jumps from {la:.4} to {lb:.4} a at D̄ ≈ {:.6}",
+                0.5 * (a + b)
             ));
         }
-        let mut hi = 0.005;
-        let mut best = loop {
-            let (l, p) = l_of(hi)?;
-            if l <= target_l {
-                break p;
-            }
-            hi *= 2.0;
-            if hi > 1.0 {
-                return Err(TheoryError::invalid(
-                    "fit_d_bar",
-                    format!("no D̄ ≤ 1 thins the layer to {target_l:.4} a"),
-                ));
-            }
+        let solved: Vec<(f64, f64)> = scan
+            .iter()
+            .filter_map(|(d, r)| r.as_ref().ok().map(|(l, _)| (*d, *l)))
+            .collect();
+        let failed: Vec<String> = scan
+            .iter()
+            .filter_map(|(d, r)| r.as_ref().err().map(|e| format!("D̄ = {d}: {e}")))
+            .collect();
+        let mut reason = match (
+            solved.iter().map(|s| s.1).reduce(f64::min),
+            solved.iter().map(|s| s.1).reduce(f64::max),
+        ) {
+            (Some(lo), Some(hi)) => format!(
+                "the layers found lie between {lo:.4} and {hi:.4} a ({})",
+                solved
+                    .iter()
+                    .map(|(d, l)| format!("D̄ {d}: {l:.4}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            _ => "no D̄ of the range solved".to_string(),
         };
-        let mut lo = if hi > 0.005 { 0.5 * hi } else { 0.0 };
-        for _ in 0..40 {
-            let mid = 0.5 * (lo + hi);
-            let (l, p) = l_of(mid)?;
-            if l > target_l {
-                lo = mid;
-            } else {
-                hi = mid;
-                best = p;
-            }
-            if (hi - lo) <= 1e-6 * hi.max(1e-6)
-                || (best.summary.cfl_thickness_a - target_l).abs() <= 1e-4 * target_l
-            {
-                break;
-            }
+        if !jumps.is_empty() {
+            reason.push_str(&format!("; {}", jumps.join("; ")));
         }
-        Ok(best)
+        if !failed.is_empty() {
+            reason.push_str(&format!("; failed: {}", failed.join("; ")));
+        }
+        Err(TheoryError::FitUnreachable {
+            target: target_l,
+            d_max: FIT_D_BAR_MAX,
+            reason,
+        })
     }
 }
+
+/// The largest D̄ the fit searches.
+pub const FIT_D_BAR_MAX: f64 = 1.0;
+
+/// The D̄ the fit scans for a bracket, up to [`FIT_D_BAR_MAX`].
+pub const FIT_D_BAR_GRID: [f64; 12] = [
+    0.0,
+    0.001,
+    0.002,
+    0.005,
+    0.01,
+    0.02,
+    0.05,
+    0.1,
+    0.2,
+    0.35,
+    0.6,
+    FIT_D_BAR_MAX,
+];
+
+/// The fitted layer is the target within this fraction of it.
+pub const FIT_TOLERANCE: f64 = 1e-3;
