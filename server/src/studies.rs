@@ -12,8 +12,8 @@
 //!   separations of the results, so a start the grid left out for a pair leaves no column of
 //!   zeros); tables.cp takes its `near_center` (the platelet near the center) from the cp sweep and
 //!   its `near_wall` (the platelet near the wall) from the pc sweep, and for spheres from the cs and
-//!   sc sweeps likewise. A grid that stops short of the cutoff R leaves Δ held at its last
-//!   separation out to R, the theory's rule for every table (docs/theory-input.md).
+//!   sc sweeps likewise. Beyond a grid's last separation below the cutoff R, Δ decays linearly to
+//!   zero at R, the theory's rule for every table (docs/theory-input.md).
 //!
 //! Grids: a start (z0, δz) whose near-wall body would begin closer to the wall than its scene allows
 //! is left out of that pair's sweep rather than refused, so one grid serves every pair.
