@@ -249,8 +249,7 @@ impl PreparedTheory {
         }
         let l_of = |d: f64| self.predict(ht, d).map(|p| (p.summary.cfl_thickness_a, p));
         let hits = |l: f64| (l - target_l).abs() <= FIT_TOLERANCE * target_l;
-        let scan: Vec<(f64, Result<(f64, Prediction), TheoryError>)> =
-            FIT_D_BAR_GRID.iter().map(|&d| (d, l_of(d))).collect();
+        let scan: Vec<(f64, LayerSolve)> = FIT_D_BAR_GRID.iter().map(|&d| (d, l_of(d))).collect();
         let mut jumps = Vec::new();
         for pair in scan.windows(2) {
             let (lo, hi) = (&pair[0], &pair[1]);
@@ -329,6 +328,9 @@ impl PreparedTheory {
         })
     }
 }
+
+/// One solve of the D̄ fit: the layer and its prediction, or why it failed.
+type LayerSolve = Result<(f64, Prediction), TheoryError>;
 
 /// The largest D̄ the fit searches.
 pub const FIT_D_BAR_MAX: f64 = 1.0;
