@@ -182,10 +182,15 @@ fn fitted_d_bar_reproduces_its_target() {
         fit.summary.d_bar, fit.summary.cfl_thickness_a
     );
     assert!((fit.summary.cfl_thickness_a - l_at).abs() < 2e-3 * l_at);
+    // A layer no D̄ in [0, 1] gives is refused, saying what the range gives.
     let too_thick = p.fit_d_bar(0.2, 10.0).unwrap_err();
     assert!(
-        matches!(too_thick, TheoryError::InvalidInput { ref field, .. } if field == "fit_d_bar")
+        matches!(too_thick, TheoryError::FitUnreachable { target, ref reason, .. }
+            if target == 10.0 && reason.contains("the layers found lie between")),
+        "{too_thick}"
     );
+    let bad = p.fit_d_bar(0.2, -1.0).unwrap_err();
+    assert!(matches!(bad, TheoryError::InvalidInput { ref field, .. } if field == "fit_d_bar"));
 }
 
 /// Hard cases: each converges, or fails with a typed error; never a NaN.

@@ -1028,4 +1028,42 @@ mod tests {
             "{missing}"
         );
     }
+
+    /// A study's solve keeps the hematocrits that solve and lists the others with their cause; it
+    /// fails only when none solves.
+    #[test]
+    fn a_solve_keeps_the_hematocrits_that_solve() {
+        let input = serde_json::from_str::<Value>(
+            &std::fs::read_to_string(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../examples/theory-poiseuille.json"
+            ))
+            .unwrap(),
+        )
+        .unwrap();
+        let out = solve(&input, &[0.2, 0.45, 0.3]).unwrap();
+        let hts: Vec<f64> = out["summaries"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["ht"].as_f64().unwrap())
+            .collect();
+        assert_eq!(hts, vec![0.2, 0.3]);
+        assert_eq!(out["curves"].as_array().unwrap().len(), 2);
+        let failed = out["failed"].as_array().unwrap();
+        assert_eq!(failed.len(), 1);
+        assert_eq!(failed[0]["ht"], 0.45);
+        assert!(
+            failed[0]["error"]
+                .as_str()
+                .unwrap()
+                .contains("exceeds the maximum packing"),
+            "{failed:?}"
+        );
+        let none = solve(&input, &[0.45, 0.5]).unwrap_err();
+        assert!(
+            none.starts_with("Ht 0.45: ") && none.contains("; Ht 0.5: "),
+            "{none}"
+        );
+    }
 }

@@ -126,7 +126,7 @@ pub struct LiftElement {
     /// q_e = ∫_e u_lift / γ̇ dz; infinite where the lift is not integrable at the wall.
     pub q: f64,
     /// c_e: the collisions' own diffusivity per unit volume fraction at the element's middle, in units
-    /// of D̄ ((2K1 + K2)/V_C of the local limit, [`symbol::local_moment`]).
+    /// of D̄ ((2K1 + K2)/V_C of the local limit, [`symbol::Plane::moment`] interpolated in z).
     pub c: f64,
     /// The element's Gauss points as (weight / h, ∫ from the element's start to the point of
     /// u_lift/γ̇): the exponent of the fitted profile inside the element, for its mass.
@@ -332,6 +332,7 @@ impl PreparedTheory {
         let half = channel.half;
         let mesh = Mesh::new(0.0, half, input.element_size);
         let cc_table = Interpolator::new(&input.tables.cc, input.cutoff);
+        let cc_planes = symbol::planes(&cc_table, cc_table.z_axis(), input.integration_step);
         let wall_singular = matches!(input.lift, LiftLaw::PowerLaw { alpha, .. } if alpha >= 1.0);
         let lift = (0..mesh.n)
             .map(|e| {
@@ -345,8 +346,7 @@ impl PreparedTheory {
                         .sum()
                 };
                 let z_mid = mesh.node(e) + 0.5 * mesh.size(e);
-                let c =
-                    symbol::local_moment(&cc_table, z_mid, input.integration_step) / CELL_VOLUME;
+                let c = symbol::moment_at(&cc_planes, z_mid) / CELL_VOLUME;
                 let (lo, he) = (mesh.node(e), mesh.size(e));
                 let rate = |z: f64| channel.lift(z) / channel.gamma(z);
                 let mut shape = [(0.0, 0.0); 4];
@@ -466,9 +466,8 @@ impl PreparedTheory {
             }
         };
         let mut warnings = Vec::new();
-        let mut check = |name: &str, table: &super::table::DeltaTable| {
-            let interp = Interpolator::new(table, input.cutoff);
-            if let Some(m) = symbol::minimum(&interp, interp.z_axis(), input.integration_step) {
+        let mut check = |name: &str, planes: &[symbol::Plane]| {
+            if let Some(m) = symbol::worst(planes) {
                 if m.value < symbol::SYMBOL_WARNING {
                     warnings.push(format!(
                         "tables.{name}: the collision operator is anti-diffusive at wavelength {:.2} a \
@@ -483,13 +482,16 @@ impl PreparedTheory {
                 }
             }
         };
-        check("cc", &input.tables.cc);
+        check("cc", &cc_planes);
         if input.trace.is_some() {
-            if let Some(t) = &input.tables.cp {
-                check("cp", t);
-            }
-            if let Some(t) = &input.tables.pp {
-                check("pp", t);
+            for (name, table) in [("cp", &input.tables.cp), ("pp", &input.tables.pp)] {
+                if let Some(t) = table {
+                    let interp = Interpolator::new(t, input.cutoff);
+                    check(
+                        name,
+                        &symbol::planes(&interp, interp.z_axis(), input.integration_step),
+                    );
+                }
             }
         }
         Ok(PreparedTheory {

@@ -15,7 +15,7 @@
 //! last value up to the cutoff and then drops to zero (a top hat in δz) has D(k) < 0 near kR ≈ 5–6:
 //! the steady profile then grows a train of spikes spaced about R apart that no mesh refinement
 //! removes. The check evaluates S(k) = D(k)/D(0) on every z-plane of the interpolated table (as the
-//! flux reads it, extension to R included) for wavenumbers up to 16π/R and reports the smallest.
+//! flux reads it, extension to R included) for 32 wavenumbers up to 8π/R and reports the smallest.
 
 use super::table::{Interpolator, Role};
 
@@ -33,67 +33,128 @@ pub struct SymbolMinimum {
     pub z: f64,
 }
 
-/// The midpoint samples (δz, Δ) of both roles at height `z` on an n × n grid of [0, R]², the weight of
-/// each d² (times 2 for both signs of δy), with the cell size d.
-fn samples(table: &Interpolator, z: f64, step: f64, out: &mut Vec<(f64, f64)>) -> f64 {
+/// Cells per unit of R at most in the checks' midpoint rule: the check and the moments need the
+/// shape of Δ, not the flux's accuracy.
+const CELLS: usize = 32;
+
+/// Wavenumbers sampled in (0, 8π/R], kR in steps of π/4.
+const WAVENUMBERS: usize = 32;
+
+/// One z-plane of a table: 2K1 + K2 there, and the most negative S(k).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    /// The height of the plane, in a.
+    pub z: f64,
+    /// 2K1 + K2 = Σ_roles ∫₀^R dδz ∫_{−R}^{R} dδy δz (Δ² + Δ δz): D(0) of the bracket above, and the
+    /// collisions' diffusivity per unit cell number density in the local limit (VALIDATION.md:
+    /// F ≈ −K1(γ̇n²)′ − K2 γ̇ n n′ = −(2K1 + K2) γ̇ n n′ − K1 γ̇′ n²).
+    pub moment: f64,
+    /// The smallest S(k) = D(k)/D(0) over k ∈ (0, 8π/R] and where, if Δ is not zero on the plane.
+    pub minimum: Option<SymbolMinimum>,
+}
+
+/// [`Plane`] at every height of `zs`, from a midpoint rule in δy, δz with cells no larger than
+/// `step` nor smaller than R/32. The bracket is evaluated as
+/// (1 − cos kΔ)(1 + cos kδz) + sin kΔ sin kδz.
+pub fn planes(table: &Interpolator, zs: &[f64], step: f64) -> Vec<Plane> {
     let r = table.cutoff();
-    let n = ((r / step).ceil() as usize).max(8);
+    let n = ((r / step).ceil() as usize).clamp(8, CELLS);
     let d = r / n as f64;
-    out.clear();
-    for iz in 0..n {
-        let dz = (iz as f64 + 0.5) * d;
-        for iy in 0..n {
-            let dy = (iy as f64 + 0.5) * d;
-            for role in [Role::NearCenter, Role::NearWall] {
-                let delta = table.delta(role, z, dy, dz);
-                if delta > 0.0 {
-                    out.push((dz, delta));
+    let weight = 2.0 * d * d;
+    let k_max = 8.0 * std::f64::consts::PI / r;
+    let dz: Vec<f64> = (0..n).map(|i| (i as f64 + 0.5) * d).collect();
+    // (cos, sin) of k δz for every k and δz, shared by the planes.
+    let ks: Vec<f64> = (1..=WAVENUMBERS)
+        .map(|j| k_max * j as f64 / WAVENUMBERS as f64)
+        .collect();
+    let trig: Vec<Vec<(f64, f64)>> = ks
+        .iter()
+        .map(|&k| dz.iter().map(|&z| ((k * z).cos(), (k * z).sin())).collect())
+        .collect();
+    let mut deltas = vec![Vec::with_capacity(2 * n); n];
+    zs.iter()
+        .map(|&z| {
+            for (row, &dzi) in deltas.iter_mut().zip(&dz) {
+                row.clear();
+                for iy in 0..n {
+                    let dy = (iy as f64 + 0.5) * d;
+                    for role in [Role::NearCenter, Role::NearWall] {
+                        let delta = table.delta(role, z, dy, dzi);
+                        if delta > 0.0 {
+                            row.push(delta);
+                        }
+                    }
                 }
             }
-        }
-    }
-    2.0 * d * d
+            let moment = weight
+                * deltas
+                    .iter()
+                    .zip(&dz)
+                    .map(|(row, &z)| row.iter().map(|&a| z * (a * a + a * z)).sum::<f64>())
+                    .sum::<f64>();
+            let minimum = (moment > 0.0).then(|| {
+                ks.iter()
+                    .zip(&trig)
+                    .map(|(&k, tz)| {
+                        let dk: f64 = deltas
+                            .iter()
+                            .zip(&dz)
+                            .zip(tz)
+                            .map(|((row, &zz), &(cz, sz))| {
+                                let (mut c, mut s) = (0.0, 0.0);
+                                for &a in row {
+                                    let (sa, ca) = (k * a).sin_cos();
+                                    c += 1.0 - ca;
+                                    s += sa;
+                                }
+                                zz * (c * (1.0 + cz) + s * sz)
+                            })
+                            .sum::<f64>()
+                            * weight
+                            / (k * k);
+                        SymbolMinimum {
+                            value: dk / moment,
+                            k,
+                            z,
+                        }
+                    })
+                    .fold(None, |best: Option<SymbolMinimum>, m| match best {
+                        Some(b) if b.value <= m.value => Some(b),
+                        _ => Some(m),
+                    })
+                    .expect("at least one wavenumber")
+            });
+            Plane { z, moment, minimum }
+        })
+        .collect()
 }
 
-/// 2K1 + K2 at height `z`: Σ_roles ∫₀^R dδz ∫_{−R}^{R} dδy δz (Δ² + Δ δz), the k → 0 limit of the
-/// bracket above, and the collisions' diffusivity per unit cell number density in the local limit
-/// (VALIDATION.md: F ≈ −K1(γ̇n²)′ − K2 γ̇ n n′ = −(2K1 + K2) γ̇ n n′ − K1 γ̇′ n²). Midpoint rule with
-/// step ≤ `step`.
-pub fn local_moment(table: &Interpolator, z: f64, step: f64) -> f64 {
-    let mut s = Vec::new();
-    let w = samples(table, z, step, &mut s);
-    w * s.iter().map(|&(dz, a)| dz * (a * a + a * dz)).sum::<f64>()
+/// The most negative S(k) over `planes`.
+pub fn worst(planes: &[Plane]) -> Option<SymbolMinimum> {
+    planes
+        .iter()
+        .filter_map(|p| p.minimum)
+        .fold(None, |best, m| match best {
+            Some(b) if b.value <= m.value => Some(b),
+            _ => Some(m),
+        })
 }
 
-/// The smallest S(k) of `table` over its z-axis `zs` and k ∈ (0, 16π/R], from a midpoint rule in δy,
-/// δz with step `step` (R/step ≥ 8 cells). `None` if the table is zero everywhere.
+/// The smallest S(k) of `table` over the heights `zs` ([`planes`]); `None` if Δ is zero on all.
 pub fn minimum(table: &Interpolator, zs: &[f64], step: f64) -> Option<SymbolMinimum> {
-    let r = table.cutoff();
-    let n_k = 128;
-    let k_max = 16.0 * std::f64::consts::PI / r;
-    let mut best: Option<SymbolMinimum> = None;
-    let mut samples_z = Vec::new();
-    for &z in zs {
-        samples(table, z, step, &mut samples_z);
-        let samples = &samples_z;
-        let d0: f64 = samples.iter().map(|&(dz, a)| dz * (a * a + a * dz)).sum();
-        if d0 <= 0.0 {
-            continue;
-        }
-        for j in 1..=n_k {
-            let k = k_max * j as f64 / n_k as f64;
-            let dk: f64 = samples
-                .iter()
-                .map(|&(dz, a)| dz * (1.0 - (k * a).cos() + (k * dz).cos() - (k * (a + dz)).cos()))
-                .sum::<f64>()
-                / (k * k);
-            let value = dk / d0;
-            if best.is_none_or(|b| value < b.value) {
-                best = Some(SymbolMinimum { value, k, z });
-            }
+    worst(&planes(table, zs, step))
+}
+
+/// 2K1 + K2 at height `z` by linear interpolation between the [`Plane`]s (held beyond the ends).
+pub fn moment_at(planes: &[Plane], z: f64) -> f64 {
+    match planes.iter().position(|p| p.z >= z) {
+        None => planes.last().map_or(0.0, |p| p.moment),
+        Some(0) => planes[0].moment,
+        Some(i) => {
+            let (a, b) = (&planes[i - 1], &planes[i]);
+            a.moment + (b.moment - a.moment) * (z - a.z) / (b.z - a.z)
         }
     }
-    best
 }
 
 #[cfg(test)]
