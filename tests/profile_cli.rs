@@ -337,3 +337,29 @@ fn the_d_bar_fit_hits_its_target_or_says_why_not() {
         }
     }
 }
+
+/// A link planted in the output directory where a temporary file would go (`.profile.csv.tmp`, the
+/// name the earlier writer used) is not followed: the file it points to is left as it was.
+#[cfg(unix)]
+#[test]
+fn a_planted_link_in_the_output_directory_is_not_followed() {
+    let dir = scratch("symlink");
+    let out = dir.join("result");
+    std::fs::create_dir_all(&out).unwrap();
+    let victim = dir.join("victim.txt");
+    std::fs::write(&victim, "precious").unwrap();
+    for name in [".profile.csv.tmp", ".summary.json.tmp"] {
+        std::os::unix::fs::symlink(&victim, out.join(name)).unwrap();
+    }
+    let o = run(&[
+        "profile",
+        example("theory-poiseuille.json").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");
+    assert!(std::fs::read_to_string(out.join("profile.csv"))
+        .unwrap()
+        .starts_with("ht,z_a,phi_c\n"));
+}

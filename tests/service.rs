@@ -507,6 +507,8 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
             ("cs without a diameter", collision(json!({"pair": "cs"})), Some("s3cret"), 422, "sphere_diameter_um"),
             ("lift z0 past the centerline", json!({"kind": "lift", "lz": 12, "ca": [1], "z0": [7], "fidelity": "draft"}).to_string(), Some("s3cret"), 422, "z0[0]"),
             ("probe work out of range", json!({"kind": "probe", "work": [0], "seed": [1]}).to_string(), Some("s3cret"), 422, "work[0]"),
+            ("repeated key", r#"{"kind": "collision", "pair": "cc", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [1], "fidelity": "draft", "kind": "probe"}"#.into(), Some("s3cret"), 422, "body"),
+            ("repeated nested key", r#"{"kind": "collision", "pair": "cc", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": {"from": 1, "to": 2, "step": 1, "step": 0.5}, "fidelity": "draft"}"#.into(), Some("s3cret"), 422, "dz"),
             ("no token", collision(json!({})), None, 401, "token"),
             ("wrong token", collision(json!({})), Some("guess"), 401, "token"),
             ("oversized body", format!("{{\"kind\": \"probe\", \"work\": [1], \"seed\": [{}1]}}", "0, ".repeat(400_000)), Some("s3cret"), 413, ""),
@@ -525,6 +527,9 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
                 assert!(v["field"].as_str().is_some_and(|f| f.contains(field) || field == "body"), "{name}: {v}");
             }
         }
+        // A repeated key is named in the reason, wherever it is.
+        let text = send(r#"{"kind": "lift", "lz": 12, "ca": [1], "z0": [2], "fidelity": "draft", "kind": "probe"}"#.into(), Some("s3cret")).await.unwrap().text().await.unwrap();
+        assert!(text.contains("duplicate key `kind`"), "{text}");
         // Nothing was stored: no sweep, no job.
         assert_eq!(reqwest::get(format!("{url}/v1/sweeps/1")).await.unwrap().status().as_u16(), 404);
         for state in ["queued", "leased", "done", "failed", "cancelled"] {
@@ -876,4 +881,32 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
         assert_eq!(profile2["curves"], profile["curves"]);
         assert_eq!(metric(&url, "hemoflux_results_total").await, 2.0);
     });
+}
+
+/// `--lease-seconds` outside 0.1 s … one day is refused before the coordinator starts, naming the
+/// field: 1e16 s overflowed the lease's expiry and 0.0001 s truncated to zero.
+#[test]
+fn lease_seconds_out_of_range_are_refused() {
+    let dir = scratch("lease-range");
+    for bad in ["1e16", "0.0001", "0", "-1", "NaN"] {
+        let db = dir.join(format!("db-{bad}.sqlite"));
+        let o = Command::new(hemoflux_bin())
+            .args([
+                "serve",
+                "--bind",
+                "127.0.0.1:0",
+                &format!("--lease-seconds={bad}"),
+                "--db",
+            ])
+            .arg(&db)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {stderr}");
+        assert!(
+            stderr.contains("lease_seconds: must be between 0.1 and 86400 s"),
+            "{bad}: {stderr}"
+        );
+        assert!(!db.exists(), "{bad}: created {}", db.display());
+    }
 }

@@ -15,10 +15,14 @@
 //! - [`theory`]: the flux-balance ("Boltzmann") theory of Qi & Shaqfeh (2017) that turns a lift law and
 //!   pair-collision displacement tables into RBC, platelet and sphere concentration profiles.
 //!
-//! This crate does no I/O beyond (de)serializing its own input and output types; the service, the CLI and
-//! the workers live in `hemoflux-server` and `hemoflux-worker`.
+//! - [`atomic`]: the one file writer (all or nothing, fsync, never through a planted link), used by the
+//!   lift cache and by every file the CLI writes.
+//!
+//! Beyond (de)serializing its own types, the crate's only I/O is the lift cache's files; the service,
+//! the CLI and the workers live in `hemoflux-server` and `hemoflux-worker`.
 #![warn(missing_docs)]
 
+pub mod atomic;
 pub mod bim;
 pub mod geometry;
 pub mod linalg;

@@ -33,16 +33,11 @@ pub struct AppState {
     pub lease_ms: i64,
 }
 
-/// Parses a JSON body, naming the offending field by its path.
+/// Parses a JSON body through the one body parser ([`crate::body::object`]: no repeated keys), then
+/// into `T`, naming the offending field by its path.
 fn parse<T: DeserializeOwned>(body: &Bytes) -> Result<T, ApiError> {
-    if body.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
-        return Err(ApiError::BadRequest(FieldError::new(
-            "body",
-            "must be a JSON object",
-        )));
-    }
-    let de = &mut serde_json::Deserializer::from_slice(body);
-    serde_path_to_error::deserialize(de)
+    let v = crate::body::object(body).map_err(ApiError::BadRequest)?;
+    serde_path_to_error::deserialize(v)
         .map_err(|e| ApiError::BadRequest(FieldError::from_path_error(e)))
 }
 

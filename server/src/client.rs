@@ -40,6 +40,10 @@ fn fail(code: u8, message: impl std::fmt::Display) -> Failure {
     }
 }
 
+/// The accepted `--lease-seconds`: from a tenth of a second (workers heartbeat at a third of it, at
+/// least every 50 ms) to a day; a lease in milliseconds then fits the store's clock arithmetic.
+pub const LEASE_SECONDS: (f64, f64) = (0.1, 86_400.0);
+
 /// Runs the coordinator until killed.
 pub fn serve(
     db: &Path,
@@ -48,10 +52,11 @@ pub fn serve(
     lease_seconds: f64,
     max_attempts: i64,
 ) -> Result<(), Failure> {
-    if !(lease_seconds.is_finite() && lease_seconds > 0.0) {
+    let (lo, hi) = LEASE_SECONDS;
+    if !(lease_seconds.is_finite() && (lo..=hi).contains(&lease_seconds)) {
         return Err(fail(
             2,
-            format!("lease_seconds: must be > 0, got {lease_seconds}"),
+            format!("lease_seconds: must be between {lo} and {hi} s, got {lease_seconds}"),
         ));
     }
     if max_attempts < 1 {
@@ -72,7 +77,7 @@ pub fn serve(
         let state = AppState {
             store,
             token: token.map(Arc::from),
-            lease_ms: (lease_seconds * 1e3) as i64,
+            lease_ms: (lease_seconds * 1e3).round() as i64,
         };
         hemoflux_server::serve(listener, state)
             .await

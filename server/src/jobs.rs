@@ -369,8 +369,7 @@ fn check_count(n: usize) -> Result<(), FieldError> {
 impl SweepRequest {
     /// Parses a request body: a JSON object whose `kind` selects the sweep type.
     pub fn from_json(body: &[u8]) -> Result<Self, FieldError> {
-        let mut v: Value = serde_json::from_slice(body)
-            .map_err(|e| FieldError::new("body", format!("not valid JSON: {e}")))?;
+        let mut v: Value = crate::body::object(body)?;
         let obj = v
             .as_object_mut()
             .ok_or_else(|| FieldError::new("body", "must be a JSON object"))?;

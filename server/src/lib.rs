@@ -4,6 +4,7 @@
 //! Owns: HTTP, SQL, the job state machine. Does no numerics beyond calling `hemoflux-core`.
 
 pub mod api;
+pub mod body;
 pub mod error;
 pub mod jobs;
 pub mod load;

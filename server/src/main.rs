@@ -63,7 +63,7 @@ enum Command {
         /// Bearer token required on submissions and the worker protocol.
         #[arg(long, env = "HEMOFLUX_TOKEN")]
         token: Option<String>,
-        /// Lease duration in seconds (workers heartbeat at a third of it).
+        /// Lease duration in seconds, 0.1 to 86400 (workers heartbeat at a third of it).
         #[arg(long, default_value_t = 30.0)]
         lease_seconds: f64,
         /// Attempts before a job that keeps failing or crashing fails for good.

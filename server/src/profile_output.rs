@@ -298,25 +298,17 @@ pub fn write_atomically(
     write_files_atomically(dir, &files)
 }
 
-/// Writes each (name, body) into `dir` (created if missing): all bodies to temporary files first,
-/// then each renamed into place, so that a failure while writing leaves none of them and no file is
-/// ever seen half written (a rename failing after the first would leave the earlier ones new).
+/// Writes each (name, body) into `dir` (created if missing) with the one atomic writer
+/// ([`hemoflux_core::atomic`]): all bodies to fresh temporary files first, flushed, then each renamed
+/// into place, so that a failure while writing leaves none of them, no file is ever seen half
+/// written, and a link planted in `dir` is never followed.
 pub fn write_files_atomically(dir: &Path, files: &[(&str, String)]) -> io::Result<()> {
     fs::create_dir_all(dir)?;
-    let mut staged = Vec::new();
-    for (name, body) in files {
-        let tmp = dir.join(format!(".{name}.tmp"));
-        if let Err(e) = fs::write(&tmp, body) {
-            for t in &staged {
-                let _ = fs::remove_file(t);
-            }
-            let _ = fs::remove_file(&tmp);
-            return Err(e);
-        }
-        staged.push(tmp);
-    }
-    for ((name, _), tmp) in files.iter().zip(&staged) {
-        fs::rename(tmp, dir.join(name))?;
-    }
-    Ok(())
+    let paths: Vec<_> = files.iter().map(|(name, _)| dir.join(name)).collect();
+    let entries: Vec<(&Path, &[u8])> = paths
+        .iter()
+        .zip(files)
+        .map(|(p, (_, body))| (p.as_path(), body.as_bytes()))
+        .collect();
+    hemoflux_core::atomic::write_files(&entries)
 }

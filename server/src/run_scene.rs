@@ -477,16 +477,7 @@ pub(crate) fn table(
     Ok(())
 }
 
-/// Writes `text` to `path` through a temporary file beside it and a rename.
+/// Writes `text` to `path` with the one atomic writer ([`hemoflux_core::atomic`]).
 fn write_file_atomically(path: &Path, text: &str) -> Result<(), Failure> {
-    let name = path
-        .file_name()
-        .map_or("table".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    std::fs::write(&tmp, text)
-        .and_then(|()| std::fs::rename(&tmp, path))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            io_failure(path, e)
-        })
+    hemoflux_core::atomic::write_file(path, text.as_bytes()).map_err(|e| io_failure(path, e))
 }

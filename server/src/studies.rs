@@ -221,11 +221,7 @@ fn grid_field(e: FieldError, k: usize, j: usize) -> FieldError {
 impl StudyRequest {
     /// Parses a request body, naming a bad field by its path.
     pub fn from_json(body: &[u8]) -> Result<Self, FieldError> {
-        let v: Value = serde_json::from_slice(body)
-            .map_err(|e| FieldError::new("body", format!("not valid JSON: {e}")))?;
-        if !v.is_object() {
-            return Err(FieldError::new("body", "must be a JSON object"));
-        }
+        let v: Value = crate::body::object(body)?;
         serde_path_to_error::deserialize(v).map_err(FieldError::from_path_error)
     }
 

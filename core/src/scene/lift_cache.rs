@@ -295,10 +295,8 @@ impl LiftCache {
         let Ok(text) = serde_json::to_string(&stored) else {
             return;
         };
-        let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
-        if std::fs::write(&tmp, text).is_err() || std::fs::rename(&tmp, &path).is_err() {
-            let _ = std::fs::remove_file(&tmp);
-        }
+        // A cache that cannot be written is only slower: the run goes on.
+        let _ = crate::atomic::write_file(&path, text.as_bytes());
     }
 }
 
