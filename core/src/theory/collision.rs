@@ -283,11 +283,19 @@ impl CollisionTensor {
         }
     }
 
-    /// out_i += Σ_jm |f_ijm s_j q_m|: the magnitude of the terms that sum to row i of [`Self::apply`],
-    /// for a residual's scale.
-    pub fn apply_abs(&self, s: &[f64], q: &[f64], out: &mut [f64]) {
+    /// [`Self::apply`], and magnitude_i += Σ_jm |f_ijm s_j q_m|: the size of the terms that sum to row
+    /// i, for a residual's scale, in the same pass.
+    pub fn apply_with_magnitude(
+        &self,
+        s: &[f64],
+        q: &[f64],
+        out: &mut [f64],
+        magnitude: &mut [f64],
+    ) {
         for &(i, j, m, v) in &self.entries {
-            out[i as usize] += (v * s[j as usize] * q[m as usize]).abs();
+            let t = v * s[j as usize] * q[m as usize];
+            out[i as usize] += t;
+            magnitude[i as usize] += t.abs();
         }
     }
 

@@ -466,6 +466,16 @@ impl PreparedTheory {
             }
         };
         let mut warnings = Vec::new();
+        if input.integration_step > input.element_size {
+            // Measured on the synthetic tables at a/64 with the default step 0.05 a: the element
+            // means of the flux carry the quadrature's noise, and a spurious near-wall peak appears.
+            warnings.push(format!(
+                "integration_step {} a is coarser than element_size {} a: the collision flux's \
+                 quadrature is coarser than the mesh and its noise reaches the profile; set \
+                 integration_step ≤ element_size (docs/benchmarks.md)",
+                input.integration_step, input.element_size
+            ));
+        }
         let mut check = |name: &str, planes: &[symbol::Plane]| {
             if let Some(m) = symbol::worst(planes) {
                 if m.value < symbol::SYMBOL_WARNING {
@@ -579,8 +589,7 @@ impl PreparedTheory {
         let n = self.mesh.n;
         let mut r = vec![0.0; n];
         let mut mag = vec![0.0; n];
-        self.cc.apply(phi, phi, &mut r);
-        self.cc.apply_abs(phi, phi, &mut mag);
+        self.cc.apply_with_magnitude(phi, phi, &mut r, &mut mag);
         let mut jac = want_jacobian.then(|| {
             let mut j = Dense::zeros(n, n + 1);
             self.cc.add_self_jacobian(phi, &mut j);
@@ -784,8 +793,7 @@ impl PreparedTheory {
                     *m = (0..nn).map(|col| (linear[(row, col)] * x[col]).abs()).sum();
                 }
                 if let Some(own) = &t.own {
-                    own.apply(&x, &x, &mut r_full);
-                    own.apply_abs(&x, &x, &mut mag);
+                    own.apply_with_magnitude(&x, &x, &mut r_full, &mut mag);
                 }
                 let mut residual: Vec<f64> = r_full
                     .iter()

@@ -93,21 +93,31 @@ pub fn planes(table: &Interpolator, zs: &[f64], step: f64) -> Vec<Plane> {
                     .map(|(row, &z)| row.iter().map(|&a| z * (a * a + a * z)).sum::<f64>())
                     .sum::<f64>();
             let minimum = (moment > 0.0).then(|| {
+                // Σ over a row's Δ of (1 − cos k_j Δ) and sin k_j Δ for every k_j = j k_1, by the
+                // angle-addition recurrence from k_1 (one sin_cos per Δ).
+                let mut c = vec![0.0; WAVENUMBERS * n];
+                let mut sn = vec![0.0; WAVENUMBERS * n];
+                for (r, row) in deltas.iter().enumerate() {
+                    for &a in row {
+                        let (s1, c1) = (ks[0] * a).sin_cos();
+                        let (mut sj, mut cj) = (s1, c1);
+                        for j in 0..WAVENUMBERS {
+                            c[j * n + r] += 1.0 - cj;
+                            sn[j * n + r] += sj;
+                            (sj, cj) = (sj * c1 + cj * s1, cj * c1 - sj * s1);
+                        }
+                    }
+                }
                 ks.iter()
                     .zip(&trig)
-                    .map(|(&k, tz)| {
-                        let dk: f64 = deltas
+                    .enumerate()
+                    .map(|(j, (&k, tz))| {
+                        let dk: f64 = dz
                             .iter()
-                            .zip(&dz)
                             .zip(tz)
-                            .map(|((row, &zz), &(cz, sz))| {
-                                let (mut c, mut s) = (0.0, 0.0);
-                                for &a in row {
-                                    let (sa, ca) = (k * a).sin_cos();
-                                    c += 1.0 - ca;
-                                    s += sa;
-                                }
-                                zz * (c * (1.0 + cz) + s * sz)
+                            .enumerate()
+                            .map(|(r, (&zz, &(cz, sz)))| {
+                                zz * (c[j * n + r] * (1.0 + cz) + sn[j * n + r] * sz)
                             })
                             .sum::<f64>()
                             * weight
