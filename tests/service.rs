@@ -910,3 +910,49 @@ fn lease_seconds_out_of_range_are_refused() {
         assert!(!db.exists(), "{bad}: created {}", db.display());
     }
 }
+
+/// A lease its worker ended itself cannot complete the job: after a non-retryable `fail` the job stays
+/// failed, after a `release` it stays queued, and the same token's result is refused with 409 both
+/// times (before, the job became done).
+#[test]
+fn a_lease_its_worker_ended_cannot_complete() {
+    let dir = scratch("ended-lease");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let (_, created) = post(&url, "/v1/sweeps", &json!({"kind": "probe", "work": [1], "seed": [1, 2]})).await;
+        let id = created["id"].as_i64().unwrap();
+        let lease = || {
+            let url = url.clone();
+            async move {
+                let (status, l) = post(&url, "/v1/worker/lease", &json!({"worker": "w", "host": "test"})).await;
+                assert_eq!(status, 200, "{l}");
+                l
+            }
+        };
+        let complete = |l: &Value| {
+            let body = json!({
+                "job_id": l["job_id"], "lease_token": l["lease_token"], "output": {"by": "w"},
+                "provenance": {"worker": "w", "host": "test", "started_ms": 0, "ended_ms": 1, "cpu_seconds": 0.0},
+            });
+            let url = url.clone();
+            async move { post(&url, "/v1/worker/complete", &body).await }
+        };
+        let first = lease().await;
+        let (s, body) = post(&url, "/v1/worker/fail", &json!({"job_id": first["job_id"], "lease_token": first["lease_token"], "message": "boom", "retryable": false})).await;
+        assert_eq!(s, 200, "{body}");
+        let (s, body) = complete(&first).await;
+        assert_eq!(s, 409, "{body}");
+        assert!(body.to_string().contains("ended by its worker"), "{body}");
+        let second = lease().await;
+        assert_ne!(second["job_id"], first["job_id"]);
+        let (s, body) = post(&url, "/v1/worker/release", &json!({"job_id": second["job_id"], "lease_token": second["lease_token"]})).await;
+        assert_eq!(s, 200, "{body}");
+        let (s, body) = complete(&second).await;
+        assert_eq!(s, 409, "{body}");
+        let status = get(&url, &format!("/v1/sweeps/{id}")).await;
+        assert_eq!(status["counts"]["done"], 0, "{status}");
+        assert_eq!(status["counts"]["failed"], 1, "{status}");
+        assert_eq!(status["counts"]["queued"], 1, "{status}");
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 0.0);
+    });
+}

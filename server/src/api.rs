@@ -582,6 +582,10 @@ async fn complete(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>,
         }
         Completion::AlreadyDone => Err(ApiError::Conflict("the job already has a result".into())),
         Completion::Rejected => Err(ApiError::Conflict("no such lease for this job".into())),
+        Completion::Ended => Err(ApiError::Conflict(
+            "this lease was ended by its worker (failed or released): it cannot complete the job"
+                .into(),
+        )),
     }
 }
 

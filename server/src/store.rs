@@ -267,6 +267,8 @@ pub enum Completion {
     AlreadyDone,
     /// The token was never issued for this job.
     Rejected,
+    /// The worker ended this lease itself (failed or released it); the result was not stored.
+    Ended,
 }
 
 impl Store {
@@ -627,7 +629,8 @@ impl Store {
                     ?, ?, ?, ?, ?, ?
              FROM jobs j
              WHERE j.id = ? AND j.state != 'done'
-               AND EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id AND a.token = ?)
+               AND EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id AND a.token = ?
+                           AND (a.outcome IS NULL OR a.outcome NOT IN ('failed', 'released')))
              ON CONFLICT (job_id) DO NOTHING",
         )
         .bind(output.to_string())
@@ -647,9 +650,13 @@ impl Store {
             return Ok(Completion::Accepted);
         }
         let row = sqlx::query(
-            "SELECT j.state, j.lease_token, EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id AND a.token = ?)
+            "SELECT j.state, j.lease_token,
+                    EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id AND a.token = ?),
+                    EXISTS (SELECT 1 FROM attempts a WHERE a.job_id = j.id AND a.token = ?
+                            AND a.outcome IN ('failed', 'released'))
              FROM jobs j WHERE j.id = ?",
         )
+        .bind(token)
         .bind(token)
         .bind(job_id)
         .fetch_optional(&self.pool)
@@ -659,7 +666,12 @@ impl Store {
         };
         let state: JobState = row.get::<String, _>(0).parse()?;
         let current: Option<String> = row.get(1);
-        match transitions::on_complete(state, row.get(2), current.as_deref() == Some(token)) {
+        match transitions::on_complete(
+            state,
+            row.get(2),
+            current.as_deref() == Some(token),
+            row.get(3),
+        ) {
             CompleteDecision::AlreadyDone => {
                 sqlx::query("UPDATE attempts SET outcome = 'rejected', ended_ms = ?, message = 'result already in' WHERE token = ? AND outcome IS NULL")
                     .bind(now)
@@ -669,6 +681,7 @@ impl Store {
                 Ok(Completion::AlreadyDone)
             }
             CompleteDecision::Reject => Ok(Completion::Rejected),
+            CompleteDecision::Ended => Ok(Completion::Ended),
             CompleteDecision::Accept { .. } => {
                 anyhow::bail!("result for job {job_id} neither stored nor refused")
             }

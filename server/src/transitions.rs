@@ -48,17 +48,25 @@ pub enum CompleteDecision {
     AlreadyDone,
     /// The token was never issued for this job.
     Reject,
+    /// The worker ended this lease itself (a reported failure or a release): it has given the job up
+    /// and may not complete it.
+    Ended,
 }
 
 /// A result is accepted once, fenced by its lease token: from the current lease always; from an expired
-/// or superseded lease (a worker that was presumed dead) only while the point is not done yet.
+/// or superseded lease (a worker that was presumed dead) only while the point is not done yet; never
+/// from a lease its worker ended itself by reporting a failure or releasing the job.
 pub fn on_complete(
     state: JobState,
     token_issued_for_job: bool,
     token_is_current: bool,
+    ended_by_worker: bool,
 ) -> CompleteDecision {
     if !token_issued_for_job {
         return CompleteDecision::Reject;
+    }
+    if ended_by_worker {
+        return CompleteDecision::Ended;
     }
     match state {
         JobState::Done => CompleteDecision::AlreadyDone,
@@ -77,19 +85,28 @@ mod tests {
     fn results_are_fenced_by_their_token() {
         use CompleteDecision::*;
         assert_eq!(
-            on_complete(JobState::Leased, true, true),
+            on_complete(JobState::Leased, true, true, false),
             Accept { late: false }
         );
         assert_eq!(
-            on_complete(JobState::Leased, true, false),
+            on_complete(JobState::Leased, true, false, false),
             Accept { late: true }
         );
         assert_eq!(
-            on_complete(JobState::Queued, true, false),
+            on_complete(JobState::Queued, true, false, false),
             Accept { late: true }
         );
-        assert_eq!(on_complete(JobState::Done, true, true), AlreadyDone);
-        assert_eq!(on_complete(JobState::Done, true, false), AlreadyDone);
-        assert_eq!(on_complete(JobState::Leased, false, false), Reject);
+        assert_eq!(on_complete(JobState::Done, true, true, false), AlreadyDone);
+        assert_eq!(on_complete(JobState::Done, true, false, false), AlreadyDone);
+        assert_eq!(on_complete(JobState::Leased, false, false, false), Reject);
+        // A lease its worker failed or released cannot complete, whatever became of the job.
+        for state in [
+            JobState::Queued,
+            JobState::Leased,
+            JobState::Failed,
+            JobState::Cancelled,
+        ] {
+            assert_eq!(on_complete(state, true, false, true), Ended, "{state:?}");
+        }
     }
 }

@@ -93,7 +93,7 @@ struct TraceSetup {
     cross: CollisionTensor,
     /// Platelet–platelet tensor.
     own: Option<CollisionTensor>,
-    /// ⟨ψ_i, ψ_j′⟩ on the trace mesh.
+    /// ∫_e φ′ dz on the trace mesh, one row per element.
     gradient: Dense,
     /// Brownian diffusivity in a²γ̇c.
     d_brownian: f64,
@@ -286,45 +286,19 @@ pub fn trace_volume(trace: &Trace, a_um: f64) -> f64 {
     }
 }
 
-/// ⟨ψ_i, g ψ_j⟩ (or with ψ_j′ when `derivative`) on `mesh`, tested against `tests`.
-fn weighted_matrix(
-    mesh: &Mesh,
-    g: impl Fn(f64) -> f64,
-    derivative: bool,
-    graded: bool,
-    tests: TestSpace,
-) -> Dense {
-    let n = mesh.nodes();
-    let rows = if tests == TestSpace::Hats { n } else { mesh.n };
-    let mut m = Dense::zeros(rows, n);
+/// ∫_e φ′ dz = φ_{e+1} − φ_e for every element e of `mesh`: one row per element, one column per node.
+fn element_gradient(mesh: &Mesh) -> Dense {
+    let mut m = Dense::zeros(mesh.n, mesh.nodes());
     for e in 0..mesh.n {
-        for (z, w) in mesh.element_rule(e, 4, graded) {
-            let he = mesh.size(e);
-            let t = (z - mesh.node(e)) / he;
-            let test = if tests == TestSpace::Hats {
-                [1.0 - t, t]
-            } else {
-                [1.0, 0.0]
-            };
-            let hat = [1.0 - t, t];
-            let trial = if derivative {
-                [-1.0 / he, 1.0 / he]
-            } else {
-                hat
-            };
-            let gz = g(z);
-            for (li, ti) in test.iter().enumerate().filter(|(_, t)| **t != 0.0) {
-                for (lj, tj) in trial.iter().enumerate() {
-                    m[(e + li, e + lj)] += w * gz * ti * tj;
-                }
-            }
-        }
+        m[(e, e)] = -1.0;
+        m[(e, e + 1)] = 1.0;
     }
     m
 }
 
 impl PreparedTheory {
-    /// Validates the input and assembles the lift and diffusion matrices and the collision tensors.
+    /// Validates the input and assembles the elements' lift integrals, the collision tensors and the
+    /// tables' symbol check.
     /// Cost: dominated by the tensors, O(elements × (R/step)² × Δ/step) kernel samples each.
     pub fn new(input: &TheoryInput) -> Result<Self, TheoryError> {
         input.validate()?;
@@ -453,7 +427,7 @@ impl PreparedTheory {
                         defaults::SPHERE_VOLUME_FRACTION,
                     ),
                 };
-                let gradient = weighted_matrix(&tmesh, |_| 1.0, true, false, TestSpace::Elements);
+                let gradient = element_gradient(&tmesh);
                 Some(TraceSetup {
                     trace: t.clone(),
                     mesh: tmesh,
