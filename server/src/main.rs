@@ -606,8 +606,9 @@ fn run_profile(
         }
         println!("wrote {}", out.display());
     }
-    for w in predictions.iter().flat_map(|p| &p.summary.warnings) {
-        if json {
+    if json {
+        // stdout is the JSON; the warnings go to stderr beside it.
+        for w in predictions.iter().flat_map(|p| &p.summary.warnings) {
             eprintln!("warning: {w}");
         }
     }

@@ -23,6 +23,28 @@ pub(crate) fn gauss_unit(n: usize) -> &'static [(f64, f64)] {
     }
 }
 
+/// Quadrature points (z, w) on [0, b] for integrands singular at z = 0 (the lift's z^−α): 4-point
+/// Gauss on the subintervals [b 2^−(k+1), b 2^−k], k < 40; the rest, [0, b 2^−40], is ignored.
+pub(crate) fn wall_graded_rule(b: f64) -> Vec<(f64, f64)> {
+    let mut pts = Vec::with_capacity(40 * 4);
+    for k in 0..40 {
+        let hi = b * 0.5f64.powi(k);
+        let lo = 0.5 * hi;
+        for &(x, w) in gauss_unit(4) {
+            pts.push((lo + (hi - lo) * x, (hi - lo) * w));
+        }
+    }
+    pts
+}
+
+/// ∫_a^b f by 4-point Gauss–Legendre.
+pub(crate) fn gauss4(f: impl Fn(f64) -> f64, a: f64, b: f64) -> f64 {
+    gauss_unit(4)
+        .iter()
+        .map(|&(x, w)| (b - a) * w * f(a + (b - a) * x))
+        .sum()
+}
+
 /// A mesh of `n` linear elements on [z0, center]: uniform, or graded geometrically toward z0.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mesh {
@@ -181,16 +203,7 @@ impl Mesh {
         let lo = self.node(e);
         let h = self.size(e);
         if e == 0 && graded_at_wall && self.z0 == 0.0 {
-            // Subintervals [h 2^−(k+1), h 2^−k], k < 40; the rest, [0, h 2^−40], is ignored.
-            let mut pts = Vec::with_capacity(40 * 4);
-            for k in 0..40 {
-                let b = h * 0.5f64.powi(k);
-                let a = 0.5 * b;
-                for &(x, w) in gauss_unit(4) {
-                    pts.push((lo + a + (b - a) * x, (b - a) * w));
-                }
-            }
-            return pts;
+            return wall_graded_rule(h);
         }
         gauss_unit(n)
             .iter()

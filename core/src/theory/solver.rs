@@ -30,7 +30,7 @@ use super::channel::Channel;
 use super::collision::{CollisionTensor, PairKernel, TestSpace};
 use super::error::TheoryError;
 use super::input::{defaults, validate_ht, LiftLaw, TheoryInput, Trace};
-use super::mesh::{gauss_unit, Mesh};
+use super::mesh::{gauss4, gauss_unit, wall_graded_rule, Mesh};
 use super::newton::{self, Evaluation, NewtonStep};
 use super::symbol;
 use super::table::Interpolator;
@@ -171,6 +171,37 @@ fn theta_slope(p: f64) -> f64 {
 }
 
 impl LiftElement {
+    /// The integrals of element `e` of `mesh` in `channel`, with the collisions' moment `c`;
+    /// `wall_singular` when the lift is not integrable at the wall (a power law with α ≥ 1).
+    pub fn new(channel: &Channel, mesh: &Mesh, e: usize, wall_singular: bool, c: f64) -> Self {
+        let rate = |z: f64| channel.lift(z) / channel.gamma(z);
+        let rule = mesh.element_rule(e, 4, true);
+        let g = rule.iter().map(|&(z, w)| w / channel.gamma(z)).sum();
+        let q = if e == 0 && wall_singular {
+            f64::INFINITY
+        } else {
+            rule.iter().map(|&(z, w)| w * rate(z)).sum()
+        };
+        let (lo, h) = (mesh.node(e), mesh.size(e));
+        let mut shape = [(0.0, 0.0); 4];
+        if q.is_finite() {
+            for (slot, &(x, w)) in shape.iter_mut().zip(gauss_unit(4)) {
+                let zp = lo + h * x;
+                let inner = if e == 0 && mesh.z0 == 0.0 {
+                    // The lift is singular at the wall: halving subintervals toward it.
+                    wall_graded_rule(zp)
+                        .iter()
+                        .map(|&(z, wz)| wz * rate(z))
+                        .sum()
+                } else {
+                    gauss4(rate, lo, zp)
+                };
+                *slot = (w, inner);
+            }
+        }
+        LiftElement { g, q, c, shape }
+    }
+
     /// The element's flux at multibody diffusivity `d_bar` for nodal values `left`, `right`. Without
     /// collisions (c = 0) it is the Scharfetter–Gummel flux, exact for lift against diffusion; at
     /// D̄ = 0 the collisions' diffusivity sets the weight, which is the upwind one where the element
@@ -197,8 +228,7 @@ impl LiftElement {
     /// element resolves it, flat at the upwind value where it does not), and its derivatives with
     /// respect to the two nodal values.
     pub fn mass(&self, d_bar: f64, left: f64, right: f64, h: f64) -> (f64, f64, f64) {
-        let mean = (0.5 * (left + right)).max(0.0);
-        let diffusivity = d_bar + self.c * mean;
+        let (mean, diffusivity) = self.diffusivity(d_bar, left, right);
         let w = self.right_weight(diffusivity);
         // ∂ω/∂φ at either node through D: central difference in D (the mass row only).
         let dw = if mean > 0.0 && self.c > 0.0 && diffusivity > 0.0 {
@@ -242,10 +272,15 @@ impl LiftElement {
             .sum()
     }
 
+    /// The element's mean φ̄ (≥ 0) and D̄ + c φ̄, the diffusivity its weights are fitted to.
+    fn diffusivity(&self, d_bar: f64, left: f64, right: f64) -> (f64, f64) {
+        let mean = (0.5 * (left + right)).max(0.0);
+        (mean, d_bar + self.c * mean)
+    }
+
     /// θ(P_e) and ∂θ/∂φ at either node (through the mean φ̄ in P_e = q/(D̄ + c φ̄)).
     fn weight(&self, d_bar: f64, left: f64, right: f64) -> (f64, f64) {
-        let mean = (0.5 * (left + right)).max(0.0);
-        let diffusivity = d_bar + self.c * mean;
+        let (mean, diffusivity) = self.diffusivity(d_bar, left, right);
         let p = if diffusivity > 0.0 {
             self.q / diffusivity
         } else if self.q >= 0.0 {
@@ -310,44 +345,9 @@ impl PreparedTheory {
         let wall_singular = matches!(input.lift, LiftLaw::PowerLaw { alpha, .. } if alpha >= 1.0);
         let lift = (0..mesh.n)
             .map(|e| {
-                let rule = mesh.element_rule(e, 4, true);
-                let g = rule.iter().map(|&(z, w)| w / channel.gamma(z)).sum();
-                let q = if e == 0 && wall_singular {
-                    f64::INFINITY
-                } else {
-                    rule.iter()
-                        .map(|&(z, w)| w * channel.lift(z) / channel.gamma(z))
-                        .sum()
-                };
                 let z_mid = mesh.node(e) + 0.5 * mesh.size(e);
                 let c = symbol::moment_at(&cc_planes, z_mid) / CELL_VOLUME;
-                let (lo, he) = (mesh.node(e), mesh.size(e));
-                let rate = |z: f64| channel.lift(z) / channel.gamma(z);
-                let mut shape = [(0.0, 0.0); 4];
-                if q.is_finite() {
-                    for (slot, &(x, w)) in shape.iter_mut().zip(gauss_unit(4)) {
-                        let zp = lo + he * x;
-                        let inner: f64 = if e == 0 {
-                            // The lift is singular at the wall: halving subintervals toward it.
-                            (0..40)
-                                .map(|k| {
-                                    let b = zp * 0.5f64.powi(k);
-                                    gauss_unit(4)
-                                        .iter()
-                                        .map(|&(y, wy)| 0.5 * b * wy * rate(0.5 * b * (1.0 + y)))
-                                        .sum::<f64>()
-                                })
-                                .sum()
-                        } else {
-                            gauss_unit(4)
-                                .iter()
-                                .map(|&(y, wy)| (zp - lo) * wy * rate(lo + (zp - lo) * y))
-                                .sum()
-                        };
-                        *slot = (w, inner);
-                    }
-                }
-                LiftElement { g, q, c, shape }
+                LiftElement::new(&channel, &mesh, e, wall_singular, c)
             })
             .collect();
         let kernel = PairKernel {
@@ -495,9 +495,12 @@ impl PreparedTheory {
         &self.warnings
     }
 
-    /// The first warning, for the cause of a negative profile.
+    /// The first table whose collision operator is not diffusive, for the cause of a negative profile.
     fn collision_symbol_warning(&self) -> Option<String> {
-        self.warnings.first().cloned()
+        self.warnings
+            .iter()
+            .find(|w| w.starts_with("tables."))
+            .cloned()
     }
 
     /// The validated input.
@@ -601,25 +604,19 @@ impl PreparedTheory {
         }
         let h = self.mesh.size(0);
         let rate = |z: f64| self.channel.lift(z) / (d_bar * self.channel.gamma(z));
-        let gauss = |a: f64, b: f64| -> f64 {
-            super::mesh::gauss_unit(4)
-                .iter()
-                .map(|&(x, w)| (b - a) * w * rate(a + (b - a) * x))
-                .sum()
-        };
         // Subintervals [h 2^−(k+1), h 2^−k] from the top; `above` is the integral from the top of
-        // subinterval k to h.
+        // subinterval k to h. Below where exp(−above) underflows nothing is left to add.
         let mut above = 0.0;
         let mut total = 0.0;
         for k in 0..40 {
             let b = h * 0.5f64.powi(k);
             let a = 0.5 * b;
-            for &(x, w) in super::mesh::gauss_unit(4) {
+            for &(x, w) in gauss_unit(4) {
                 let z = a + (b - a) * x;
-                total += (b - a) * w * (-(above + gauss(z, b))).exp();
+                total += (b - a) * w * (-(above + gauss4(rate, z, b))).exp();
             }
-            above += gauss(a, b);
-            if above / d_bar > 745.0 * d_bar.max(1.0) {
+            above += gauss4(rate, a, b);
+            if above > 745.0 {
                 break;
             }
         }
