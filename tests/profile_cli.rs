@@ -363,3 +363,54 @@ fn a_planted_link_in_the_output_directory_is_not_followed() {
         .unwrap()
         .starts_with("ht,z_a,phi_c\n"));
 }
+
+/// The demo's own tables (data/demo): at the study's element size the profiles carry no grid-scale
+/// structure (largest |φ_i − (φ_{i−1} + φ_{i+1})/2| below 0.5 % of max φ, the summary's
+/// `grid_oscillation`, also checked here on the written curve over the whole channel), and the
+/// cell-free layer thins as Ht grows.
+#[test]
+fn the_demo_tables_give_profiles_without_grid_scale_structure() {
+    let dir = scratch("demo-tables");
+    let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/demo/theory-input.json");
+    let o = run(&[
+        "profile",
+        input.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--ht",
+        "0.1,0.2,0.3",
+        "--json",
+    ]);
+    assert!(
+        o.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let summaries = v.as_array().unwrap();
+    assert_eq!(summaries.len(), 3);
+    let mut layers = Vec::new();
+    for s in summaries {
+        let oscillation = s["grid_oscillation"].as_f64().unwrap();
+        assert!(oscillation < 5e-3, "Ht {}: grid_oscillation {oscillation}", s["ht"]);
+        layers.push(s["cfl_thickness_a"].as_f64().unwrap());
+    }
+    assert!(layers[0] > layers[1] && layers[1] > layers[2], "cell-free layer {layers:?}");
+    // The written curve, mirrored about the centerline: the same bound across it.
+    let csv = std::fs::read_to_string(dir.join("profile.csv")).unwrap();
+    for ht in ["0.1", "0.2", "0.3"] {
+        let phi: Vec<f64> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .filter(|c| c[0] == ht)
+            .map(|c| c[2].parse().unwrap())
+            .collect();
+        let max = phi.iter().copied().fold(0.0, f64::max);
+        let worst = phi
+            .windows(3)
+            .map(|w| (w[1] - 0.5 * (w[0] + w[2])).abs() / max)
+            .fold(0.0, f64::max);
+        assert!(phi.len() > 500 && worst < 5e-3, "Ht {ht}: {worst} over {} nodes", phi.len());
+    }
+}

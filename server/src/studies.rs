@@ -31,6 +31,13 @@ use crate::jobs::{
 use crate::profile_output;
 use crate::store::{ResultRow, Store, StudyEnd, SweepCounts};
 
+/// The theory's element size (and its integration step) for a study's solve, in a: a/48. A
+/// study's tables end in a sharp peak of φ near their last height and a boundary layer at the
+/// centerline; on the demo's tables the largest |φ_i − (φ_{i−1} + φ_{i+1})/2| is 1.51 % of max φ
+/// at the theory's default a/16 (Ht 30 %), 0.48 % at a/32, 0.29 % at a/48 and 0.19 % at a/64, while
+/// l moves by 0.5 % (docs/theory.md "Element size"). Solving costs 0.5 s for three hematocrits.
+pub const ELEMENT_SIZE: f64 = 1.0 / 48.0;
+
 /// The trace species of a study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "species", rename_all = "snake_case", deny_unknown_fields)]
@@ -549,6 +556,8 @@ pub fn assemble(
         "tables": tables,
         "ht": request.ht[0],
         "d_bar": request.d_bar,
+        "element_size": ELEMENT_SIZE,
+        "integration_step": ELEMENT_SIZE,
         "physics": { "ca": request.ca },
     });
     if !trace.is_null() {
