@@ -93,12 +93,11 @@ fn profile_writes_csv_and_summary_and_prints_json() {
     assert_eq!(summary["cfl_thickness_a"], v["cfl_thickness_a"]);
 }
 
-#[test]
-fn a_hematocrit_scan_gives_an_array_and_a_thinning_cell_free_layer() {
-    let dir = scratch("scan");
+/// `hemoflux profile INPUT --ht 0.1,0.2,0.3 --json` into `dir`, which must succeed: its summaries.
+fn scan(input: &Path, dir: &Path) -> Vec<Value> {
     let o = run(&[
         "profile",
-        example("theory-poiseuille.json").to_str().unwrap(),
+        input.to_str().unwrap(),
         "--out",
         dir.to_str().unwrap(),
         "--ht",
@@ -111,9 +110,14 @@ fn a_hematocrit_scan_gives_an_array_and_a_thinning_cell_free_layer() {
         String::from_utf8_lossy(&o.stderr)
     );
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
-    let l: Vec<f64> = v
-        .as_array()
-        .unwrap()
+    v.as_array().expect("a scan prints an array").clone()
+}
+
+#[test]
+fn a_hematocrit_scan_gives_an_array_and_a_thinning_cell_free_layer() {
+    let dir = scratch("scan");
+    let summaries = scan(&example("theory-poiseuille.json"), &dir);
+    let l: Vec<f64> = summaries
         .iter()
         .map(|s| s["cfl_thickness_a"].as_f64().unwrap())
         .collect();
@@ -372,25 +376,10 @@ fn a_planted_link_in_the_output_directory_is_not_followed() {
 fn the_demo_tables_give_profiles_without_grid_scale_structure() {
     let dir = scratch("demo-tables");
     let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/demo/theory-input.json");
-    let o = run(&[
-        "profile",
-        input.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--ht",
-        "0.1,0.2,0.3",
-        "--json",
-    ]);
-    assert!(
-        o.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
-    let summaries = v.as_array().unwrap();
+    let summaries = scan(&input, &dir);
     assert_eq!(summaries.len(), 3);
     let mut layers = Vec::new();
-    for s in summaries {
+    for s in &summaries {
         let oscillation = s["grid_oscillation"].as_f64().unwrap();
         assert!(oscillation < 5e-3, "Ht {}: grid_oscillation {oscillation}", s["ht"]);
         layers.push(s["cfl_thickness_a"].as_f64().unwrap());
