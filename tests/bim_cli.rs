@@ -81,6 +81,8 @@ fn bim_solve_rejects_bad_input_naming_the_field() {
         ("bodies[0].velocity", format!(r#"{{ "bodies": [{}] }}"#, sphere.replace("\"center\"", "\"force\": [1, 0, 0], \"velocity\": [1, 0, 0], \"angular_velocity\": [0, 0, 0], \"center\""))),
         ("bodies[1].center", format!(r#"{{ "bodies": [{}, {}] }}"#, sphere, sphere.replace("[0, 0, 0]", "[1.5, 0, 0]"))),
         ("bodies[0].axis", format!(r#"{{ "bodies": [{}] }}"#, sphere.replace("\"center\"", "\"axis\": [0, 0, 0], \"center\""))),
+        // A sphere of diameter 2 in a box 1.8 wide overlaps its own image.
+        ("bodies[0].center", format!(r#"{{ "box": [1.8, 4, 4], "bodies": [{}] }}"#, sphere.replace("[0, 0, 0]", "[0.9, 2, 2]"))),
     ];
     for (i, (field, text)) in cases.iter().enumerate() {
         let p = write_spec(&format!("bad{i}.json"), text);
@@ -94,6 +96,9 @@ fn bim_solve_rejects_bad_input_naming_the_field() {
         );
         assert!(err.contains(field), "expected {field} in: {err}");
         assert_eq!(err.trim().lines().count(), 1, "{field}: {err}");
+        if i + 1 == cases.len() {
+            assert!(err.contains("its own periodic image"), "{err}");
+        }
     }
 }
 

@@ -281,6 +281,7 @@ async fn study_status(
         "lift": profile.and_then(|p| p.get("lift")),
         "summaries": profile.and_then(|p| p.get("summaries")),
         "failed": profile.and_then(|p| p.get("failed")),
+        "left_out": profile.and_then(|p| p.get("left_out")),
     })))
 }
 
@@ -316,6 +317,7 @@ async fn study_profile(
             "lift": profile.get("lift"),
             "summaries": profile.get("summaries"),
             "failed": profile.get("failed"),
+            "left_out": profile.get("left_out"),
             "curves": curves,
         }))
         .into_response()),

@@ -354,6 +354,7 @@ async fn write_study(server: &ServerArgs, id: i64, out: &Path) -> Result<Value, 
         "lift": profile["lift"],
         "summaries": profile["summaries"],
         "failed": profile["failed"],
+        "left_out": profile["left_out"],
     });
     let pretty = |v: &Value| serde_json::to_string_pretty(v).unwrap_or_default() + "\n";
     hemoflux_server::profile_output::write_files_atomically(
@@ -393,6 +394,15 @@ fn print_summaries(summary: &Value) {
         println!(
             "Ht {:.3}: not solved: {}",
             f["ht"].as_f64().unwrap_or(f64::NAN),
+            f["error"].as_str().unwrap_or("")
+        );
+    }
+    for f in summary["left_out"].as_array().into_iter().flatten() {
+        println!(
+            "left out of the {} table: job {} ({}): {}",
+            f["role"].as_str().unwrap_or(""),
+            f["job_id"].as_str().unwrap_or(""),
+            f["spec"],
             f["error"].as_str().unwrap_or("")
         );
     }

@@ -321,15 +321,35 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         "delta_near_center {:.5}\ndelta_near_wall {:.5}\nz_final_near_center {:.4}\nz_final_near_wall {:.4}\nsteps {}\nseconds {:.1}\narea_drift {:.3e}\nvolume_drift {:.3e}",
         report.delta_near_center, report.delta_near_wall, report.z_final_near_center, report.z_final_near_wall, report.steps, report.seconds + report.lift_seconds, report.area_drift, report.volume_drift
     );
+    use hemoflux_core::scene::collision::PassOutcome;
+    match report.outcome {
+        PassOutcome::Settled => println!("outcome settled"),
+        PassOutcome::Unsettled => println!(
+            "outcome unsettled: Δ still changed by more than max(0.01 a, 10 % of |Δ|) over the last half of the separation"
+        ),
+        PassOutcome::Receding { time, separation, largest, predicted } => println!(
+            "outcome receding{}: the bodies never meet (at t = {time:.1} the separation is {separation:.3} after {largest:.3}); Δ = 0 by rule",
+            if predicted { " (predicted from the lone bodies, no pair step run)" } else { "" }
+        ),
+        PassOutcome::BeyondCutoff => {}
+    }
     if report.simulated {
         println!(
             "(t = {:.2}; own lift to {:.4} / {:.4} in {:.1} s of the total; Δ changed {:+.1e} / {:+.1e} over the last half of the separation; smallest gap {:.3} a between the bodies, {:.3} a to the wall; interaction at release {:.1e} against lift {:.1e} a γ̇c; dt {:.3e}, smallest {:.3e}, {} rejected; {} vertices per cell, {} wall nodes)",
             report.t_final, report.z_lift_near_center, report.z_lift_near_wall, report.lift_seconds, report.delta_change_late[0], report.delta_change_late[1], report.min_gap, report.min_wall_gap, report.start_interaction, report.start_lift, report.dt, report.min_dt, report.rejected_steps, report.vertices, report.wall_nodes
         );
-    } else {
+    } else if report.outcome == PassOutcome::BeyondCutoff {
         println!("(beyond the cutoff {}: not simulated, Δ = 0)", run.cutoff);
     }
     Ok(())
+}
+
+/// An outcome's name in CSV: its serialized `kind`.
+fn outcome_name(outcome: &hemoflux_core::scene::collision::PassOutcome) -> String {
+    serde_json::to_value(outcome)
+        .ok()
+        .and_then(|v| v["kind"].as_str().map(str::to_string))
+        .unwrap_or_default()
 }
 
 /// The inputs of `hemoflux run table`.
@@ -435,16 +455,17 @@ pub(crate) fn table(
     write_file_atomically(out, &text)?;
     if let Some(path) = runs_csv {
         let mut csv = String::from(
-            "z0,dy,dz,simulated,delta_near_center,delta_near_wall,z_final_near_center,z_final_near_wall,delta_change_late_near_center,delta_change_late_near_wall,t_final,steps,seconds,lift_seconds,area_drift,volume_drift,min_gap\n",
+            "z0,dy,dz,simulated,outcome,delta_near_center,delta_near_wall,z_final_near_center,z_final_near_wall,delta_change_late_near_center,delta_change_late_near_wall,t_final,steps,seconds,lift_seconds,area_drift,volume_drift,min_gap\n",
         );
         for e in &report.runs {
             let r = &e.report;
             csv.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:e},{:e},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:e},{:e},{}\n",
                 e.z0,
                 e.dy,
                 e.dz,
                 r.simulated,
+                outcome_name(&r.outcome),
                 r.delta_near_center,
                 r.delta_near_wall,
                 r.z_final_near_center,

@@ -644,9 +644,9 @@ pub async fn study_counts(
     Ok((all, per))
 }
 
-/// Ends every running study that can end: failed as soon as one of its jobs failed for good,
-/// cancelled as soon as one was cancelled, solved when all are done (the input assembled from their
-/// results). Safe to call at any
+/// Ends every running study that can end: failed as soon as every job of one role failed for good,
+/// cancelled as soon as one was cancelled, solved when all are done or failed (the input assembled
+/// from the results, the failed jobs named in `left_out`). Safe to call at any
 /// time from anywhere; one call at a time does the work, and a study ends once.
 pub async fn advance(store: &Store) -> anyhow::Result<()> {
     let _one_at_a_time = store.study_lock.lock().await;
@@ -665,33 +665,61 @@ pub async fn advance(store: &Store) -> anyhow::Result<()> {
 /// hold up the others.
 async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
     let (counts, sweeps) = study_counts(store, id).await?;
-    // A job failed or cancelled for good ends the study at once; its other jobs go on in their
-    // sweeps, their results kept for the next study that needs them.
-    if counts.queued + counts.leased > 0 && counts.failed + counts.cancelled == 0 {
+    // A role every job of which failed leaves the theory without that input (the lift law, or a
+    // table with no outcome at all): the study fails at once. Other failed jobs are left out of
+    // their table (its interpolation between the outcomes that ran fills their point) and named in
+    // the answer's `left_out`; the study waits for the rest. A cancelled job ends it at once.
+    let mut roles: Vec<(&str, i64, i64)> = Vec::new();
+    for s in &sweeps {
+        match roles.iter_mut().find(|(r, _, _)| *r == s.role) {
+            Some(r) => {
+                r.1 += s.counts.failed;
+                r.2 += s.total;
+            }
+            None => roles.push((&s.role, s.counts.failed, s.total)),
+        }
+    }
+    let exhausted = roles
+        .iter()
+        .find(|(_, failed, total)| *total > 0 && failed == total)
+        .map(|(role, _, _)| role.to_string());
+    if counts.queued + counts.leased > 0 && counts.cancelled == 0 && exhausted.is_none() {
         return Ok(None);
     }
     let mut results = Vec::with_capacity(sweeps.len());
     for s in sweeps {
         results.push((s.role, store.sweep_results(s.sweep).await?));
     }
-    if counts.failed > 0 {
-        // The failed job's message (the counts were read first: a retry may have queued it since).
-        let error = results
+    let failures = || {
+        results
             .iter()
             .flat_map(|(role, rows)| rows.iter().map(move |r| (role, r)))
-            .find(|(_, r)| r.state == "failed")
-            .map_or_else(
-                || format!("{} of its jobs failed", counts.failed),
-                |(role, row)| {
-                    format!(
-                        "{role} job {} failed: {}",
-                        row.job_id,
-                        row.error.as_deref().unwrap_or("no message")
-                    )
-                },
-            );
+            .filter(|(_, r)| r.state == "failed")
+    };
+    if let Some(role) = exhausted {
+        // The first failed job's message (the counts were read first: a retry may have queued it).
+        let error = failures().find(|(r, _)| **r == role).map_or_else(
+            || format!("every {role} job failed"),
+            |(_, row)| {
+                format!(
+                    "every {role} job failed, so the theory has no {role} input; job {}: {}",
+                    row.job_id,
+                    row.error.as_deref().unwrap_or("no message")
+                )
+            },
+        );
         return Ok(Some(StudyEnd::Failed { input: None, error }));
     }
+    let left_out: Vec<Value> = failures()
+        .map(|(role, row)| {
+            json!({
+                "role": role,
+                "job_id": row.job_id,
+                "spec": row.spec,
+                "error": row.error.as_deref().unwrap_or("no message"),
+            })
+        })
+        .collect();
     if counts.cancelled > 0 {
         return Ok(Some(StudyEnd::Cancelled {
             reason: format!("{} of its jobs were cancelled", counts.cancelled),
@@ -717,6 +745,7 @@ async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
     let end = match tokio::task::spawn_blocking(move || solve(&for_solve, &hts)).await {
         Ok(Ok(mut profile)) => {
             profile["lift"] = json!(lift);
+            profile["left_out"] = json!(left_out);
             StudyEnd::Done { input, profile }
         }
         Ok(Err(e)) => StudyEnd::Failed {
@@ -742,6 +771,7 @@ fn end_name(end: &StudyEnd) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::store::Provenance;
 
     fn request(trace: Option<TraceSpecies>) -> StudyRequest {
         StudyRequest {
@@ -964,6 +994,75 @@ mod tests {
             None,
             "running: nothing to retry"
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// With the real store: a failed collision job does not end a study while its table has other
+    /// outcomes; the study waits for them and solves without it, naming it in `left_out`.
+    #[tokio::test]
+    async fn a_failed_collision_is_left_out_and_the_study_solves_without_it() {
+        let dir = std::env::temp_dir().join(format!("hemoflux-study-left-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let mut r = request(None);
+        r.d_bar = 0.014;
+        r.grid = GridRequest {
+            z0: Some(Axis::List(vec![3.0, 4.5])),
+            dy: Some(Axis::List(vec![0.0])),
+            dz: Some(Axis::List(vec![1.0, 2.0])),
+            ..GridRequest::default()
+        };
+        let plan = r.plan().unwrap();
+        let (id, _) = store
+            .submit_study(&serde_json::to_value(&r).unwrap(), &plan.sweeps)
+            .await
+            .unwrap();
+        let prov = Provenance {
+            worker: "w".into(),
+            host: "h".into(),
+            started_ms: 0,
+            ended_ms: 1,
+            cpu_seconds: 1.0,
+        };
+        let mut failed = None;
+        while let Some(lease) = store.lease("w", "h", 60_000).await.unwrap() {
+            let spec = serde_json::to_value(&lease.spec).unwrap();
+            let output = match spec["kind"].as_str() {
+                Some("lift") => json!({ "xi": 0.085, "alpha": 1.36 }),
+                // The first collision fails for good; the study goes on.
+                _ if failed.is_none() => {
+                    store
+                        .fail(&lease.job_id, &lease.lease_token, "overlap at step 7", false)
+                        .await
+                        .unwrap();
+                    failed = Some(lease.job_id.clone());
+                    advance(&store).await.unwrap();
+                    assert_eq!(store.study(id).await.unwrap().unwrap().state, "running");
+                    continue;
+                }
+                _ => {
+                    let (z0, dz) = (spec["z0"].as_f64().unwrap(), spec["dz"].as_f64().unwrap());
+                    json!({
+                        "z_final_near_center": z0, "z_final_near_wall": z0 - dz,
+                        "delta_near_center": 0.3 / dz, "delta_near_wall": -0.1 / dz,
+                    })
+                }
+            };
+            store
+                .complete(&lease.job_id, &lease.lease_token, &output, &prov)
+                .await
+                .unwrap();
+        }
+        advance(&store).await.unwrap();
+        let row = store.study(id).await.unwrap().unwrap();
+        assert_eq!(row.state, "done", "{:?}", row.error);
+        let profile = row.profile.unwrap();
+        let left_out = profile["left_out"].as_array().unwrap();
+        assert_eq!(left_out.len(), 1, "{left_out:?}");
+        assert_eq!(left_out[0]["job_id"].as_str(), failed.as_deref());
+        assert!(left_out[0]["error"].as_str().unwrap().contains("overlap at step 7"));
+        assert_eq!(profile["summaries"].as_array().unwrap().len(), 2);
         let _ = std::fs::remove_dir_all(&dir);
     }
 

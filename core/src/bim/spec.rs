@@ -357,6 +357,24 @@ impl BimSpec {
                 }
             }
         }
+        if let Some(l) = self.periodic_box {
+            for (k, m) in meshes.iter().enumerate() {
+                if overlaps_own_image(m, l) {
+                    return Err(bad(
+                        format!("bodies[{k}].center"),
+                        format!(
+                            "body {k} overlaps its own periodic image: its extent {:.4} × {:.4} × {:.4} does not fit the box {} × {} × {}",
+                            m.extent(0),
+                            m.extent(1),
+                            m.extent(2),
+                            l[0],
+                            l[1],
+                            l[2]
+                        ),
+                    ));
+                }
+            }
+        }
         for a in 0..meshes.len() {
             for b in 0..a {
                 if let Some(why) = overlap(&meshes[a], &meshes[b], self.periodic_box) {
@@ -580,6 +598,9 @@ fn overlap(a: &TriMesh, b: &TriMesh, periodic: Option<[f64; 3]>) -> Option<&'sta
             .collect(),
     };
     for s in shifts {
+        if std::ptr::eq(a, b) && s == [0.0; 3] {
+            continue;
+        }
         for (p, q) in [(a, b), (b, a)] {
             for x in p.vertices() {
                 if winding(q, add(*x, s)) > 0.5 {
@@ -593,6 +614,13 @@ fn overlap(a: &TriMesh, b: &TriMesh, periodic: Option<[f64; 3]>) -> Option<&'sta
         }
     }
     None
+}
+
+/// Whether a closed mesh overlaps one of its own periodic images in the box `l` (a vertex of an
+/// image inside it): a body wider than a box side does.
+fn overlaps_own_image(m: &TriMesh, l: [f64; 3]) -> bool {
+    // Narrower than every side, the body and each image are apart along some axis.
+    (0..3).any(|k| m.extent(k) >= l[k]) && overlap(m, m, Some(l)).is_some()
 }
 
 /// The winding number of a closed mesh about x: 1 inside, 0 outside.

@@ -66,8 +66,15 @@ pub const DEFAULT_REPULSION_STRENGTH: f64 = 10.0;
 pub const DEFAULT_REPULSION_RANGE: f64 = 2.0;
 
 /// A run whose separation falls this far (in a) below its largest value before the bodies have
-/// passed stops with [`CollisionError::Receding`].
+/// passed stops: the pair recedes ([`PassOutcome::Receding`]).
 pub const RECEDE: f64 = 2.0;
+
+/// A pass is settled when each body's Δ changed over the second half of the separation
+/// (`delta_change_late`) by at most the larger of this, in a, …
+pub const SETTLE_ABSOLUTE: f64 = 0.01;
+
+/// … and this fraction of its |Δ| ([`PassOutcome::Unsettled`] otherwise).
+pub const SETTLE_RELATIVE: f64 = 0.1;
 
 /// The lowest centroid a platelet may start at, in a: its radius (0.50 a) and 0.1 a, so that it
 /// clears the wall when it tumbles edge-on.
@@ -296,22 +303,6 @@ pub enum CollisionError {
         /// The separation that ends a run.
         target: f64,
     },
-    /// The bodies move apart before passing: the near-wall body, lifted faster, rose above the
-    /// near-center one and now moves faster (the separation fell [`RECEDE`] below its largest
-    /// value).
-    #[error("collision: the bodies recede before passing at t = {time:.1}: separation {separation:.3} after {largest:.3}, heights {z_near_center:.3} (near-center) and {z_near_wall:.3} (near-wall)")]
-    Receding {
-        /// When it was seen.
-        time: f64,
-        /// s then.
-        separation: f64,
-        /// The largest s before.
-        largest: f64,
-        /// The near-center body's height then.
-        z_near_center: f64,
-        /// The near-wall body's.
-        z_near_wall: f64,
-    },
     /// A reference lift run failed.
     #[error("collision: reference lift from z0 = {z0}: {source}")]
     Lift {
@@ -327,6 +318,37 @@ pub enum CollisionError {
         z0: f64,
         /// The cause.
         source: ReferenceError,
+    },
+}
+
+/// How a pass ended. Every outcome is a result: the table takes its Δ (zero where this says so).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum PassOutcome {
+    /// δy or δz beyond the cutoff: nothing was run, Δ = 0.
+    BeyondCutoff,
+    /// Passed, separated to δx_end, and each Δ changed over the second half of the separation by
+    /// at most max([`SETTLE_ABSOLUTE`], [`SETTLE_RELATIVE`] |Δ|).
+    Settled,
+    /// Passed and separated to δx_end, but a Δ was still changing by more than that: the entry
+    /// carries its `delta_change_late` as its uncertainty.
+    Unsettled,
+    /// The bodies never meet: the near-wall body, lifted faster, rises above the near-center one
+    /// before they pass, then moves faster, and the separation falls [`RECEDE`] below its largest
+    /// value. Δ = 0 by rule: the pair does not collide, and the encounter the two bodies do have is
+    /// another table entry (the roles swapped, the separation smaller), so counting it here would
+    /// count it twice (docs/collision.md "Hard cases"). `predicted`: seen before any pair step, from
+    /// the lone bodies' heights moved by the undisturbed flow ([`recedes`]); otherwise seen
+    /// during the pass.
+    Receding {
+        /// When it was seen (the lone bodies' time when predicted).
+        time: f64,
+        /// s then.
+        separation: f64,
+        /// The largest s before.
+        largest: f64,
+        /// Whether it was predicted from the lone bodies rather than seen in the pair.
+        predicted: bool,
     },
 }
 
@@ -362,8 +384,10 @@ pub struct CollisionSample {
 pub struct CollisionReport {
     /// The bodies.
     pub pair: Pair,
-    /// False when δy or δz is beyond the cutoff: nothing was run and Δ = 0.
+    /// False when no pair step was run: δy or δz beyond the cutoff, or a pair predicted to recede.
     pub simulated: bool,
+    /// How the pass ended, and what its Δ means.
+    pub outcome: PassOutcome,
     /// Δ_c (module documentation), in a.
     pub delta_near_center: f64,
     /// Δ_w, in a.
@@ -675,9 +699,29 @@ impl CollisionRun {
             return Ok(self.not_simulated(&rests[0]));
         }
         let kinds = self.pair.kinds();
+        let lz = self.lz;
+        // Each body's lone reference at time t (computed on first use, to 1.25 t), with the seconds
+        // spent on them summed.
+        let lift_seconds = std::cell::Cell::new(0.0);
+        let lift = |k: usize, t: f64| -> Result<f64, CollisionError> {
+            let z0 = if k == 0 { self.z0 } else { self.z0 - self.dz };
+            let (z, seconds) = if let Some(body) = self.rigid_body(kinds[k]) {
+                lifts
+                    .rigid_height_at(walls, lz, z0, tier, t, body)
+                    .map_err(|source| CollisionError::Reference { z0, source })?
+            } else {
+                lifts
+                    .height_at(walls, &self.lift_of(z0), t)
+                    .map_err(|source| CollisionError::Lift { z0, source })?
+            };
+            lift_seconds.set(lift_seconds.get() + seconds);
+            Ok(z)
+        };
+        if let Some(outcome) = self.predicted_recede(&lift)? {
+            return Ok(self.predicted_receding(&rests[0], outcome, lift_seconds.get()));
+        }
         let t0 = Instant::now();
         let [lx, ly] = DEFAULT_LATERAL;
-        let lz = self.lz;
         let bx = PeriodicBox::new([lx, ly, lz])?;
         let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
         let wall_nodes = wall.nodes().len();
@@ -741,6 +785,7 @@ impl CollisionRun {
         let mut min_wall_gap = f64::INFINITY;
         let mut half_way: Option<CollisionSample> = None;
         let mut largest = f64::NEG_INFINITY;
+        let mut receding = None;
         loop {
             let mut now = state(&meshes, &shifts, cells.control().t);
             let passed = now.separation >= end;
@@ -764,13 +809,17 @@ impl CollisionRun {
             }
             largest = largest.max(now.separation);
             if largest < 0.0 && now.separation < largest - RECEDE {
-                return Err(CollisionError::Receding {
+                if trajectory.last().is_none_or(|s| s.t < now.t) {
+                    now.gap = body_gap(&meshes[0], &meshes[1], &bx);
+                    trajectory.push(now);
+                }
+                receding = Some(PassOutcome::Receding {
                     time: now.t,
                     separation: now.separation,
                     largest,
-                    z_near_center: now.z_near_center,
-                    z_near_wall: now.z_near_wall,
+                    predicted: false,
                 });
+                break;
             }
             if cells.control().t >= t_limit {
                 return Err(CollisionError::NotPassed {
@@ -812,42 +861,32 @@ impl CollisionRun {
         let seconds = t0.elapsed().as_secs_f64();
         let last = *trajectory.last().unwrap_or(&trajectory[0]);
         let t = cells.control().t;
-        let lift = |k: usize, z0: f64, t: f64| {
-            if let Some(body) = self.rigid_body(kinds[k]) {
-                lifts
-                    .rigid_height_at(walls, lz, z0, tier, t, body)
-                    .map_err(|source| CollisionError::Reference { z0, source })
-            } else {
-                lifts
-                    .height_at(walls, &self.lift_of(z0), t)
-                    .map_err(|source| CollisionError::Lift { z0, source })
-            }
-        };
-        let (zc, sc) = lift(0, self.z0, t)?;
-        let (zw, sw) = lift(1, self.z0 - self.dz, t)?;
-        let deltas =
-            |s: &CollisionSample, zc: f64, zw: f64| [s.z_near_center - zc, zw - s.z_near_wall];
-        let delta = deltas(&last, zc, zw);
-        let delta_change_late = match half_way {
-            Some(h) if h.t < t => {
-                let (hc, _) = lift(0, self.z0, h.t)?;
-                let (hw, _) = lift(1, self.z0 - self.dz, h.t)?;
-                let before = deltas(&h, hc, hw);
-                [delta[0] - before[0], delta[1] - before[1]]
-            }
-            _ => [0.0; 2],
-        };
+        let (zc, zw) = (lift(0, t)?, lift(1, t)?);
+        let deltas = |s: &CollisionSample, zc: f64, zw: f64| [s.z_near_center - zc, zw - s.z_near_wall];
         // Δ along the way, for the settling to be seen (the lone lifts reach 1.25 T: no recomputing).
         for s in &mut trajectory {
-            let (hc, _) = lift(0, self.z0, s.t)?;
-            let (hw, _) = lift(1, self.z0 - self.dz, s.t)?;
-            let d = deltas(s, hc, hw);
+            let d = deltas(s, lift(0, s.t)?, lift(1, s.t)?);
             s.delta_near_center = Some(d[0]);
             s.delta_near_wall = Some(d[1]);
         }
+        let (delta, delta_change_late, outcome) = match receding {
+            Some(outcome) => ([0.0; 2], [0.0; 2], outcome),
+            None => {
+                let delta = deltas(&last, zc, zw);
+                let late = match half_way {
+                    Some(h) if h.t < t => {
+                        let before = deltas(&h, lift(0, h.t)?, lift(1, h.t)?);
+                        [delta[0] - before[0], delta[1] - before[1]]
+                    }
+                    _ => [0.0; 2],
+                };
+                (delta, late, settled(delta, late))
+            }
+        };
         Ok(CollisionReport {
             pair: self.pair,
             simulated: true,
+            outcome,
             delta_near_center: delta[0],
             delta_near_wall: delta[1],
             z_final_near_center: last.z_near_center,
@@ -863,7 +902,7 @@ impl CollisionRun {
             min_dt: cells.control().min_dt,
             rejected_steps: cells.control().rejected,
             seconds,
-            lift_seconds: sc + sw,
+            lift_seconds: lift_seconds.get(),
             area_drift,
             volume_drift,
             min_gap,
@@ -881,6 +920,7 @@ impl CollisionRun {
         CollisionReport {
             pair: self.pair,
             simulated: false,
+            outcome: PassOutcome::BeyondCutoff,
             delta_near_center: 0.0,
             delta_near_wall: 0.0,
             z_final_near_center: self.z0,
@@ -907,6 +947,84 @@ impl CollisionRun {
             wall_nodes: 0,
             trajectory: Vec::new(),
         }
+    }
+}
+
+impl CollisionRun {
+    /// Whether the lone bodies recede before they meet ([`recedes`] on their lone heights, each
+    /// moved along the flow at the undisturbed velocity of its height), looked at up to the
+    /// undisturbed passing time (δx + δx_end)/δu₀: the lone references to that time are the ones the
+    /// pass itself subtracts, so looking costs no extra run.
+    fn predicted_recede(
+        &self,
+        lift: &dyn Fn(usize, f64) -> Result<f64, CollisionError>,
+    ) -> Result<Option<PassOutcome>, CollisionError> {
+        let horizon = (self.dx + self.end()) / self.passing_velocity();
+        // The longest reference first, so that the shorter times are read from it.
+        lift(0, horizon)?;
+        lift(1, horizon)?;
+        let steps = (horizon / SAMPLE_INTERVAL).ceil() as usize;
+        let mut heights = Vec::with_capacity(steps + 1);
+        for k in 0..=steps {
+            let t = (k as f64 * SAMPLE_INTERVAL).min(horizon);
+            heights.push((t, lift(0, t)?, lift(1, t)?));
+        }
+        Ok(recedes(&heights, self.dx, self.lz).map(|(time, separation, largest)| {
+            PassOutcome::Receding {
+                time,
+                separation,
+                largest,
+                predicted: true,
+            }
+        }))
+    }
+
+    /// The report of a pair predicted to recede: Δ = 0, no pair step run.
+    fn predicted_receding(
+        &self,
+        rest: &TriMesh,
+        outcome: PassOutcome,
+        lift_seconds: f64,
+    ) -> CollisionReport {
+        CollisionReport {
+            outcome,
+            lift_seconds,
+            ..self.not_simulated(rest)
+        }
+    }
+}
+
+/// Where lone bodies recede: `heights` holds (t, z_c, z_w) from t = 0 at increasing times; the
+/// separation s = x_c − x_w starts at −`dx` and grows at u(z_c) − u(z_w), u the undisturbed
+/// Poiseuille velocity in a channel of height `lz` (trapezoid rule between samples). Returns
+/// (t, s, the largest s before) when s falls [`RECEDE`] below its largest value while still
+/// negative, the rule a pass stops by; `None` when s reaches 0 first or the samples end.
+pub fn recedes(heights: &[(f64, f64, f64)], dx: f64, lz: f64) -> Option<(f64, f64, f64)> {
+    let relative = |zc: f64, zw: f64| poiseuille(zc, lz) - poiseuille(zw, lz);
+    let mut s = -dx;
+    let mut largest = s;
+    for w in heights.windows(2) {
+        let ((t0, c0, w0), (t1, c1, w1)) = (w[0], w[1]);
+        s += 0.5 * (t1 - t0) * (relative(c0, w0) + relative(c1, w1));
+        if s >= 0.0 {
+            return None;
+        }
+        largest = largest.max(s);
+        if s < largest - RECEDE {
+            return Some((t1, s, largest));
+        }
+    }
+    None
+}
+
+/// The outcome of a pass that separated: settled when each |late change| is within
+/// max([`SETTLE_ABSOLUTE`], [`SETTLE_RELATIVE`] |Δ|).
+fn settled(delta: [f64; 2], late: [f64; 2]) -> PassOutcome {
+    let within = |d: f64, l: f64| l.abs() <= SETTLE_ABSOLUTE.max(SETTLE_RELATIVE * d.abs());
+    if within(delta[0], late[0]) && within(delta[1], late[1]) {
+        PassOutcome::Settled
+    } else {
+        PassOutcome::Unsettled
     }
 }
 
@@ -1157,6 +1275,44 @@ mod tests {
 
     /// Inputs are checked before anything runs, naming the field; a pair beyond the cutoff is not
     /// simulated.
+    /// The lone bodies' prediction: a near-wall body that rises above the near-center one before
+    /// they meet recedes, by the pass's own rule (2 a below the largest separation); one that stays
+    /// below meets; heights held apart meet at the undisturbed rate.
+    #[test]
+    fn lone_bodies_that_cross_before_meeting_recede() {
+        let lz = 12.0;
+        let times = |f: &dyn Fn(f64) -> (f64, f64)| -> Vec<(f64, f64, f64)> {
+            (0..=4000)
+                .map(|k| {
+                    let t = 0.25 * k as f64;
+                    let (c, w) = f(t);
+                    (t, c, w)
+                })
+                .collect()
+        };
+        // Held at 5.0 and 4.5: s = −8 + (u(5) − u(4.5)) t, u(5) − u(4.5) = 0.1042, meets at t ≈ 77.
+        let held = times(&|_| (5.0, 4.5));
+        assert_eq!(recedes(&held, 8.0, lz), None);
+        // The lower body rises to 5.6 by t = 60 while the upper one stays: they cross at t ≈ 42 and
+        // recede.
+        let crossing = times(&|t| (5.0, (4.5 + 1.1 * t / 60.0).min(5.6)));
+        let (t, s, largest) = recedes(&crossing, 8.0, lz).expect("they recede");
+        assert!(s < largest - RECEDE && largest < 0.0, "{s} after {largest}");
+        assert!(t > 42.0, "recedes at {t}");
+        // Crossing only after the bodies have met is a pass, not a recession.
+        let late = times(&|t| (5.0, if t < 100.0 { 4.5 } else { 5.6 }));
+        assert_eq!(recedes(&late, 8.0, lz), None);
+    }
+
+    /// Settled: both late changes within max(0.01 a, 10 % of |Δ|).
+    #[test]
+    fn a_pass_is_settled_when_both_late_changes_are_small() {
+        assert_eq!(settled([0.3, 0.1], [0.02, -0.009]), PassOutcome::Settled);
+        assert_eq!(settled([0.3, 0.1], [0.031, 0.0]), PassOutcome::Unsettled);
+        assert_eq!(settled([0.05, 0.02], [0.0, -0.011]), PassOutcome::Unsettled);
+        assert_eq!(settled([-0.2, 0.0], [0.019, 0.0]), PassOutcome::Settled);
+    }
+
     #[test]
     fn bad_input_names_the_field() {
         let walls = WallCache::new();
