@@ -417,6 +417,11 @@ fn a_repeated_sweep_is_served_from_the_cache() {
         let v = get(&url, &format!("/v1/sweeps/{}", second["id"])).await;
         assert_eq!(v["complete"], true);
         assert_eq!(v["counts"]["done"], 6);
+        // Two points of one request that are one job count once, in the answer and in the sweep.
+        let (_, repeated) = post(&url, "/v1/sweeps", &json!({"kind": "probe", "work": [1], "seed": [0, -0.0, 7]})).await;
+        assert_eq!((repeated["jobs"].as_i64(), repeated["new_jobs"].as_i64(), repeated["cached_jobs"].as_i64()), (Some(2), Some(1), Some(1)), "{repeated}");
+        let v = get(&url, &format!("/v1/sweeps/{}", repeated["id"])).await;
+        assert_eq!(v["total"], 2, "{v}");
     });
 }
 
@@ -527,6 +532,37 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
                 assert!(v["field"].as_str().is_some_and(|f| f.contains(field) || field == "body"), "{name}: {v}");
             }
         }
+        // Cross-site requests: a body a page may send without a preflight (text/plain, a form, none
+        // declared) is refused before anything else, as are another site's Origin and a Host that is
+        // not the coordinator's own (DNS rebinding), for reads too.
+        let sweep = collision(json!({}));
+        let host = url.trim_start_matches("http://").to_string();
+        let raw = |method: reqwest::Method, path: &str, headers: Vec<(&str, String)>, body: String| {
+            let mut r = client.request(method, format!("{url}{path}")).bearer_auth("s3cret").body(body);
+            for (k, v) in headers {
+                r = r.header(k, v);
+            }
+            r.send()
+        };
+        let method = reqwest::Method::POST;
+        let cross: Vec<(&str, reqwest::Method, &str, Vec<(&str, String)>, u16, &str)> = vec![
+            ("text/plain body", method.clone(), "/v1/sweeps", vec![("content-type", "text/plain".into())], 415, "Content-Type"),
+            ("no content type", method.clone(), "/v1/sweeps", vec![], 415, "Content-Type"),
+            ("form-encoded cancel", method.clone(), "/v1/sweeps/1/cancel", vec![("content-type", "application/x-www-form-urlencoded".into())], 415, "Content-Type"),
+            ("another site's origin", method.clone(), "/v1/sweeps", vec![("content-type", "application/json".into()), ("origin", "http://evil.example".into())], 403, "Origin"),
+            ("a foreign host", method.clone(), "/v1/sweeps", vec![("content-type", "application/json".into()), ("host", "evil.example".into())], 403, "Host"),
+            ("a rebound read", reqwest::Method::GET, "/v1/sweeps/1", vec![("host", format!("evil.example:{}", host.rsplit(':').next().unwrap()))], 403, "Host"),
+        ];
+        for (name, method, path, headers, want, field) in cross {
+            let r = raw(method, path, headers, sweep.clone()).await.unwrap();
+            let status = r.status().as_u16();
+            let v: Value = r.json().await.unwrap_or(Value::Null);
+            assert_eq!(status, want, "{name}: {v}");
+            assert_eq!(v["field"], field, "{name}: {v}");
+        }
+        // The coordinator's own origin may read.
+        let own = raw(reqwest::Method::GET, "/healthz", vec![("origin", format!("http://{host}"))], String::new()).await.unwrap();
+        assert_eq!(own.status().as_u16(), 200);
         // A repeated key is named in the reason, wherever it is.
         let text = send(r#"{"kind": "lift", "lz": 12, "ca": [1], "z0": [2], "fidelity": "draft", "kind": "probe"}"#.into(), Some("s3cret")).await.unwrap().text().await.unwrap();
         assert!(text.contains("duplicate key `kind`"), "{text}");

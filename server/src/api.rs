@@ -22,6 +22,72 @@ use crate::studies::{self, StudyRequest};
 /// Largest request body, bytes.
 pub const BODY_LIMIT: usize = 1 << 20;
 
+/// The `Host` values a coordinator answers to: its own address, and `localhost` with its port when
+/// it listens on loopback; empty (any name) when it listens on every interface (`0.0.0.0` or `::`,
+/// for workers on other machines, docs/cluster.md), where the bearer token is the guard. A browser
+/// page from elsewhere that reaches a loopback port through a name of its own (DNS rebinding) sends
+/// that name, and is refused.
+pub fn own_hosts(addr: std::net::SocketAddr) -> Vec<String> {
+    if addr.ip().is_unspecified() {
+        return Vec::new();
+    }
+    let mut hosts = vec![addr.to_string()];
+    if addr.ip().is_loopback() {
+        hosts.push(format!("localhost:{}", addr.port()));
+    }
+    hosts
+}
+
+/// Every request: its `Host` must be one of the coordinator's own ([`own_hosts`]) and its `Origin`,
+/// when a browser sends one, `http://` and that `Host` (the same origin). Every POST (each mutates
+/// the store): its body must be declared `Content-Type: application/json`, which a cross-site page
+/// cannot send without a CORS preflight, and the coordinator answers no preflight.
+async fn same_origin(
+    State(hosts): State<Arc<Vec<String>>>,
+    req: Request,
+    next: Next,
+) -> Result<Response, ApiError> {
+    let headers = req.headers();
+    let text = |name: header::HeaderName| headers.get(name).map(|v| v.to_str().unwrap_or("\u{fffd}"));
+    let Some(host) = text(header::HOST) else {
+        return Err(ApiError::Forbidden {
+            header: "Host",
+            reason: "missing".into(),
+        });
+    };
+    if !hosts.is_empty() && !hosts.iter().any(|o| o.eq_ignore_ascii_case(host)) {
+        return Err(ApiError::Forbidden {
+            header: "Host",
+            reason: format!("{host:?} is not this coordinator's address ({})", hosts.join(", ")),
+        });
+    }
+    if let Some(origin) = text(header::ORIGIN) {
+        if !origin
+            .strip_prefix("http://")
+            .is_some_and(|o| o.eq_ignore_ascii_case(host))
+        {
+            return Err(ApiError::Forbidden {
+                header: "Origin",
+                reason: format!("{origin:?} is not this coordinator (http://{host})"),
+            });
+        }
+    }
+    if req.method() == axum::http::Method::POST {
+        let json = text(header::CONTENT_TYPE).is_some_and(|c| {
+            c.split(';')
+                .next()
+                .is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"))
+        });
+        if !json {
+            return Err(ApiError::UnsupportedMediaType(format!(
+                "{} where application/json is required",
+                text(header::CONTENT_TYPE).map_or("none".to_string(), |c| format!("{c:?}"))
+            )));
+        }
+    }
+    Ok(next.run(req).await)
+}
+
 /// Shared state of the handlers.
 #[derive(Debug, Clone)]
 pub struct AppState {
@@ -60,8 +126,8 @@ async fn require_token(
     Ok(next.run(req).await)
 }
 
-/// The router of API v1.
-pub fn router(state: AppState) -> Router {
+/// The router of API v1 for a coordinator answering to `hosts` ([`own_hosts`]).
+pub fn router(state: AppState, hosts: Vec<String>) -> Router {
     let protected = Router::new()
         .route("/v1/sweeps", post(submit_sweep))
         .route("/v1/studies", post(submit_study))
@@ -85,6 +151,7 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/studies/{id}/profile", get(study_profile))
         .route("/v1/studies/{id}/input", get(study_input))
         .merge(protected)
+        .layer(middleware::from_fn_with_state(Arc::new(hosts), same_origin))
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .with_state(state)
 }

@@ -53,6 +53,18 @@ pub enum ApiError {
     /// 401: missing or wrong bearer token.
     #[error("unauthorized")]
     Unauthorized,
+    /// 403: a request from elsewhere than the coordinator's own address (its `Host` or `Origin`),
+    /// naming the header.
+    #[error("{header}: {reason}")]
+    Forbidden {
+        /// The header.
+        header: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// 415: a mutating request whose body is not declared `application/json`.
+    #[error("Content-Type: {0}")]
+    UnsupportedMediaType(String),
     /// 404: no such sweep.
     #[error("{0} not found")]
     NotFound(String),
@@ -86,6 +98,14 @@ impl IntoResponse for ApiError {
             ApiError::Unauthorized => (
                 StatusCode::UNAUTHORIZED,
                 json!({ "error": "missing or wrong bearer token" }),
+            ),
+            ApiError::Forbidden { header, .. } => (
+                StatusCode::FORBIDDEN,
+                json!({ "error": self.to_string(), "field": header }),
+            ),
+            ApiError::UnsupportedMediaType(_) => (
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                json!({ "error": self.to_string(), "field": "Content-Type" }),
             ),
             ApiError::NotFound(what) => (
                 StatusCode::NOT_FOUND,

@@ -34,7 +34,8 @@ pub fn init_logging_at(default: &str) {
         .init();
 }
 
-/// Serves the API on `listener` until the process is stopped. Studies are checked for completion at
+/// Serves the API on `listener` until the process is stopped, answering only requests addressed to
+/// the listener's own address ([`api::own_hosts`]). Studies are checked for completion at
 /// start (a study whose last job finished just before a restart is solved now), after every job that
 /// ends, and every few seconds.
 pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::io::Result<()> {
@@ -47,5 +48,6 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
             tokio::time::sleep(std::time::Duration::from_secs(2)).await;
         }
     });
-    axum::serve(listener, router(state)).await
+    let hosts = api::own_hosts(listener.local_addr()?);
+    axum::serve(listener, router(state, hosts)).await
 }

@@ -330,8 +330,14 @@ impl Store {
         .await?
         .get(0);
         let mut new_jobs = 0;
+        // Points of one request that are the same job (0 and −0, 0.3 and 0.30000000000000004) count
+        // once: the sweep holds each job once, and the answer's counts say so.
+        let mut seen = std::collections::HashSet::with_capacity(jobs.len());
         for (position, job) in jobs.iter().enumerate() {
             let job_id = job.id();
+            if !seen.insert(job_id.clone()) {
+                continue;
+            }
             // A job cancelled by an earlier sweep is queued again: this sweep needs it.
             let inserted = sqlx::query(
                 "INSERT INTO jobs (id, kind, spec, state, priority, max_attempts, created_ms, updated_ms)
@@ -360,9 +366,9 @@ impl Store {
         }
         Ok(SweepCreated {
             id,
-            jobs: jobs.len(),
+            jobs: seen.len(),
             new_jobs,
-            cached_jobs: jobs.len() - new_jobs,
+            cached_jobs: seen.len() - new_jobs,
         })
     }
 
