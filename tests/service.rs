@@ -89,6 +89,13 @@ fn worker(url: &str, name: &str, extra: &[&str]) -> Proc {
     )
 }
 
+/// Milliseconds since the epoch, as a worker reports its times.
+fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}
+
 fn rt() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -657,7 +664,7 @@ fn a_late_result_is_kept_only_while_the_point_is_not_done() {
         let complete = |l: &Value, w: &str| {
             let body = json!({
                 "job_id": l["job_id"], "lease_token": l["lease_token"], "output": {"by": w},
-                "provenance": {"worker": w, "host": "test", "started_ms": 0, "ended_ms": 1, "cpu_seconds": 0.0},
+                "provenance": {"worker": w, "host": "test", "started_ms": now_ms(), "ended_ms": now_ms(), "cpu_seconds": 0.0},
             });
             let url = url.clone();
             async move { post(&url, "/v1/worker/complete", &body).await }
@@ -968,7 +975,7 @@ fn a_lease_its_worker_ended_cannot_complete() {
         let complete = |l: &Value| {
             let body = json!({
                 "job_id": l["job_id"], "lease_token": l["lease_token"], "output": {"by": "w"},
-                "provenance": {"worker": "w", "host": "test", "started_ms": 0, "ended_ms": 1, "cpu_seconds": 0.0},
+                "provenance": {"worker": "w", "host": "test", "started_ms": now_ms(), "ended_ms": now_ms(), "cpu_seconds": 0.0},
             });
             let url = url.clone();
             async move { post(&url, "/v1/worker/complete", &body).await }
@@ -990,5 +997,63 @@ fn a_lease_its_worker_ended_cannot_complete() {
         assert_eq!(status["counts"]["failed"], 1, "{status}");
         assert_eq!(status["counts"]["queued"], 1, "{status}");
         assert_eq!(metric(&url, "hemoflux_results_total").await, 0.0);
+    });
+}
+
+/// Provenance is validated before anything is stored (names: letters, digits and `. _ : @ + - /`, at
+/// most 200 characters; times ordered and within a day of the coordinator's clock; CPU seconds finite
+/// and ≥ 0; failure messages at most 4000 characters), each refusal 422 naming the field with the
+/// job still leased; and the results CSV quotes every text field and defuses a formula.
+#[test]
+fn provenance_is_bounded_and_the_results_csv_is_safe() {
+    let dir = scratch("provenance");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let (_, created) = post(&url, "/v1/sweeps", &json!({"kind": "probe", "work": [1], "seed": [1, 2]})).await;
+        let id = created["id"].as_i64().unwrap();
+        let (s, v) = post(&url, "/v1/worker/lease", &json!({"worker": "w\n=HYPERLINK(\"http://evil.example\")", "host": "h"})).await;
+        assert_eq!((s, v["field"].as_str()), (422, Some("worker")), "{v}");
+        let (s, v) = post(&url, "/v1/worker/lease", &json!({"worker": "w".repeat(201), "host": "h"})).await;
+        assert_eq!((s, v["field"].as_str()), (422, Some("worker")), "{v}");
+        let (_, first) = post(&url, "/v1/worker/lease", &json!({"worker": "w1", "host": "h"})).await;
+        let now = now_ms();
+        let good = json!({"worker": "w1", "host": "h", "started_ms": now - 1000, "ended_ms": now, "cpu_seconds": 0.9});
+        let with = |key: &str, value: Value| {
+            let mut p = good.clone();
+            p[key] = value;
+            json!({"job_id": first["job_id"], "lease_token": first["lease_token"], "output": {"value": 1}, "provenance": p})
+        };
+        let cases = [
+            ("started_ms", json!(-9_000_000_000_000_000_000i64), "provenance.started_ms"),
+            ("ended_ms", json!(9_000_000_000_000_000_000i64), "provenance.ended_ms"),
+            ("ended_ms", json!(now - 2000), "provenance.ended_ms"),
+            ("cpu_seconds", json!(-1e308), "provenance.cpu_seconds"),
+            ("worker", json!("x".repeat(600_000)), "body"),
+            ("worker", json!("w1\r\n=cmd"), "provenance.worker"),
+            ("host", json!("@evil"), "provenance.host"),
+        ];
+        for (key, value, field) in cases {
+            let (s, v) = post(&url, "/v1/worker/complete", &with(key, value)).await;
+            // A 600 KB name makes the body exceed its limit of 1 MiB only with the rest; either way
+            // it is refused before anything is stored.
+            assert!(s == 422 || (field == "body" && s == 413), "{key}: {s} {v}");
+            if s == 422 && field != "body" {
+                assert_eq!(v["field"].as_str(), Some(field), "{key}: {v}");
+            }
+        }
+        let status = get(&url, &format!("/v1/sweeps/{id}")).await;
+        assert_eq!((status["counts"]["leased"].as_i64(), status["counts"]["done"].as_i64()), (Some(1), Some(0)), "{status}");
+        let (s, v) = post(&url, "/v1/worker/fail", &json!({"job_id": first["job_id"], "lease_token": first["lease_token"], "message": "m".repeat(900_000), "retryable": false})).await;
+        assert_eq!((s, v["field"].as_str()), (422, Some("message")), "{v}");
+        let (s, _) = post(&url, "/v1/worker/fail", &json!({"job_id": first["job_id"], "lease_token": first["lease_token"], "message": "=HYPERLINK(\"http://evil.example\",\"x\")", "retryable": false})).await;
+        assert_eq!(s, 200);
+        let (_, second) = post(&url, "/v1/worker/lease", &json!({"worker": "w2", "host": "h"})).await;
+        let (s, v) = post(&url, "/v1/worker/complete", &json!({"job_id": second["job_id"], "lease_token": second["lease_token"], "output": {"value": 2}, "provenance": {"worker": "w2", "host": "h", "started_ms": now, "ended_ms": now_ms(), "cpu_seconds": 0.1}})).await;
+        assert_eq!(s, 200, "{v}");
+        let csv = reqwest::get(format!("{url}/v1/sweeps/{id}/results?format=csv")).await.unwrap().text().await.unwrap();
+        assert_eq!(csv.lines().count(), 3, "{csv}");
+        assert!(csv.contains(r#""'=HYPERLINK(""http://evil.example"",""x"")""#), "{csv}");
+        assert!(csv.contains(r#","w2","#), "{csv}");
+        assert!(!csv.lines().any(|l| l.split(',').any(|f| f.starts_with('='))), "{csv}");
     });
 }

@@ -218,7 +218,12 @@ async fn sweep_results(
         "json" => Ok(Json(json!({ "id": id, "results": rows })).into_response()),
         "csv" => {
             let mut out = String::from("job_id,state,spec,output,worker,cpu_seconds,error\n");
-            let quote = |v: &str| format!("\"{}\"", v.replace('"', "\"\""));
+            // Every text field quoted (RFC 4180), and one that a spreadsheet would read as a
+            // formula (starting with = + - @, a tab or a return) prefixed with a quote mark.
+            let quote = |v: &str| {
+                let guard = if v.starts_with(['=', '+', '-', '@', '\t', '\r']) { "'" } else { "" };
+                format!("\"{guard}{}\"", v.replace('"', "\"\""))
+            };
             for r in rows {
                 out.push_str(&format!(
                     "{},{},{},{},{},{},{}\n",
@@ -226,7 +231,7 @@ async fn sweep_results(
                     r.state,
                     quote(&r.spec.to_string()),
                     quote(&r.output.map(|o| o.to_string()).unwrap_or_default()),
-                    r.worker.unwrap_or_default(),
+                    quote(r.worker.as_deref().unwrap_or_default()),
                     r.cpu_seconds.map(|c| c.to_string()).unwrap_or_default(),
                     quote(r.error.as_deref().unwrap_or_default())
                 ));
@@ -590,14 +595,76 @@ struct LeaseRequest {
     host: String,
 }
 
-fn non_empty(field: &str, v: &str) -> Result<(), ApiError> {
-    if v.is_empty() || v.len() > 200 {
-        return Err(ApiError::BadRequest(FieldError::new(
+/// The longest worker or host name, in characters.
+pub const NAME_LIMIT: usize = 200;
+
+/// The longest failure message stored, in characters (a worker cuts its own to this).
+pub const MESSAGE_LIMIT: usize = 4000;
+
+/// How far a result's times may lie from the coordinator's clock, ms: a day.
+pub const CLOCK_SLACK_MS: i64 = 86_400_000;
+
+/// A worker or host name: 1 to [`NAME_LIMIT`] characters, ASCII letters, digits and `. _ : @ + - /`,
+/// starting with a letter or digit (so that no spreadsheet reads it as a formula).
+///
+/// # Errors
+/// The field, and what is wrong.
+pub fn check_name(field: &str, v: &str) -> Result<(), FieldError> {
+    let n = v.chars().count();
+    if n == 0 || n > NAME_LIMIT {
+        return Err(FieldError::new(
             field,
-            "must be 1 to 200 characters",
-        )));
+            format!("must be 1 to {NAME_LIMIT} characters, got {n}"),
+        ));
+    }
+    if let Some(c) = v
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || "._:@+-/".contains(*c)))
+    {
+        return Err(FieldError::new(
+            field,
+            format!("{c:?} is not allowed: letters, digits and . _ : @ + - / only"),
+        ));
+    }
+    if !v.starts_with(|c: char| c.is_ascii_alphanumeric()) {
+        return Err(FieldError::new(field, "must start with a letter or a digit"));
     }
     Ok(())
+}
+
+/// A result's provenance: valid names, times ordered and within [`CLOCK_SLACK_MS`] of `now`, CPU
+/// seconds finite and non-negative.
+fn check_provenance(p: &Provenance, now: i64) -> Result<(), FieldError> {
+    check_name("provenance.worker", &p.worker)?;
+    check_name("provenance.host", &p.host)?;
+    for (field, t) in [
+        ("provenance.started_ms", p.started_ms),
+        ("provenance.ended_ms", p.ended_ms),
+    ] {
+        if (t - now).abs() > CLOCK_SLACK_MS {
+            return Err(FieldError::new(
+                field,
+                format!("{t} is more than a day from the coordinator's clock ({now})"),
+            ));
+        }
+    }
+    if p.ended_ms < p.started_ms {
+        return Err(FieldError::new(
+            "provenance.ended_ms",
+            format!("{} is before started_ms {}", p.ended_ms, p.started_ms),
+        ));
+    }
+    if !(p.cpu_seconds.is_finite() && p.cpu_seconds >= 0.0) {
+        return Err(FieldError::new(
+            "provenance.cpu_seconds",
+            format!("must be a finite number ≥ 0, got {}", p.cpu_seconds),
+        ));
+    }
+    Ok(())
+}
+
+fn non_empty(field: &str, v: &str) -> Result<(), ApiError> {
+    check_name(field, v).map_err(ApiError::BadRequest)
 }
 
 async fn lease(State(s): State<AppState>, body: Bytes) -> Result<Response, ApiError> {
@@ -640,6 +707,7 @@ struct CompleteRequest {
 
 async fn complete(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
     let req: CompleteRequest = parse(&body)?;
+    check_provenance(&req.provenance, crate::store::now_ms()).map_err(ApiError::BadRequest)?;
     match s
         .store
         .complete(&req.job_id, &req.lease_token, &req.output, &req.provenance)
@@ -669,6 +737,13 @@ struct FailRequest {
 
 async fn fail(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
     let req: FailRequest = parse(&body)?;
+    let n = req.message.chars().count();
+    if n > MESSAGE_LIMIT {
+        return Err(ApiError::BadRequest(FieldError::new(
+            "message",
+            format!("{n} characters, the most is {MESSAGE_LIMIT}"),
+        )));
+    }
     if s.store
         .fail(&req.job_id, &req.lease_token, &req.message, req.retryable)
         .await?

@@ -63,7 +63,14 @@ fn host_name() -> String {
                 .ok()
                 .map(|s| s.trim().to_string())
         })
-        .filter(|s| !s.is_empty())
+        .map(|s| {
+            // Only what a provenance name may hold (api::check_name), at most its length.
+            s.chars()
+                .filter(|c| c.is_ascii_alphanumeric() || "._:@+-/".contains(*c))
+                .take(crate::api::NAME_LIMIT - 12)
+                .collect::<String>()
+        })
+        .filter(|s| s.starts_with(|c: char| c.is_ascii_alphanumeric()))
         .unwrap_or_else(|| "unknown".into())
 }
 
@@ -104,6 +111,7 @@ async fn run(cli: WorkerArgs) -> anyhow::Result<()> {
         .name
         .clone()
         .unwrap_or_else(|| format!("{host}-{}", std::process::id()));
+    crate::api::check_name("--name", &name).map_err(|e| anyhow::anyhow!("{e}"))?;
     let client = Arc::new(Client {
         http: reqwest::Client::new(),
         base: cli.server.trim_end_matches('/').to_string(),
@@ -226,7 +234,8 @@ async fn run_one(client: &Arc<Client>, name: &str, host: &str, lease: Lease) -> 
         ),
         Err(JobFailure { retryable, message }) => (
             "/v1/worker/fail",
-            json!({ "job_id": lease.job_id, "lease_token": lease.lease_token, "message": message, "retryable": retryable }),
+            // The coordinator stores at most MESSAGE_LIMIT characters of it.
+            json!({ "job_id": lease.job_id, "lease_token": lease.lease_token, "message": message.chars().take(crate::api::MESSAGE_LIMIT).collect::<String>(), "retryable": retryable }),
         ),
     };
     // Report, retrying while the coordinator is unreachable.
