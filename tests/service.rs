@@ -1057,3 +1057,69 @@ fn provenance_is_bounded_and_the_results_csv_is_safe() {
         assert!(!csv.lines().any(|l| l.split(',').any(|f| f.starts_with('='))), "{csv}");
     });
 }
+
+/// `hemoflux` with `args`, which must exit with `code`: its stdout, or its stderr when it fails.
+fn cli(args: &[&str], code: i32) -> String {
+    let o = Command::new(hemoflux_bin()).args(args).output().unwrap();
+    let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(code), "{args:?}: {out} {err}");
+    if code == 0 { out.into_owned() } else { err.into_owned() }
+}
+
+/// Results shipped as files (`hemoflux export`, `hemoflux import`): a fresh store takes them once (a
+/// second import stores nothing new) and then answers the same sweep from them; a truncated file, a
+/// result of another solver version and one whose spec is not its identity are refused naming the
+/// file and line, with nothing of the other files stored.
+#[test]
+fn shipped_results_load_once_and_stale_or_broken_files_are_refused() {
+    let dir = scratch("shipped");
+    let (a, b) = (dir.join("a.sqlite"), dir.join("b.sqlite"));
+    let ship = dir.join("ship");
+    let (mut c, url) = coordinator(&a, 0, &[]);
+    let sweep = json!({"kind": "probe", "work": [1], "seed": [1, 2, 3]});
+    rt().block_on(async {
+        let (_, first) = post(&url, "/v1/sweeps", &sweep).await;
+        let _w = worker(&url, "w", &["--max-idle", "2"]);
+        wait_for(&url, first["id"].as_i64().unwrap(), 30.0, |v| v["complete"] == true).await;
+        let (_, more) = post(&url, "/v1/sweeps", &json!({"kind": "probe", "work": [1], "seed": [4]})).await;
+        wait_for(&url, more["id"].as_i64().unwrap(), 30.0, |v| v["complete"] == true).await;
+    });
+    c.kill9();
+    let all = dir.join("all.jsonl");
+    assert!(cli(&["export", "--db", a.to_str().unwrap(), "--out", all.to_str().unwrap()], 0).contains("wrote 4 results"));
+    let lines: Vec<String> = std::fs::read_to_string(&all).unwrap().lines().map(str::to_string).collect();
+    let seed = |l: &str| serde_json::from_str::<Value>(l).unwrap()["spec"]["seed"].as_f64().unwrap();
+    let (four, three): (Vec<&String>, Vec<&String>) = lines.iter().partition(|l| seed(l) == 4.0);
+    std::fs::create_dir_all(&ship).unwrap();
+    std::fs::write(ship.join("probes.jsonl"), three.iter().map(|l| format!("{l}\n")).collect::<String>()).unwrap();
+    let import = |d: &Path, code: i32| cli(&["import", d.to_str().unwrap(), "--db", b.to_str().unwrap()], code);
+    assert!(import(&ship, 0).contains("3 stored, 0 already"));
+    assert!(import(&ship, 0).contains("0 stored, 3 already"));
+    // A broken file beside a good one: refused, naming it, and the good one is not stored either.
+    let good = four[0].clone();
+    let broken: Vec<(&str, String)> = vec![
+        ("truncated", good[..good.len() / 2].to_string()),
+        ("stale", good.replace(r#""solver_version":"hemoflux-core "#, r#""solver_version":"hemoflux-core 0.0.9-"#) + "\n"),
+        ("tampered", good.replace(r#""seed":4.0"#, r#""seed":5.0"#) + "\n"),
+    ];
+    for (name, text) in broken {
+        let mixed = dir.join(format!("mixed-{name}"));
+        std::fs::create_dir_all(&mixed).unwrap();
+        std::fs::write(mixed.join("a-good.jsonl"), format!("{good}\n")).unwrap();
+        std::fs::write(mixed.join("b-bad.jsonl"), &text).unwrap();
+        let err = import(&mixed, 2);
+        assert!(err.contains("b-bad.jsonl:"), "{name}: {err}");
+        let why = match name { "truncated" => "truncated", "stale" => "stale", _ => "not the identity" };
+        assert!(err.contains(why), "{name}: {err}");
+    }
+    let held = dir.join("held.jsonl");
+    assert!(cli(&["export", "--db", b.to_str().unwrap(), "--out", held.to_str().unwrap()], 0).contains("wrote 3 results"));
+    // The imported store answers the sweep from its results.
+    let (_c2, url2) = coordinator(&b, 0, &[]);
+    rt().block_on(async {
+        let (status, again) = post(&url2, "/v1/sweeps", &sweep).await;
+        assert_eq!((status, again["cached_jobs"].as_i64()), (201, Some(3)), "{again}");
+        let v = get(&url2, &format!("/v1/sweeps/{}", again["id"])).await;
+        assert_eq!(v["complete"], true, "{v}");
+    });
+}

@@ -40,6 +40,48 @@ fn fail(code: u8, message: impl std::fmt::Display) -> Failure {
     }
 }
 
+/// `hemoflux export`: the store's results as JSON Lines into `out` (atomically).
+pub fn export(db: &Path, study: Option<i64>, out: &Path) -> Result<(), Failure> {
+    if !db.is_file() {
+        return Err(fail(2, format!("--db: {} is not a database file", db.display())));
+    }
+    runtime()?.block_on(async {
+        let store = Store::open(db)
+            .await
+            .map_err(|e| fail(1, format!("{}: {e:#}", db.display())))?;
+        let results = store.export_results(study).await.map_err(|e| fail(1, e))?;
+        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent)
+                .map_err(|e| fail(1, format!("{}: {e}", parent.display())))?;
+        }
+        hemoflux_core::atomic::write_file(
+            out,
+            hemoflux_server::shipped::to_lines(&results).as_bytes(),
+        )
+        .map_err(|e| fail(1, format!("{}: {e}", out.display())))?;
+        println!("wrote {} results to {}", results.len(), out.display());
+        Ok(())
+    })
+}
+
+/// `hemoflux import`: every verified result under `dir` into the store at `db`, or nothing.
+pub fn import(dir: &Path, db: &Path) -> Result<(), Failure> {
+    let files = hemoflux_server::shipped::read_dir(dir).map_err(|e| fail(2, e))?;
+    let results: Vec<_> = files.into_iter().flat_map(|(_, r)| r).collect();
+    runtime()?.block_on(async {
+        let store = Store::open(db)
+            .await
+            .map_err(|e| fail(1, format!("{}: {e:#}", db.display())))?;
+        let (stored, present) = store.import_results(&results).await.map_err(|e| fail(1, e))?;
+        println!(
+            "{} results read: {stored} stored, {present} already in {}",
+            results.len(),
+            db.display()
+        );
+        Ok(())
+    })
+}
+
 /// The accepted `--lease-seconds`: from a tenth of a second (workers heartbeat at a third of it, at
 /// least every 50 ms) to a day; a lease in milliseconds then fits the store's clock arithmetic.
 pub const LEASE_SECONDS: (f64, f64) = (0.1, 86_400.0);

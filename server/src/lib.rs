@@ -9,6 +9,7 @@ pub mod error;
 pub mod jobs;
 pub mod load;
 pub mod profile_output;
+pub mod shipped;
 pub mod store;
 pub mod studies;
 pub mod transitions;

@@ -124,6 +124,28 @@ enum Command {
         #[command(flatten)]
         server: client::ServerArgs,
     },
+    /// Write a store's results (of this solver version) as JSON Lines, the shipped format of
+    /// `data/` (docs/data.md).
+    Export {
+        /// Database file.
+        #[arg(long, default_value = "hemoflux.sqlite")]
+        db: PathBuf,
+        /// Only the results of this study's jobs.
+        #[arg(long)]
+        study: Option<i64>,
+        /// The file to write (replaced atomically).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Load shipped results (every *.jsonl under DIR, docs/data.md) into a store, each verified
+    /// (identity, solver version, provenance); all or nothing, and a second run stores nothing new.
+    Import {
+        /// Directory of *.jsonl files.
+        dir: PathBuf,
+        /// Database file (created with its migrations if missing).
+        #[arg(long, default_value = "hemoflux.sqlite")]
+        db: PathBuf,
+    },
     /// Boundary-integral problems: rigid bodies (docs/bim-spec.md), capsules (docs/membrane.md).
     Bim {
         #[command(subcommand)]
@@ -415,6 +437,8 @@ fn main() -> ExitCode {
         }),
         Command::Status { id, watch, server } => client::status(id, watch, &server),
         Command::Results { id, format, server } => client::results(id, &format, &server),
+        Command::Export { db, study, out } => client::export(&db, study, &out),
+        Command::Import { dir, db } => client::import(&dir, &db),
         Command::Bim {
             what: BimCommand::Solve { spec, json },
         } => bim_solve(&spec, json),

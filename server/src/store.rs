@@ -819,6 +819,92 @@ impl Store {
             .collect()
     }
 
+    /// Every result of this solver version, as shipped files hold them (`crate::shipped`), with
+    /// `study` only those of that study's sweeps; in job id order.
+    pub async fn export_results(
+        &self,
+        study: Option<i64>,
+    ) -> anyhow::Result<Vec<crate::shipped::ShippedResult>> {
+        let rows = sqlx::query(
+            "SELECT j.id, j.spec, r.solver_version, r.fidelity, r.output, r.worker, r.host,
+                    r.started_ms, r.ended_ms, r.cpu_seconds
+             FROM jobs j JOIN results r ON r.job_id = j.id
+             WHERE r.solver_version = ? AND (? IS NULL OR j.id IN
+                 (SELECT sj.job_id FROM study_sweeps ss JOIN sweep_jobs sj ON sj.sweep_id = ss.sweep_id
+                  WHERE ss.study_id = ?))
+             ORDER BY j.id",
+        )
+        .bind(SOLVER_VERSION)
+        .bind(study)
+        .bind(study)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.into_iter()
+            .map(|r| {
+                Ok(crate::shipped::ShippedResult {
+                    job_id: r.get(0),
+                    spec: serde_json::from_str(&r.get::<String, _>(1))?,
+                    solver_version: r.get(2),
+                    fidelity: r.get(3),
+                    output: serde_json::from_str(&r.get::<String, _>(4))?,
+                    provenance: Provenance {
+                        worker: r.get(5),
+                        host: r.get(6),
+                        started_ms: r.get(7),
+                        ended_ms: r.get(8),
+                        cpu_seconds: r.get(9),
+                    },
+                })
+            })
+            .collect()
+    }
+
+    /// Stores verified shipped results (`crate::shipped::read_dir`) in one transaction: a job not
+    /// in the store is added as done with its result; a job without a result gets this one and is
+    /// done (a worker computing it now will find it done); a job with a result is left as it is.
+    /// Returns (stored, already there).
+    pub async fn import_results(
+        &self,
+        results: &[crate::shipped::ShippedResult],
+    ) -> anyhow::Result<(usize, usize)> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let mut stored = 0;
+        for r in results {
+            let spec: JobSpec = serde_json::from_value(r.spec.clone())?;
+            sqlx::query(
+                "INSERT INTO jobs (id, kind, spec, state, priority, max_attempts, created_ms, updated_ms)
+                 VALUES (?, ?, ?, 'queued', 0, ?, ?, ?) ON CONFLICT (id) DO NOTHING",
+            )
+            .bind(&r.job_id)
+            .bind(spec.kind())
+            .bind(spec.canonical_json())
+            .bind(self.max_attempts)
+            .bind(now)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+            stored += sqlx::query(
+                "INSERT INTO results (job_id, output, solver_version, fidelity, worker, host, started_ms, ended_ms, cpu_seconds, lease_token)
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'imported') ON CONFLICT (job_id) DO NOTHING",
+            )
+            .bind(&r.job_id)
+            .bind(r.output.to_string())
+            .bind(&r.solver_version)
+            .bind(&r.fidelity)
+            .bind(&r.provenance.worker)
+            .bind(&r.provenance.host)
+            .bind(r.provenance.started_ms)
+            .bind(r.provenance.ended_ms)
+            .bind(r.provenance.cpu_seconds)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected() as usize;
+        }
+        tx.commit().await?;
+        Ok((stored, results.len() - stored))
+    }
+
     /// The done collision jobs of this solver version with `pair` and `fidelity`, with their results;
     /// the caller picks the channel and the other parameters from the specs.
     pub async fn collision_results(
