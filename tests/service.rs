@@ -1123,3 +1123,46 @@ fn shipped_results_load_once_and_stale_or_broken_files_are_refused() {
         assert_eq!(v["complete"], true, "{v}");
     });
 }
+
+/// An output is checked against its job's kind before it is stored: a collision result without the
+/// numbers a table reads, or with a body outside the channel, is refused with 422 naming the field,
+/// the job stays leased, and the table built from the store afterwards is served (before, one
+/// `{"garbage": true}` made `GET /v1/tables/cc` answer 500 for everyone).
+#[test]
+fn outputs_are_checked_against_their_kind() {
+    let dir = scratch("outputs");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let (_, created) = post(&url, "/v1/sweeps", &json!({"kind": "collision", "pair": "cc", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [2], "fidelity": "draft"})).await;
+        let id = created["id"].as_i64().unwrap();
+        let (_, lease) = post(&url, "/v1/worker/lease", &json!({"worker": "w", "host": "h"})).await;
+        let complete = |output: Value| {
+            let body = json!({"job_id": lease["job_id"], "lease_token": lease["lease_token"], "output": output,
+                "provenance": {"worker": "w", "host": "h", "started_ms": now_ms(), "ended_ms": now_ms(), "cpu_seconds": 1.0}});
+            let url = url.clone();
+            async move { post(&url, "/v1/worker/complete", &body).await }
+        };
+        let good = json!({"delta_near_center": 0.1, "delta_near_wall": -0.05, "z_final_near_center": 4.1, "z_final_near_wall": 1.95});
+        let with = |key: &str, v: Value| {
+            let mut o = good.clone();
+            o[key] = v;
+            o
+        };
+        for (output, field) in [
+            (json!({"garbage": true}), "output.delta_near_center"),
+            (json!([1, 2]), "output"),
+            (with("delta_near_wall", json!("0.1")), "output.delta_near_wall"),
+            (with("z_final_near_center", json!(99.0)), "output.z_final_near_center"),
+            (with("z_final_near_wall", Value::Null), "output.z_final_near_wall"),
+        ] {
+            let (s, v) = complete(output.clone()).await;
+            assert_eq!((s, v["field"].as_str()), (422, Some(field)), "{output}: {v}");
+        }
+        let status = get(&url, &format!("/v1/sweeps/{id}")).await;
+        assert_eq!(status["counts"]["leased"], 1, "{status}");
+        let (s, v) = complete(good).await;
+        assert_eq!(s, 200, "{v}");
+        let table = reqwest::get(format!("{url}/v1/tables/cc?lz=12&ca=1&fidelity=draft")).await.unwrap();
+        assert_eq!(table.status().as_u16(), 200);
+    });
+}

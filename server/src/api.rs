@@ -708,6 +708,11 @@ struct CompleteRequest {
 async fn complete(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
     let req: CompleteRequest = parse(&body)?;
     check_provenance(&req.provenance, crate::store::now_ms()).map_err(ApiError::BadRequest)?;
+    // The output must be what the job's kind promises (a job unknown here is refused below as a
+    // lease that does not exist).
+    if let Some(spec) = s.store.job_spec(&req.job_id).await? {
+        crate::jobs::check_output(&spec, &req.output).map_err(ApiError::BadRequest)?;
+    }
     match s
         .store
         .complete(&req.job_id, &req.lease_token, &req.output, &req.provenance)

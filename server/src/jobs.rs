@@ -749,6 +749,58 @@ fn thinned_result(report: &impl Serialize) -> Result<Value, JobFailure> {
     Ok(out)
 }
 
+/// Checks a job's output against what its kind promises and what the tables and studies read, before
+/// it is stored: an object; for a collision, finite `delta_near_center`, `delta_near_wall`,
+/// `z_final_near_center` and `z_final_near_wall`, the final heights inside the channel
+/// (0 < z < `lz`); for a lift, `xi` and `alpha` finite or null (a run without a fit).
+///
+/// # Errors
+/// The first field that is missing or wrong, as `output.KEY`.
+pub fn check_output(spec: &JobSpec, output: &Value) -> Result<(), FieldError> {
+    let Some(out) = output.as_object() else {
+        return Err(FieldError::new("output", "must be a JSON object"));
+    };
+    let field = |key: &str| format!("output.{key}");
+    match spec {
+        JobSpec::Probe { .. } => Ok(()),
+        JobSpec::Lift { .. } => {
+            for key in ["xi", "alpha"] {
+                match out.get(key) {
+                    None | Some(Value::Null) => {}
+                    Some(v) if v.as_f64().is_some_and(f64::is_finite) => {}
+                    Some(v) => {
+                        return Err(FieldError::new(
+                            field(key),
+                            format!("must be a finite number or null, got {v}"),
+                        ))
+                    }
+                }
+            }
+            Ok(())
+        }
+        JobSpec::Collision { lz, .. } => {
+            for key in [
+                "delta_near_center",
+                "delta_near_wall",
+                "z_final_near_center",
+                "z_final_near_wall",
+            ] {
+                let Some(x) = out.get(key).and_then(Value::as_f64).filter(|x| x.is_finite())
+                else {
+                    return Err(FieldError::new(field(key), "must be a finite number"));
+                };
+                if key.starts_with("z_final") && !(x > 0.0 && x < *lz) {
+                    return Err(FieldError::new(
+                        field(key),
+                        format!("{x} is not inside the channel (0, {lz})"),
+                    ));
+                }
+            }
+            Ok(())
+        }
+    }
+}
+
 /// Why a job did not produce a result.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct JobFailure {

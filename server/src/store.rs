@@ -1027,6 +1027,16 @@ impl Store {
         Ok((c, results, crashes))
     }
 
+    /// A job's spec, if the job exists.
+    pub async fn job_spec(&self, job_id: &str) -> anyhow::Result<Option<JobSpec>> {
+        let r = sqlx::query("SELECT spec FROM jobs WHERE id = ?")
+            .bind(job_id)
+            .fetch_optional(&self.pool)
+            .await?;
+        r.map(|r| serde_json::from_str(&r.get::<String, _>(0)).map_err(anyhow::Error::from))
+            .transpose()
+    }
+
     /// A job's crash count and state, for tests and diagnostics.
     pub async fn job_state(&self, job_id: &str) -> anyhow::Result<Option<(String, i64, i64)>> {
         let r = sqlx::query("SELECT state, attempts, crashes FROM jobs WHERE id = ?")
