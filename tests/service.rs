@@ -1166,3 +1166,29 @@ fn outputs_are_checked_against_their_kind() {
         assert_eq!(table.status().as_u16(), 200);
     });
 }
+
+/// A coordinator outage is not a worker crash: killed with a job leased and restarted after three
+/// times the lease, the coordinator gives the open lease its duration again, the worker's heartbeats
+/// keep it, its result is accepted, and no crash is counted (before: one crash per outage, and the
+/// job queued again).
+#[test]
+fn a_coordinator_outage_counts_no_crash() {
+    let dir = scratch("outage");
+    let db = dir.join("db.sqlite");
+    let port = free_port();
+    let (mut c, url) = coordinator(&db, port, &["--lease-seconds", "1"]);
+    rt().block_on(async {
+        let (_, created) = post(&url, "/v1/sweeps", &json!({"kind": "probe", "work": [600], "seed": [1]})).await;
+        let id = created["id"].as_i64().unwrap();
+        let _w = worker(&url, "w", &["--max-idle", "30"]);
+        wait_for(&url, id, 30.0, |v| v["counts"]["leased"] == 1).await;
+        c.kill9();
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        let (_c2, url2) = coordinator(&db, port, &["--lease-seconds", "1"]);
+        assert_eq!(url, url2);
+        let status = wait_for(&url, id, 90.0, |v| v["complete"] == true).await;
+        assert_eq!(status["counts"]["done"], 1, "{status}");
+        assert_eq!(metric(&url, "hemoflux_crashes_total").await, 0.0);
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 1.0);
+    });
+}

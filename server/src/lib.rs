@@ -41,6 +41,12 @@ pub fn init_logging_at(default: &str) {
 /// ends, and every few seconds.
 pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::io::Result<()> {
     let store = state.store.clone();
+    // The outage before this start is not the workers' fault (Store::extend_open_leases).
+    match store.extend_open_leases(state.lease_ms).await {
+        Ok(n) if n > 0 => tracing::info!(leases = n, "open leases extended over the outage"),
+        Ok(_) => {}
+        Err(e) => tracing::error!(error = %e, "extending open leases"),
+    }
     tokio::spawn(async move {
         loop {
             if let Err(e) = studies::advance(&store).await {

@@ -552,6 +552,22 @@ impl Store {
         Ok(n)
     }
 
+    /// Gives every open lease `lease_ms` from now (never less than it had): called when a
+    /// coordinator starts, so that the time it was down does not count against its workers. A
+    /// crash is a lease that expired while the coordinator was up: a worker that is alive
+    /// heartbeats within the extension and keeps its job; one that died with the coordinator's
+    /// outage loses it `lease_ms` after the restart, counted once. Returns the leases extended.
+    pub async fn extend_open_leases(&self, lease_ms: i64) -> anyhow::Result<u64> {
+        let until = now_ms() + lease_ms;
+        Ok(sqlx::query(
+            "UPDATE jobs SET lease_expires_ms = MAX(lease_expires_ms, ?) WHERE state = 'leased'",
+        )
+        .bind(until)
+        .execute(&self.pool)
+        .await?
+        .rows_affected())
+    }
+
     /// Claims the highest-priority queued job for `worker` with one UPDATE … RETURNING (a trigger opens
     /// the attempt row in the same statement). Expired leases are returned first, at most every 200 ms.
     pub async fn lease(

@@ -55,6 +55,9 @@ impl Client {
     }
 }
 
+/// How long a worker keeps offering a finished result to an unreachable coordinator: an hour.
+pub const REPORT_PATIENCE: Duration = Duration::from_secs(3600);
+
 fn host_name() -> String {
     std::env::var("HOSTNAME")
         .ok()
@@ -238,20 +241,26 @@ async fn run_one(client: &Arc<Client>, name: &str, host: &str, lease: Lease) -> 
             json!({ "job_id": lease.job_id, "lease_token": lease.lease_token, "message": message.chars().take(crate::api::MESSAGE_LIMIT).collect::<String>(), "retryable": retryable }),
         ),
     };
-    // Report, retrying while the coordinator is unreachable.
+    // Report, retrying while the coordinator is unreachable (backoff doubling to 30 s) for up to
+    // REPORT_PATIENCE; any answer ends it (a 409 means the job is done elsewhere).
     let mut backoff = Duration::from_millis(100);
-    for _ in 0..30 {
+    let since = Instant::now();
+    loop {
         match client.post(path, body.clone()).await {
             Ok(r) => {
                 tracing::info!(job = %lease.job_id, status = %r.status(), "reported");
                 return Ok(());
             }
-            Err(e) => {
+            Err(e) if since.elapsed() < REPORT_PATIENCE => {
                 tracing::warn!(error = %e, "report failed; retrying in {backoff:?}");
                 tokio::time::sleep(backoff).await;
-                backoff = (backoff * 2).min(Duration::from_secs(5));
+                backoff = (backoff * 2).min(Duration::from_secs(30));
             }
+            Err(e) => bail!(
+                "could not report job {} to the coordinator for {:?}: {e}",
+                lease.job_id,
+                REPORT_PATIENCE
+            ),
         }
     }
-    bail!("could not report job {} to the coordinator", lease.job_id)
 }
