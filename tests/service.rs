@@ -1192,3 +1192,29 @@ fn a_coordinator_outage_counts_no_crash() {
         assert_eq!(metric(&url, "hemoflux_results_total").await, 1.0);
     });
 }
+
+/// SIGTERM stops the coordinator gracefully: a large submission in flight when the signal comes is
+/// finished and answered, the process exits 0, and the sweep is there after a restart.
+#[test]
+fn sigterm_lets_the_coordinator_finish_its_requests() {
+    let dir = scratch("sigterm-coordinator");
+    let db = dir.join("db.sqlite");
+    let (mut c, url) = coordinator(&db, 0, &[]);
+    rt().block_on(async {
+        let big = json!({"kind": "probe", "work": [1], "seed": {"from": 1, "to": 20000, "step": 1}});
+        let request = tokio::spawn({
+            let url = url.clone();
+            async move { post(&url, "/v1/sweeps", &big).await }
+        });
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let pid = c.0.id().to_string();
+        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+        let (status, created) = request.await.unwrap();
+        assert_eq!((status, created["jobs"].as_i64()), (201, Some(20000)), "{created}");
+        let exit = c.0.wait().unwrap();
+        assert!(exit.success(), "coordinator exited with {exit}");
+        let (_c2, url2) = coordinator(&db, 0, &[]);
+        let v = get(&url2, "/v1/sweeps/1").await;
+        assert_eq!(v["total"], 20000, "{v}");
+    });
+}

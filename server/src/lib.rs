@@ -56,5 +56,28 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
         }
     });
     let hosts = api::own_hosts(listener.local_addr()?);
-    axum::serve(listener, router(state, hosts)).await
+    axum::serve(listener, router(state, hosts))
+        .with_graceful_shutdown(stop_signal())
+        .await?;
+    tracing::info!("coordinator stopped: in-flight requests finished");
+    Ok(())
+}
+
+/// SIGTERM or SIGINT: the coordinator stops accepting connections and finishes the requests in
+/// flight before it exits (0). Open leases keep their expiry; the next start extends them
+/// ([`Store::extend_open_leases`]).
+async fn stop_signal() {
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    tokio::select! {
+        _ = term => {}
+        _ = tokio::signal::ctrl_c() => {}
+    }
+    tracing::info!("stop signal: finishing in-flight requests");
 }
