@@ -232,7 +232,7 @@ pub fn run_job(spec: &JobSpec) -> Result<(), Failure> {
 }
 
 /// `hemoflux bench protocol`: coordinator and clients in this process, talking HTTP over loopback.
-pub fn bench_protocol(cycles: usize, connections: usize) -> Result<(), Failure> {
+pub fn bench_protocol(cycles: usize, connections: usize, reader: bool) -> Result<(), Failure> {
     if cycles == 0 || cycles > jobs::MAX_SWEEP_JOBS || connections == 0 {
         return Err(fail(
             2,
@@ -254,13 +254,34 @@ pub fn bench_protocol(cycles: usize, connections: usize) -> Result<(), Failure> 
         let url = format!("http://{}", listener.local_addr().map_err(|e| fail(1, e))?);
         let state = AppState { store, token: None, lease_ms: 30_000 };
         tokio::spawn(hemoflux_server::serve(listener, state));
+        let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let looping = reader.then(|| {
+            let (url, done) = (url.clone(), done.clone());
+            tokio::spawn(async move {
+                let http = reqwest::Client::new();
+                let (mut reads, mut bytes) = (0usize, 0usize);
+                while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                    if let Ok(r) = http.get(format!("{url}/v1/sweeps/1/results")).send().await {
+                        bytes += r.bytes().await.map_or(0, |b| b.len());
+                        reads += 1;
+                    }
+                }
+                (reads, bytes)
+            })
+        });
         let report = hemoflux_server::load::drive(&url, None, connections).await.map_err(|e| fail(1, e))?;
+        done.store(true, std::sync::atomic::Ordering::Relaxed);
+        let reads = match looping {
+            Some(t) => Some(t.await.map_err(|e| fail(1, e))?),
+            None => None,
+        };
         let _ = std::fs::remove_dir_all(&dir);
-        println!("| cycles | connections | seconds | cycles/s | p50 ms | p99 ms |");
-        println!("|---|---|---|---|---|---|");
+        println!("| cycles | connections | reader | seconds | cycles/s | p50 ms | p99 ms |");
+        println!("|---|---|---|---|---|---|---|");
         println!(
-            "| {} | {connections} | {:.2} | {:.0} | {:.2} | {:.2} |",
+            "| {} | {connections} | {} | {:.2} | {:.0} | {:.2} | {:.2} |",
             report.cycles,
+            reads.map_or("none".to_string(), |(n, b)| format!("{n} reads, {:.1} MB", b as f64 / 1e6)),
             report.seconds,
             report.throughput(),
             1e3 * report.quantile(0.5),

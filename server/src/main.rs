@@ -316,6 +316,10 @@ enum BenchCommand {
         /// Concurrent client connections.
         #[arg(long, default_value_t = 8)]
         connections: usize,
+        /// Beside them, one client looping the largest read (the sweep's results, every job of
+        /// it) for as long as they run.
+        #[arg(long)]
+        reader: bool,
     },
 }
 
@@ -488,8 +492,9 @@ fn main() -> ExitCode {
                 BenchCommand::Protocol {
                     cycles,
                     connections,
+                    reader,
                 },
-        } => client::bench_protocol(cycles, connections),
+        } => client::bench_protocol(cycles, connections, reader),
         Command::Run {
             job: RunCommand::Lift { args, out, json },
         } => run_scene::lift(*args, out.as_deref(), json),

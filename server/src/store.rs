@@ -95,10 +95,17 @@ impl<'s> sqlx::migrate::MigrationSource<'s> for EmbeddedMigrations {
     }
 }
 
+/// Read-only connections beside the writer.
+pub const READERS: u32 = 4;
+
 /// The store.
 #[derive(Debug, Clone)]
 pub struct Store {
+    /// The one writer: every statement that changes the store goes through it, in order.
     pool: SqlitePool,
+    /// Readers beside it ([`READERS`] read-only connections; WAL lets them read while the writer
+    /// writes), so that a client looping a large read does not hold up the workers.
+    read: SqlitePool,
     last_expiry: Arc<AtomicI64>,
     /// Held while studies are checked for completion, so that one solve runs at a time.
     pub study_lock: Arc<tokio::sync::Mutex<()>>,
@@ -291,8 +298,18 @@ impl Store {
             .run(&pool)
             .await
             .context("applying migrations")?;
+        let read = SqlitePoolOptions::new()
+            .max_connections(READERS)
+            .connect_with(
+                SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))?
+                    .read_only(true)
+                    .busy_timeout(Duration::from_secs(10)),
+            )
+            .await
+            .context("opening the database's readers")?;
         Ok(Store {
             pool,
+            read,
             last_expiry: Arc::new(AtomicI64::new(0)),
             study_lock: Arc::new(tokio::sync::Mutex::new(())),
             check_pending: Arc::new(std::sync::atomic::AtomicBool::new(false)),
@@ -445,7 +462,7 @@ impl Store {
             "SELECT id, request, state, input, profile, error, solves, created_ms, ended_ms FROM studies WHERE id = ?",
         )
         .bind(id)
-        .fetch_optional(&self.pool)
+        .fetch_optional(&self.read)
         .await?;
         r.map(|r| {
             let json = |k: usize| -> anyhow::Result<Option<serde_json::Value>> {
@@ -473,7 +490,7 @@ impl Store {
             "SELECT role, sweep_id FROM study_sweeps WHERE study_id = ? ORDER BY sweep_id",
         )
         .bind(id)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         Ok(rows.into_iter().map(|r| (r.get(0), r.get(1))).collect())
     }
@@ -481,7 +498,7 @@ impl Store {
     /// Ids of the studies still running.
     pub async fn running_studies(&self) -> anyhow::Result<Vec<i64>> {
         let rows = sqlx::query("SELECT id FROM studies WHERE state = 'running' ORDER BY id")
-            .fetch_all(&self.pool)
+            .fetch_all(&self.read)
             .await?;
         Ok(rows.into_iter().map(|r| r.get(0)).collect())
     }
@@ -778,7 +795,7 @@ impl Store {
     pub async fn sweep_exists(&self, id: i64) -> anyhow::Result<bool> {
         Ok(sqlx::query("SELECT 1 FROM sweeps WHERE id = ?")
             .bind(id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.read)
             .await?
             .is_some())
     }
@@ -789,7 +806,7 @@ impl Store {
             "SELECT j.state, COUNT(*) FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id WHERE s.sweep_id = ? GROUP BY j.state",
         )
         .bind(id)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         Ok(SweepCounts::from_rows(rows))
     }
@@ -800,7 +817,7 @@ impl Store {
             "SELECT AVG((r.ended_ms - r.started_ms) / 1000.0) FROM sweep_jobs s JOIN results r ON r.job_id = s.job_id WHERE s.sweep_id = ?",
         )
         .bind(id)
-        .fetch_one(&self.pool)
+        .fetch_one(&self.read)
         .await?
         .get(0);
         Ok(v)
@@ -817,7 +834,7 @@ impl Store {
              WHERE s.sweep_id = ? ORDER BY s.position",
         )
         .bind(id)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         rows.into_iter()
             .map(|r| {
@@ -853,7 +870,7 @@ impl Store {
         .bind(SOLVER_VERSION)
         .bind(study)
         .bind(study)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         rows.into_iter()
             .map(|r| {
@@ -938,7 +955,7 @@ impl Store {
         .bind(SOLVER_VERSION)
         .bind(pair)
         .bind(fidelity)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.read)
         .await?;
         rows.into_iter()
             .map(|r| {
@@ -1018,7 +1035,7 @@ impl Store {
     ) -> anyhow::Result<Vec<(i64, String, Option<String>, Option<String>)>> {
         let rows = sqlx::query("SELECT attempt, worker, outcome, message FROM attempts WHERE job_id = ? ORDER BY attempt")
             .bind(job_id)
-            .fetch_all(&self.pool)
+            .fetch_all(&self.read)
             .await?;
         Ok(rows
             .into_iter()
@@ -1029,15 +1046,15 @@ impl Store {
     /// Counts for the metrics endpoint: jobs per state over the whole store, and results.
     pub async fn totals(&self) -> anyhow::Result<(SweepCounts, i64, i64)> {
         let rows = sqlx::query("SELECT state, COUNT(*) FROM jobs GROUP BY state")
-            .fetch_all(&self.pool)
+            .fetch_all(&self.read)
             .await?;
         let c = SweepCounts::from_rows(rows);
         let results: i64 = sqlx::query("SELECT COUNT(*) FROM results")
-            .fetch_one(&self.pool)
+            .fetch_one(&self.read)
             .await?
             .get(0);
         let crashes: i64 = sqlx::query("SELECT COALESCE(SUM(crashes), 0) FROM jobs")
-            .fetch_one(&self.pool)
+            .fetch_one(&self.read)
             .await?
             .get(0);
         Ok((c, results, crashes))
@@ -1047,7 +1064,7 @@ impl Store {
     pub async fn job_spec(&self, job_id: &str) -> anyhow::Result<Option<JobSpec>> {
         let r = sqlx::query("SELECT spec FROM jobs WHERE id = ?")
             .bind(job_id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.read)
             .await?;
         r.map(|r| serde_json::from_str(&r.get::<String, _>(0)).map_err(anyhow::Error::from))
             .transpose()
@@ -1057,7 +1074,7 @@ impl Store {
     pub async fn job_state(&self, job_id: &str) -> anyhow::Result<Option<(String, i64, i64)>> {
         let r = sqlx::query("SELECT state, attempts, crashes FROM jobs WHERE id = ?")
             .bind(job_id)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.read)
             .await?;
         Ok(r.map(|r| (r.get(0), r.get(1), r.get(2))))
     }
