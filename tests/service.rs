@@ -523,7 +523,7 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
             ("repeated nested key", r#"{"kind": "collision", "pair": "cc", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": {"from": 1, "to": 2, "step": 1, "step": 0.5}, "fidelity": "draft"}"#.into(), Some("s3cret"), 422, "dz"),
             ("no token", collision(json!({})), None, 401, "token"),
             ("wrong token", collision(json!({})), Some("guess"), 401, "token"),
-            ("oversized body", format!("{{\"kind\": \"probe\", \"work\": [1], \"seed\": [{}1]}}", "0, ".repeat(400_000)), Some("s3cret"), 413, ""),
+            ("oversized body", format!("{{\"kind\": \"probe\", \"work\": [1], \"seed\": [{}1]}}", "0, ".repeat(400_000)), Some("s3cret"), 413, "body"),
         ];
         assert!(cases.len() >= 20);
         for (name, body, token, want, field) in cases {
@@ -1216,5 +1216,82 @@ fn sigterm_lets_the_coordinator_finish_its_requests() {
         let (_c2, url2) = coordinator(&db, 0, &[]);
         let v = get(&url2, "/v1/sweeps/1").await;
         assert_eq!(v["total"], 20000, "{v}");
+    });
+}
+
+/// Reads from `s` until the peer closes or `secs` pass: what arrived, and whether it closed.
+fn read_until_closed(s: &mut std::net::TcpStream, secs: f64) -> (String, bool) {
+    use std::io::Read;
+    s.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+    let deadline = Instant::now() + Duration::from_secs_f64(secs);
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    while Instant::now() < deadline {
+        match s.read(&mut buf) {
+            Ok(0) => return (String::from_utf8_lossy(&got).into_owned(), true),
+            Ok(n) => got.extend_from_slice(&buf[..n]),
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+            Err(_) => return (String::from_utf8_lossy(&got).into_owned(), true),
+        }
+    }
+    (String::from_utf8_lossy(&got).into_owned(), false)
+}
+
+/// Slow and idle clients are bounded: a body that stops arriving is answered 408 (JSON naming the
+/// body) after the body timeout, half-sent headers and an idle connection are closed after the
+/// header timeout, connections beyond the limit are closed at once, and the coordinator answers
+/// normally throughout; bad timeouts are refused at start naming the flag.
+#[test]
+fn slow_and_idle_clients_are_timed_out_and_connections_limited() {
+    use std::io::Write;
+    let dir = scratch("limits");
+    for (flag, value) in [("--header-timeout", "0"), ("--body-timeout", "1e9"), ("--max-connections", "0")] {
+        let o = Command::new(hemoflux_bin())
+            .args(["serve", "--db", dir.join("never.sqlite").to_str().unwrap(), "--bind", "127.0.0.1:0", flag, value])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{flag}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(&flag[2..].replace('-', "_")), "{flag}: {err}");
+    }
+    let (_c, url) = coordinator(
+        &dir.join("db.sqlite"),
+        0,
+        &["--header-timeout", "1", "--body-timeout", "1", "--max-connections", "4"],
+    );
+    let addr = url.trim_start_matches("http://").to_string();
+    let connect = || std::net::TcpStream::connect(&addr).unwrap();
+    // A body announced as 100 bytes of which 8 arrive.
+    let mut slow = connect();
+    write!(slow, "POST /v1/sweeps HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{{\"kind\":").unwrap();
+    let t0 = Instant::now();
+    let (answer, _) = read_until_closed(&mut slow, 5.0);
+    assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
+    assert!(answer.contains(r#""field":"body""#), "{answer}");
+    assert!(t0.elapsed() < Duration::from_secs(4));
+    drop(slow);
+    // Half-sent headers, and a connection that sends nothing: closed after about a second.
+    let mut loris = connect();
+    write!(loris, "POST /v1/sweeps HTTP/1.1\r\nHost: {addr}\r\nX-Slow: ").unwrap();
+    let mut idle = connect();
+    let t0 = Instant::now();
+    assert!(read_until_closed(&mut loris, 5.0).1, "half-sent headers still open");
+    assert!(read_until_closed(&mut idle, 5.0).1, "idle connection still open");
+    assert!(t0.elapsed() < Duration::from_secs(4));
+    drop((loris, idle));
+    std::thread::sleep(Duration::from_millis(200));
+    // Four idle connections fill the limit; a fifth is closed at once, without an answer.
+    let held: Vec<_> = (0..4).map(|_| connect()).collect();
+    std::thread::sleep(Duration::from_millis(200));
+    let mut fifth = connect();
+    let t0 = Instant::now();
+    let (answer, closed) = read_until_closed(&mut fifth, 0.9);
+    assert!(closed && answer.is_empty() && t0.elapsed() < Duration::from_millis(900), "{answer:?}");
+    drop(held);
+    // Once they are gone (closed by their header timeout at the latest), requests are answered.
+    std::thread::sleep(Duration::from_millis(1500));
+    rt().block_on(async {
+        let r = reqwest::get(format!("{url}/healthz")).await.unwrap();
+        assert_eq!(r.status().as_u16(), 200);
     });
 }

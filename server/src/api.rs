@@ -88,6 +88,45 @@ async fn same_origin(
     Ok(next.run(req).await)
 }
 
+/// What the coordinator allows a connection (docs/api.md "Limits").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// The longest wait for a request's headers, on a new connection and between requests on a
+    /// kept-alive one; the connection is closed after it.
+    pub header_timeout: std::time::Duration,
+    /// The longest a request's body may take to arrive once its headers have (408 after it).
+    pub body_timeout: std::time::Duration,
+    /// Connections open at once; one more is closed as soon as it is accepted.
+    pub max_connections: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            header_timeout: std::time::Duration::from_secs(10),
+            body_timeout: std::time::Duration::from_secs(30),
+            max_connections: 256,
+        }
+    }
+}
+
+/// Reads the whole body within the body timeout and the body limit, before any handler: 408 when it
+/// does not arrive in time, 413 when it is too large, both as the documented JSON error.
+async fn whole_body(
+    State(limits): State<Limits>,
+    req: Request,
+    next: Next,
+) -> Result<Response, ApiError> {
+    let (parts, body) = req.into_parts();
+    let bytes = tokio::time::timeout(limits.body_timeout, axum::body::to_bytes(body, BODY_LIMIT))
+        .await
+        .map_err(|_| ApiError::Timeout(limits.body_timeout))?
+        .map_err(|_| ApiError::TooLarge(BODY_LIMIT))?;
+    Ok(next
+        .run(Request::from_parts(parts, axum::body::Body::from(bytes)))
+        .await)
+}
+
 /// Shared state of the handlers.
 #[derive(Debug, Clone)]
 pub struct AppState {
@@ -97,6 +136,8 @@ pub struct AppState {
     pub token: Option<Arc<str>>,
     /// Lease duration handed to workers, ms.
     pub lease_ms: i64,
+    /// Timeouts and the connection limit.
+    pub limits: Limits,
 }
 
 /// Parses a JSON body through the one body parser ([`crate::body::object`]: no repeated keys), then
@@ -151,6 +192,7 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/studies/{id}/profile", get(study_profile))
         .route("/v1/studies/{id}/input", get(study_input))
         .merge(protected)
+        .layer(middleware::from_fn_with_state(state.limits, whole_body))
         .layer(middleware::from_fn_with_state(Arc::new(hosts), same_origin))
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .with_state(state)

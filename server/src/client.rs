@@ -82,18 +82,45 @@ pub fn import(dir: &Path, db: &Path) -> Result<(), Failure> {
     })
 }
 
+/// The accepted `--header-timeout` and `--body-timeout`, in seconds.
+pub const TIMEOUT_SECONDS: (f64, f64) = (0.1, 3600.0);
+
+/// The most `--max-connections` a coordinator takes (each holds a descriptor).
+pub const MAX_CONNECTIONS: usize = 65_536;
+
 /// The accepted `--lease-seconds`: from a tenth of a second (workers heartbeat at a third of it, at
 /// least every 50 ms) to a day; a lease in milliseconds then fits the store's clock arithmetic.
 pub const LEASE_SECONDS: (f64, f64) = (0.1, 86_400.0);
 
 /// Runs the coordinator until killed.
+#[allow(clippy::too_many_arguments)]
 pub fn serve(
     db: &Path,
     bind: &str,
     token: Option<String>,
     lease_seconds: f64,
     max_attempts: i64,
+    header_timeout: f64,
+    body_timeout: f64,
+    max_connections: usize,
 ) -> Result<(), Failure> {
+    for (field, v) in [("header_timeout", header_timeout), ("body_timeout", body_timeout)] {
+        let (lo, hi) = TIMEOUT_SECONDS;
+        if !(v.is_finite() && (lo..=hi).contains(&v)) {
+            return Err(fail(2, format!("{field}: must be between {lo} and {hi} s, got {v}")));
+        }
+    }
+    if !(1..=MAX_CONNECTIONS).contains(&max_connections) {
+        return Err(fail(
+            2,
+            format!("max_connections: must be between 1 and {MAX_CONNECTIONS}, got {max_connections}"),
+        ));
+    }
+    let limits = hemoflux_server::Limits {
+        header_timeout: std::time::Duration::from_secs_f64(header_timeout),
+        body_timeout: std::time::Duration::from_secs_f64(body_timeout),
+        max_connections,
+    };
     let (lo, hi) = LEASE_SECONDS;
     if !(lease_seconds.is_finite() && (lo..=hi).contains(&lease_seconds)) {
         return Err(fail(
@@ -120,6 +147,7 @@ pub fn serve(
             store,
             token: token.map(Arc::from),
             lease_ms: (lease_seconds * 1e3).round() as i64,
+            limits,
         };
         hemoflux_server::serve(listener, state)
             .await
@@ -252,7 +280,7 @@ pub fn bench_protocol(cycles: usize, connections: usize, reader: bool) -> Result
         store.submit(&request, &specs).await.map_err(|e| fail(1, e))?;
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.map_err(|e| fail(1, e))?;
         let url = format!("http://{}", listener.local_addr().map_err(|e| fail(1, e))?);
-        let state = AppState { store, token: None, lease_ms: 30_000 };
+        let state = AppState { store, token: None, lease_ms: 30_000, limits: Default::default() };
         tokio::spawn(hemoflux_server::serve(listener, state));
         let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let looping = reader.then(|| {
@@ -540,6 +568,7 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
             store,
             token: None,
             lease_ms: 30_000,
+            limits: Default::default(),
         };
         tokio::spawn(hemoflux_server::serve(listener, state));
         let server = ServerArgs {

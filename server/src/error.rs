@@ -62,6 +62,12 @@ pub enum ApiError {
         /// What is wrong with it.
         reason: String,
     },
+    /// 408: the body did not arrive within the body timeout.
+    #[error("the request body did not arrive within {0:?}")]
+    Timeout(std::time::Duration),
+    /// 413: the body is larger than the limit, in bytes.
+    #[error("the request body is larger than {0} bytes")]
+    TooLarge(usize),
     /// 415: a mutating request whose body is not declared `application/json`.
     #[error("Content-Type: {0}")]
     UnsupportedMediaType(String),
@@ -102,6 +108,14 @@ impl IntoResponse for ApiError {
             ApiError::Forbidden { header, .. } => (
                 StatusCode::FORBIDDEN,
                 json!({ "error": self.to_string(), "field": header }),
+            ),
+            ApiError::Timeout(_) => (
+                StatusCode::REQUEST_TIMEOUT,
+                json!({ "error": self.to_string(), "field": "body" }),
+            ),
+            ApiError::TooLarge(_) => (
+                StatusCode::PAYLOAD_TOO_LARGE,
+                json!({ "error": self.to_string(), "field": "body" }),
             ),
             ApiError::UnsupportedMediaType(_) => (
                 StatusCode::UNSUPPORTED_MEDIA_TYPE,

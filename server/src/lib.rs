@@ -15,7 +15,7 @@ pub mod studies;
 pub mod transitions;
 pub mod worker;
 
-pub use api::{router, AppState};
+pub use api::{router, AppState, Limits};
 pub use store::Store;
 
 /// Logs to stderr (level from `RUST_LOG`, default info), in colour only on a terminal.
@@ -56,9 +56,55 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
         }
     });
     let hosts = api::own_hosts(listener.local_addr()?);
-    axum::serve(listener, router(state, hosts))
-        .with_graceful_shutdown(stop_signal())
-        .await?;
+    let limits = state.limits;
+    let app = router(state, hosts);
+    let connections = std::sync::Arc::new(tokio::sync::Semaphore::new(limits.max_connections));
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    let mut stop = std::pin::pin!(stop_signal());
+    loop {
+        let stream = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok((stream, _)) => stream,
+                Err(e) => {
+                    // Out of descriptors, say: wait rather than spin.
+                    tracing::warn!(error = %e, "accept failed");
+                    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+            _ = &mut stop => break,
+        };
+        // Beyond the limit a connection is closed at once, before anything is read from it.
+        let Ok(permit) = connections.clone().try_acquire_owned() else {
+            tracing::warn!(limit = limits.max_connections, "connection refused: at the limit");
+            continue;
+        };
+        let _ = stream.set_nodelay(true);
+        let mut http = hyper::server::conn::http1::Builder::new();
+        // The timer bounds the wait for each request's headers, the first and every next one on a
+        // kept-alive connection: a slow or idle client is closed after it.
+        http.timer(hyper_util::rt::TokioTimer::new())
+            .header_read_timeout(limits.header_timeout);
+        let conn = http.serve_connection(
+            hyper_util::rt::TokioIo::new(stream),
+            hyper_util::service::TowerToHyperService::new(app.clone()),
+        );
+        let conn = graceful.watch(conn);
+        tokio::spawn(async move {
+            if let Err(e) = conn.await {
+                tracing::debug!(error = %e, "connection ended");
+            }
+            drop(permit);
+        });
+    }
+    drop(listener);
+    // In-flight requests finish; a connection that does not within a body timeout is dropped.
+    tokio::select! {
+        _ = graceful.shutdown() => {}
+        _ = tokio::time::sleep(limits.body_timeout) => {
+            tracing::warn!("connections still open after the body timeout: dropped");
+        }
+    }
     tracing::info!("coordinator stopped: in-flight requests finished");
     Ok(())
 }

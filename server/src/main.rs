@@ -69,6 +69,16 @@ enum Command {
         /// Attempts before a job that keeps failing or crashing fails for good.
         #[arg(long, default_value_t = 3)]
         max_attempts: i64,
+        /// Seconds a connection may take to send a request's headers, and may stay idle between
+        /// requests, before it is closed (0.1 to 3600).
+        #[arg(long, default_value_t = 10.0)]
+        header_timeout: f64,
+        /// Seconds a request's body may take to arrive after its headers (408 after; 0.1 to 3600).
+        #[arg(long, default_value_t = 30.0)]
+        body_timeout: f64,
+        /// Connections open at once; one more is closed when accepted.
+        #[arg(long, default_value_t = 256)]
+        max_connections: usize,
     },
     /// Run the demo: a coordinator on an embedded SQLite file, worker processes, a draft study on a
     /// small grid with live progress, and its profiles written as CSV and SVG (docs/api.md).
@@ -426,7 +436,19 @@ fn main() -> ExitCode {
             token,
             lease_seconds,
             max_attempts,
-        } => client::serve(&db, &bind, token, lease_seconds, max_attempts),
+            header_timeout,
+            body_timeout,
+            max_connections,
+        } => client::serve(
+            &db,
+            &bind,
+            token,
+            lease_seconds,
+            max_attempts,
+            header_timeout,
+            body_timeout,
+            max_connections,
+        ),
         Command::Submit { file, server } => client::submit(&file, &server),
         Command::Demo { workers, out } => client::demo(workers, &out),
         Command::Study {
