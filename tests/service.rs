@@ -567,6 +567,16 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
             assert_eq!(status, want, "{name}: {v}");
             assert_eq!(v["field"], field, "{name}: {v}");
         }
+        // Unknown routes and wrong methods answer the documented JSON error; the bearer scheme is
+        // case-insensitive.
+        for (method, path, want) in [(reqwest::Method::GET, "/v1/nowhere", 404), (reqwest::Method::DELETE, "/v1/sweeps", 405)] {
+            let r = client.request(method, format!("{url}{path}")).send().await.unwrap();
+            assert_eq!(r.status().as_u16(), want, "{path}");
+            let v: Value = r.json().await.unwrap();
+            assert!(v["error"].is_string(), "{path}: {v}");
+        }
+        let lower = client.post(format!("{url}/v1/worker/lease")).header("authorization", "bearer s3cret").json(&json!({"worker": "w", "host": "h"})).send().await.unwrap();
+        assert_eq!(lower.status().as_u16(), 204, "lower-case scheme refused");
         // The coordinator's own origin may read.
         let own = raw(reqwest::Method::GET, "/healthz", vec![("origin", format!("http://{host}"))], String::new()).await.unwrap();
         assert_eq!(own.status().as_u16(), 200);

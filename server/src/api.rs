@@ -158,7 +158,12 @@ async fn require_token(
             .headers()
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
+            // The scheme is case-insensitive (RFC 9110 §11.1), the token is not.
+            .and_then(|v| {
+                v.get(..7)
+                    .filter(|s| s.eq_ignore_ascii_case("bearer "))
+                    .map(|_| &v[7..])
+            })
             .is_some_and(|t| t.as_bytes() == token.as_bytes());
         if !ok {
             return Err(ApiError::Unauthorized);
@@ -192,6 +197,8 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/studies/{id}/profile", get(study_profile))
         .route("/v1/studies/{id}/input", get(study_input))
         .merge(protected)
+        .fallback(|| async { ApiError::NotFound("route".into()) })
+        .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
         .layer(middleware::from_fn_with_state(state.limits, whole_body))
         .layer(middleware::from_fn_with_state(Arc::new(hosts), same_origin))
         .layer(DefaultBodyLimit::max(BODY_LIMIT))

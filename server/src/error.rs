@@ -62,6 +62,9 @@ pub enum ApiError {
         /// What is wrong with it.
         reason: String,
     },
+    /// 405: the route exists, not with this method.
+    #[error("method not allowed on this route")]
+    MethodNotAllowed,
     /// 408: the body did not arrive within the body timeout.
     #[error("the request body did not arrive within {0:?}")]
     Timeout(std::time::Duration),
@@ -108,6 +111,10 @@ impl IntoResponse for ApiError {
             ApiError::Forbidden { header, .. } => (
                 StatusCode::FORBIDDEN,
                 json!({ "error": self.to_string(), "field": header }),
+            ),
+            ApiError::MethodNotAllowed => (
+                StatusCode::METHOD_NOT_ALLOWED,
+                json!({ "error": self.to_string() }),
             ),
             ApiError::Timeout(_) => (
                 StatusCode::REQUEST_TIMEOUT,
