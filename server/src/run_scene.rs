@@ -327,9 +327,8 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         PassOutcome::Unsettled => println!(
             "outcome unsettled: Δ still changed by more than max(0.01 a, 10 % of |Δ|) over the last half of the separation"
         ),
-        PassOutcome::Receding { time, separation, largest, predicted } => println!(
-            "outcome receding{}: the bodies never meet (at t = {time:.1} the separation is {separation:.3} after {largest:.3}); Δ = 0 by rule",
-            if predicted { " (predicted from the lone bodies, no pair step run)" } else { "" }
+        PassOutcome::Receding { time, separation, largest } => println!(
+            "outcome receding: the bodies never meet (at t = {time:.1} the separation is {separation:.3} after {largest:.3}); Δ = 0 by rule"
         ),
         PassOutcome::BeyondCutoff => {}
     }

@@ -337,18 +337,14 @@ pub enum PassOutcome {
     /// before they pass, then moves faster, and the separation falls [`RECEDE`] below its largest
     /// value. Δ = 0 by rule: the pair does not collide, and the encounter the two bodies do have is
     /// another table entry (the roles swapped, the separation smaller), so counting it here would
-    /// count it twice (docs/collision.md "Hard cases"). `predicted`: seen before any pair step, from
-    /// the lone bodies' heights moved by the undisturbed flow ([`recedes`]); otherwise seen
-    /// during the pass.
+    /// count it twice (docs/collision.md "Outcomes of a pass").
     Receding {
-        /// When it was seen (the lone bodies' time when predicted).
+        /// When it was seen.
         time: f64,
         /// s then.
         separation: f64,
         /// The largest s before.
         largest: f64,
-        /// Whether it was predicted from the lone bodies rather than seen in the pair.
-        predicted: bool,
     },
 }
 
@@ -384,7 +380,7 @@ pub struct CollisionSample {
 pub struct CollisionReport {
     /// The bodies.
     pub pair: Pair,
-    /// False when no pair step was run: δy or δz beyond the cutoff, or a pair predicted to recede.
+    /// False when δy or δz is beyond the cutoff: nothing was run and Δ = 0.
     pub simulated: bool,
     /// How the pass ended, and what its Δ means.
     pub outcome: PassOutcome,
@@ -717,9 +713,6 @@ impl CollisionRun {
             lift_seconds.set(lift_seconds.get() + seconds);
             Ok(z)
         };
-        if let Some(outcome) = self.predicted_recede(&lift)? {
-            return Ok(self.predicted_receding(&rests[0], outcome, lift_seconds.get()));
-        }
         let t0 = Instant::now();
         let [lx, ly] = DEFAULT_LATERAL;
         let bx = PeriodicBox::new([lx, ly, lz])?;
@@ -817,7 +810,6 @@ impl CollisionRun {
                     time: now.t,
                     separation: now.separation,
                     largest,
-                    predicted: false,
                 });
                 break;
             }
@@ -948,73 +940,6 @@ impl CollisionRun {
             trajectory: Vec::new(),
         }
     }
-}
-
-impl CollisionRun {
-    /// Whether the lone bodies recede before they meet ([`recedes`] on their lone heights, each
-    /// moved along the flow at the undisturbed velocity of its height), looked at up to the
-    /// undisturbed passing time (δx + δx_end)/δu₀: the lone references to that time are the ones the
-    /// pass itself subtracts, so looking costs no extra run.
-    fn predicted_recede(
-        &self,
-        lift: &dyn Fn(usize, f64) -> Result<f64, CollisionError>,
-    ) -> Result<Option<PassOutcome>, CollisionError> {
-        let horizon = (self.dx + self.end()) / self.passing_velocity();
-        // The longest reference first, so that the shorter times are read from it.
-        lift(0, horizon)?;
-        lift(1, horizon)?;
-        let steps = (horizon / SAMPLE_INTERVAL).ceil() as usize;
-        let mut heights = Vec::with_capacity(steps + 1);
-        for k in 0..=steps {
-            let t = (k as f64 * SAMPLE_INTERVAL).min(horizon);
-            heights.push((t, lift(0, t)?, lift(1, t)?));
-        }
-        Ok(recedes(&heights, self.dx, self.lz).map(|(time, separation, largest)| {
-            PassOutcome::Receding {
-                time,
-                separation,
-                largest,
-                predicted: true,
-            }
-        }))
-    }
-
-    /// The report of a pair predicted to recede: Δ = 0, no pair step run.
-    fn predicted_receding(
-        &self,
-        rest: &TriMesh,
-        outcome: PassOutcome,
-        lift_seconds: f64,
-    ) -> CollisionReport {
-        CollisionReport {
-            outcome,
-            lift_seconds,
-            ..self.not_simulated(rest)
-        }
-    }
-}
-
-/// Where lone bodies recede: `heights` holds (t, z_c, z_w) from t = 0 at increasing times; the
-/// separation s = x_c − x_w starts at −`dx` and grows at u(z_c) − u(z_w), u the undisturbed
-/// Poiseuille velocity in a channel of height `lz` (trapezoid rule between samples). Returns
-/// (t, s, the largest s before) when s falls [`RECEDE`] below its largest value while still
-/// negative, the rule a pass stops by; `None` when s reaches 0 first or the samples end.
-pub fn recedes(heights: &[(f64, f64, f64)], dx: f64, lz: f64) -> Option<(f64, f64, f64)> {
-    let relative = |zc: f64, zw: f64| poiseuille(zc, lz) - poiseuille(zw, lz);
-    let mut s = -dx;
-    let mut largest = s;
-    for w in heights.windows(2) {
-        let ((t0, c0, w0), (t1, c1, w1)) = (w[0], w[1]);
-        s += 0.5 * (t1 - t0) * (relative(c0, w0) + relative(c1, w1));
-        if s >= 0.0 {
-            return None;
-        }
-        largest = largest.max(s);
-        if s < largest - RECEDE {
-            return Some((t1, s, largest));
-        }
-    }
-    None
 }
 
 /// The outcome of a pass that separated: settled when each |late change| is within
@@ -1275,35 +1200,6 @@ mod tests {
 
     /// Inputs are checked before anything runs, naming the field; a pair beyond the cutoff is not
     /// simulated.
-    /// The lone bodies' prediction: a near-wall body that rises above the near-center one before
-    /// they meet recedes, by the pass's own rule (2 a below the largest separation); one that stays
-    /// below meets; heights held apart meet at the undisturbed rate.
-    #[test]
-    fn lone_bodies_that_cross_before_meeting_recede() {
-        let lz = 12.0;
-        let times = |f: &dyn Fn(f64) -> (f64, f64)| -> Vec<(f64, f64, f64)> {
-            (0..=4000)
-                .map(|k| {
-                    let t = 0.25 * k as f64;
-                    let (c, w) = f(t);
-                    (t, c, w)
-                })
-                .collect()
-        };
-        // Held at 5.0 and 4.5: s = −8 + (u(5) − u(4.5)) t, u(5) − u(4.5) = 0.1042, meets at t ≈ 77.
-        let held = times(&|_| (5.0, 4.5));
-        assert_eq!(recedes(&held, 8.0, lz), None);
-        // The lower body rises to 5.6 by t = 60 while the upper one stays: they cross at t ≈ 42 and
-        // recede.
-        let crossing = times(&|t| (5.0, (4.5 + 1.1 * t / 60.0).min(5.6)));
-        let (t, s, largest) = recedes(&crossing, 8.0, lz).expect("they recede");
-        assert!(s < largest - RECEDE && largest < 0.0, "{s} after {largest}");
-        assert!(t > 42.0, "recedes at {t}");
-        // Crossing only after the bodies have met is a pass, not a recession.
-        let late = times(&|t| (5.0, if t < 100.0 { 4.5 } else { 5.6 }));
-        assert_eq!(recedes(&late, 8.0, lz), None);
-    }
-
     /// Settled: both late changes within max(0.01 a, 10 % of |Δ|).
     #[test]
     fn a_pass_is_settled_when_both_late_changes_are_small() {
