@@ -381,10 +381,17 @@ fn the_demo_tables_give_profiles_without_grid_scale_structure() {
     let mut layers = Vec::new();
     for s in &summaries {
         let oscillation = s["grid_oscillation"].as_f64().unwrap();
-        assert!(oscillation < 5e-3, "Ht {}: grid_oscillation {oscillation}", s["ht"]);
+        assert!(
+            oscillation < 5e-3,
+            "Ht {}: grid_oscillation {oscillation}",
+            s["ht"]
+        );
         layers.push(s["cfl_thickness_a"].as_f64().unwrap());
     }
-    assert!(layers[0] > layers[1] && layers[1] > layers[2], "cell-free layer {layers:?}");
+    assert!(
+        layers[0] > layers[1] && layers[1] > layers[2],
+        "cell-free layer {layers:?}"
+    );
     // The written curve, mirrored about the centerline: the same bound across it.
     let csv = std::fs::read_to_string(dir.join("profile.csv")).unwrap();
     for ht in ["0.1", "0.2", "0.3"] {
@@ -400,6 +407,10 @@ fn the_demo_tables_give_profiles_without_grid_scale_structure() {
             .windows(3)
             .map(|w| (w[1] - 0.5 * (w[0] + w[2])).abs() / max)
             .fold(0.0, f64::max);
-        assert!(phi.len() > 500 && worst < 5e-3, "Ht {ht}: {worst} over {} nodes", phi.len());
+        assert!(
+            phi.len() > 500 && worst < 5e-3,
+            "Ht {ht}: {worst} over {} nodes",
+            phi.len()
+        );
     }
 }

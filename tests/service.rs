@@ -552,7 +552,9 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
             r.send()
         };
         let method = reqwest::Method::POST;
-        let cross: Vec<(&str, reqwest::Method, &str, Vec<(&str, String)>, u16, &str)> = vec![
+        /// (case, method, path, headers, status, the field the error names)
+        type Cross<'a> = (&'a str, reqwest::Method, &'a str, Vec<(&'a str, String)>, u16, &'a str);
+        let cross: Vec<Cross> = vec![
             ("text/plain body", method.clone(), "/v1/sweeps", vec![("content-type", "text/plain".into())], 415, "Content-Type"),
             ("no content type", method.clone(), "/v1/sweeps", vec![], 415, "Content-Type"),
             ("form-encoded cancel", method.clone(), "/v1/sweeps/1/cancel", vec![("content-type", "application/x-www-form-urlencoded".into())], 415, "Content-Type"),
@@ -1071,9 +1073,16 @@ fn provenance_is_bounded_and_the_results_csv_is_safe() {
 /// `hemoflux` with `args`, which must exit with `code`: its stdout, or its stderr when it fails.
 fn cli(args: &[&str], code: i32) -> String {
     let o = Command::new(hemoflux_bin()).args(args).output().unwrap();
-    let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
     assert_eq!(o.status.code(), Some(code), "{args:?}: {out} {err}");
-    if code == 0 { out.into_owned() } else { err.into_owned() }
+    if code == 0 {
+        out.into_owned()
+    } else {
+        err.into_owned()
+    }
 }
 
 /// Results shipped as files (`hemoflux export`, `hemoflux import`): a fresh store takes them once (a
@@ -1090,27 +1099,74 @@ fn shipped_results_load_once_and_stale_or_broken_files_are_refused() {
     rt().block_on(async {
         let (_, first) = post(&url, "/v1/sweeps", &sweep).await;
         let _w = worker(&url, "w", &["--max-idle", "2"]);
-        wait_for(&url, first["id"].as_i64().unwrap(), 30.0, |v| v["complete"] == true).await;
-        let (_, more) = post(&url, "/v1/sweeps", &json!({"kind": "probe", "work": [1], "seed": [4]})).await;
-        wait_for(&url, more["id"].as_i64().unwrap(), 30.0, |v| v["complete"] == true).await;
+        wait_for(&url, first["id"].as_i64().unwrap(), 30.0, |v| {
+            v["complete"] == true
+        })
+        .await;
+        let (_, more) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [1], "seed": [4]}),
+        )
+        .await;
+        wait_for(&url, more["id"].as_i64().unwrap(), 30.0, |v| {
+            v["complete"] == true
+        })
+        .await;
     });
     c.kill9();
     let all = dir.join("all.jsonl");
-    assert!(cli(&["export", "--db", a.to_str().unwrap(), "--out", all.to_str().unwrap()], 0).contains("wrote 4 results"));
-    let lines: Vec<String> = std::fs::read_to_string(&all).unwrap().lines().map(str::to_string).collect();
-    let seed = |l: &str| serde_json::from_str::<Value>(l).unwrap()["spec"]["seed"].as_f64().unwrap();
+    assert!(cli(
+        &[
+            "export",
+            "--db",
+            a.to_str().unwrap(),
+            "--out",
+            all.to_str().unwrap()
+        ],
+        0
+    )
+    .contains("wrote 4 results"));
+    let lines: Vec<String> = std::fs::read_to_string(&all)
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect();
+    let seed = |l: &str| {
+        serde_json::from_str::<Value>(l).unwrap()["spec"]["seed"]
+            .as_f64()
+            .unwrap()
+    };
     let (four, three): (Vec<&String>, Vec<&String>) = lines.iter().partition(|l| seed(l) == 4.0);
     std::fs::create_dir_all(&ship).unwrap();
-    std::fs::write(ship.join("probes.jsonl"), three.iter().map(|l| format!("{l}\n")).collect::<String>()).unwrap();
-    let import = |d: &Path, code: i32| cli(&["import", d.to_str().unwrap(), "--db", b.to_str().unwrap()], code);
+    std::fs::write(
+        ship.join("probes.jsonl"),
+        three.iter().map(|l| format!("{l}\n")).collect::<String>(),
+    )
+    .unwrap();
+    let import = |d: &Path, code: i32| {
+        cli(
+            &["import", d.to_str().unwrap(), "--db", b.to_str().unwrap()],
+            code,
+        )
+    };
     assert!(import(&ship, 0).contains("3 stored, 0 already"));
     assert!(import(&ship, 0).contains("0 stored, 3 already"));
     // A broken file beside a good one: refused, naming it, and the good one is not stored either.
     let good = four[0].clone();
     let broken: Vec<(&str, String)> = vec![
         ("truncated", good[..good.len() / 2].to_string()),
-        ("stale", good.replace(r#""solver_version":"hemoflux-core "#, r#""solver_version":"hemoflux-core 0.0.9-"#) + "\n"),
-        ("tampered", good.replace(r#""seed":4.0"#, r#""seed":5.0"#) + "\n"),
+        (
+            "stale",
+            good.replace(
+                r#""solver_version":"hemoflux-core "#,
+                r#""solver_version":"hemoflux-core 0.0.9-"#,
+            ) + "\n",
+        ),
+        (
+            "tampered",
+            good.replace(r#""seed":4.0"#, r#""seed":5.0"#) + "\n",
+        ),
     ];
     for (name, text) in broken {
         let mixed = dir.join(format!("mixed-{name}"));
@@ -1119,16 +1175,34 @@ fn shipped_results_load_once_and_stale_or_broken_files_are_refused() {
         std::fs::write(mixed.join("b-bad.jsonl"), &text).unwrap();
         let err = import(&mixed, 2);
         assert!(err.contains("b-bad.jsonl:"), "{name}: {err}");
-        let why = match name { "truncated" => "truncated", "stale" => "stale", _ => "not the identity" };
+        let why = match name {
+            "truncated" => "truncated",
+            "stale" => "stale",
+            _ => "not the identity",
+        };
         assert!(err.contains(why), "{name}: {err}");
     }
     let held = dir.join("held.jsonl");
-    assert!(cli(&["export", "--db", b.to_str().unwrap(), "--out", held.to_str().unwrap()], 0).contains("wrote 3 results"));
+    assert!(cli(
+        &[
+            "export",
+            "--db",
+            b.to_str().unwrap(),
+            "--out",
+            held.to_str().unwrap()
+        ],
+        0
+    )
+    .contains("wrote 3 results"));
     // The imported store answers the sweep from its results.
     let (_c2, url2) = coordinator(&b, 0, &[]);
     rt().block_on(async {
         let (status, again) = post(&url2, "/v1/sweeps", &sweep).await;
-        assert_eq!((status, again["cached_jobs"].as_i64()), (201, Some(3)), "{again}");
+        assert_eq!(
+            (status, again["cached_jobs"].as_i64()),
+            (201, Some(3)),
+            "{again}"
+        );
         let v = get(&url2, &format!("/v1/sweeps/{}", again["id"])).await;
         assert_eq!(v["complete"], true, "{v}");
     });
@@ -1188,7 +1262,12 @@ fn a_coordinator_outage_counts_no_crash() {
     let port = free_port();
     let (mut c, url) = coordinator(&db, port, &["--lease-seconds", "1"]);
     rt().block_on(async {
-        let (_, created) = post(&url, "/v1/sweeps", &json!({"kind": "probe", "work": [600], "seed": [1]})).await;
+        let (_, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [600], "seed": [1]}),
+        )
+        .await;
         let id = created["id"].as_i64().unwrap();
         let _w = worker(&url, "w", &["--max-idle", "30"]);
         wait_for(&url, id, 30.0, |v| v["counts"]["leased"] == 1).await;
@@ -1211,16 +1290,25 @@ fn sigterm_lets_the_coordinator_finish_its_requests() {
     let db = dir.join("db.sqlite");
     let (mut c, url) = coordinator(&db, 0, &[]);
     rt().block_on(async {
-        let big = json!({"kind": "probe", "work": [1], "seed": {"from": 1, "to": 20000, "step": 1}});
+        let big =
+            json!({"kind": "probe", "work": [1], "seed": {"from": 1, "to": 20000, "step": 1}});
         let request = tokio::spawn({
             let url = url.clone();
             async move { post(&url, "/v1/sweeps", &big).await }
         });
         tokio::time::sleep(Duration::from_millis(300)).await;
         let pid = c.0.id().to_string();
-        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+        assert!(Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success());
         let (status, created) = request.await.unwrap();
-        assert_eq!((status, created["jobs"].as_i64()), (201, Some(20000)), "{created}");
+        assert_eq!(
+            (status, created["jobs"].as_i64()),
+            (201, Some(20000)),
+            "{created}"
+        );
         let exit = c.0.wait().unwrap();
         assert!(exit.success(), "coordinator exited with {exit}");
         let (_c2, url2) = coordinator(&db, 0, &[]);
@@ -1232,7 +1320,8 @@ fn sigterm_lets_the_coordinator_finish_its_requests() {
 /// Reads from `s` until the peer closes or `secs` pass: what arrived, and whether it closed.
 fn read_until_closed(s: &mut std::net::TcpStream, secs: f64) -> (String, bool) {
     use std::io::Read;
-    s.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+    s.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
     let deadline = Instant::now() + Duration::from_secs_f64(secs);
     let mut got = Vec::new();
     let mut buf = [0u8; 4096];
@@ -1240,7 +1329,11 @@ fn read_until_closed(s: &mut std::net::TcpStream, secs: f64) -> (String, bool) {
         match s.read(&mut buf) {
             Ok(0) => return (String::from_utf8_lossy(&got).into_owned(), true),
             Ok(n) => got.extend_from_slice(&buf[..n]),
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
             Err(_) => return (String::from_utf8_lossy(&got).into_owned(), true),
         }
     }
@@ -1255,9 +1348,21 @@ fn read_until_closed(s: &mut std::net::TcpStream, secs: f64) -> (String, bool) {
 fn slow_and_idle_clients_are_timed_out_and_connections_limited() {
     use std::io::Write;
     let dir = scratch("limits");
-    for (flag, value) in [("--header-timeout", "0"), ("--body-timeout", "1e9"), ("--max-connections", "0")] {
+    for (flag, value) in [
+        ("--header-timeout", "0"),
+        ("--body-timeout", "1e9"),
+        ("--max-connections", "0"),
+    ] {
         let o = Command::new(hemoflux_bin())
-            .args(["serve", "--db", dir.join("never.sqlite").to_str().unwrap(), "--bind", "127.0.0.1:0", flag, value])
+            .args([
+                "serve",
+                "--db",
+                dir.join("never.sqlite").to_str().unwrap(),
+                "--bind",
+                "127.0.0.1:0",
+                flag,
+                value,
+            ])
             .output()
             .unwrap();
         assert_eq!(o.status.code(), Some(2), "{flag}");
@@ -1267,7 +1372,14 @@ fn slow_and_idle_clients_are_timed_out_and_connections_limited() {
     let (_c, url) = coordinator(
         &dir.join("db.sqlite"),
         0,
-        &["--header-timeout", "1", "--body-timeout", "1", "--max-connections", "4"],
+        &[
+            "--header-timeout",
+            "1",
+            "--body-timeout",
+            "1",
+            "--max-connections",
+            "4",
+        ],
     );
     let addr = url.trim_start_matches("http://").to_string();
     let connect = || std::net::TcpStream::connect(&addr).unwrap();
@@ -1282,11 +1394,21 @@ fn slow_and_idle_clients_are_timed_out_and_connections_limited() {
     drop(slow);
     // Half-sent headers, and a connection that sends nothing: closed after about a second.
     let mut loris = connect();
-    write!(loris, "POST /v1/sweeps HTTP/1.1\r\nHost: {addr}\r\nX-Slow: ").unwrap();
+    write!(
+        loris,
+        "POST /v1/sweeps HTTP/1.1\r\nHost: {addr}\r\nX-Slow: "
+    )
+    .unwrap();
     let mut idle = connect();
     let t0 = Instant::now();
-    assert!(read_until_closed(&mut loris, 5.0).1, "half-sent headers still open");
-    assert!(read_until_closed(&mut idle, 5.0).1, "idle connection still open");
+    assert!(
+        read_until_closed(&mut loris, 5.0).1,
+        "half-sent headers still open"
+    );
+    assert!(
+        read_until_closed(&mut idle, 5.0).1,
+        "idle connection still open"
+    );
     assert!(t0.elapsed() < Duration::from_secs(4));
     drop((loris, idle));
     std::thread::sleep(Duration::from_millis(200));
@@ -1296,7 +1418,10 @@ fn slow_and_idle_clients_are_timed_out_and_connections_limited() {
     let mut fifth = connect();
     let t0 = Instant::now();
     let (answer, closed) = read_until_closed(&mut fifth, 0.9);
-    assert!(closed && answer.is_empty() && t0.elapsed() < Duration::from_millis(900), "{answer:?}");
+    assert!(
+        closed && answer.is_empty() && t0.elapsed() < Duration::from_millis(900),
+        "{answer:?}"
+    );
     drop(held);
     // Once they are gone (closed by their header timeout at the latest), requests are answered.
     std::thread::sleep(Duration::from_millis(1500));

@@ -48,7 +48,8 @@ async fn same_origin(
     next: Next,
 ) -> Result<Response, ApiError> {
     let headers = req.headers();
-    let text = |name: header::HeaderName| headers.get(name).map(|v| v.to_str().unwrap_or("\u{fffd}"));
+    let text =
+        |name: header::HeaderName| headers.get(name).map(|v| v.to_str().unwrap_or("\u{fffd}"));
     let Some(host) = text(header::HOST) else {
         return Err(ApiError::Forbidden {
             header: "Host",
@@ -58,7 +59,10 @@ async fn same_origin(
     if !hosts.is_empty() && !hosts.iter().any(|o| o.eq_ignore_ascii_case(host)) {
         return Err(ApiError::Forbidden {
             header: "Host",
-            reason: format!("{host:?} is not this coordinator's address ({})", hosts.join(", ")),
+            reason: format!(
+                "{host:?} is not this coordinator's address ({})",
+                hosts.join(", ")
+            ),
         });
     }
     if let Some(origin) = text(header::ORIGIN) {
@@ -270,7 +274,11 @@ async fn sweep_results(
             // Every text field quoted (RFC 4180), and one that a spreadsheet would read as a
             // formula (starting with = + - @, a tab or a return) prefixed with a quote mark.
             let quote = |v: &str| {
-                let guard = if v.starts_with(['=', '+', '-', '@', '\t', '\r']) { "'" } else { "" };
+                let guard = if v.starts_with(['=', '+', '-', '@', '\t', '\r']) {
+                    "'"
+                } else {
+                    ""
+                };
                 format!("\"{guard}{}\"", v.replace('"', "\"\""))
             };
             for r in rows {
@@ -676,7 +684,10 @@ pub fn check_name(field: &str, v: &str) -> Result<(), FieldError> {
         ));
     }
     if !v.starts_with(|c: char| c.is_ascii_alphanumeric()) {
-        return Err(FieldError::new(field, "must start with a letter or a digit"));
+        return Err(FieldError::new(
+            field,
+            "must start with a letter or a digit",
+        ));
     }
     Ok(())
 }

@@ -43,7 +43,10 @@ fn fail(code: u8, message: impl std::fmt::Display) -> Failure {
 /// `hemoflux export`: the store's results as JSON Lines into `out` (atomically).
 pub fn export(db: &Path, study: Option<i64>, out: &Path) -> Result<(), Failure> {
     if !db.is_file() {
-        return Err(fail(2, format!("--db: {} is not a database file", db.display())));
+        return Err(fail(
+            2,
+            format!("--db: {} is not a database file", db.display()),
+        ));
     }
     runtime()?.block_on(async {
         let store = Store::open(db)
@@ -72,7 +75,10 @@ pub fn import(dir: &Path, db: &Path) -> Result<(), Failure> {
         let store = Store::open(db)
             .await
             .map_err(|e| fail(1, format!("{}: {e:#}", db.display())))?;
-        let (stored, present) = store.import_results(&results).await.map_err(|e| fail(1, e))?;
+        let (stored, present) = store
+            .import_results(&results)
+            .await
+            .map_err(|e| fail(1, e))?;
         println!(
             "{} results read: {stored} stored, {present} already in {}",
             results.len(),
@@ -104,16 +110,24 @@ pub fn serve(
     body_timeout: f64,
     max_connections: usize,
 ) -> Result<(), Failure> {
-    for (field, v) in [("header_timeout", header_timeout), ("body_timeout", body_timeout)] {
+    for (field, v) in [
+        ("header_timeout", header_timeout),
+        ("body_timeout", body_timeout),
+    ] {
         let (lo, hi) = TIMEOUT_SECONDS;
         if !(v.is_finite() && (lo..=hi).contains(&v)) {
-            return Err(fail(2, format!("{field}: must be between {lo} and {hi} s, got {v}")));
+            return Err(fail(
+                2,
+                format!("{field}: must be between {lo} and {hi} s, got {v}"),
+            ));
         }
     }
     if !(1..=MAX_CONNECTIONS).contains(&max_connections) {
         return Err(fail(
             2,
-            format!("max_connections: must be between 1 and {MAX_CONNECTIONS}, got {max_connections}"),
+            format!(
+                "max_connections: must be between 1 and {MAX_CONNECTIONS}, got {max_connections}"
+            ),
         ));
     }
     let limits = hemoflux_server::Limits {

@@ -785,7 +785,10 @@ pub fn check_output(spec: &JobSpec, output: &Value) -> Result<(), FieldError> {
                 "z_final_near_center",
                 "z_final_near_wall",
             ] {
-                let Some(x) = out.get(key).and_then(Value::as_f64).filter(|x| x.is_finite())
+                let Some(x) = out
+                    .get(key)
+                    .and_then(Value::as_f64)
+                    .filter(|x| x.is_finite())
                 else {
                     return Err(FieldError::new(field(key), "must be a finite number"));
                 };

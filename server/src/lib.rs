@@ -76,7 +76,10 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
         };
         // Beyond the limit a connection is closed at once, before anything is read from it.
         let Ok(permit) = connections.clone().try_acquire_owned() else {
-            tracing::warn!(limit = limits.max_connections, "connection refused: at the limit");
+            tracing::warn!(
+                limit = limits.max_connections,
+                "connection refused: at the limit"
+            );
             continue;
         };
         let _ = stream.set_nodelay(true);

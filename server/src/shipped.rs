@@ -68,7 +68,11 @@ impl ShippedResult {
                 self.job_id
             ));
         }
-        let fidelity = self.spec.get("fidelity").and_then(Value::as_str).map(str::to_string);
+        let fidelity = self
+            .spec
+            .get("fidelity")
+            .and_then(Value::as_str)
+            .map(str::to_string);
         if fidelity != self.fidelity {
             return Err(format!(
                 "fidelity {:?} is not the spec's {fidelity:?}",
@@ -79,7 +83,10 @@ impl ShippedResult {
             return Err("output: not a JSON object".into());
         }
         let p = &self.provenance;
-        for (field, name) in [("provenance.worker", &p.worker), ("provenance.host", &p.host)] {
+        for (field, name) in [
+            ("provenance.worker", &p.worker),
+            ("provenance.host", &p.host),
+        ] {
             crate::api::check_name(field, name).map_err(|e| e.to_string())?;
         }
         if p.ended_ms < p.started_ms || !(p.cpu_seconds.is_finite() && p.cpu_seconds >= 0.0) {
@@ -121,7 +128,8 @@ pub fn read_dir(dir: &Path) -> Result<Vec<(PathBuf, Vec<ShippedResult>)>, Shippe
                 line: k + 1,
                 reason,
             };
-            let record: ShippedResult = serde_json::from_str(line).map_err(|e| at(e.to_string()))?;
+            let record: ShippedResult =
+                serde_json::from_str(line).map_err(|e| at(e.to_string()))?;
             record.verify().map_err(at)?;
             records.push(record);
         }

@@ -1033,7 +1033,12 @@ mod tests {
                 // The first collision fails for good; the study goes on.
                 _ if failed.is_none() => {
                     store
-                        .fail(&lease.job_id, &lease.lease_token, "overlap at step 7", false)
+                        .fail(
+                            &lease.job_id,
+                            &lease.lease_token,
+                            "overlap at step 7",
+                            false,
+                        )
                         .await
                         .unwrap();
                     failed = Some(lease.job_id.clone());
@@ -1061,7 +1066,10 @@ mod tests {
         let left_out = profile["left_out"].as_array().unwrap();
         assert_eq!(left_out.len(), 1, "{left_out:?}");
         assert_eq!(left_out[0]["job_id"].as_str(), failed.as_deref());
-        assert!(left_out[0]["error"].as_str().unwrap().contains("overlap at step 7"));
+        assert!(left_out[0]["error"]
+            .as_str()
+            .unwrap()
+            .contains("overlap at step 7"));
         assert_eq!(profile["summaries"].as_array().unwrap().len(), 2);
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -854,7 +854,8 @@ impl CollisionRun {
         let last = *trajectory.last().unwrap_or(&trajectory[0]);
         let t = cells.control().t;
         let (zc, zw) = (lift(0, t)?, lift(1, t)?);
-        let deltas = |s: &CollisionSample, zc: f64, zw: f64| [s.z_near_center - zc, zw - s.z_near_wall];
+        let deltas =
+            |s: &CollisionSample, zc: f64, zw: f64| [s.z_near_center - zc, zw - s.z_near_wall];
         // Δ along the way, for the settling to be seen (the lone lifts reach 1.25 T: no recomputing).
         for s in &mut trajectory {
             let d = deltas(s, lift(0, s.t)?, lift(1, s.t)?);
