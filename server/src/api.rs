@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use axum::body::Bytes;
-use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
+use axum::extract::{Path, Query, Request, State};
 use axum::http::{header, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -205,7 +205,6 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
         .layer(middleware::from_fn_with_state(state.limits, whole_body))
         .layer(middleware::from_fn_with_state(Arc::new(hosts), same_origin))
-        .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .with_state(state)
 }
 
@@ -661,8 +660,13 @@ pub const MESSAGE_LIMIT: usize = 4000;
 /// How far a result's times may lie from the coordinator's clock, ms: a day.
 pub const CLOCK_SLACK_MS: i64 = 86_400_000;
 
-/// A worker or host name: 1 to [`NAME_LIMIT`] characters, ASCII letters, digits and `. _ : @ + - /`,
-/// starting with a letter or digit (so that no spreadsheet reads it as a formula).
+/// Whether a worker or host name may hold `c`: an ASCII letter, a digit or one of `. _ : @ + - /`.
+pub fn is_name_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || "._:@+-/".contains(c)
+}
+
+/// A worker or host name: 1 to [`NAME_LIMIT`] characters for which [`is_name_char`] holds, starting
+/// with a letter or digit (so that no spreadsheet reads it as a formula).
 ///
 /// # Errors
 /// The field, and what is wrong.
@@ -674,10 +678,7 @@ pub fn check_name(field: &str, v: &str) -> Result<(), FieldError> {
             format!("must be 1 to {NAME_LIMIT} characters, got {n}"),
         ));
     }
-    if let Some(c) = v
-        .chars()
-        .find(|c| !(c.is_ascii_alphanumeric() || "._:@+-/".contains(*c)))
-    {
+    if let Some(c) = v.chars().find(|&c| !is_name_char(c)) {
         return Err(FieldError::new(
             field,
             format!("{c:?} is not allowed: letters, digits and . _ : @ + - / only"),
@@ -692,16 +693,19 @@ pub fn check_name(field: &str, v: &str) -> Result<(), FieldError> {
     Ok(())
 }
 
-/// A result's provenance: valid names, times ordered and within [`CLOCK_SLACK_MS`] of `now`, CPU
-/// seconds finite and non-negative.
-fn check_provenance(p: &Provenance, now: i64) -> Result<(), FieldError> {
+/// A result's provenance: valid names, times ordered (and, given the coordinator's clock `now`, within
+/// [`CLOCK_SLACK_MS`] of it), CPU seconds finite and non-negative.
+///
+/// # Errors
+/// The first field that is wrong.
+pub fn check_provenance(p: &Provenance, now: Option<i64>) -> Result<(), FieldError> {
     check_name("provenance.worker", &p.worker)?;
     check_name("provenance.host", &p.host)?;
     for (field, t) in [
         ("provenance.started_ms", p.started_ms),
         ("provenance.ended_ms", p.ended_ms),
     ] {
-        if (t - now).abs() > CLOCK_SLACK_MS {
+        if let Some(now) = now.filter(|now| (t - now).abs() > CLOCK_SLACK_MS) {
             return Err(FieldError::new(
                 field,
                 format!("{t} is more than a day from the coordinator's clock ({now})"),
@@ -723,14 +727,10 @@ fn check_provenance(p: &Provenance, now: i64) -> Result<(), FieldError> {
     Ok(())
 }
 
-fn non_empty(field: &str, v: &str) -> Result<(), ApiError> {
-    check_name(field, v).map_err(ApiError::BadRequest)
-}
-
 async fn lease(State(s): State<AppState>, body: Bytes) -> Result<Response, ApiError> {
     let req: LeaseRequest = parse(&body)?;
-    non_empty("worker", &req.worker)?;
-    non_empty("host", &req.host)?;
+    check_name("worker", &req.worker)?;
+    check_name("host", &req.host)?;
     match s.store.lease(&req.worker, &req.host, s.lease_ms).await? {
         Some(lease) => Ok(Json(lease).into_response()),
         None => Ok(StatusCode::NO_CONTENT.into_response()),
@@ -767,11 +767,11 @@ struct CompleteRequest {
 
 async fn complete(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
     let req: CompleteRequest = parse(&body)?;
-    check_provenance(&req.provenance, crate::store::now_ms()).map_err(ApiError::BadRequest)?;
+    check_provenance(&req.provenance, Some(crate::store::now_ms()))?;
     // The output must be what the job's kind promises (a job unknown here is refused below as a
     // lease that does not exist).
     if let Some(spec) = s.store.job_spec(&req.job_id).await? {
-        crate::jobs::check_output(&spec, &req.output).map_err(ApiError::BadRequest)?;
+        crate::jobs::check_output(&spec, &req.output)?;
     }
     match s
         .store

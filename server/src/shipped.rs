@@ -52,7 +52,7 @@ impl ShippedResult {
     ///
     /// # Errors
     /// What is wrong, as text.
-    pub fn verify(&self) -> Result<JobSpec, String> {
+    pub fn verify(&self) -> Result<(), String> {
         if self.solver_version != SOLVER_VERSION {
             return Err(format!(
                 "solver version {:?}, this build is {SOLVER_VERSION:?}: a stale result",
@@ -82,17 +82,8 @@ impl ShippedResult {
         if !self.output.is_object() {
             return Err("output: not a JSON object".into());
         }
-        let p = &self.provenance;
-        for (field, name) in [
-            ("provenance.worker", &p.worker),
-            ("provenance.host", &p.host),
-        ] {
-            crate::api::check_name(field, name).map_err(|e| e.to_string())?;
-        }
-        if p.ended_ms < p.started_ms || !(p.cpu_seconds.is_finite() && p.cpu_seconds >= 0.0) {
-            return Err("provenance: times out of order or CPU seconds not a number ≥ 0".into());
-        }
-        Ok(spec)
+        // A shipped result may be older than a day: the clock is not checked.
+        crate::api::check_provenance(&self.provenance, None).map_err(|e| e.to_string())
     }
 }
 

@@ -281,11 +281,13 @@ pub enum Completion {
 impl Store {
     /// Opens (creating if needed) the database at `path` and applies the migrations.
     pub async fn open(path: &Path) -> anyhow::Result<Self> {
-        let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))?
+        let file = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))?
+            .busy_timeout(Duration::from_secs(10));
+        let opts = file
+            .clone()
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
-            .busy_timeout(Duration::from_secs(10))
             .foreign_keys(true);
         let pool = SqlitePoolOptions::new()
             .max_connections(1)
@@ -300,11 +302,7 @@ impl Store {
             .context("applying migrations")?;
         let read = SqlitePoolOptions::new()
             .max_connections(READERS)
-            .connect_with(
-                SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))?
-                    .read_only(true)
-                    .busy_timeout(Duration::from_secs(10)),
-            )
+            .connect_with(file.read_only(true))
             .await
             .context("opening the database's readers")?;
         Ok(Store {

@@ -669,20 +669,17 @@ async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
     // table with no outcome at all): the study fails at once. Other failed jobs are left out of
     // their table (its interpolation between the outcomes that ran fills their point) and named in
     // the answer's `left_out`; the study waits for the rest. A cancelled job ends it at once.
-    let mut roles: Vec<(&str, i64, i64)> = Vec::new();
+    // (failed, total) per role.
+    let mut roles: std::collections::BTreeMap<&str, (i64, i64)> = Default::default();
     for s in &sweeps {
-        match roles.iter_mut().find(|(r, _, _)| *r == s.role) {
-            Some(r) => {
-                r.1 += s.counts.failed;
-                r.2 += s.total;
-            }
-            None => roles.push((&s.role, s.counts.failed, s.total)),
-        }
+        let r = roles.entry(&s.role).or_default();
+        r.0 += s.counts.failed;
+        r.1 += s.total;
     }
     let exhausted = roles
         .iter()
-        .find(|(_, failed, total)| *total > 0 && failed == total)
-        .map(|(role, _, _)| role.to_string());
+        .find(|(_, (failed, total))| *total > 0 && failed == total)
+        .map(|(role, _)| role.to_string());
     if counts.queued + counts.leased > 0 && counts.cancelled == 0 && exhausted.is_none() {
         return Ok(None);
     }

@@ -69,7 +69,7 @@ fn host_name() -> String {
         .map(|s| {
             // Only what a provenance name may hold (api::check_name), at most its length.
             s.chars()
-                .filter(|c| c.is_ascii_alphanumeric() || "._:@+-/".contains(*c))
+                .filter(|&c| crate::api::is_name_char(c))
                 .take(crate::api::NAME_LIMIT - 12)
                 .collect::<String>()
         })
