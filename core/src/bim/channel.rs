@@ -6,7 +6,8 @@
 //! u(x) = Σ_m S_per[f_m](x) + S_per,W[f_W](x),  W f_W = −Σ_m S_per[f_m] at the wall nodes,
 //!
 //! so the perturbation vanishes on the wall (the background flow of a scene vanishes there too). Each
-//! velocity is two particle-mesh Ewald sums over the membranes' vertices and the wall's nodes:
+//! velocity is two particle-mesh Ewald sums, each over only the sources and targets it needs
+//! ([`Spme::apply_between`]: no wall node–wall node pair is summed):
 //!
 //! 1. the vertex rule A_j f_j of every membrane, evaluated at every vertex and every wall node, plus
 //!    the free-space local corrections: a membrane's own near triangles at its vertices
@@ -14,7 +15,7 @@
 //!    other membranes' vertices and at the wall nodes nearer than [`super::single_layer::LOCAL_RADIUS`]
 //!    of its edges ([`super::single_layer::near_correction`], at the image nearest the membrane);
 //! 2. the wall solve by FFT ([`WallOperator::solve`]; the uniform normal traction is the null mode);
-//! 3. the wall's point forces h² f_W evaluated at the vertices, plus the accurate local integral of
+//! 3. the wall's point forces h² f_W (the sources) evaluated at the vertices (the targets), plus the accurate local integral of
 //!    the wall cells under vertices closer than [`super::coupling::LOCAL_HEIGHT`] wall spacings to
 //!    the wall ([`super::coupling::local_correction`]).
 //!
@@ -131,8 +132,10 @@ impl Channel {
         }
         points.extend_from_slice(&self.nodes);
         let par = Parallelism::Threads(crate::threads());
+        // The membranes' vertices are the sources; the wall nodes carry no force in this sum.
         let mut u = vec![[0.0; 3]; points.len()];
-        self.spme.apply(&points, &forces, par, &mut u)?;
+        self.spme
+            .apply_between(&points, &forces, 0..total, 0..points.len(), par, &mut u)?;
         // Local corrections of each membrane's single layer: at its own vertices, and at every other
         // point taken at its image nearest the membrane.
         for (m, mesh) in meshes.iter().enumerate() {
@@ -170,8 +173,16 @@ impl Channel {
         for (w, f) in wall_forces[total..].iter_mut().zip(&wall_traction) {
             *w = f.map(|c| c * area);
         }
-        let mut uw = vec![[0.0; 3]; points.len()];
-        self.spme.apply(&points, &wall_forces, par, &mut uw)?;
+        // The wall's flow is wanted at the vertices only.
+        let mut uw = vec![[0.0; 3]; total];
+        self.spme.apply_between(
+            &points,
+            &wall_forces,
+            total..points.len(),
+            0..total,
+            par,
+            &mut uw,
+        )?;
         // The wall's local correction under the vertices near it, spread over the cores.
         let wall_local = |k: usize| -> Vec3 {
             let mut v = [0.0; 3];

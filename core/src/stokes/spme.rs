@@ -561,38 +561,87 @@ impl Spme {
         velocities: &mut [Vec3],
     ) -> Result<(), StokesError> {
         assert_eq!(points.len(), forces.len(), "one force per point");
-        assert_eq!(points.len(), velocities.len(), "one velocity per point");
-        for (what, set) in [("point", points), ("force", forces)] {
-            if let Some(index) = set.iter().position(|x| x.iter().any(|c| !c.is_finite())) {
-                return Err(StokesError::NonFinite { what, index });
-            }
+        let all = 0..points.len();
+        self.apply_between(points, forces, all.clone(), all, par, velocities)
+    }
+
+    /// [`Spme::apply`] with the forces of the points outside `sources` taken as zero, evaluated at
+    /// the points of `targets` only (`velocities[m]` at `points[targets.start + m]`): the same
+    /// sums, bitwise, without the pairs, spreading and interpolation whose result would be zero
+    /// or unused.
+    ///
+    /// # Errors
+    /// A non-finite point or force (of a source), or a target that coincides modulo the box with a
+    /// source other than itself.
+    ///
+    /// # Panics
+    /// If `forces` and `points` differ in length, a range leaves the points, or `velocities` is not
+    /// one per target.
+    #[track_caller]
+    pub fn apply_between(
+        &self,
+        points: &[Vec3],
+        forces: &[Vec3],
+        sources: std::ops::Range<usize>,
+        targets: std::ops::Range<usize>,
+        par: Parallelism,
+        velocities: &mut [Vec3],
+    ) -> Result<(), StokesError> {
+        assert_eq!(points.len(), forces.len(), "one force per point");
+        assert!(
+            sources.end <= points.len() && targets.end <= points.len(),
+            "ranges within the points"
+        );
+        assert_eq!(targets.len(), velocities.len(), "one velocity per target");
+        if let Some(index) = points.iter().position(|x| x.iter().any(|c| !c.is_finite())) {
+            return Err(StokesError::NonFinite {
+                what: "point",
+                index,
+            });
+        }
+        if let Some(index) = forces[sources.clone()]
+            .iter()
+            .position(|x| x.iter().any(|c| !c.is_finite()))
+        {
+            return Err(StokesError::NonFinite {
+                what: "force",
+                index: sources.start + index,
+            });
         }
         let l = self.bx.lengths();
         let wrapped: Vec<Vec3> = points
             .iter()
             .map(|x| std::array::from_fn(|a| wrap(x[a], l[a])))
             .collect();
-        self.real_space(&wrapped, forces, par, velocities)?;
-        let fourier = self.fourier_space(&wrapped, forces, par);
+        self.real_space(&wrapped, forces, &sources, &targets, par, velocities)?;
+        let fourier = self.fourier_space(&wrapped, forces, &sources, &targets, par);
         let self_coefficient = hasimoto_self_coefficient(self.params.xi);
         let inv_8pi = 1.0 / (8.0 * PI);
-        for ((v, uf), f) in velocities.iter_mut().zip(&fourier).zip(forces) {
+        for (m, (v, uf)) in velocities.iter_mut().zip(&fourier).enumerate() {
+            let i = targets.start + m;
+            let own = if sources.contains(&i) {
+                forces[i]
+            } else {
+                [0.0; 3]
+            };
             for a in 0..3 {
-                v[a] = (v[a] + uf[a] + self_coefficient * f[a]) * inv_8pi;
+                v[a] = (v[a] + uf[a] + self_coefficient * own[a]) * inv_8pi;
             }
         }
         Ok(())
     }
 
-    /// The real-space sum Σ S_R·f over pairs within r_c (times 8π), into `out`.
+    /// The real-space sum Σ S_R·f over the pairs (target, source) within r_c (times 8π), into
+    /// `out` (one per target).
     fn real_space(
         &self,
         x: &[Vec3],
         f: &[Vec3],
+        sources: &std::ops::Range<usize>,
+        targets: &std::ops::Range<usize>,
         par: Parallelism,
         out: &mut [Vec3],
     ) -> Result<(), StokesError> {
-        let n = x.len();
         let n_cells = self.neighbours.len();
         let cell_of = |p: &Vec3| {
             let mut c = 0usize;
@@ -602,8 +651,8 @@ impl Spme {
             }
             c
         };
-        // Counting sort of the points by cell.
-        let cell: Vec<usize> = x.iter().map(cell_of).collect();
+        // Counting sort of the sources by cell, in index order within a cell.
+        let cell: Vec<usize> = x[sources.clone()].iter().map(cell_of).collect();
         let mut start = vec![0usize; n_cells + 1];
         for &c in &cell {
             start[c + 1] += 1;
@@ -612,14 +661,17 @@ impl Spme {
             start[c + 1] += start[c];
         }
         let mut fill = start.clone();
-        let mut order = vec![0usize; n];
+        let mut order = vec![0usize; cell.len()];
         for (i, &c) in cell.iter().enumerate() {
-            order[fill[c]] = i;
+            order[fill[c]] = sources.start + i;
             fill[c] += 1;
         }
         let xs: Vec<Vec3> = order.iter().map(|&i| x[i]).collect();
         let fs: Vec<Vec3> = order.iter().map(|&i| f[i]).collect();
-        let sorted_cell: Vec<usize> = order.iter().map(|&i| cell[i]).collect();
+        // Targets by cell too, so that a thread's targets share their neighbour cells.
+        let target_cell: Vec<usize> = x[targets.clone()].iter().map(cell_of).collect();
+        let mut target_order: Vec<usize> = (0..targets.len()).collect();
+        target_order.sort_by_key(|&t| target_cell[t]);
 
         let xi = self.params.xi;
         let rc2 = self.params.r_cut * self.params.r_cut;
@@ -631,13 +683,14 @@ impl Spme {
         let tiny2 = (1e-12 * lmin).powi(2);
         let inv_h = 1.0 / self.table_h;
         let table = &self.table;
-        let mut u_sorted = vec![[0.0; 3]; n];
+        let mut u_sorted = vec![[0.0; 3]; targets.len()];
         par_chunks(par, &mut u_sorted, 1, |first, chunk| {
             for (dt, ut) in chunk.iter_mut().enumerate() {
-                let t = first + dt;
-                let xt = xs[t];
+                let t = target_order[first + dt];
+                let own = targets.start + t;
+                let xt = x[own];
                 let mut acc = [0.0; 3];
-                for nb in &self.neighbours[sorted_cell[t]] {
+                for nb in &self.neighbours[target_cell[t]] {
                     let base = [
                         xt[0] - nb.shift[0],
                         xt[1] - nb.shift[1],
@@ -650,10 +703,10 @@ impl Spme {
                             continue;
                         }
                         if r2 <= tiny2 {
-                            if s == t {
+                            if order[s] == own {
                                 continue;
                             }
-                            let (a, b) = (order[t].max(order[s]), order[t].min(order[s]));
+                            let (a, b) = (own.max(order[s]), own.min(order[s]));
                             return Err(StokesError::Coincident {
                                 target_index: a,
                                 source_index: b,
@@ -681,14 +734,22 @@ impl Spme {
             }
             Ok(())
         })?;
-        for (s, &i) in order.iter().enumerate() {
-            out[i] = u_sorted[s];
+        for (s, &t) in target_order.iter().enumerate() {
+            out[t] = u_sorted[s];
         }
         Ok(())
     }
 
-    /// The Fourier part (1/V) Σ_{k≠0} Ŝ_F·f̂ e^{ik·x} (times 8π) at every point, by SPME.
-    fn fourier_space(&self, x: &[Vec3], f: &[Vec3], par: Parallelism) -> Vec<Vec3> {
+    /// The Fourier part (1/V) Σ_{k≠0} Ŝ_F·f̂ e^{ik·x} (times 8π) of the sources' forces at every
+    /// target, by SPME.
+    fn fourier_space(
+        &self,
+        x: &[Vec3],
+        f: &[Vec3],
+        sources: &std::ops::Range<usize>,
+        targets: &std::ops::Range<usize>,
+        par: Parallelism,
+    ) -> Vec<Vec3> {
         let k = self.params.grid;
         let p = self.params.order;
         let m = self.params.grid_points();
@@ -725,7 +786,8 @@ impl Spme {
         let plane = k[1] * k[2];
         par_chunks2(par, &mut g1, &mut g2, plane, plane, |x0, c1, c2| {
             let x1 = x0 + c1.len() / plane;
-            for (j, fst) in first.iter().enumerate() {
+            for j in sources.clone() {
+                let fst = &first[j];
                 let w = &weights[j * 3 * p..(j + 1) * 3 * p];
                 let fj = f[j];
                 for a in 0..p {
@@ -815,10 +877,10 @@ impl Spme {
         }
 
         // Interpolate with the same stencils: u = Σ_g W(x − g) φ(g).
-        let mut u = vec![[0.0; 3]; n];
+        let mut u = vec![[0.0; 3]; targets.len()];
         par_chunks(par, &mut u, 1, |i0, chunk| {
             for (j, uj) in chunk.iter_mut().enumerate() {
-                let i = i0 + j;
+                let i = targets.start + i0 + j;
                 let fst = first[i];
                 let w = &weights[i * 3 * p..(i + 1) * 3 * p];
                 let mut acc = [0.0; 3];
