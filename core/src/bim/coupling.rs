@@ -17,7 +17,7 @@
 
 #![allow(clippy::needless_range_loop)] // 3-vectors and 3 × 3 blocks, indexed together
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::f64::consts::PI;
 use std::sync::Arc;
 
@@ -31,14 +31,6 @@ use crate::stokes::{DirectEwald, Parallelism, StokesError};
 
 /// Body points closer to the wall than this many wall spacings get the accurate local wall integral.
 pub const LOCAL_HEIGHT: f64 = 3.0;
-
-/// 4-point Gauss–Legendre on [0, 1]: (node, weight).
-const GL4: [(f64, f64); 4] = [
-    (0.069_431_844_202_973_71, 0.173_927_422_568_726_93),
-    (0.330_009_478_207_571_87, 0.326_072_577_431_273_07),
-    (0.669_990_521_792_428_1, 0.326_072_577_431_273_07),
-    (0.930_568_155_797_026_3, 0.173_927_422_568_726_93),
-];
 
 /// What the laterally uniform in-plane flow (the k_x = k_y = 0 modes) of the periodic kernels is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -395,8 +387,8 @@ fn nodes_within(wall: &WallOperator, x: Vec3, r: f64) -> Vec<usize> {
 
 /// The local correction of the wall's single layer at a point `x` closer than [`LOCAL_HEIGHT`]
 /// spacings to the wall: for the cells around its foot, ∫ S(x − y)·f̃(y) dA over the bilinear
-/// interpolant f̃ of the nodal tractions (Gauss rules on subcells no larger than half the distance)
-/// minus the trapezoidal rule that the point sum applies to the same cells, both free-space, 1/8π
+/// interpolant f̃ of the nodal tractions (in closed form, [`bilinear_cell_integrals`]) minus the
+/// trapezoidal rule that the point sum applies to the same cells, both free-space, 1/8π
 /// included. Returns one 3 × 3 block per wall node, in increasing node order.
 pub fn local_correction(wall: &WallOperator, x: Vec3) -> Vec<(usize, [[f64; 3]; 3])> {
     let [lx, ly, lz] = wall.periodic_box().lengths();
@@ -416,58 +408,267 @@ pub fn local_correction(wall: &WallOperator, x: Vec3) -> Vec<(usize, [[f64; 3]; 
     let i0 = (px / h).floor() as i64;
     let j0 = (py / h).floor() as i64;
     let p = (LOCAL_HEIGHT * h.max(delta) / h).ceil() as i64 + 1;
-    // Ordered by node, so that sums over the blocks are the same in every process.
-    let mut acc: BTreeMap<usize, [[f64; 3]; 3]> = BTreeMap::new();
+    // The window's nodes, local (li, lj) from the corner (i0 − p, j0 − p): the cells' exact
+    // integrals summed per node, and how many of the window's cells hold each node (the point rule
+    // gives each of its cells h²/4 of the node's value).
+    let m = (2 * p + 2) as usize;
+    let mut exact_sum = vec![[[0.0; 3]; 3]; m * m];
+    let mut cells_of = vec![0u8; m * m];
+    for li in 0..m - 1 {
+        for lj in 0..m - 1 {
+            let x0 = (i0 - p + li as i64) as f64 * h;
+            let y0 = (j0 - p + lj as i64) as f64 * h;
+            let exact = bilinear_cell_integrals(x0 - px, y0 - py, h, dz);
+            for (c, (a, b)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
+                let k = (li + a) * m + lj + b;
+                cells_of[k] += 1;
+                for aa in 0..3 {
+                    for bb in 0..3 {
+                        exact_sum[k][aa][bb] += exact[c][aa][bb];
+                    }
+                }
+            }
+        }
+    }
     let scale = 1.0 / (8.0 * PI);
-    for ci in i0 - p..=i0 + p {
-        for cj in j0 - p..=j0 + p {
-            let x0 = ci as f64 * h;
-            let y0 = cj as f64 * h;
-            let corner_nodes: [usize; 4] = [(0, 0), (1, 0), (0, 1), (1, 1)].map(|(a, b)| {
-                let i = (ci + a).rem_euclid(nx as i64) as usize;
-                let j = (cj + b).rem_euclid(ny as i64) as usize;
-                i * ny + j
-            });
-            // Distance from x to the cell.
-            let ddx = (x0 - px).max(px - x0 - h).max(0.0);
-            let ddy = (y0 - py).max(py - y0 - h).max(0.0);
-            let dist = (ddx * ddx + ddy * ddy + delta * delta).sqrt();
-            let sub_n = ((2.0 * h / dist.max(1e-3 * h)).ceil() as usize).clamp(1, 64);
-            let hs = h / sub_n as f64;
-            let mut exact = [[[0.0; 3]; 3]; 4];
-            for si in 0..sub_n {
-                for sj in 0..sub_n {
-                    for &(u, wu) in &GL4 {
-                        for &(v, wv) in &GL4 {
-                            let s = (si as f64 + u) / sub_n as f64;
-                            let t = (sj as f64 + v) / sub_n as f64;
-                            let r = [px - (x0 + s * h), py - (y0 + t * h), dz];
-                            let g = stokeslet(r);
-                            let w = wu * wv * hs * hs;
-                            let shape =
-                                [(1.0 - s) * (1.0 - t), s * (1.0 - t), (1.0 - s) * t, s * t];
-                            for c in 0..4 {
-                                for a in 0..3 {
-                                    for b in 0..3 {
-                                        exact[c][a][b] += w * shape[c] * g[a][b];
-                                    }
+    let mut blocks: Vec<(usize, [[f64; 3]; 3])> = Vec::with_capacity(m * m);
+    for li in 0..m {
+        for lj in 0..m {
+            let k = li * m + lj;
+            let (ci, cj) = (i0 - p + li as i64, j0 - p + lj as i64);
+            let g = stokeslet([px - ci as f64 * h, py - cj as f64 * h, dz]);
+            let point = 0.25 * h * h * f64::from(cells_of[k]);
+            let mut block = [[0.0; 3]; 3];
+            for aa in 0..3 {
+                for bb in 0..3 {
+                    block[aa][bb] = scale * (exact_sum[k][aa][bb] - point * g[aa][bb]);
+                }
+            }
+            let node = ci.rem_euclid(nx as i64) as usize * ny + cj.rem_euclid(ny as i64) as usize;
+            blocks.push((node, block));
+        }
+    }
+    // Ordered by node, so that sums over the blocks are the same in every process; a window wider
+    // than the wall holds a node twice, merged in window order.
+    blocks.sort_by_key(|&(node, _)| node);
+    blocks.dedup_by(|later, kept| {
+        if later.0 != kept.0 {
+            return false;
+        }
+        for aa in 0..3 {
+            for bb in 0..3 {
+                kept.1[aa][bb] += later.1[aa][bb];
+            }
+        }
+        true
+    });
+    blocks
+}
+
+/// ln(s + ρ) for ρ = √(s² + q²), without the cancellation of s + ρ at s < 0: there it is
+/// ln(q²/(ρ − s)).
+fn log_sum(s: f64, rho: f64, q2: f64) -> f64 {
+    if s >= 0.0 {
+        (s + rho).ln()
+    } else {
+        (q2 / (rho - s)).ln()
+    }
+}
+
+/// ∫ N_c(y) S(x − y) dA_y over the square wall cell [x₀, x₀ + h] × [y₀, y₀ + h] at height `dz` below
+/// the target (`dz` = x_z − y_z, either sign), in closed form, for the cell's four bilinear shape
+/// functions N_c (corners (0, 0), (1, 0), (0, 1), (1, 1)), S = I/ρ + r r/ρ³ without the 1/8π;
+/// `u0`, `v0` are the cell's lower corner minus the target's lateral position.
+///
+/// With (u, v) = y − x laterally and ρ² = u² + v² + δ², every entry is a sum of
+/// J(i, j, k) = ∫∫ uⁱ vʲ ρ⁻ᵏ du dv (i, j ≤ 3, k = 1, 3), each the corner sum of an antiderivative
+/// F with ∂²F/∂u∂v = uⁱvʲρ⁻ᵏ built from A = asinh(u/√(v² + δ²)), B = asinh(v/√(u² + δ²)),
+/// T = atan(uv/(δρ)) and ρ (terms of one variable alone cancel in the corner sum and are left out).
+pub fn bilinear_cell_integrals(u0: f64, v0: f64, h: f64, dz: f64) -> [[[f64; 3]; 3]; 4] {
+    // A target on the wall's plane is a wall penetration, which the scenes stop before; the floor
+    // keeps the closed forms finite (their limit δ → 0 exists).
+    let d = dz.abs().max(1e-12 * h);
+    let d2 = d * d;
+    // J[k][i][j] for the needed (i, j), k = 0 for ρ⁻¹, 1 for ρ⁻³ (δ² J(0, 0, 3) is held as jzz0).
+    let mut j1 = [[0.0; 2]; 2];
+    let mut j3 = [[0.0; 4]; 4];
+    let mut jzz0 = 0.0;
+    for (corner_u, su) in [(u0 + h, 1.0), (u0, -1.0)] {
+        for (corner_v, sv) in [(v0 + h, 1.0), (v0, -1.0)] {
+            let (u, v) = (corner_u, corner_v);
+            let sign = su * sv;
+            let (u2, v2) = (u * u, v * v);
+            let rho = (u2 + v2 + d2).sqrt();
+            let a = log_sum(u, rho, v2 + d2);
+            let b = log_sum(v, rho, u2 + d2);
+            let t = (u * v / (d * rho)).atan();
+            let rho3 = rho * rho * rho;
+            j1[0][0] += sign * (u * b + v * a - d * t);
+            j1[1][0] += sign * 0.5 * ((u2 + d2) * b + v * rho);
+            j1[0][1] += sign * 0.5 * ((v2 + d2) * a + u * rho);
+            j1[1][1] += sign * rho3 / 3.0;
+            jzz0 += sign * d * t;
+            j3[1][0] += sign * -b;
+            j3[0][1] += sign * -a;
+            j3[1][1] += sign * -rho;
+            j3[2][0] += sign * (v * a - d * t);
+            j3[0][2] += sign * (u * b - d * t);
+            j3[3][0] += sign * (d2 * b + v * rho);
+            j3[0][3] += sign * (d2 * a + u * rho);
+            j3[2][1] += sign * (0.5 * (v2 + d2) * a - 0.5 * u * rho);
+            j3[1][2] += sign * (0.5 * (u2 + d2) * b - 0.5 * v * rho);
+            j3[3][1] += sign * ((v2 + d2) * rho - rho3 / 3.0);
+            j3[1][3] += sign * ((u2 + d2) * rho - rho3 / 3.0);
+            j3[2][2] += sign * ((v2 * v * a + u2 * u * b - u * v * rho + d2 * d * t) / 3.0);
+        }
+    }
+    // The four shape functions as c₀ + c_u u + c_v v + c_uv uv, over h².
+    let (u1, v1) = (u0 + h, v0 + h);
+    let shapes = [
+        [u1 * v1, -v1, -u1, 1.0],
+        [-u0 * v1, v1, u0, -1.0],
+        [-u1 * v0, v0, u1, -1.0],
+        [u0 * v0, -v0, -u0, 1.0],
+    ];
+    let inv_h2 = 1.0 / (h * h);
+    // Moments over the monomials (1, u, v, uv) of each kernel entry: ρ⁻¹, u²ρ⁻³, v²ρ⁻³, δ²ρ⁻³,
+    // uvρ⁻³, uρ⁻³, vρ⁻³.
+    let m = |i: usize, j: usize| [j3[i][j], j3[i + 1][j], j3[i][j + 1], j3[i + 1][j + 1]];
+    let inv = [j1[0][0], j1[1][0], j1[0][1], j1[1][1]];
+    let xx = m(2, 0);
+    let yy = m(0, 2);
+    let zz = [jzz0, d2 * j3[1][0], d2 * j3[0][1], d2 * j3[1][1]];
+    let xy = m(1, 1);
+    let xz = m(1, 0);
+    let yz = m(0, 1);
+    let mut out = [[[0.0; 3]; 3]; 4];
+    for (c, shape) in shapes.iter().enumerate() {
+        let w = |moment: &[f64; 4]| {
+            inv_h2
+                * (shape[0] * moment[0]
+                    + shape[1] * moment[1]
+                    + shape[2] * moment[2]
+                    + shape[3] * moment[3])
+        };
+        let scalar = w(&inv);
+        // r = x − y = (−u, −v, dz): r_x r_y = uv, r_x r_z = −u dz, r_y r_z = −v dz.
+        let e = &mut out[c];
+        e[0][0] = scalar + w(&xx);
+        e[1][1] = scalar + w(&yy);
+        e[2][2] = scalar + w(&zz);
+        e[0][1] = w(&xy);
+        e[0][2] = -dz * w(&xz);
+        e[1][2] = -dz * w(&yz);
+        e[1][0] = e[0][1];
+        e[2][0] = e[0][2];
+        e[2][1] = e[1][2];
+    }
+    out
+}
+
+#[cfg(test)]
+mod cell_integral_tests {
+    use super::*;
+
+/// 4-point Gauss–Legendre on [0, 1]: (node, weight).
+const GL4: [(f64, f64); 4] = [
+    (0.069_431_844_202_973_71, 0.173_927_422_568_726_93),
+    (0.330_009_478_207_571_87, 0.326_072_577_431_273_07),
+    (0.669_990_521_792_428_1, 0.326_072_577_431_273_07),
+    (0.930_568_155_797_026_3, 0.173_927_422_568_726_93),
+];
+
+    /// The same integrals by Gauss–Legendre 4 × 4 on n × n subcells.
+    fn by_quadrature(u0: f64, v0: f64, h: f64, dz: f64, n: usize) -> [[[f64; 3]; 3]; 4] {
+        let mut out = [[[0.0; 3]; 3]; 4];
+        let hs = h / n as f64;
+        for si in 0..n {
+            for sj in 0..n {
+                for &(a, wa) in &GL4 {
+                    for &(b, wb) in &GL4 {
+                        let s = (si as f64 + a) / n as f64;
+                        let t = (sj as f64 + b) / n as f64;
+                        let g = stokeslet([-(u0 + s * h), -(v0 + t * h), dz]);
+                        let w = wa * wb * hs * hs;
+                        let shape = [(1.0 - s) * (1.0 - t), s * (1.0 - t), (1.0 - s) * t, s * t];
+                        for c in 0..4 {
+                            for i in 0..3 {
+                                for j in 0..3 {
+                                    out[c][i][j] += w * shape[c] * g[i][j];
                                 }
                             }
                         }
                     }
                 }
             }
-            for (c, &(a, b)) in [(0, 0), (1, 0), (0, 1), (1, 1)].iter().enumerate() {
-                let r = [px - (x0 + a as f64 * h), py - (y0 + b as f64 * h), dz];
-                let g = stokeslet(r);
-                let e = acc.entry(corner_nodes[c]).or_insert([[0.0; 3]; 3]);
-                for aa in 0..3 {
-                    for bb in 0..3 {
-                        e[aa][bb] += scale * (exact[c][aa][bb] - 0.25 * h * h * g[aa][bb]);
-                    }
+        }
+        out
+    }
+
+    fn largest_difference(a: &[[[f64; 3]; 3]; 4], b: &[[[f64; 3]; 3]; 4]) -> (f64, f64) {
+        let mut diff: f64 = 0.0;
+        let mut size: f64 = 0.0;
+        for c in 0..4 {
+            for i in 0..3 {
+                for j in 0..3 {
+                    diff = diff.max((a[c][i][j] - b[c][i][j]).abs());
+                    size = size.max(a[c][i][j].abs());
                 }
             }
         }
+        (diff, size)
     }
-    acc.into_iter().collect()
+
+    #[test]
+    fn closed_form_cell_integrals_match_refined_quadrature() {
+        let h = 0.5;
+        // Feet inside the cell, on its edge, at a corner and outside; heights from 0.02 h to 3 h,
+        // the wall below and above.
+        let cases = [
+            (-0.2, -0.3, 0.5),
+            (-0.25, 0.0, 0.1),
+            (0.0, 0.0, 0.25),
+            (0.3, -0.1, 0.05),
+            (-1.2, 0.7, 0.01),
+            (-0.4, -0.1, -0.3),
+            (1.0, 1.5, 1.5),
+            (-0.49, -0.01, 0.02),
+        ];
+        for (u0, v0, dz) in cases {
+            let exact = bilinear_cell_integrals(u0, v0, h, dz);
+            // Subcells of at most a tenth of the height resolve the kernel to round-off.
+            let n = ((10.0 * h / f64::abs(dz)).ceil() as usize).clamp(8, 400);
+            let (diff, size) = largest_difference(&exact, &by_quadrature(u0, v0, h, dz, n));
+            assert!(
+                diff <= 1e-10 * size,
+                "cell at ({u0}, {v0}), dz {dz}: closed form against {n}² subcells differs by {diff:.2e} of {size:.2e}"
+            );
+        }
+    }
+
+    #[test]
+    fn closed_form_cell_integrals_are_finite_on_the_plane_and_symmetric() {
+        let h = 0.5;
+        for dz in [1e-9, 1e-6, 1e-3] {
+            let e = bilinear_cell_integrals(-0.25, -0.25, h, dz);
+            for c in 0..4 {
+                for i in 0..3 {
+                    for j in 0..3 {
+                        assert!(e[c][i][j].is_finite());
+                        assert_eq!(e[c][i][j], e[c][j][i]);
+                    }
+                }
+            }
+            // The foot at the cell's center: the four corners carry the same xx + yy by symmetry.
+            let trace = |c: usize| e[c][0][0] + e[c][1][1];
+            for c in 1..4 {
+                assert!((trace(c) / trace(0) - 1.0).abs() < 1e-12);
+            }
+        }
+        // Toward the plane the integral tends to the in-plane single layer of the cell (finite).
+        let near = bilinear_cell_integrals(-0.25, -0.25, h, 1e-7);
+        let nearer = bilinear_cell_integrals(-0.25, -0.25, h, 1e-9);
+        let (diff, size) = largest_difference(&near, &nearer);
+        assert!(diff < 1e-5 * size, "{diff:.2e} of {size:.2e}");
+    }
 }
