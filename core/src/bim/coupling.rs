@@ -132,49 +132,46 @@ impl WallCoupling {
         let chunk = na.div_ceil(threads).max(1);
         {
             let (active, nodes, normals, boxes) = (&active, &nodes, &normals, &boxes);
-            std::thread::scope(|scope| {
-                for (c, rows) in dl.row_blocks_mut(3 * chunk).enumerate() {
-                    scope.spawn(move || {
-                        for (di, row) in rows.chunks_mut(9 * n).enumerate() {
-                            let y = nodes[active[c * chunk + di]];
-                            for (b, body) in bodies.iter().enumerate() {
-                                let shifts = near_shifts((y, y), boxes[b], l);
-                                for shift in &shifts {
-                                    let s = [0, 1, 2].map(|d| shift[d] as f64 * l[d]);
-                                    // Subtract the density at the nearest vertex: exact, since
-                                    // ∫ T·n dS = 0 outside a closed surface.
-                                    let k = nearest_point(
-                                        &points[offsets[b]..offsets[b + 1]],
-                                        sub(y, s),
-                                    );
-                                    near_row(
-                                        &body.mesh,
-                                        &normals[b],
-                                        s,
-                                        offsets[b],
-                                        y,
-                                        offsets[b] + k,
-                                        None,
-                                        n,
-                                        row,
-                                    );
-                                }
-                                remainder_row(
-                                    ewald,
-                                    points,
-                                    vector_areas,
-                                    offsets[b]..offsets[b + 1],
-                                    &shifts,
-                                    l,
+            crate::par::map(
+                dl.row_blocks_mut(3 * chunk).collect(),
+                |c, rows: &mut [f64]| {
+                    for (di, row) in rows.chunks_mut(9 * n).enumerate() {
+                        let y = nodes[active[c * chunk + di]];
+                        for (b, body) in bodies.iter().enumerate() {
+                            let shifts = near_shifts((y, y), boxes[b], l);
+                            for shift in &shifts {
+                                let s = [0, 1, 2].map(|d| shift[d] as f64 * l[d]);
+                                // Subtract the density at the nearest vertex: exact, since
+                                // ∫ T·n dS = 0 outside a closed surface.
+                                let k =
+                                    nearest_point(&points[offsets[b]..offsets[b + 1]], sub(y, s));
+                                near_row(
+                                    &body.mesh,
+                                    &normals[b],
+                                    s,
+                                    offsets[b],
                                     y,
+                                    offsets[b] + k,
+                                    None,
                                     n,
                                     row,
                                 );
                             }
+                            remainder_row(
+                                ewald,
+                                points,
+                                vector_areas,
+                                offsets[b]..offsets[b + 1],
+                                &shifts,
+                                l,
+                                y,
+                                n,
+                                row,
+                            );
                         }
-                    });
-                }
-            });
+                    }
+                },
+            );
         }
         let column: HashMap<usize, usize> =
             active.iter().enumerate().map(|(a, &j)| (j, a)).collect();
@@ -183,36 +180,35 @@ impl WallCoupling {
         let chunk = n.div_ceil(threads).max(1);
         {
             let (active, nodes, column, wall) = (&active, &nodes, &column, &wall);
-            std::thread::scope(|scope| {
-                for (c, rows) in sl.row_blocks_mut(3 * chunk).enumerate() {
-                    scope.spawn(move || {
-                        for (di, row) in rows.chunks_mut(9 * na).enumerate() {
-                            let x = points[c * chunk + di];
-                            let at = |r: usize, col: usize| r * 3 * na + col;
-                            for (a, &j) in active.iter().enumerate() {
-                                for r in ewald.real_space_separations(sub(x, nodes[j])) {
-                                    let block = hasimoto_real_block(r, xi);
-                                    for cc in 0..3 {
-                                        for rr in 0..3 {
-                                            row[at(rr, 3 * a + cc)] +=
-                                                area * block[rr][cc] / (8.0 * PI);
-                                        }
-                                    }
-                                }
-                            }
-                            for (j, block) in local_correction(wall, x) {
-                                // Nodes near a body point are within the cutoff, so active.
-                                let Some(&a) = column.get(&j) else { continue };
-                                for rr in 0..3 {
-                                    for cc in 0..3 {
-                                        row[at(rr, 3 * a + cc)] += block[rr][cc];
+            crate::par::map(
+                sl.row_blocks_mut(3 * chunk).collect(),
+                |c, rows: &mut [f64]| {
+                    for (di, row) in rows.chunks_mut(9 * na).enumerate() {
+                        let x = points[c * chunk + di];
+                        let at = |r: usize, col: usize| r * 3 * na + col;
+                        for (a, &j) in active.iter().enumerate() {
+                            for r in ewald.real_space_separations(sub(x, nodes[j])) {
+                                let block = hasimoto_real_block(r, xi);
+                                for cc in 0..3 {
+                                    for rr in 0..3 {
+                                        row[at(rr, 3 * a + cc)] +=
+                                            area * block[rr][cc] / (8.0 * PI);
                                     }
                                 }
                             }
                         }
-                    });
-                }
-            });
+                        for (j, block) in local_correction(wall, x) {
+                            // Nodes near a body point are within the cutoff, so active.
+                            let Some(&a) = column.get(&j) else { continue };
+                            for rr in 0..3 {
+                                for cc in 0..3 {
+                                    row[at(rr, 3 * a + cc)] += block[rr][cc];
+                                }
+                            }
+                        }
+                    }
+                },
+            );
         }
         WallCoupling {
             wall,
@@ -412,13 +408,20 @@ pub fn local_correction(wall: &WallOperator, x: Vec3) -> Vec<(usize, [[f64; 3]; 
     // integrals summed per node, and how many of the window's cells hold each node (the point rule
     // gives each of its cells h²/4 of the node's value).
     let m = (2 * p + 2) as usize;
+    // The antiderivatives at every node of the window, each shared by up to four cells.
+    let d = height_floor(dz, h);
+    let offset = |l: usize, i0: i64, q: f64| (i0 - p + l as i64) as f64 * h - q;
+    let at_nodes: Vec<[f64; 17]> = (0..m * m)
+        .map(|k| antiderivatives(offset(k / m, i0, px), offset(k % m, j0, py), d))
+        .collect();
     let mut exact_sum = vec![[[0.0; 3]; 3]; m * m];
     let mut cells_of = vec![0u8; m * m];
     for li in 0..m - 1 {
         for lj in 0..m - 1 {
-            let x0 = (i0 - p + li as i64) as f64 * h;
-            let y0 = (j0 - p + lj as i64) as f64 * h;
-            let exact = bilinear_cell_integrals(x0 - px, y0 - py, h, dz);
+            let corners =
+                [(1, 1), (1, 0), (0, 1), (0, 0)].map(|(a, b)| at_nodes[(li + a) * m + lj + b]);
+            let (u0, v0) = (offset(li, i0, px), offset(lj, j0, py));
+            let exact = cell_from_antiderivatives(&corners, u0, v0, h, dz);
             for (c, (a, b)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
                 let k = (li + a) * m + lj + b;
                 cells_of[k] += 1;
@@ -485,43 +488,79 @@ fn log_sum(s: f64, rho: f64, q2: f64) -> f64 {
 /// F with ∂²F/∂u∂v = uⁱvʲρ⁻ᵏ built from A = asinh(u/√(v² + δ²)), B = asinh(v/√(u² + δ²)),
 /// T = atan(uv/(δρ)) and ρ (terms of one variable alone cancel in the corner sum and are left out).
 pub fn bilinear_cell_integrals(u0: f64, v0: f64, h: f64, dz: f64) -> [[[f64; 3]; 3]; 4] {
-    // A target on the wall's plane is a wall penetration, which the scenes stop before; the floor
-    // keeps the closed forms finite (their limit δ → 0 exists).
-    let d = dz.abs().max(1e-12 * h);
+    let d = height_floor(dz, h);
+    let corners = [(u0 + h, v0 + h), (u0 + h, v0), (u0, v0 + h), (u0, v0)]
+        .map(|(u, v)| antiderivatives(u, v, d));
+    cell_from_antiderivatives(&corners, u0, v0, h, dz)
+}
+
+/// |dz|, floored: a target on the wall's plane is a wall penetration, which the scenes stop
+/// before; the floor keeps the closed forms finite (their limit δ → 0 exists).
+fn height_floor(dz: f64, h: f64) -> f64 {
+    dz.abs().max(1e-12 * h)
+}
+
+/// The antiderivatives F of [`bilinear_cell_integrals`] at one corner (u, v), height δ = `d`: J(0, 0,
+/// 1), J(1, 0, 1), J(0, 1, 1), J(1, 1, 1), δ² J(0, 0, 3), then J(i, j, 3) for (i, j) = (1, 0), (0,
+/// 1), (1, 1), (2, 0), (0, 2), (3, 0), (0, 3), (2, 1), (1, 2), (3, 1), (1, 3), (2, 2).
+fn antiderivatives(u: f64, v: f64, d: f64) -> [f64; 17] {
     let d2 = d * d;
+    let (u2, v2) = (u * u, v * v);
+    let rho = (u2 + v2 + d2).sqrt();
+    let a = log_sum(u, rho, v2 + d2);
+    let b = log_sum(v, rho, u2 + d2);
+    let t = (u * v / (d * rho)).atan();
+    let rho3 = rho * rho * rho;
+    [
+        u * b + v * a - d * t,
+        0.5 * ((u2 + d2) * b + v * rho),
+        0.5 * ((v2 + d2) * a + u * rho),
+        rho3 / 3.0,
+        d * t,
+        -b,
+        -a,
+        -rho,
+        v * a - d * t,
+        u * b - d * t,
+        d2 * b + v * rho,
+        d2 * a + u * rho,
+        0.5 * (v2 + d2) * a - 0.5 * u * rho,
+        0.5 * (u2 + d2) * b - 0.5 * v * rho,
+        (v2 + d2) * rho - rho3 / 3.0,
+        (u2 + d2) * rho - rho3 / 3.0,
+        (v2 * v * a + u2 * u * b - u * v * rho + d2 * d * t) / 3.0,
+    ]
+}
+
+/// The blocks of [`bilinear_cell_integrals`] from the antiderivatives at the cell's corners (u₀ +
+/// h, v₀ + h), (u₀ + h, v₀), (u₀, v₀ + h), (u₀, v₀).
+fn cell_from_antiderivatives(
+    corners: &[[f64; 17]; 4],
+    u0: f64,
+    v0: f64,
+    h: f64,
+    dz: f64,
+) -> [[[f64; 3]; 3]; 4] {
+    let d = height_floor(dz, h);
+    let d2 = d * d;
+    let j: [f64; 17] =
+        std::array::from_fn(|k| corners[0][k] - corners[1][k] - corners[2][k] + corners[3][k]);
     // J[k][i][j] for the needed (i, j), k = 0 for ρ⁻¹, 1 for ρ⁻³ (δ² J(0, 0, 3) is held as jzz0).
-    let mut j1 = [[0.0; 2]; 2];
+    let j1 = [[j[0], j[2]], [j[1], j[3]]];
+    let jzz0 = j[4];
     let mut j3 = [[0.0; 4]; 4];
-    let mut jzz0 = 0.0;
-    for (corner_u, su) in [(u0 + h, 1.0), (u0, -1.0)] {
-        for (corner_v, sv) in [(v0 + h, 1.0), (v0, -1.0)] {
-            let (u, v) = (corner_u, corner_v);
-            let sign = su * sv;
-            let (u2, v2) = (u * u, v * v);
-            let rho = (u2 + v2 + d2).sqrt();
-            let a = log_sum(u, rho, v2 + d2);
-            let b = log_sum(v, rho, u2 + d2);
-            let t = (u * v / (d * rho)).atan();
-            let rho3 = rho * rho * rho;
-            j1[0][0] += sign * (u * b + v * a - d * t);
-            j1[1][0] += sign * 0.5 * ((u2 + d2) * b + v * rho);
-            j1[0][1] += sign * 0.5 * ((v2 + d2) * a + u * rho);
-            j1[1][1] += sign * rho3 / 3.0;
-            jzz0 += sign * d * t;
-            j3[1][0] += sign * -b;
-            j3[0][1] += sign * -a;
-            j3[1][1] += sign * -rho;
-            j3[2][0] += sign * (v * a - d * t);
-            j3[0][2] += sign * (u * b - d * t);
-            j3[3][0] += sign * (d2 * b + v * rho);
-            j3[0][3] += sign * (d2 * a + u * rho);
-            j3[2][1] += sign * (0.5 * (v2 + d2) * a - 0.5 * u * rho);
-            j3[1][2] += sign * (0.5 * (u2 + d2) * b - 0.5 * v * rho);
-            j3[3][1] += sign * ((v2 + d2) * rho - rho3 / 3.0);
-            j3[1][3] += sign * ((u2 + d2) * rho - rho3 / 3.0);
-            j3[2][2] += sign * ((v2 * v * a + u2 * u * b - u * v * rho + d2 * d * t) / 3.0);
-        }
-    }
+    j3[1][0] = j[5];
+    j3[0][1] = j[6];
+    j3[1][1] = j[7];
+    j3[2][0] = j[8];
+    j3[0][2] = j[9];
+    j3[3][0] = j[10];
+    j3[0][3] = j[11];
+    j3[2][1] = j[12];
+    j3[1][2] = j[13];
+    j3[3][1] = j[14];
+    j3[1][3] = j[15];
+    j3[2][2] = j[16];
     // The four shape functions as c₀ + c_u u + c_v v + c_uv uv, over h².
     let (u1, v1) = (u0 + h, v0 + h);
     let shapes = [
@@ -570,13 +609,13 @@ pub fn bilinear_cell_integrals(u0: f64, v0: f64, h: f64, dz: f64) -> [[[f64; 3];
 mod cell_integral_tests {
     use super::*;
 
-/// 4-point Gauss–Legendre on [0, 1]: (node, weight).
-const GL4: [(f64, f64); 4] = [
-    (0.069_431_844_202_973_71, 0.173_927_422_568_726_93),
-    (0.330_009_478_207_571_87, 0.326_072_577_431_273_07),
-    (0.669_990_521_792_428_1, 0.326_072_577_431_273_07),
-    (0.930_568_155_797_026_3, 0.173_927_422_568_726_93),
-];
+    /// 4-point Gauss–Legendre on [0, 1]: (node, weight).
+    const GL4: [(f64, f64); 4] = [
+        (0.069_431_844_202_973_71, 0.173_927_422_568_726_93),
+        (0.330_009_478_207_571_87, 0.326_072_577_431_273_07),
+        (0.669_990_521_792_428_1, 0.326_072_577_431_273_07),
+        (0.930_568_155_797_026_3, 0.173_927_422_568_726_93),
+    ];
 
     /// The same integrals by Gauss–Legendre 4 × 4 on n × n subcells.
     fn by_quadrature(u0: f64, v0: f64, h: f64, dz: f64, n: usize) -> [[[f64; 3]; 3]; 4] {
