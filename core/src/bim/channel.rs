@@ -11,7 +11,8 @@
 //!
 //! 1. the vertex rule A_j f_j of every membrane, evaluated at every vertex and every wall node, plus
 //!    the free-space local corrections: a membrane's own near triangles at its vertices
-//!    ([`super::single_layer::apply_periodic`]'s rule) and the near triangles of each membrane at the
+//!    ([`super::single_layer::apply_periodic`]'s rule, each vertex's rules kept between evaluations
+//!    until its neighbourhood drifts, [`super::single_layer::OwnRules`]) and the near triangles of each membrane at the
 //!    other membranes' vertices and at the wall nodes nearer than [`super::single_layer::LOCAL_RADIUS`]
 //!    of its edges ([`super::single_layer::near_correction`], at the image nearest the membrane);
 //! 2. the wall solve by FFT ([`WallOperator::solve`]; the uniform normal traction is the null mode);
@@ -24,10 +25,10 @@
 
 #![allow(clippy::needless_range_loop)] // 3-vectors indexed together
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use super::coupling::local_correction;
-use super::single_layer::{local_rows, near_correction, rows_in_parallel};
+use super::single_layer::{near_correction, rows_in_parallel, OwnRules};
 use super::wall::WallOperator;
 use crate::geometry::mesh::TriMesh;
 use crate::geometry::vec3::{add, sub, Vec3};
@@ -40,6 +41,8 @@ pub struct Channel {
     wall: Arc<WallOperator>,
     nodes: Vec<Vec3>,
     spme: Spme,
+    /// The membranes' own near rules, by position in the list of meshes, kept between evaluations.
+    own: Mutex<Vec<OwnRules>>,
 }
 
 impl std::fmt::Debug for Channel {
@@ -75,7 +78,12 @@ impl Channel {
         let nodes = wall.nodes();
         let params = SpmeParams::balanced(tolerance, &bx, surface_points + nodes.len())?;
         let spme = Spme::new(bx, params)?;
-        Ok(Channel { wall, nodes, spme })
+        Ok(Channel {
+            wall,
+            nodes,
+            spme,
+            own: Mutex::new(Vec::new()),
+        })
     }
 
     /// The wall.
@@ -138,8 +146,17 @@ impl Channel {
             .apply_between(&points, &forces, 0..total, 0..points.len(), par, &mut u)?;
         // Local corrections of each membrane's single layer: at its own vertices, and at every other
         // point taken at its image nearest the membrane.
+        let mut rules = self.own.lock().unwrap_or_else(|e| e.into_inner());
+        if rules.len() < meshes.len() {
+            rules.resize_with(meshes.len(), OwnRules::default);
+        }
         for (m, mesh) in meshes.iter().enumerate() {
-            let own = local_rows(mesh, densities[m], false);
+            // A passive mesh (no density) has no correction to add.
+            let own = if densities[m].iter().all(|d| *d == [0.0; 3]) {
+                Vec::new()
+            } else {
+                rules[m].rows(mesh, densities[m])
+            };
             for (j, c) in own.into_iter().enumerate() {
                 u[offsets[m] + j] = add(u[offsets[m] + j], c);
             }

@@ -92,25 +92,6 @@ fn point(v: &[Vec3; 3], b: [f64; 3]) -> Vec3 {
     add(add(scale(b[0], v[0]), scale(b[1], v[1])), scale(b[2], v[2]))
 }
 
-/// The 7-point rule on triangle `v`, the barycentric coordinates mapped through `map` (the coordinates
-/// of `v`'s vertices with respect to an enclosing triangle).
-fn regular_into(v: &[Vec3; 3], map: &[[f64; 3]; 3], out: &mut Vec<TriPoint>) {
-    let a = area(v);
-    for (b, w) in DUNAVANT7 {
-        let mut bary = [0.0; 3];
-        for (k, bk) in b.iter().enumerate() {
-            for c in 0..3 {
-                bary[c] += bk * map[k][c];
-            }
-        }
-        out.push(TriPoint {
-            x: point(v, b),
-            w: w * a,
-            bary,
-        });
-    }
-}
-
 const IDENTITY: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
 /// Points for integrating a 1/r-singular kernel centred at `target` over triangle `v`.
@@ -142,47 +123,57 @@ pub fn rule_into(
     out: &mut Vec<TriPoint>,
 ) {
     out.clear();
+    for_each_point(v, target, singular_vertex, max_depth, &mut |x, w, bary| {
+        out.push(TriPoint { x, w, bary })
+    });
+}
+
+/// The points of [`rule_into`], handed to `visit(x, w, bary)` one by one instead of collected: the
+/// same points and weights, in the same order.
+pub fn for_each_point(
+    v: &[Vec3; 3],
+    target: Vec3,
+    singular_vertex: Option<usize>,
+    max_depth: u32,
+    visit: &mut impl FnMut(Vec3, f64, [f64; 3]),
+) {
     match singular_vertex {
-        Some(k) => duffy_into(v, k, out),
-        None => subdivided_into(v, &IDENTITY, target, max_depth, out),
-    }
-}
-
-fn duffy_into(v: &[Vec3; 3], k: usize, out: &mut Vec<TriPoint>) {
-    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
-    let a2 = 2.0 * area(v);
-    for &(u, wu) in &GL8 {
-        for &(s, ws) in &GL8 {
-            // Barycentric: x_k weight 1 − u, x_i weight u (1 − s), x_j weight u s.
-            let mut bary = [0.0; 3];
-            bary[k] = 1.0 - u;
-            bary[i] = u * (1.0 - s);
-            bary[j] = u * s;
-            out.push(TriPoint {
-                x: point(v, bary),
-                w: wu * ws * a2 * u,
-                bary,
-            });
+        Some(k) => {
+            let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+            let a2 = 2.0 * area(v);
+            for &(u, wu) in &GL8 {
+                for &(s, ws) in &GL8 {
+                    let mut bary = [0.0; 3];
+                    bary[k] = 1.0 - u;
+                    bary[i] = u * (1.0 - s);
+                    bary[j] = u * s;
+                    visit(point(v, bary), wu * ws * a2 * u, bary);
+                }
+            }
         }
+        None => subdivided_visit(v, &IDENTITY, target, max_depth, visit),
     }
 }
 
-fn longest_edge(v: &[Vec3; 3]) -> f64 {
-    (0..3)
-        .map(|k| norm(sub(v[(k + 1) % 3], v[k])))
-        .fold(0.0, f64::max)
-}
-
-fn subdivided_into(
+fn subdivided_visit(
     v: &[Vec3; 3],
     map: &[[f64; 3]; 3],
     target: Vec3,
     depth: u32,
-    out: &mut Vec<TriPoint>,
+    visit: &mut impl FnMut(Vec3, f64, [f64; 3]),
 ) {
     let c = point(v, [1.0 / 3.0; 3]);
     if depth == 0 || norm(sub(c, target)) > 2.0 * longest_edge(v) {
-        regular_into(v, map, out);
+        let a = area(v);
+        for (b, w) in DUNAVANT7 {
+            let mut bary = [0.0; 3];
+            for (k, bk) in b.iter().enumerate() {
+                for c in 0..3 {
+                    bary[c] += bk * map[k][c];
+                }
+            }
+            visit(point(v, b), w * a, bary);
+        }
         return;
     }
     let mid = |a: usize, b: usize| scale(0.5, add(v[a], v[b]));
@@ -202,8 +193,14 @@ fn subdivided_into(
         ([m01, m12, m20], [b01, b12, b20]),
     ];
     for (cv, cm) in children {
-        subdivided_into(&cv, &cm, target, depth - 1, out);
+        subdivided_visit(&cv, &cm, target, depth - 1, visit);
     }
+}
+
+fn longest_edge(v: &[Vec3; 3]) -> f64 {
+    (0..3)
+        .map(|k| norm(sub(v[(k + 1) % 3], v[k])))
+        .fold(0.0, f64::max)
 }
 
 #[cfg(test)]

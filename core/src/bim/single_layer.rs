@@ -14,7 +14,7 @@
 
 use std::f64::consts::PI;
 
-use super::quadrature::{rule, rule_into, TriPoint};
+use super::quadrature::{for_each_point, rule, TriPoint};
 use crate::geometry::mesh::TriMesh;
 use crate::geometry::vec3::{norm, sub, Vec3};
 use crate::linalg::Dense;
@@ -149,7 +149,7 @@ fn near_geometry(mesh: &TriMesh) -> NearGeometry {
 
 /// 8π times the local correction at `x`: over the triangles within their near radius of `x` (and
 /// those touching vertex `own`, when `x` is that vertex), the accurate integral of the linear density
-/// minus the vertex rule's share of that triangle.
+/// minus the vertex rule's share of that triangle (summed per vertex: one kernel per vertex).
 fn correction_at(
     mesh: &TriMesh,
     geometry: &NearGeometry,
@@ -159,13 +159,19 @@ fn correction_at(
     u: &mut Vec3,
 ) {
     let xs = mesh.vertices();
+    let mut acc = [0.0; 3];
     let mut add = |w: f64, y: Vec3, fy: Vec3| {
-        let s = stokeslet(sub(x, y));
-        for a in 0..3 {
-            u[a] += w * (s[a][0] * fy[0] + s[a][1] * fy[1] + s[a][2] * fy[2]);
+        let r = sub(x, y);
+        let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+        let inv_r = 1.0 / r2.sqrt();
+        let a = w * inv_r;
+        let b = a * inv_r * inv_r * (r[0] * fy[0] + r[1] * fy[1] + r[2] * fy[2]);
+        for k in 0..3 {
+            acc[k] += a * fy[k] + b * r[k];
         }
     };
-    let mut points = Vec::with_capacity(64);
+    // The vertex rule's weight removed at each vertex, in first-touched order.
+    let mut removed: Vec<(usize, f64)> = Vec::with_capacity(64);
     for (t, tri) in mesh.triangles().iter().enumerate() {
         let (v, c, third, r2) = &geometry[t];
         let d = sub(*c, x);
@@ -175,37 +181,288 @@ fn correction_at(
         }
         for &k in tri {
             if Some(k) != own {
-                add(-third, xs[k], f[k]);
-            }
-        }
-        rule_into(v, x, singular, NEAR_DEPTH, &mut points);
-        for p in &points {
-            let mut fy = [0.0; 3];
-            for (b, &k) in tri.iter().enumerate() {
-                for e in 0..3 {
-                    fy[e] += p.bary[b] * f[k][e];
+                match removed.iter_mut().find(|(j, _)| *j == k) {
+                    Some((_, w)) => *w += third,
+                    None => removed.push((k, *third)),
                 }
             }
-            add(p.w, p.x, fy);
         }
+        let (f0, f1, f2) = (f[tri[0]], f[tri[1]], f[tri[2]]);
+        for_each_point(v, x, singular, NEAR_DEPTH, &mut |y, w, b| {
+            let fy = [0, 1, 2].map(|e| b[0] * f0[e] + b[1] * f1[e] + b[2] * f2[e]);
+            add(w, y, fy);
+        });
+    }
+    for (k, w) in removed {
+        add(-w, xs[k], f[k]);
+    }
+    for k in 0..3 {
+        u[k] += acc[k];
     }
 }
 
-/// Evaluates `row(k)` for k < n on all available cores, in a fixed assignment of rows to threads.
-pub(crate) fn rows_in_parallel(n: usize, row: impl Fn(usize) -> Vec3 + Sync) -> Vec<Vec3> {
-    let threads = crate::threads().get();
-    let chunk = n.div_ceil(threads).max(1);
-    let mut out = vec![[0.0; 3]; n];
-    std::thread::scope(|scope| {
-        for (c, block) in out.chunks_mut(chunk).enumerate() {
-            let row = &row;
-            scope.spawn(move || {
-                for (k, u) in block.iter_mut().enumerate() {
-                    *u = row(c * chunk + k);
-                }
-            });
+/// A rule is rebuilt for a vertex once the squared distance from it to some triangle's centroid,
+/// over the triangle's longest edge squared, has moved this fraction from the value its rules were
+/// chosen at (triangles nearer than [`DRIFT_REACH`] longest edges, then or now).
+pub const RULE_DRIFT: f64 = 0.25;
+
+/// The reach, in longest edges, within which [`RULE_DRIFT`] is watched: beyond [`LOCAL_RADIUS`],
+/// so that a triangle cannot enter a rule's radius unseen.
+pub const DRIFT_REACH: f64 = 4.0;
+
+/// The accurate rules of one vertex's local correction ([`local_rows`] without the vertex rule),
+/// chosen at one shape of the mesh: the triangles within the near radius, each with its points as
+/// barycentric coordinates and weights over the triangle's area. An affine rule on a flat triangle
+/// is the same rule on the triangle moved: applied to a later shape, only the choice of triangles
+/// and subdivisions is the earlier shape's, and [`OwnRules`] rebuilds it past [`RULE_DRIFT`].
+#[derive(Debug, Clone, Default)]
+struct VertexRules {
+    /// |c_t − x_i|² / e_t² per triangle at the shape the rules were chosen at.
+    ratios: Vec<f64>,
+    /// (triangle, first point, end of its points).
+    triangles: Vec<(usize, usize, usize)>,
+    /// The points' barycentric coordinates and weights over the triangle's area, one array each.
+    bary: [Vec<f64>; 3],
+    weight: Vec<f64>,
+    /// The vertex rule removed: per vertex other than this one, the near triangles holding it
+    /// (`(vertex, first, end)` into `holding`).
+    removed: Vec<(usize, usize, usize)>,
+    holding: Vec<usize>,
+}
+
+/// The local corrections of the membranes' own single layers, with each vertex's rules kept from
+/// one evaluation to the next while its neighbourhood keeps its shape (module doc of
+/// [`super::channel`]): the same rules [`local_rows`] chooses at every evaluation, chosen again only
+/// where the shape has drifted.
+#[derive(Debug, Clone, Default)]
+pub struct OwnRules {
+    triangles: Vec<[usize; 3]>,
+    vertices: Vec<VertexRules>,
+    /// Vertex rules rebuilt so far, over all evaluations (the first build included).
+    pub rebuilt: usize,
+}
+
+impl OwnRules {
+    /// The local correction (1/8π included) at every vertex of `mesh` for vertex densities `f`,
+    /// rebuilding the rules of the vertices whose neighbourhood drifted (all of them at the first
+    /// call, or for a mesh of another connectivity). Rows spread over the cores; the result does
+    /// not depend on their number.
+    ///
+    /// # Panics
+    /// If `f` does not have one value per vertex.
+    #[track_caller]
+    pub fn rows(&mut self, mesh: &TriMesh, f: &[Vec3]) -> Vec<Vec3> {
+        assert_eq!(f.len(), mesh.n_vertices(), "one density value per vertex");
+        if self.triangles != mesh.triangles() || self.vertices.len() != mesh.n_vertices() {
+            self.triangles = mesh.triangles().to_vec();
+            self.vertices = vec![VertexRules::default(); mesh.n_vertices()];
         }
+        let geometry = near_geometry(mesh);
+        let areas = &mesh.face_areas();
+        // Per triangle: the centroid and the longest edge squared (near_geometry holds 9 e²).
+        let scale2 = LOCAL_RADIUS * LOCAL_RADIUS;
+        let shapes: Vec<(Vec3, f64)> = geometry.iter().map(|g| (g.1, g.3 / scale2)).collect();
+        let xs = mesh.vertices();
+        let n = mesh.n_vertices();
+        // Vertices dealt to the threads in turn: the costly ones (where the surface folds near
+        // itself) sit together.
+        let threads = crate::threads().get().min(n.max(1));
+        let mut piles: Vec<Vec<(usize, &mut VertexRules)>> =
+            (0..threads).map(|_| Vec::new()).collect();
+        for (i, r) in self.vertices.iter_mut().enumerate() {
+            piles[i % threads].push((i, r));
+        }
+        let mut out = vec![[0.0; 3]; n];
+        let mut rebuilt = 0;
+        let (geometry, shapes) = (&geometry, &shapes);
+        let done = crate::par::map(piles, |_, pile: Vec<(usize, &mut VertexRules)>| {
+            let mut count = 0;
+            let rows: Vec<(usize, Vec3)> = pile
+                .into_iter()
+                .map(|(i, r)| {
+                    if r.drifted(xs[i], shapes) {
+                        *r = VertexRules::build(mesh, geometry, shapes, i);
+                        count += 1;
+                    }
+                    (i, r.correction(mesh, areas, f, i).map(|c| c / (8.0 * PI)))
+                })
+                .collect();
+            (rows, count)
+        });
+        for (rows, count) in done {
+            for (i, u) in rows {
+                out[i] = u;
+            }
+            rebuilt += count;
+        }
+        self.rebuilt += rebuilt;
+        out
+    }
+}
+
+impl VertexRules {
+    fn ratio(x: Vec3, shape: &(Vec3, f64)) -> f64 {
+        let d = sub(shape.0, x);
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / shape.1
+    }
+
+    /// Whether the rules are missing or some near triangle's distance ratio moved past
+    /// [`RULE_DRIFT`].
+    fn drifted(&self, x: Vec3, shapes: &[(Vec3, f64)]) -> bool {
+        if self.ratios.len() != shapes.len() {
+            return true;
+        }
+        let reach2 = DRIFT_REACH * DRIFT_REACH;
+        shapes.iter().zip(&self.ratios).any(|(shape, &then)| {
+            let now = Self::ratio(x, shape);
+            (now < reach2 || then < reach2) && (now - then).abs() > RULE_DRIFT * then
+        })
+    }
+
+    /// The rules of vertex `i` at the shape of `mesh`: those of [`correction_at`].
+    fn build(mesh: &TriMesh, geometry: &NearGeometry, shapes: &[(Vec3, f64)], i: usize) -> Self {
+        let x = mesh.vertices()[i];
+        let mut rules = VertexRules {
+            ratios: shapes.iter().map(|s| Self::ratio(x, s)).collect(),
+            ..Self::default()
+        };
+        for (t, tri) in mesh.triangles().iter().enumerate() {
+            let (v, c, third, r2) = &geometry[t];
+            let d = sub(*c, x);
+            let singular = tri.iter().position(|&k| k == i);
+            if singular.is_none() && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > *r2 {
+                continue;
+            }
+            let area = 3.0 * third;
+            let first = rules.weight.len();
+            for_each_point(v, x, singular, NEAR_DEPTH, &mut |_, w, b| {
+                for (list, c) in rules.bary.iter_mut().zip(b) {
+                    list.push(c);
+                }
+                rules.weight.push(w / area);
+            });
+            rules.triangles.push((t, first, rules.weight.len()));
+        }
+        let mut vertices: Vec<usize> = rules
+            .triangles
+            .iter()
+            .flat_map(|&(t, _, _)| mesh.triangles()[t])
+            .filter(|&k| k != i)
+            .collect();
+        vertices.sort_unstable();
+        vertices.dedup();
+        for k in vertices {
+            let first = rules.holding.len();
+            for &(t, _, _) in &rules.triangles {
+                if mesh.triangles()[t].contains(&k) {
+                    rules.holding.push(t);
+                }
+            }
+            rules.removed.push((k, first, rules.holding.len()));
+        }
+        rules
+    }
+
+    /// 8π times the local correction at vertex `i` of `mesh` by these rules, `areas` the
+    /// triangles' areas. The points go four at a time into four partial sums (in a fixed order),
+    /// written lane by lane so that the compiler can run the lanes side by side.
+    fn correction(&self, mesh: &TriMesh, areas: &[f64], f: &[Vec3], i: usize) -> Vec3 {
+        const LANES: usize = 4;
+        let xs = mesh.vertices();
+        let x = xs[i];
+        let mut acc = [[0.0; LANES]; 3];
+        let [b0, b1, b2] = &self.bary;
+        for &(t, first, end) in &self.triangles {
+            let tri = mesh.triangles()[t];
+            let area = areas[t];
+            // Offsets from the target: r = x − y = Σ_c b_c (x − x_c).
+            let d = [0, 1, 2].map(|c| sub(x, xs[tri[c]]));
+            let g = [0, 1, 2].map(|c| f[tri[c]]);
+            let full = first + (end - first) / LANES * LANES;
+            for p in (first..full).step_by(LANES) {
+                let c0: [f64; LANES] = b0[p..p + LANES].try_into().expect("four lanes");
+                let c1: [f64; LANES] = b1[p..p + LANES].try_into().expect("four lanes");
+                let c2: [f64; LANES] = b2[p..p + LANES].try_into().expect("four lanes");
+                let wt: [f64; LANES] = self.weight[p..p + LANES].try_into().expect("four lanes");
+                let mut r = [[0.0; LANES]; 3];
+                let mut fy = [[0.0; LANES]; 3];
+                for e in 0..3 {
+                    for l in 0..LANES {
+                        r[e][l] = c0[l] * d[0][e] + c1[l] * d[1][e] + c2[l] * d[2][e];
+                        fy[e][l] = c0[l] * g[0][e] + c1[l] * g[1][e] + c2[l] * g[2][e];
+                    }
+                }
+                let mut a = [0.0; LANES];
+                let mut b = [0.0; LANES];
+                for l in 0..LANES {
+                    let r2 = r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l];
+                    let inv_r = 1.0 / r2.sqrt();
+                    a[l] = wt[l] * area * inv_r;
+                    let rf = r[0][l] * fy[0][l] + r[1][l] * fy[1][l] + r[2][l] * fy[2][l];
+                    b[l] = a[l] * inv_r * inv_r * rf;
+                }
+                for e in 0..3 {
+                    for l in 0..LANES {
+                        acc[e][l] += a[l] * fy[e][l] + b[l] * r[e][l];
+                    }
+                }
+            }
+            for p in full..end {
+                let (c0, c1, c2) = (b0[p], b1[p], b2[p]);
+                let r = [0, 1, 2].map(|e| c0 * d[0][e] + c1 * d[1][e] + c2 * d[2][e]);
+                let fy = [0, 1, 2].map(|e| c0 * g[0][e] + c1 * g[1][e] + c2 * g[2][e]);
+                let term = kernel_term(self.weight[p] * area, r, fy);
+                for e in 0..3 {
+                    acc[e][0] += term[e];
+                }
+            }
+        }
+        let mut u = [0, 1, 2].map(|e| acc[e].iter().sum::<f64>());
+        for &(k, first, end) in &self.removed {
+            let w: f64 = self.holding[first..end]
+                .iter()
+                .map(|&t| areas[t])
+                .sum::<f64>()
+                / 3.0;
+            let s = stokeslet(sub(x, xs[k]));
+            for a in 0..3 {
+                u[a] -= w * (s[a][0] * f[k][0] + s[a][1] * f[k][1] + s[a][2] * f[k][2]);
+            }
+        }
+        u
+    }
+}
+
+/// w S(r)·f without the 1/8π: w (f/|r| + r (r·f)/|r|³).
+#[inline(always)]
+fn kernel_term(w: f64, r: Vec3, f: Vec3) -> Vec3 {
+    let inv_r = 1.0 / (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+    let a = w * inv_r;
+    let b = a * inv_r * inv_r * (r[0] * f[0] + r[1] * f[1] + r[2] * f[2]);
+    [
+        a * f[0] + b * r[0],
+        a * f[1] + b * r[1],
+        a * f[2] + b * r[2],
+    ]
+}
+
+/// Evaluates `row(k)` for k < n on all available cores, thread c of T taking rows c, c + T, …
+/// (dealt, so that rows of unequal cost that sit together, such as the targets near one body, are
+/// shared); each row is one thread's, so the result does not depend on T.
+pub(crate) fn rows_in_parallel(n: usize, row: impl Fn(usize) -> Vec3 + Sync) -> Vec<Vec3> {
+    let threads = crate::threads().get().min(n.max(1));
+    if threads == 1 {
+        return (0..n).map(row).collect();
+    }
+    let mut out = vec![[0.0; 3]; n];
+    let dealt = crate::par::map((0..threads).collect(), |_, c: usize| {
+        (c..n).step_by(threads).map(&row).collect::<Vec<Vec3>>()
     });
+    for (c, rows) in dealt.into_iter().enumerate() {
+        for (k, u) in (c..n).step_by(threads).zip(rows) {
+            out[k] = u;
+        }
+    }
     out
 }
 
