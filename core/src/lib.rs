@@ -27,6 +27,7 @@ pub mod bim;
 pub mod geometry;
 pub mod linalg;
 pub mod membrane;
+mod par;
 pub mod scene;
 pub mod stokes;
 pub mod theory;

@@ -65,17 +65,16 @@ impl Dense {
             return;
         }
         let chunk = rows.div_ceil(threads).max(1);
-        std::thread::scope(|scope| {
-            for (c, ys) in y[..rows].chunks_mut(chunk).enumerate() {
-                let data = &self.data;
-                scope.spawn(move || {
-                    for (di, yi) in ys.iter_mut().enumerate() {
-                        let i = c * chunk + di;
-                        *yi += row_dot(&data[i * cols..(i + 1) * cols], x);
-                    }
-                });
-            }
-        });
+        let data = &self.data;
+        crate::par::map(
+            y[..rows].chunks_mut(chunk).collect(),
+            |c, ys: &mut [f64]| {
+                for (di, yi) in ys.iter_mut().enumerate() {
+                    let i = c * chunk + di;
+                    *yi += row_dot(&data[i * cols..(i + 1) * cols], x);
+                }
+            },
+        );
     }
 
     /// The rows in consecutive blocks of `rows_per_block` rows (the last may be shorter), each a

@@ -185,52 +185,50 @@ impl RigidSystem {
                 &normals,
                 &ewald,
             );
-            std::thread::scope(|scope| {
-                for (c, rows) in dense.row_blocks_mut(3 * chunk).enumerate() {
-                    scope.spawn(move || {
-                        for (di, row) in rows.chunks_mut(9 * n).enumerate() {
-                            let i = c * chunk + di;
-                            let a = offsets.partition_point(|&o| o <= i) - 1;
-                            for (b, body) in bodies.iter().enumerate() {
-                                for &shift in &near[a][b] {
-                                    let s = if ewald.is_some() {
-                                        [0, 1, 2].map(|d| shift[d] as f64 * l[d])
-                                    } else {
-                                        [0.0; 3]
-                                    };
-                                    let own =
-                                        (a == b && shift == [0, 0, 0]).then_some(i - offsets[a]);
-                                    near_row(
-                                        &body.mesh,
-                                        &normals[b],
-                                        s,
-                                        offsets[b],
-                                        points[i],
-                                        i,
-                                        own,
-                                        n,
-                                        row,
-                                    );
-                                }
-                                let Some(ewald) = ewald else {
-                                    continue;
+            crate::par::map(
+                dense.row_blocks_mut(3 * chunk).collect(),
+                |c, rows: &mut [f64]| {
+                    for (di, row) in rows.chunks_mut(9 * n).enumerate() {
+                        let i = c * chunk + di;
+                        let a = offsets.partition_point(|&o| o <= i) - 1;
+                        for (b, body) in bodies.iter().enumerate() {
+                            for &shift in &near[a][b] {
+                                let s = if ewald.is_some() {
+                                    [0, 1, 2].map(|d| shift[d] as f64 * l[d])
+                                } else {
+                                    [0.0; 3]
                                 };
-                                remainder_row(
-                                    ewald,
-                                    points,
-                                    vector_areas,
-                                    offsets[b]..offsets[b + 1],
-                                    &near[a][b],
-                                    l,
+                                let own = (a == b && shift == [0, 0, 0]).then_some(i - offsets[a]);
+                                near_row(
+                                    &body.mesh,
+                                    &normals[b],
+                                    s,
+                                    offsets[b],
                                     points[i],
+                                    i,
+                                    own,
                                     n,
                                     row,
                                 );
                             }
+                            let Some(ewald) = ewald else {
+                                continue;
+                            };
+                            remainder_row(
+                                ewald,
+                                points,
+                                vector_areas,
+                                offsets[b]..offsets[b + 1],
+                                &near[a][b],
+                                l,
+                                points[i],
+                                n,
+                                row,
+                            );
                         }
-                    });
-                }
-            });
+                    }
+                },
+            );
         }
         let mut modes = Vec::with_capacity(bodies.len());
         for (b, body) in bodies.iter().enumerate() {

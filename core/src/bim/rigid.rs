@@ -59,16 +59,15 @@ pub fn assemble(mesh: &TriMesh, center: Vec3) -> Dense {
     let chunk = n.div_ceil(threads).max(1);
     let normals = mesh.face_normals();
     let normals = &normals;
-    std::thread::scope(|scope| {
-        for (c, rows) in a.row_blocks_mut(3 * chunk).enumerate() {
-            scope.spawn(move || {
-                let first = c * chunk;
-                for (di, row) in rows.chunks_mut(9 * n).enumerate() {
-                    double_layer_row(mesh, normals, first + di, row);
-                }
-            });
-        }
-    });
+    crate::par::map(
+        a.row_blocks_mut(3 * chunk).collect(),
+        |c, rows: &mut [f64]| {
+            let first = c * chunk;
+            for (di, row) in rows.chunks_mut(9 * n).enumerate() {
+                double_layer_row(mesh, normals, first + di, row);
+            }
+        },
+    );
     let (modes, areas) = rigid_modes(mesh, center);
     for m in &modes {
         for i in 0..n {

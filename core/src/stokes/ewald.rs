@@ -532,23 +532,14 @@ fn for_chunks<T: Send>(
         return work(0, out);
     }
     let chunk = out.len().div_ceil(threads);
-    let work = &work;
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = out
-            .chunks_mut(chunk)
-            .enumerate()
-            .map(|(c, part)| scope.spawn(move || work(c * chunk, part)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| match h.join() {
-                Ok(r) => r,
-                // A panic in a worker is a bug in this module: pass it on unchanged.
-                Err(payload) => std::panic::resume_unwind(payload),
-            })
-            .collect::<Result<Vec<()>, StokesError>>()
-            .map(|_| ())
-    })
+    crate::par::map_with(
+        threads,
+        out.chunks_mut(chunk).collect(),
+        |c, part: &mut [T]| work(c * chunk, part),
+    )
+    .into_iter()
+    .collect::<Result<Vec<()>, StokesError>>()
+    .map(|_| ())
 }
 
 /// Point singularities at one point, in the convention 8π u = S·f + T:s + R·t with r = x − y the

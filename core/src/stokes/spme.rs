@@ -668,10 +668,15 @@ impl Spme {
         }
         let xs: Vec<Vec3> = order.iter().map(|&i| x[i]).collect();
         let fs: Vec<Vec3> = order.iter().map(|&i| f[i]).collect();
-        // Targets by cell too, so that a thread's targets share their neighbour cells.
+        // Targets by cell too, then dealt to the threads' chunks in turn: neighbouring targets
+        // share their cells' sources, and the costly ones (where the sources crowd) are shared.
         let target_cell: Vec<usize> = x[targets.clone()].iter().map(cell_of).collect();
-        let mut target_order: Vec<usize> = (0..targets.len()).collect();
-        target_order.sort_by_key(|&t| target_cell[t]);
+        let mut by_cell: Vec<usize> = (0..targets.len()).collect();
+        by_cell.sort_by_key(|&t| target_cell[t]);
+        let threads = thread_count(par).min(targets.len()).max(1);
+        let target_order: Vec<usize> = (0..threads)
+            .flat_map(|c| by_cell.iter().skip(c).step_by(threads).copied())
+            .collect();
 
         let xi = self.params.xi;
         let rc2 = self.params.r_cut * self.params.r_cut;
@@ -1066,31 +1071,17 @@ fn par_chunks2<A: Send, B: Send>(
         return work(0, a, b);
     }
     let per = units.div_ceil(threads);
-    let work = &work;
-    std::thread::scope(|scope| {
-        let mut handles = Vec::with_capacity(threads);
-        let (mut ra, mut rb) = (a, b);
-        let mut first = 0;
-        while first < units {
-            let take = per.min(units - first);
-            let (ca, ta) = std::mem::take(&mut ra).split_at_mut(take * unit_a);
-            let (cb, tb) = std::mem::take(&mut rb).split_at_mut(take * unit_b);
-            ra = ta;
-            rb = tb;
-            let f0 = first;
-            handles.push(scope.spawn(move || work(f0, ca, cb)));
-            first += take;
-        }
-        handles
-            .into_iter()
-            .map(|h| match h.join() {
-                Ok(r) => r,
-                // A panic in a worker is a bug in this module: pass it on unchanged.
-                Err(payload) => std::panic::resume_unwind(payload),
-            })
-            .collect::<Result<Vec<()>, StokesError>>()
-            .map(|_| ())
-    })
+    let parts: Vec<(&mut [A], &mut [B])> = a
+        .chunks_mut(per * unit_a.max(1))
+        .zip(
+            b.chunks_mut((per * unit_b).max(1))
+                .chain(std::iter::repeat_with(|| &mut [][..])),
+        )
+        .collect();
+    crate::par::map_with(threads, parts, |c, (ca, cb)| work(c * per, ca, cb))
+        .into_iter()
+        .collect::<Result<Vec<()>, StokesError>>()
+        .map(|_| ())
 }
 
 #[cfg(test)]
