@@ -575,3 +575,72 @@ pub fn moments(mesh: &TriMesh, f: &[Vec3], c: Vec3) -> (Vec3, Vec3) {
     }
     (force, torque)
 }
+
+#[cfg(test)]
+mod own_rules_tests {
+    use super::*;
+    use crate::bim::cell::{rest_shape, Shape};
+
+    fn largest(a: &[Vec3], b: &[Vec3]) -> (f64, f64) {
+        let diff = a
+            .iter()
+            .zip(b)
+            .flat_map(|(x, y)| (0..3).map(move |d| (x[d] - y[d]).abs()))
+            .fold(0.0, f64::max);
+        let size = b.iter().flatten().fold(0.0f64, |m, c| m.max(c.abs()));
+        (diff, size)
+    }
+
+    /// Kept rules give the local correction that fresh rules give: at the shape they were chosen
+    /// at, after a rigid motion (no rule rebuilt, rules depend on distances only), and after a
+    /// deformation past the drift (the drifted vertices rebuilt).
+    #[test]
+    fn kept_rules_match_fresh_rules_and_rebuild_only_past_the_drift() {
+        let mesh = rest_shape(Shape::Rbc, 2).unwrap();
+        let f: Vec<Vec3> = mesh
+            .vertices()
+            .iter()
+            .map(|x| [x[2] + 0.3, 0.5 * x[0], -x[1] * x[0]])
+            .collect();
+        let mut kept = OwnRules::default();
+        let first = kept.rows(&mesh, &f);
+        assert_eq!(kept.rebuilt, mesh.n_vertices());
+        let (diff, size) = largest(&first, &local_rows(&mesh, &f, false));
+        assert!(diff <= 1e-13 * size, "{diff:.2e} of {size:.2e}");
+
+        // A rotation about x by 0.7 rad and a shift: the density rotates with the shape.
+        let (c, s) = (0.7f64.cos(), 0.7f64.sin());
+        let turn = |v: &Vec3| [v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]];
+        let moved = mesh
+            .moved(
+                mesh.vertices()
+                    .iter()
+                    .map(|x| {
+                        let r = turn(x);
+                        [r[0] + 3.0, r[1] - 1.0, r[2] + 2.0]
+                    })
+                    .collect(),
+            )
+            .unwrap();
+        let g: Vec<Vec3> = f.iter().map(turn).collect();
+        let again = kept.rows(&moved, &g);
+        assert_eq!(kept.rebuilt, mesh.n_vertices(), "no rule rebuilt");
+        let (diff, size) = largest(&again, &local_rows(&moved, &g, false));
+        assert!(diff <= 1e-12 * size, "{diff:.2e} of {size:.2e}");
+
+        // Stretched 40 % along x: every vertex's neighbourhood drifts past 25 % in d²/e².
+        let stretched = mesh
+            .moved(
+                mesh.vertices()
+                    .iter()
+                    .map(|x| [1.4 * x[0], x[1], x[2]])
+                    .collect(),
+            )
+            .unwrap();
+        let before = kept.rebuilt;
+        let third = kept.rows(&stretched, &f);
+        assert!(kept.rebuilt > before, "the drifted vertices are rebuilt");
+        let (diff, size) = largest(&third, &local_rows(&stretched, &f, false));
+        assert!(diff <= 1e-13 * size, "{diff:.2e} of {size:.2e}");
+    }
+}
