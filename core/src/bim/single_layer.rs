@@ -147,9 +147,55 @@ fn near_geometry(mesh: &TriMesh) -> NearGeometry {
         .collect()
 }
 
-/// 8π times the local correction at `x`: over the triangles within their near radius of `x` (and
-/// those touching vertex `own`, when `x` is that vertex), the accurate integral of the linear density
-/// minus the vertex rule's share of that triangle (summed per vertex: one kernel per vertex).
+/// The triangles whose accurate rule a target at `x` gets, each with the corner that is vertex `own`
+/// (the target itself, where it is a vertex): those within their near radius of `x`, and those
+/// touching `own`.
+fn near_triangles<'a>(
+    mesh: &'a TriMesh,
+    geometry: &'a NearGeometry,
+    x: Vec3,
+    own: Option<usize>,
+) -> impl Iterator<Item = (usize, Option<usize>)> + 'a {
+    mesh.triangles()
+        .iter()
+        .enumerate()
+        .filter_map(move |(t, tri)| {
+            let d = sub(geometry[t].1, x);
+            let singular = own.and_then(|i| tri.iter().position(|&k| k == i));
+            let inside = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= geometry[t].3;
+            (singular.is_some() || inside).then_some((t, singular))
+        })
+}
+
+/// The vertices other than `own` of the triangles `near`, in increasing order, each with the near
+/// triangles holding it: `(vertex, first, end)` into the second list. The vertex rule's weight that
+/// the local correction removes at a vertex is a third of those triangles' areas.
+fn held_vertices(
+    mesh: &TriMesh,
+    near: impl Iterator<Item = usize> + Clone,
+    own: Option<usize>,
+) -> (Vec<(usize, usize, usize)>, Vec<usize>) {
+    let tris = mesh.triangles();
+    let mut vertices: Vec<usize> = near
+        .clone()
+        .flat_map(|t| tris[t])
+        .filter(|&k| Some(k) != own)
+        .collect();
+    vertices.sort_unstable();
+    vertices.dedup();
+    let mut removed = Vec::with_capacity(vertices.len());
+    let mut holding = Vec::new();
+    for k in vertices {
+        let first = holding.len();
+        holding.extend(near.clone().filter(|&t| tris[t].contains(&k)));
+        removed.push((k, first, holding.len()));
+    }
+    (removed, holding)
+}
+
+/// 8π times the local correction at `x` ([`near_triangles`]): the accurate integral of the linear
+/// density over the near triangles minus the vertex rule's share of them (summed per vertex: one
+/// kernel per vertex, [`held_vertices`]).
 fn correction_at(
     mesh: &TriMesh,
     geometry: &NearGeometry,
@@ -160,41 +206,24 @@ fn correction_at(
 ) {
     let xs = mesh.vertices();
     let mut acc = [0.0; 3];
-    let mut add = |w: f64, y: Vec3, fy: Vec3| {
-        let r = sub(x, y);
-        let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-        let inv_r = 1.0 / r2.sqrt();
-        let a = w * inv_r;
-        let b = a * inv_r * inv_r * (r[0] * fy[0] + r[1] * fy[1] + r[2] * fy[2]);
+    let mut add = |term: Vec3| {
         for k in 0..3 {
-            acc[k] += a * fy[k] + b * r[k];
+            acc[k] += term[k];
         }
     };
-    // The vertex rule's weight removed at each vertex, in first-touched order.
-    let mut removed: Vec<(usize, f64)> = Vec::with_capacity(64);
-    for (t, tri) in mesh.triangles().iter().enumerate() {
-        let (v, c, third, r2) = &geometry[t];
-        let d = sub(*c, x);
-        let singular = own.and_then(|i| tri.iter().position(|&k| k == i));
-        if singular.is_none() && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > *r2 {
-            continue;
-        }
-        for &k in tri {
-            if Some(k) != own {
-                match removed.iter_mut().find(|(j, _)| *j == k) {
-                    Some((_, w)) => *w += third,
-                    None => removed.push((k, *third)),
-                }
-            }
-        }
+    let near: Vec<(usize, Option<usize>)> = near_triangles(mesh, geometry, x, own).collect();
+    for &(t, singular) in &near {
+        let tri = mesh.triangles()[t];
         let (f0, f1, f2) = (f[tri[0]], f[tri[1]], f[tri[2]]);
-        for_each_point(v, x, singular, NEAR_DEPTH, &mut |y, w, b| {
+        for_each_point(&geometry[t].0, x, singular, NEAR_DEPTH, &mut |y, w, b| {
             let fy = [0, 1, 2].map(|e| b[0] * f0[e] + b[1] * f1[e] + b[2] * f2[e]);
-            add(w, y, fy);
+            add(kernel_term(w, sub(x, y), fy));
         });
     }
-    for (k, w) in removed {
-        add(-w, xs[k], f[k]);
+    let (removed, holding) = held_vertices(mesh, near.iter().map(|n| n.0), own);
+    for (k, first, end) in removed {
+        let w: f64 = holding[first..end].iter().map(|&t| geometry[t].2).sum();
+        add(kernel_term(-w, sub(x, xs[k]), f[k]));
     }
     for k in 0..3 {
         u[k] += acc[k];
@@ -326,16 +355,10 @@ impl VertexRules {
             ratios: shapes.iter().map(|s| Self::ratio(x, s)).collect(),
             ..Self::default()
         };
-        for (t, tri) in mesh.triangles().iter().enumerate() {
-            let (v, c, third, r2) = &geometry[t];
-            let d = sub(*c, x);
-            let singular = tri.iter().position(|&k| k == i);
-            if singular.is_none() && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > *r2 {
-                continue;
-            }
-            let area = 3.0 * third;
+        for (t, singular) in near_triangles(mesh, geometry, x, Some(i)) {
+            let area = 3.0 * geometry[t].2;
             let first = rules.weight.len();
-            for_each_point(v, x, singular, NEAR_DEPTH, &mut |_, w, b| {
+            for_each_point(&geometry[t].0, x, singular, NEAR_DEPTH, &mut |_, w, b| {
                 for (list, c) in rules.bary.iter_mut().zip(b) {
                     list.push(c);
                 }
@@ -343,23 +366,8 @@ impl VertexRules {
             });
             rules.triangles.push((t, first, rules.weight.len()));
         }
-        let mut vertices: Vec<usize> = rules
-            .triangles
-            .iter()
-            .flat_map(|&(t, _, _)| mesh.triangles()[t])
-            .filter(|&k| k != i)
-            .collect();
-        vertices.sort_unstable();
-        vertices.dedup();
-        for k in vertices {
-            let first = rules.holding.len();
-            for &(t, _, _) in &rules.triangles {
-                if mesh.triangles()[t].contains(&k) {
-                    rules.holding.push(t);
-                }
-            }
-            rules.removed.push((k, first, rules.holding.len()));
-        }
+        (rules.removed, rules.holding) =
+            held_vertices(mesh, rules.triangles.iter().map(|r| r.0), Some(i));
         rules
     }
 
@@ -424,9 +432,9 @@ impl VertexRules {
                 .map(|&t| areas[t])
                 .sum::<f64>()
                 / 3.0;
-            let s = stokeslet(sub(x, xs[k]));
+            let term = kernel_term(w, sub(x, xs[k]), f[k]);
             for a in 0..3 {
-                u[a] -= w * (s[a][0] * f[k][0] + s[a][1] * f[k][1] + s[a][2] * f[k][2]);
+                u[a] -= term[a];
             }
         }
         u
