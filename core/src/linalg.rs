@@ -77,6 +77,33 @@ impl Dense {
         );
     }
 
+    /// y += Aᵀ x. The columns are split over the crate's threads when the matrix has more than
+    /// [`PARALLEL_ENTRIES`] entries; each y_c is summed over the rows in order, so the result does not
+    /// depend on the number of threads.
+    pub fn mul_transpose_add(&self, x: &[f64], y: &mut [f64]) {
+        let (rows, cols) = (self.rows.min(x.len()), self.cols.min(y.len()));
+        let data = &self.data;
+        let stride = self.cols;
+        let columns = |first: usize, ys: &mut [f64]| {
+            for (r, &xr) in x.iter().enumerate().take(rows) {
+                let row = &data[r * stride + first..r * stride + first + ys.len()];
+                for (yc, a) in ys.iter_mut().zip(row) {
+                    *yc += a * xr;
+                }
+            }
+        };
+        let threads = crate::threads().get();
+        if threads == 1 || rows * cols <= PARALLEL_ENTRIES {
+            columns(0, &mut y[..cols]);
+            return;
+        }
+        let chunk = cols.div_ceil(threads).max(1);
+        crate::par::map(
+            y[..cols].chunks_mut(chunk).collect(),
+            |c, ys: &mut [f64]| columns(c * chunk, ys),
+        );
+    }
+
     /// The rows in consecutive blocks of `rows_per_block` rows (the last may be shorter), each a
     /// row-major slice, for filling a matrix from several threads.
     pub fn row_blocks_mut(&mut self, rows_per_block: usize) -> std::slice::ChunksMut<'_, f64> {

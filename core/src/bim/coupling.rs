@@ -21,11 +21,13 @@ use std::collections::HashMap;
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-use super::periodic::{bounding_box, near_row, near_shifts, nearest_point, remainder_row, Body};
+use super::periodic::{
+    bounding_box, near_row, near_shifts, nearest_point, subtract_near_free_stresslets, Body,
+};
 use super::wall::WallOperator;
 use crate::geometry::vec3::{norm, sub, Vec3};
 use crate::linalg::Dense;
-use crate::stokes::ewald::hasimoto_real_block;
+use crate::stokes::ewald::{hasimoto_real_block, hasimoto_real_pair_blocks};
 use crate::stokes::kernels::stokeslet;
 use crate::stokes::{DirectEwald, Parallelism, StokesError};
 
@@ -77,8 +79,56 @@ pub struct WallCoupling {
     dl: Dense,
     /// What happens to the laterally uniform in-plane flow.
     mean: LateralMean,
-    /// 3n × (3 · active): the wall's single layer at the body vertices (real space, local correction).
-    sl: Dense,
+    /// (3 · active) × 3n: the transpose of the wall's single layer at the body vertices (real space,
+    /// local correction), a row per node component.
+    sl_t: Dense,
+}
+
+/// Adds to the three rows of a wall node at `y`, in `dl`, the real-space remainder of the double
+/// layer of the source vertices `sources` (as [`super::periodic::remainder_row`]), and in `sl_t`,
+/// the node's rows of the transposed wall single layer at those vertices, h² S_R/8π per pair (the
+/// Hasimoto real-space Stokeslet over the same images): one erfc per image pair for both.
+#[allow(clippy::too_many_arguments)]
+fn remainder_and_single_layer(
+    ewald: &DirectEwald,
+    points: &[Vec3],
+    vector_areas: &[Vec3],
+    sources: std::ops::Range<usize>,
+    near: &[[i64; 3]],
+    y: Vec3,
+    area: f64,
+    xi: f64,
+    (dl, sl_t): (&mut [f64], &mut [f64]),
+) {
+    let l = ewald.periodic_box().lengths();
+    let n = dl.len() / 9;
+    let tiny = 1e-12 * l.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+    let at = |r: usize, col: usize| r * 3 * n + col;
+    for j in sources {
+        let d = sub(y, points[j]);
+        let m = vector_areas[j];
+        let (mut t, mut g) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
+        for r in ewald.real_space_separations(d) {
+            if norm(r) <= tiny {
+                continue;
+            }
+            let (tb, gb) = hasimoto_real_pair_blocks(r, xi, m);
+            for rr in 0..3 {
+                for cc in 0..3 {
+                    t[rr][cc] += tb[rr][cc];
+                    g[rr][cc] += gb[rr][cc];
+                }
+            }
+        }
+        subtract_near_free_stresslets(d, m, near, l, tiny, &mut t);
+        for rr in 0..3 {
+            for cc in 0..3 {
+                dl[at(rr, 3 * j + cc)] -= t[rr][cc] / (8.0 * PI);
+                // sl[3j + cc][3a + rr] = h² S_R[cc][rr]/8π, stored transposed.
+                sl_t[at(rr, 3 * j + cc)] += area * g[cc][rr] / (8.0 * PI);
+            }
+        }
+    }
 }
 
 impl std::fmt::Debug for WallCoupling {
@@ -128,87 +178,75 @@ impl WallCoupling {
         let na = active.len();
         let normals: Vec<Vec<Vec3>> = bodies.iter().map(|b| b.mesh.face_normals()).collect();
         let mut dl = Dense::zeros(3 * na, 3 * n);
+        // The wall's single layer at the vertices is stored by node (its transpose), so that one
+        // pass over the node–vertex pairs fills both operators with one erfc per pair.
+        let mut sl_t = Dense::zeros(3 * na, 3 * n);
         let threads = crate::threads().get();
         let chunk = na.div_ceil(threads).max(1);
+        let xi = ewald.params().xi;
         {
             let (active, nodes, normals, boxes) = (&active, &nodes, &normals, &boxes);
-            crate::par::map(
-                dl.row_blocks_mut(3 * chunk).collect(),
-                |c, rows: &mut [f64]| {
-                    for (di, row) in rows.chunks_mut(9 * n).enumerate() {
-                        let y = nodes[active[c * chunk + di]];
-                        for (b, body) in bodies.iter().enumerate() {
-                            let shifts = near_shifts((y, y), boxes[b], l);
-                            for shift in &shifts {
-                                let s = [0, 1, 2].map(|d| shift[d] as f64 * l[d]);
-                                // Subtract the density at the nearest vertex: exact, since
-                                // ∫ T·n dS = 0 outside a closed surface.
-                                let k =
-                                    nearest_point(&points[offsets[b]..offsets[b + 1]], sub(y, s));
-                                near_row(
-                                    &body.mesh,
-                                    &normals[b],
-                                    s,
-                                    offsets[b],
-                                    y,
-                                    offsets[b] + k,
-                                    None,
-                                    n,
-                                    row,
-                                );
-                            }
-                            remainder_row(
-                                ewald,
-                                points,
-                                vector_areas,
-                                offsets[b]..offsets[b + 1],
-                                &shifts,
-                                l,
+            let blocks: Vec<(&mut [f64], &mut [f64])> = dl
+                .row_blocks_mut(3 * chunk)
+                .zip(sl_t.row_blocks_mut(3 * chunk))
+                .collect();
+            crate::par::map(blocks, |c, (rows, sl_rows): (&mut [f64], &mut [f64])| {
+                for (di, (row, sl_row)) in rows
+                    .chunks_mut(9 * n)
+                    .zip(sl_rows.chunks_mut(9 * n))
+                    .enumerate()
+                {
+                    let y = nodes[active[c * chunk + di]];
+                    for (b, body) in bodies.iter().enumerate() {
+                        let shifts = near_shifts((y, y), boxes[b], l);
+                        for shift in &shifts {
+                            let s = [0, 1, 2].map(|d| shift[d] as f64 * l[d]);
+                            // Subtract the density at the nearest vertex: exact, since
+                            // ∫ T·n dS = 0 outside a closed surface.
+                            let k = nearest_point(&points[offsets[b]..offsets[b + 1]], sub(y, s));
+                            near_row(
+                                &body.mesh,
+                                &normals[b],
+                                s,
+                                offsets[b],
                                 y,
+                                offsets[b] + k,
+                                None,
                                 n,
                                 row,
                             );
                         }
+                        remainder_and_single_layer(
+                            ewald,
+                            points,
+                            vector_areas,
+                            offsets[b]..offsets[b + 1],
+                            &shifts,
+                            y,
+                            area,
+                            xi,
+                            (row, sl_row),
+                        );
                     }
-                },
-            );
+                }
+            });
         }
         let column: HashMap<usize, usize> =
             active.iter().enumerate().map(|(a, &j)| (j, a)).collect();
-        let xi = ewald.params().xi;
-        let mut sl = Dense::zeros(3 * n, 3 * na);
-        let chunk = n.div_ceil(threads).max(1);
-        {
-            let (active, nodes, column, wall) = (&active, &nodes, &column, &wall);
-            crate::par::map(
-                sl.row_blocks_mut(3 * chunk).collect(),
-                |c, rows: &mut [f64]| {
-                    for (di, row) in rows.chunks_mut(9 * na).enumerate() {
-                        let x = points[c * chunk + di];
-                        let at = |r: usize, col: usize| r * 3 * na + col;
-                        for (a, &j) in active.iter().enumerate() {
-                            for r in ewald.real_space_separations(sub(x, nodes[j])) {
-                                let block = hasimoto_real_block(r, xi);
-                                for cc in 0..3 {
-                                    for rr in 0..3 {
-                                        row[at(rr, 3 * a + cc)] +=
-                                            area * block[rr][cc] / (8.0 * PI);
-                                    }
-                                }
-                            }
-                        }
-                        for (j, block) in local_correction(wall, x) {
-                            // Nodes near a body point are within the cutoff, so active.
-                            let Some(&a) = column.get(&j) else { continue };
-                            for rr in 0..3 {
-                                for cc in 0..3 {
-                                    row[at(rr, 3 * a + cc)] += block[rr][cc];
-                                }
-                            }
-                        }
+        let local: Vec<Vec<(usize, [[f64; 3]; 3])>> =
+            crate::par::map((0..n).collect(), |_, i: usize| {
+                local_correction(&wall, points[i])
+            });
+        for (i, blocks) in local.into_iter().enumerate() {
+            for (j, block) in blocks {
+                // Nodes near a body point are within the cutoff, so active.
+                let Some(&a) = column.get(&j) else { continue };
+                for rr in 0..3 {
+                    for cc in 0..3 {
+                        sl_t[(3 * a + cc, 3 * i + rr)] += block[rr][cc];
                     }
-                },
-            );
+                }
+            }
         }
         WallCoupling {
             wall,
@@ -216,7 +254,7 @@ impl WallCoupling {
             active,
             dl,
             mean,
-            sl,
+            sl_t,
         }
     }
 
@@ -264,7 +302,7 @@ impl WallCoupling {
     /// body vertices, and returns the point forces h² f_j for the wave sum.
     pub fn add_single_layer(&self, f: &[Vec3], y: &mut [f64]) -> Vec<Vec3> {
         let fa: Vec<f64> = self.active.iter().flat_map(|&j| f[j]).collect();
-        self.sl.mul_add(&fa, y);
+        self.sl_t.mul_transpose_add(&fa, y);
         let area = self.wall.spacing().powi(2);
         f.iter().map(|v| v.map(|c| c * area)).collect()
     }
@@ -709,5 +747,61 @@ mod cell_integral_tests {
         let nearer = bilinear_cell_integrals(-0.25, -0.25, h, 1e-9);
         let (diff, size) = largest_difference(&near, &nearer);
         assert!(diff < 1e-5 * size, "{diff:.2e} of {size:.2e}");
+    }
+}
+
+#[cfg(test)]
+mod coupling_tests {
+    use super::*;
+    use crate::bim::periodic::RigidSystem;
+    use crate::geometry::shapes::sphere;
+    use crate::stokes::{EwaldParams, PeriodicBox};
+
+    /// The wall's single layer as the coupling applies it in the mobility solves (the transposed
+    /// real-space and local blocks filled in the same pass as the double layer, plus the wave sum)
+    /// is the one evaluated point by point at the body's vertices ([`WallCoupling::single_layer_at`],
+    /// which sums the real-space pairs and the local integrals afresh): a sphere 0.3 a above the
+    /// wall, so that the local correction acts, and a traction that varies from node to node.
+    #[test]
+    fn the_coupled_single_layer_is_the_pointwise_one() {
+        let bx = PeriodicBox::new([8.0, 8.0, 8.0]).unwrap();
+        let ewald = DirectEwald::new(bx, EwaldParams::from_tolerance(1e-6, 0.6).unwrap()).unwrap();
+        let wall = Arc::new(WallOperator::new(bx, 0.5, 1e-10).unwrap());
+        let c = [4.0, 4.0, 1.3];
+        let mesh = sphere(2, 1.0).unwrap().translated(c);
+        let points = mesh.vertices().to_vec();
+        let sys = RigidSystem::with_wall(
+            vec![Body { mesh, center: c }],
+            ewald.clone(),
+            wall.clone(),
+            LateralMean::Kept,
+        )
+        .unwrap();
+        let coupling = sys.wall().unwrap();
+        let f: Vec<Vec3> = (0..wall.nodes().len())
+            .map(|j| {
+                let t = j as f64;
+                [(0.37 * t).sin(), (0.11 * t).cos(), 0.5 + (0.05 * t).sin()]
+            })
+            .collect();
+        let mut y = vec![0.0; 3 * points.len()];
+        let forces = coupling.add_single_layer(&f, &mut y);
+        let mut waves = vec![[0.0; 3]; points.len()];
+        coupling
+            .fourier_single_layer(&ewald, &forces, &points, &mut waves)
+            .unwrap();
+        let pointwise = coupling.single_layer_at(&ewald, &f, &points).unwrap();
+        let (mut worst, mut largest) = (0.0f64, 0.0f64);
+        for (i, p) in pointwise.iter().enumerate() {
+            for d in 0..3 {
+                worst = worst.max((y[3 * i + d] + waves[i][d] - p[d]).abs());
+                largest = largest.max(p[d].abs());
+            }
+        }
+        eprintln!(
+            "coupled against pointwise single layer: {:.1e} of the largest",
+            worst / largest
+        );
+        assert!(worst < 1e-12 * largest, "{worst:e} of {largest:e}");
     }
 }

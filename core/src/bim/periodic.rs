@@ -51,6 +51,12 @@ pub enum RigidError {
     /// The operation is not available for this set-up.
     #[error("{0}")]
     Unsupported(&'static str),
+    /// A body's own block could not be factored (a degenerate surface).
+    #[error("body {body}: its own block is singular")]
+    SingularBlock {
+        /// The body.
+        body: usize,
+    },
     /// The force or torque list does not have one entry per body.
     #[error("{field}: expected {expected} entries (one per body, or per vertex for a density), got {got}")]
     WrongCount {
@@ -122,6 +128,29 @@ impl RigidSystem {
     /// # Errors
     /// A non-finite vertex.
     pub fn new(bodies: Vec<Body>, domain: Domain) -> Result<Self, RigidError> {
+        Self::assemble(bodies, domain, None)
+    }
+
+    /// [`RigidSystem::new`] with each body's own near field (its unshifted surface on itself) taken
+    /// from `own`, turned to the bodies' rotations, instead of integrated again: the same matrix
+    /// to round-off and the choice of subdivisions, at a fraction of the cost for bodies that move
+    /// rigidly.
+    ///
+    /// # Errors
+    /// As [`RigidSystem::new`]; `own` for other bodies is [`RigidError::WrongCount`].
+    pub fn with_own_blocks(
+        bodies: Vec<Body>,
+        domain: Domain,
+        own: (&OwnBlocks, &[Rotation]),
+    ) -> Result<Self, RigidError> {
+        Self::assemble(bodies, domain, Some(own))
+    }
+
+    fn assemble(
+        bodies: Vec<Body>,
+        domain: Domain,
+        cached: Option<(&OwnBlocks, &[Rotation])>,
+    ) -> Result<Self, RigidError> {
         let mut offsets = Vec::with_capacity(bodies.len() + 1);
         let mut points = Vec::new();
         let mut vector_areas = Vec::new();
@@ -141,6 +170,9 @@ impl RigidSystem {
             vector_areas.extend(m);
         }
         offsets.push(points.len());
+        if let Some((own, rotations)) = cached {
+            own.check(&offsets, rotations)?;
+        }
         if let Some(index) = points.iter().position(|x| x.iter().any(|c| !c.is_finite())) {
             return Err(StokesError::NonFinite {
                 what: "vertex",
@@ -199,6 +231,9 @@ impl RigidSystem {
                                     [0.0; 3]
                                 };
                                 let own = (a == b && shift == [0, 0, 0]).then_some(i - offsets[a]);
+                                if own.is_some() && cached.is_some() {
+                                    continue;
+                                }
                                 near_row(
                                     &body.mesh,
                                     &normals[b],
@@ -229,6 +264,11 @@ impl RigidSystem {
                     }
                 },
             );
+        }
+        if let Some((own, rotations)) = cached {
+            for (b, (near, r)) in own.near.iter().zip(rotations).enumerate() {
+                own_near_turned(near, r, offsets[b], &mut dense);
+            }
         }
         let mut modes = Vec::with_capacity(bodies.len());
         for (b, body) in bodies.iter().enumerate() {
@@ -274,7 +314,22 @@ impl RigidSystem {
         wall: std::sync::Arc<super::wall::WallOperator>,
         mean: super::coupling::LateralMean,
     ) -> Result<Self, RigidError> {
-        let mut sys = Self::new(bodies, Domain::Periodic(ewald))?;
+        Self::with_wall_and_own(bodies, ewald, wall, mean, None)
+    }
+
+    /// [`RigidSystem::with_wall`], each body's own near field taken from `own` when given (as
+    /// [`RigidSystem::with_own_blocks`]).
+    ///
+    /// # Errors
+    /// As [`RigidSystem::with_own_blocks`].
+    pub fn with_wall_and_own(
+        bodies: Vec<Body>,
+        ewald: DirectEwald,
+        wall: std::sync::Arc<super::wall::WallOperator>,
+        mean: super::coupling::LateralMean,
+        own: Option<(&OwnBlocks, &[Rotation])>,
+    ) -> Result<Self, RigidError> {
+        let mut sys = Self::assemble(bodies, Domain::Periodic(ewald), own)?;
         let Domain::Periodic(ewald) = &sys.domain else {
             unreachable!("constructed periodic above")
         };
@@ -458,6 +513,28 @@ impl RigidSystem {
         guess: Option<&[Vec3]>,
         tolerance: f64,
     ) -> Result<Motion, RigidError> {
+        self.mobility_preconditioned(forces, torques, incident, guess, tolerance, None)
+    }
+
+    /// [`RigidSystem::mobility_in`] with GMRES right-preconditioned by `own`, the bodies' own
+    /// blocks, at the rotations of the bodies from the references `own` was built for: the same
+    /// residual is reached (right preconditioning leaves it the true residual) in fewer iterations.
+    ///
+    /// # Errors
+    /// As [`RigidSystem::mobility_in`]; `own` for another number of bodies or vertices is
+    /// [`RigidError::WrongCount`].
+    pub fn mobility_preconditioned(
+        &self,
+        forces: &[Vec3],
+        torques: &[Vec3],
+        incident: &[Vec3],
+        guess: Option<&[Vec3]>,
+        tolerance: f64,
+        own: Option<(&OwnBlocks, &[Rotation])>,
+    ) -> Result<Motion, RigidError> {
+        if let Some((blocks, rotations)) = own {
+            blocks.check(&self.offsets, rotations)?;
+        }
         if incident.len() != self.points.len() {
             return Err(RigidError::WrongCount {
                 field: "incident",
@@ -559,7 +636,22 @@ impl RigidSystem {
             } else {
                 tolerance * b_norm / r_norm
             };
-            gmres(apply, &residual, relative, 80, 2000)
+            match own {
+                None => gmres(apply, &residual, relative, 80, 2000),
+                Some((blocks, rotations)) => {
+                    // A M⁻¹ y = r, then the correction M⁻¹ y.
+                    let mut z = vec![0.0; rhs.len()];
+                    let preconditioned = |y: &[f64], out: &mut [f64]| {
+                        let mut z = vec![0.0; y.len()];
+                        blocks.apply(rotations, y, &mut z);
+                        apply(&z, out);
+                    };
+                    gmres(preconditioned, &residual, relative, 80, 2000).map(|(y, it)| {
+                        blocks.apply(rotations, &y, &mut z);
+                        (z, it)
+                    })
+                }
+            }
         } else {
             Ok((vec![0.0; rhs.len()], 0))
         };
@@ -833,6 +925,134 @@ fn completion_traction(
     Ok(w.traction_for(&cw))
 }
 
+/// A 3 × 3 rotation, row-major.
+pub type Rotation = [[f64; 3]; 3];
+
+/// Each body's own block of the mobility operator, factored once in the body's frame: the
+/// free-space completed double layer of its surface alone (its own near field, density subtracted,
+/// and its rigid-mode projection), the part of the operator that sets its conditioning. The block of
+/// a surface turned by R is R B Rᵀ between every pair of its vertices (the double layer's kernel and
+/// the rigid modes turn with the surface), so one factorization serves every pose: M⁻¹ v turns each
+/// vertex's vector into the body's frame, solves, and turns the result back. As a right
+/// preconditioner for [`RigidSystem::mobility_preconditioned`] it leaves the other bodies, the
+/// periodic images and the wall to GMRES (measured in docs/benchmarks.md).
+#[derive(Debug, Clone)]
+pub struct OwnBlocks {
+    factors: Vec<crate::linalg::Lu>,
+    /// Each body's own near field alone (without the rigid-mode projection), in its frame.
+    near: Vec<Dense>,
+    vertices: Vec<usize>,
+}
+
+/// Adds R B Rᵀ, for every pair of a body's vertices, into the rows and columns of the body's
+/// vertices (from `offset`) of `dense`: the own near field `near` of the body turned by `r`.
+fn own_near_turned(near: &Dense, r: &Rotation, offset: usize, dense: &mut Dense) {
+    let nb = near.rows() / 3;
+    for i in 0..nb {
+        for k in 0..nb {
+            let b: [[f64; 3]; 3] =
+                std::array::from_fn(|p| std::array::from_fn(|q| near[(3 * i + p, 3 * k + q)]));
+            // R B, then (R B) Rᵀ.
+            let rb: [[f64; 3]; 3] = std::array::from_fn(|p| {
+                std::array::from_fn(|u| r[p][0] * b[0][u] + r[p][1] * b[1][u] + r[p][2] * b[2][u])
+            });
+            for p in 0..3 {
+                for q in 0..3 {
+                    dense[(3 * (offset + i) + p, 3 * (offset + k) + q)] +=
+                        rb[p][0] * r[q][0] + rb[p][1] * r[q][1] + rb[p][2] * r[q][2];
+                }
+            }
+        }
+    }
+}
+
+impl OwnBlocks {
+    /// Factors the own block of each body of `references`, each surface in its reference frame
+    /// (centred on its centroid, the point its rotation turns about).
+    ///
+    /// # Errors
+    /// A non-finite vertex; a block that cannot be factored ([`RigidError::SingularBlock`]).
+    pub fn new(references: &[TriMesh]) -> Result<Self, RigidError> {
+        let mut factors = Vec::with_capacity(references.len());
+        let mut near = Vec::with_capacity(references.len());
+        for (body, mesh) in references.iter().enumerate() {
+            let alone = RigidSystem::new(
+                vec![Body {
+                    mesh: mesh.clone(),
+                    center: mesh.centroid(),
+                }],
+                Domain::Free,
+            )?;
+            // In free space a lone body's matrix is its own near field plus the projection.
+            let mut own = alone.dense.clone();
+            let (modes, areas) = &alone.modes[0];
+            let nb = mesh.n_vertices();
+            for mode in modes {
+                for i in 0..nb {
+                    for k in 0..nb {
+                        for r in 0..3 {
+                            for c in 0..3 {
+                                own[(3 * i + r, 3 * k + c)] -= mode[i][r] * mode[k][c] * areas[k];
+                            }
+                        }
+                    }
+                }
+            }
+            near.push(own);
+            factors.push(alone.dense.lu().ok_or(RigidError::SingularBlock { body })?);
+        }
+        Ok(OwnBlocks {
+            factors,
+            near,
+            vertices: references.iter().map(TriMesh::n_vertices).collect(),
+        })
+    }
+
+    /// Whether these blocks fit bodies starting at `offsets` turned by `rotations`.
+    fn check(&self, offsets: &[usize], rotations: &[Rotation]) -> Result<(), RigidError> {
+        let sizes: Vec<usize> = offsets.windows(2).map(|w| w[1] - w[0]).collect();
+        if sizes != self.vertices {
+            return Err(RigidError::WrongCount {
+                field: "own blocks",
+                expected: sizes.len(),
+                got: self.vertices.len(),
+            });
+        }
+        if rotations.len() != self.vertices.len() {
+            return Err(RigidError::WrongCount {
+                field: "rotations",
+                expected: self.vertices.len(),
+                got: rotations.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// out = M⁻¹ v, the bodies turned by `rotations` from their references (bodies in order, three
+    /// components per vertex).
+    fn apply(&self, rotations: &[Rotation], v: &[f64], out: &mut [f64]) {
+        let mut start = 0;
+        for ((lu, &n), r) in self.factors.iter().zip(&self.vertices).zip(rotations) {
+            let block = &v[3 * start..3 * (start + n)];
+            // Rᵀ v per vertex.
+            let turned: Vec<f64> = block
+                .chunks(3)
+                .flat_map(|c| [0, 1, 2].map(|i| r[0][i] * c[0] + r[1][i] * c[1] + r[2][i] * c[2]))
+                .collect();
+            let x = lu.solve(&turned);
+            for (o, c) in out[3 * start..3 * (start + n)]
+                .chunks_mut(3)
+                .zip(x.chunks(3))
+            {
+                for i in 0..3 {
+                    o[i] = r[i][0] * c[0] + r[i][1] * c[1] + r[i][2] * c[2];
+                }
+            }
+            start += n;
+        }
+    }
+}
+
 /// The index of the point of `points` nearest `y`.
 pub(crate) fn nearest_point(points: &[Vec3], y: Vec3) -> usize {
     let mut best = (0, f64::INFINITY);
@@ -988,22 +1208,36 @@ pub(crate) fn remainder_row(
                 }
             }
         }
-        for shift in near {
-            let r = sub(d, [0, 1, 2].map(|k| shift[k] as f64 * l[k]));
-            let r2 = dot(r, r);
-            if r2.sqrt() <= tiny {
-                continue;
-            }
-            let c = -6.0 * dot(r, m) / (r2 * r2 * r2.sqrt());
-            for rr in 0..3 {
-                for cc in 0..3 {
-                    b[rr][cc] -= c * r[rr] * r[cc];
-                }
-            }
-        }
+        subtract_near_free_stresslets(d, m, near, l, tiny, &mut b);
         for rr in 0..3 {
             for c in 0..3 {
                 row[at(rr, 3 * j + c)] -= b[rr][c] / (8.0 * PI);
+            }
+        }
+    }
+}
+
+/// Subtracts from the real-space stresslet block `b` of the separation `d` (source vector area `m`)
+/// the free stresslets of the `near` images, the ones the near-singular rules integrate instead
+/// (skipped at separations up to `tiny`, where the difference vanishes).
+pub(crate) fn subtract_near_free_stresslets(
+    d: Vec3,
+    m: Vec3,
+    near: &[[i64; 3]],
+    l: Vec3,
+    tiny: f64,
+    b: &mut [[f64; 3]; 3],
+) {
+    for shift in near {
+        let r = sub(d, [0, 1, 2].map(|k| shift[k] as f64 * l[k]));
+        let r2 = dot(r, r);
+        if r2.sqrt() <= tiny {
+            continue;
+        }
+        let c = -6.0 * dot(r, m) / (r2 * r2 * r2.sqrt());
+        for rr in 0..3 {
+            for cc in 0..3 {
+                b[rr][cc] -= c * r[rr] * r[cc];
             }
         }
     }
@@ -1059,4 +1293,139 @@ pub const XI_WIDE_FLOOR: f64 = 0.3;
 pub fn xi_for_box(volume: f64) -> f64 {
     let shrink = (4096.0 / volume).cbrt();
     (XI_POINT_RULE * shrink.min(1.0)).max(XI_WIDE_FLOOR)
+}
+
+#[cfg(test)]
+mod own_block_tests {
+    use super::*;
+    use crate::geometry::shapes::platelet;
+
+    /// The rotation by `angle` about the unit vector `k` (Rodrigues).
+    fn turn(k: Vec3, angle: f64) -> Rotation {
+        let (s, c) = angle.sin_cos();
+        let cross = [[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]];
+        std::array::from_fn(|i| {
+            std::array::from_fn(|j| {
+                let id = if i == j { c } else { 0.0 };
+                id + s * cross[i][j] + (1.0 - c) * k[i] * k[j]
+            })
+        })
+    }
+
+    fn posed(reference: &TriMesh, r: &Rotation, c: Vec3) -> TriMesh {
+        let x = reference
+            .vertices()
+            .iter()
+            .map(|v| add(c, [0, 1, 2].map(|i| dot(r[i], *v))))
+            .collect();
+        reference.moved(x).unwrap()
+    }
+
+    /// One factorization in the body's frame inverts the own block of the body at any pose: for
+    /// a platelet turned 0.9 rad about an oblique axis and moved, M⁻¹ (B v) returns v to round-off,
+    /// B assembled afresh at that pose, and the own near field turned from the reference is that B
+    /// to round-off. And as the right preconditioner of a free-space pair in
+    /// shear (two platelets 0.67 a apart), GMRES reaches the same motion in an eighth of the iterations
+    /// (59 plain, 7 preconditioned).
+    #[test]
+    fn own_blocks_invert_the_turned_block_and_cut_the_iterations() {
+        let reference = platelet(2).unwrap();
+        let own = OwnBlocks::new(std::slice::from_ref(&reference)).unwrap();
+        let n = norm3([1.0, 2.0, 3.0]);
+        let r = turn([1.0 / n, 2.0 / n, 3.0 / n], 0.9);
+        let c = [0.3, -1.2, 2.5];
+        let body = posed(&reference, &r, c);
+        let alone = RigidSystem::new(
+            vec![Body {
+                center: body.centroid(),
+                mesh: body,
+            }],
+            Domain::Free,
+        )
+        .unwrap();
+        let m = 3 * reference.n_vertices();
+        let v: Vec<f64> = (0..m)
+            .map(|k| ((k * 7919) % 101) as f64 / 50.0 - 1.0)
+            .collect();
+        let mut bv = vec![0.0; m];
+        alone.dense.mul_add(&v, &mut bv);
+        let mut back = vec![0.0; m];
+        own.apply(&[r], &bv, &mut back);
+        let err = v
+            .iter()
+            .zip(&back)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            / v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        eprintln!("|M⁻¹ B v − v| / |v| = {err:.2e}");
+        assert!(err < 1e-10, "{err:e}");
+        // The matrix assembled with the turned own near field is the one integrated afresh.
+        let cached =
+            RigidSystem::with_own_blocks(alone.bodies.clone(), Domain::Free, (&own, &[r])).unwrap();
+        let (mut worst, mut largest) = (0.0f64, 0.0f64);
+        for i in 0..m {
+            for k in 0..m {
+                worst = worst.max((cached.dense[(i, k)] - alone.dense[(i, k)]).abs());
+                largest = largest.max(alone.dense[(i, k)].abs());
+            }
+        }
+        eprintln!(
+            "turned own block against a fresh one: {:.1e} of the largest entry",
+            worst / largest
+        );
+        assert!(worst < 1e-12 * largest, "{worst:e} of {largest:e}");
+
+        let r2 = turn([0.0, 1.0, 0.0], 0.4);
+        let pair = [
+            posed(&reference, &r, [0.0, 0.0, 0.0]),
+            posed(&reference, &r2, [1.2, 0.0, 0.3]),
+        ];
+        let both = OwnBlocks::new(&[reference.clone(), reference.clone()]).unwrap();
+        let system = RigidSystem::new(
+            pair.iter()
+                .map(|m| Body {
+                    mesh: m.clone(),
+                    center: m.centroid(),
+                })
+                .collect(),
+            Domain::Free,
+        )
+        .unwrap();
+        let gap = pair[0]
+            .vertices()
+            .iter()
+            .flat_map(|p| pair[1].vertices().iter().map(move |q| norm3(sub(*p, *q))))
+            .fold(f64::INFINITY, f64::min);
+        let shear: Vec<Vec3> = pair
+            .iter()
+            .flat_map(|m| m.vertices().iter().map(|x| [x[2], 0.0, 0.0]))
+            .collect();
+        let zero = [[0.0; 3]; 2];
+        let plain = system
+            .mobility_in(&zero, &zero, &shear, None, 1e-10)
+            .unwrap();
+        let turned = [r, r2];
+        let fast = system
+            .mobility_preconditioned(&zero, &zero, &shear, None, 1e-10, Some((&both, &turned)))
+            .unwrap();
+        let diff = plain
+            .bodies
+            .iter()
+            .zip(&fast.bodies)
+            .flat_map(|(a, b)| {
+                (0..3).map(move |d| (a.0[d] - b.0[d]).abs().max((a.1[d] - b.1[d]).abs()))
+            })
+            .fold(0.0, f64::max);
+        eprintln!(
+            "pair {gap:.3} a apart: {} iterations plain, {} preconditioned; velocities differ by {diff:.1e}",
+            plain.iterations, fast.iterations
+        );
+        assert!(diff < 1e-8, "{diff:e}");
+        assert!(fast.iterations * 4 <= plain.iterations);
+    }
+
+    fn norm3(v: Vec3) -> f64 {
+        dot(v, v).sqrt()
+    }
 }

@@ -5,9 +5,12 @@
 //! Each evaluation solves the force- and torque-free mobility problem of the completed double layer
 //! with the wall ([`crate::bim::periodic::RigidSystem::with_wall`], seed eq. 8b) at the bodies'
 //! current poses, in u∞ = z(L_z − z)/L_z e_x; a contact repulsion, when set, enters as equal and
-//! opposite forces (and their torques) on the bodies. The dense near field is assembled again at
-//! every evaluation (the bodies move relative to each other and to the wall); GMRES starts from the
-//! previous evaluation's density, so a step costs a few iterations.
+//! opposite forces (and their torques) on the bodies. Each body's own near field is integrated once,
+//! on its reference surface, and turned to its pose at every evaluation
+//! ([`crate::bim::periodic::OwnBlocks`]: the block of a turned surface is R B Rᵀ); what couples the
+//! bodies to each other, to their images and to the wall is assembled again at every evaluation.
+//! GMRES starts from the previous evaluation's density and is right-preconditioned by the bodies'
+//! own blocks, factored once in their frames, so a solve costs a few iterations.
 //!
 //! The Ewald split uses [`RIGID_XI`], well below the point rule's default: the bodies are small and
 //! the box is long, so the wave sums dominate a solve (measured in docs/collision.md).
@@ -23,7 +26,7 @@ use std::sync::Arc;
 
 use crate::bim::cell::CellError;
 use crate::bim::coupling::LateralMean;
-use crate::bim::periodic::{Body, RigidError, RigidSystem};
+use crate::bim::periodic::{Body, OwnBlocks, RigidError, RigidSystem, Rotation};
 use crate::bim::wall::WallOperator;
 use crate::geometry::mesh::TriMesh;
 use crate::geometry::vec3::{add, cross, norm, scale, sub, Vec3};
@@ -43,9 +46,6 @@ pub const RIGID_SOLVE_TOLERANCE: f64 = 1e-7;
 /// The rigid bodies' largest step is this many times the tier's membrane step: nothing is stiff, and
 /// the error control sets the step.
 pub const RIGID_DT_FACTOR: f64 = 4.0;
-
-/// A 3 × 3 rotation, row-major.
-pub(crate) type Rotation = [[f64; 3]; 3];
 
 const IDENTITY: Rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
@@ -160,6 +160,9 @@ pub(crate) struct RigidInChannel {
     reference: Vec<TriMesh>,
     /// Each body's rotation from its reference.
     pub rotations: Vec<Rotation>,
+    /// The bodies' own blocks factored in their reference frames, the solves' preconditioner
+    /// (built at the first solve).
+    own: std::sync::OnceLock<Result<OwnBlocks, RigidError>>,
     repulsion: Option<Repulsion>,
     /// The last solve's density, the next solve's start.
     guess: Option<Vec<Vec3>>,
@@ -200,6 +203,7 @@ impl RigidInChannel {
             ewald,
             lz,
             rotations: vec![IDENTITY; meshes.len()],
+            own: std::sync::OnceLock::new(),
             reference,
             repulsion,
             guess: None,
@@ -223,15 +227,46 @@ impl RigidInChannel {
             .expect("a finite rigid motion of a valid mesh is valid")
     }
 
-    /// Every body's (U, Ω) about its centroid at the poses `meshes`, with the contact repulsion; the
-    /// solve starts from `guess` and returns its density.
-    fn solve(&self, meshes: &[TriMesh], guess: Option<&[Vec3]>) -> Result<Solved, RigidError> {
-        let system = self.system(meshes)?;
+    /// The bodies' own blocks, factored at the first call.
+    pub(crate) fn own_blocks(&self) -> Result<&OwnBlocks, RigidError> {
+        self.own
+            .get_or_init(|| OwnBlocks::new(&self.reference))
+            .as_ref()
+            .map_err(Clone::clone)
+    }
+
+    /// Every body's (U, Ω) about its centroid at the poses `meshes`, with the contact repulsion;
+    /// the solve starts from `guess`, is preconditioned by the bodies' own blocks when `rotations`
+    /// gives the poses' rotations from the references (every body, in order), and returns its
+    /// density.
+    fn solve(
+        &self,
+        meshes: &[TriMesh],
+        rotations: Option<&[Rotation]>,
+        guess: Option<&[Vec3]>,
+    ) -> Result<Solved, RigidError> {
+        let system = self.system(meshes, rotations)?;
         let (forces, torques) = self.repulsion_loads(system.bodies());
         let lz = self.lz;
-        let background = move |x: Vec3| [x[2] * (lz - x[2]) / lz, 0.0, 0.0];
-        let motion =
-            system.mobility_from(&forces, &torques, &background, guess, RIGID_SOLVE_TOLERANCE)?;
+        let incident: Vec<Vec3> = meshes
+            .iter()
+            .flat_map(|m| {
+                m.vertices()
+                    .iter()
+                    .map(|x| [x[2] * (lz - x[2]) / lz, 0.0, 0.0])
+            })
+            .collect();
+        let motion = system.mobility_preconditioned(
+            &forces,
+            &torques,
+            &incident,
+            guess,
+            RIGID_SOLVE_TOLERANCE,
+            match rotations {
+                Some(r) => Some((self.own_blocks()?, r)),
+                None => None,
+            },
+        )?;
         if let Some(index) = motion
             .bodies
             .iter()
@@ -247,8 +282,13 @@ impl RigidInChannel {
     }
 
     /// The assembled mobility problem of the bodies at the poses `meshes` (torques about their
-    /// centroids).
-    fn system(&self, meshes: &[TriMesh]) -> Result<RigidSystem, RigidError> {
+    /// centroids), each body's own near field turned from its reference when `rotations` gives
+    /// the poses' rotations (every body, in order).
+    fn system(
+        &self,
+        meshes: &[TriMesh],
+        rotations: Option<&[Rotation]>,
+    ) -> Result<RigidSystem, RigidError> {
         let bodies: Vec<Body> = meshes
             .iter()
             .map(|m| Body {
@@ -256,11 +296,16 @@ impl RigidInChannel {
                 center: m.centroid(),
             })
             .collect();
-        RigidSystem::with_wall(
+        let own = match rotations {
+            Some(r) => Some((self.own_blocks()?, r)),
+            None => None,
+        };
+        RigidSystem::with_wall_and_own(
             bodies,
             self.ewald.clone(),
             self.wall.clone(),
             LateralMean::Kept,
+            own,
         )
     }
 
@@ -273,9 +318,10 @@ impl RigidInChannel {
         }
     }
 
-    /// Each body's (U, Ω) about its centroid at the poses `meshes` (a fresh solve).
+    /// Each body's (U, Ω) about its centroid at the poses `meshes`, any of the bodies (a fresh
+    /// solve, not preconditioned).
     pub fn velocities(&self, meshes: &[TriMesh]) -> Result<Vec<(Vec3, Vec3)>, RigidError> {
-        self.solve(meshes, None).map(|(v, _, _)| v)
+        self.solve(meshes, None, None).map(|(v, _, _)| v)
     }
 
     /// The repulsion's total force and torque (about the centroid) on every body, at the nearest
@@ -317,19 +363,23 @@ impl RigidInChannel {
     ) -> Result<f64, RigidFailure> {
         let (step, time) = (self.control.steps, self.control.t);
         let failed = |source| RigidFailure::Solve { step, time, source };
-        let (v1, q1, it) = self.solve(meshes, self.guess.as_deref()).map_err(failed)?;
+        let (v1, q1, it) = self
+            .solve(meshes, Some(&self.rotations), self.guess.as_deref())
+            .map_err(failed)?;
         self.solves += 1;
         self.iterations += it;
         let centers: Vec<Vec3> = meshes.iter().map(TriMesh::centroid).collect();
         loop {
             let dt = self.control.trial(limit);
-            let euler: Vec<TriMesh> = (0..meshes.len())
-                .map(|k| {
-                    let r = compose(&exp_rotation(scale(dt, v1[k].1)), &self.rotations[k]);
-                    self.posed(k, add(centers[k], scale(dt, v1[k].0)), &r)
-                })
+            let turned: Vec<Rotation> = (0..meshes.len())
+                .map(|k| compose(&exp_rotation(scale(dt, v1[k].1)), &self.rotations[k]))
                 .collect();
-            let (v2, _, it) = self.solve(&euler, Some(&q1)).map_err(failed)?;
+            let euler: Vec<TriMesh> = (0..meshes.len())
+                .map(|k| self.posed(k, add(centers[k], scale(dt, v1[k].0)), &turned[k]))
+                .collect();
+            let (v2, _, it) = self
+                .solve(&euler, Some(&turned), Some(&q1))
+                .map_err(failed)?;
             self.solves += 1;
             self.iterations += it;
             let mut rotations = Vec::with_capacity(meshes.len());
@@ -538,6 +588,7 @@ impl Coupling {
         system: &RigidSystem,
         cell: &TriMesh,
         body: &TriMesh,
+        own: (&OwnBlocks, &[Rotation]),
         guess: Option<&[Vec3]>,
         step: usize,
         time: f64,
@@ -561,7 +612,14 @@ impl Coupling {
             .map(|(x, u)| add([x[2] * (lz - x[2]) / lz, 0.0, 0.0], *u))
             .collect();
         let solved = system
-            .mobility_in(&[force], &[torque], &incident, guess, RIGID_SOLVE_TOLERANCE)
+            .mobility_preconditioned(
+                &[force],
+                &[torque],
+                &incident,
+                guess,
+                RIGID_SOLVE_TOLERANCE,
+                Some(own),
+            )
             .and_then(|motion| {
                 let (ub, wb) = motion.bodies[0];
                 if ub.iter().chain(&wb).any(|c| !c.is_finite()) {
@@ -643,11 +701,15 @@ impl CellAndBody {
         };
         let system = self
             .body
-            .system(std::slice::from_ref(body))
+            .system(std::slice::from_ref(body), Some(&self.body.rotations))
             .map_err(failed)?;
+        let own = (
+            self.body.own_blocks().map_err(failed)?,
+            &self.body.rotations[..],
+        );
         let (u, (ub, _), _) = self
             .coupling
-            .evaluate(&self.cells, &system, cell, body, None, 0, 0.0)
+            .evaluate(&self.cells, &system, cell, body, own, None, 0, 0.0)
             .map_err(|e| PairFailure::Cell(super::cells::StepFailure::Cell(e)))?
             .map_err(failed)?;
         let areas = cell.vertex_areas();
@@ -668,7 +730,7 @@ impl CellAndBody {
         let failed = |source| PairFailure::Body(RigidFailure::Solve { step, time, source });
         let system = self
             .body
-            .system(std::slice::from_ref(body))
+            .system(std::slice::from_ref(body), Some(&self.body.rotations))
             .map_err(failed)?;
         // Each stage's (U, Ω) and density.
         let records: std::cell::RefCell<Vec<Stage>> = Default::default();
@@ -676,13 +738,17 @@ impl CellAndBody {
         let guess = self.body.guess.clone();
         let coupling = self.coupling;
         let posed = body.clone();
+        let own = (
+            self.body.own_blocks().map_err(failed)?,
+            &self.body.rotations[..],
+        );
         let mut cell_meshes = vec![cell.clone()];
         let stepped = self
             .cells
             .advance_with(&mut cell_meshes, None, |c, m, s, t| {
                 let last = records.borrow().last().map(|r| r.1.clone());
                 let start = last.as_deref().or(guess.as_deref());
-                match coupling.evaluate(c, &system, &m[0], &posed, start, s, t)? {
+                match coupling.evaluate(c, &system, &m[0], &posed, own, start, s, t)? {
                     Ok((u, v, q)) => {
                         records.borrow_mut().push((v, q));
                         Ok(vec![u])

@@ -14,7 +14,7 @@ use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
 
 use super::error::StokesError;
-use super::special::erfc;
+use super::special::{erfc, erfc_and_gauss};
 use crate::geometry::vec3::{add, dot, norm, Vec3};
 
 /// Most wave vectors (half space) [`DirectEwald::new`] accepts: 2·10⁶ (48 MB of tables).
@@ -170,8 +170,8 @@ pub fn hasimoto_real_apply(r: Vec3, xi: f64, f: Vec3) -> Vec3 {
 pub fn hasimoto_real_block(r: Vec3, xi: f64) -> [[f64; 3]; 3] {
     let r2 = dot(r, r);
     let rn = r2.sqrt();
-    let e = erfc(xi * rn);
-    let g = std::f64::consts::FRAC_2_SQRT_PI * xi * rn * (-xi * xi * r2).exp();
+    let (e, gauss) = erfc_and_gauss(xi * rn);
+    let g = std::f64::consts::FRAC_2_SQRT_PI * xi * rn * gauss;
     let a = (e - g) / rn;
     let b = (e + g) / (rn * r2);
     std::array::from_fn(|i| std::array::from_fn(|j| if i == j { a } else { 0.0 } + b * r[i] * r[j]))
@@ -591,9 +591,10 @@ pub fn hasimoto_stresslet_real_block(r: Vec3, xi: f64, m: Vec3) -> [[f64; 3]; 3]
     let r2 = dot(r, r);
     let rn = r2.sqrt();
     let u = [r[0] / rn, r[1] / rn, r[2] / rn];
-    let e = (-xi * xi * r2).exp() / PI.sqrt();
+    let (erfc_r, gauss) = erfc_and_gauss(xi * rn);
+    let e = gauss / PI.sqrt();
     let a = 4.0 * xi.powi(3) * rn * e;
-    let c = -2.0 * ((4.0 * xi.powi(3) * rn + 6.0 * xi / rn) * e + 3.0 * erfc(xi * rn) / r2);
+    let c = -2.0 * ((4.0 * xi.powi(3) * rn + 6.0 * xi / rn) * e + 3.0 * erfc_r / r2);
     let mu = dot(m, u);
     std::array::from_fn(|i| {
         std::array::from_fn(|k| {
@@ -601,6 +602,35 @@ pub fn hasimoto_stresslet_real_block(r: Vec3, xi: f64, m: Vec3) -> [[f64; 3]; 3]
             a * (m[i] * u[k] + delta + u[i] * m[k]) + c * mu * u[i] * u[k]
         })
     })
+}
+
+/// [`hasimoto_stresslet_real_block`] (strengths e_c ⊗ `m`) and [`hasimoto_real_block`] at the same
+/// separation `r`, with one erfc and one exponential between them: a body's double layer at a wall
+/// node and the wall's single layer back at the body's vertex are the same pairs (the Stokeslet
+/// block is even in r).
+pub fn hasimoto_real_pair_blocks(r: Vec3, xi: f64, m: Vec3) -> ([[f64; 3]; 3], [[f64; 3]; 3]) {
+    let r2 = dot(r, r);
+    let rn = r2.sqrt();
+    let (erfc_r, gauss) = erfc_and_gauss(xi * rn);
+    // Stresslet.
+    let u = [r[0] / rn, r[1] / rn, r[2] / rn];
+    let e = gauss / PI.sqrt();
+    let a = 4.0 * xi.powi(3) * rn * e;
+    let c = -2.0 * ((4.0 * xi.powi(3) * rn + 6.0 * xi / rn) * e + 3.0 * erfc_r / r2);
+    let mu = dot(m, u);
+    let stresslet = std::array::from_fn(|i| {
+        std::array::from_fn(|k| {
+            let delta = if i == k { mu } else { 0.0 };
+            a * (m[i] * u[k] + delta + u[i] * m[k]) + c * mu * u[i] * u[k]
+        })
+    });
+    // Stokeslet.
+    let g = std::f64::consts::FRAC_2_SQRT_PI * xi * rn * gauss;
+    let (sa, sb) = ((erfc_r - g) / rn, (erfc_r + g) / (rn * r2));
+    let stokeslet = std::array::from_fn(|i| {
+        std::array::from_fn(|j| if i == j { sa } else { 0.0 } + sb * r[i] * r[j])
+    });
+    (stresslet, stokeslet)
 }
 
 /// The Hasimoto real-space rotlet: [erfc(ξr)/r² + (2ξ/√π) e^{−ξ²r²}/r] t × r̂, the curl of

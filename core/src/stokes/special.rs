@@ -11,6 +11,12 @@
 /// a converged evaluation to 5e-15 relative (tested on 10⁵ points). The Ewald real-space sums of the rigid
 /// bodies call it once per pair.
 pub fn erfc(x: f64) -> f64 {
+    erfc_and_gauss(x).0
+}
+
+/// (erfc(x), e^{−x²}) with one exponential, for the Ewald real-space kernels that need both: as
+/// [`erfc`] (the same value), the Gaussian being the factor the tabulated range multiplies by.
+pub fn erfc_and_gauss(x: f64) -> (f64, f64) {
     if (0.0..TABLE_END).contains(&x) {
         let k = (x / PIECE) as usize;
         let t = 2.0 * (x - k as f64 * PIECE) / PIECE - 1.0;
@@ -23,11 +29,12 @@ pub fn erfc(x: f64) -> f64 {
             b1 = b0;
         }
         let erfcx = t * b1 - b2 + c[0];
-        (-x * x).exp() * erfcx
+        let gauss = (-x * x).exp();
+        (gauss * erfcx, gauss)
     } else if x < 0.0 {
-        2.0 - erfc(-x)
+        (2.0 - erfc(-x), (-x * x).exp())
     } else {
-        erfc_direct(x)
+        (erfc_direct(x), (-x * x).exp())
     }
 }
 
