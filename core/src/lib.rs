@@ -33,6 +33,15 @@ pub mod stokes;
 pub mod theory;
 
 use std::num::NonZeroUsize;
+
+/// The version of the numerics that results carry: the crate's version and the numerics revision
+/// after it. The revision is raised by every change that moves an output of a scene by more than
+/// round-off (another rule, step, tolerance, default or model), and kept by one that only reorders
+/// floating-point sums or computes the same numbers faster; `numerics_revision_tests` fails when a
+/// short lift moves, naming this constant. Results and cached lone trajectories of another version
+/// are stale: another job identity, recomputed, refused on import (docs/data.md "Solver versions").
+pub const SOLVER_VERSION: &str =
+    concat!("hemoflux-core ", env!("CARGO_PKG_VERSION"), " numerics 2");
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The thread count set by [`set_threads`]; 0 means every available core.
@@ -48,4 +57,37 @@ pub fn set_threads(n: Option<NonZeroUsize>) {
 pub fn threads() -> NonZeroUsize {
     NonZeroUsize::new(THREADS.load(Ordering::Relaxed))
         .unwrap_or_else(|| std::thread::available_parallelism().unwrap_or(NonZeroUsize::MIN))
+}
+
+#[cfg(test)]
+mod numerics_revision_tests {
+    use crate::bim::wall::WallCache;
+    use crate::scene::{lift::LiftRun, Fidelity};
+
+    /// A change detector, not a validation: the height after one time unit of the draft lift from
+    /// z0 = 2 (20 steps through the channel, the membrane, the particle-mesh sums, the near rules
+    /// and the wall) as this revision of the numerics computes it, to 1e-7 a. Round-off moves it by
+    /// less: one exponential of the Ewald kernels rounded another way moved it by 1.9e-9 a, through
+    /// the iterative solves; revision 1 put the height at t = 1.05 2.2e-5 a higher. When a change
+    /// moves it by more, raise the revision in [`crate::SOLVER_VERSION`], say what changed in
+    /// docs/data.md "Solver versions", and record the new height here.
+    #[test]
+    fn a_short_lift_is_where_this_numerics_revision_puts_it() {
+        const REVISION: &str = "numerics 2";
+        const Z_AFTER_ONE_TIME_UNIT: f64 = 2.001669828400821;
+        let mut run = LiftRun::new(12.0, 1.0, 2.0, Fidelity::Draft);
+        run.t_max = Some(1.0);
+        let report = run.run(&WallCache::new()).expect("the draft lift runs");
+        eprintln!(
+            "z after t = 1: {:.15}, {} steps",
+            report.z_final, report.steps
+        );
+        assert!(crate::SOLVER_VERSION.ends_with(REVISION));
+        assert!(
+            (report.z_final - Z_AFTER_ONE_TIME_UNIT).abs() < 1e-7,
+            "the numerics moved the lift to {:.15} (recorded {Z_AFTER_ONE_TIME_UNIT:.15}): raise the \
+             revision of SOLVER_VERSION and record the change (docs/data.md)",
+            report.z_final
+        );
+    }
 }

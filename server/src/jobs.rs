@@ -12,8 +12,9 @@ use crate::error::FieldError;
 
 pub use hemoflux_core::scene::lift::Orientation;
 
-/// Version of the numerics that produce results; part of every job's identity.
-pub const SOLVER_VERSION: &str = concat!("hemoflux-core ", env!("CARGO_PKG_VERSION"));
+/// Version of the numerics that produce results ([`hemoflux_core::SOLVER_VERSION`]: the crate and
+/// its numerics revision); part of every job's identity.
+pub use hemoflux_core::SOLVER_VERSION;
 
 /// Largest number of jobs one sweep may expand to.
 pub const MAX_SWEEP_JOBS: usize = 20_000;

@@ -2,9 +2,9 @@
 //! (L_z, Ca, start, tier) and reused: in memory by every collision of a process, and, with a cache
 //! directory, on disk by every process that shares it (the workers of one machine or file system).
 //!
-//! A stored trajectory is a JSON file `lift-<hash>.json` holding its full key, the crate version,
-//! why the run stopped, and the samples' times and heights as the bits of their f64 values (so a
-//! trajectory read back gives bitwise the result of the one computed). Files are written to a
+//! A stored trajectory is a JSON file `lift-<hash>.json` holding its full key, the solver version
+//! ([`crate::SOLVER_VERSION`]), why the run stopped, and the samples' times and heights as the bits
+//! of their f64 values (so a trajectory read back gives bitwise the result of the one computed). Files are written to a
 //! temporary name and renamed, so a reader never sees a partial one; a file that cannot be read or
 //! does not match its key is ignored and recomputed, and one that cannot be written is left to the
 //! next process to compute.
@@ -274,19 +274,19 @@ impl LiftCache {
     fn read(&self, key: &[u64]) -> Option<Trajectory> {
         let text = std::fs::read_to_string(self.path(key)?).ok()?;
         let s: Stored = serde_json::from_str(&text).ok()?;
-        (s.key == key && s.version == env!("CARGO_PKG_VERSION") && s.t.len() == s.z.len()).then(
-            || Trajectory {
+        (s.key == key && s.version == crate::SOLVER_VERSION && s.t.len() == s.z.len()).then(|| {
+            Trajectory {
                 stop: s.stop,
                 t: s.t.into_iter().map(f64::from_bits).collect(),
                 z: s.z.into_iter().map(f64::from_bits).collect(),
-            },
-        )
+            }
+        })
     }
 
     fn write(&self, key: &[u64], traj: &Trajectory) {
         let Some(path) = self.path(key) else { return };
         let stored = Stored {
-            version: env!("CARGO_PKG_VERSION").into(),
+            version: crate::SOLVER_VERSION.into(),
             key: key.to_vec(),
             stop: traj.stop,
             t: traj.t.iter().map(|x| x.to_bits()).collect(),
