@@ -109,7 +109,7 @@ fn a_resting_cell_keeps_its_shape_without_bending_and_creeps_with_it() {
     assert!(bent.last.area_change.abs() < 1e-3 && bent.last.volume_change.abs() < 1e-9);
 }
 
-/// Issue 4's cell at rest: the seed's red blood cell (Skalak, Ks = 100 Gs, bending 3.3e-3 Gs a²)
+/// The cell at rest: the seed's red blood cell (Skalak, Ks = 100 Gs, bending 3.3e-3 Gs a²)
 /// at its equilibrium in quiescent fluid, the Evans–Fung shape relaxed at fixed volume until the
 /// elastic, bending and pressure forces balance (it moves 1.7e-2 a to get there), keeps its shape
 /// for 100 time units µa/Gs: largest vertex displacement below 1e-3 a (measured 1.6e-7), area and

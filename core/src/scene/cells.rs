@@ -31,10 +31,10 @@ pub const MAX_STEP_HALVINGS: f64 = 64.0;
 /// grows by a quarter, back up to the tier's.
 pub const GROW_BELOW: f64 = 0.2;
 
-/// The largest relative change of a cell's area a scene accepts, ±0.5 % (issue 4's and 5's bound;
-/// the seed's area modulus Ks = 100 µγ̇a was chosen to keep each element within 1 %). A step that
-/// leaves a cell outside it stops the run with a typed error: a displacement from a cell whose area
-/// is not held must not enter a table.
+/// The largest relative change of a cell's area a scene accepts, ±0.5 % (the bound the cell and
+/// lift scenes are specified with; the seed's area modulus Ks = 100 µγ̇a was chosen to keep each
+/// element within 1 %). A step that leaves a cell outside it stops the run with a typed error: a
+/// displacement from a cell whose area is not held must not enter a table.
 pub const AREA_CHANGE_LIMIT: f64 = 5e-3;
 
 /// A short-range repulsion between the vertices of different cells, for approaches closer than the

@@ -701,7 +701,7 @@ mod tests {
         assert_eq!(report.steps, 1);
     }
 
-    /// Issue 5's hard case z0 = 1.2: a cell released flat there rises off the wall, its area growing
+    /// The hard case z0 = 1.2: a cell released flat there rises off the wall, its area growing
     /// as it turns (the elastic dilation under the seed's area modulus, which goes as 1/Ks,
     /// docs/lift.md), and once the change passes 0.5 % the run stops with the typed error naming
     /// the step, not with a trajectory that would feed a fit.
