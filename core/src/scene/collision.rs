@@ -42,6 +42,7 @@ use crate::stokes::{PeriodicBox, StokesError};
 pub use super::cells::Repulsion;
 use super::cells::{CellsInChannel, StepControl, StepFailure, AREA_CHANGE_LIMIT};
 use super::lift::{LiftError, LiftRun, Orientation, DEFAULT_LATERAL, SAMPLE_INTERVAL};
+use super::lift_cache::tilted;
 pub use super::lift_cache::{LiftCache, ReferenceError, RigidBody};
 use super::rigid::{CellAndBody, PairFailure, RigidFailure, RigidInChannel};
 use super::{Fidelity, Tier};
@@ -89,6 +90,62 @@ pub const DEFAULT_SPHERE_RADIUS: f64 = 0.5 / crate::theory::input::defaults::A_U
 /// trace body beside the cell. The seed (§IV.C) gives smaller spheres the displacements of larger
 /// ones.
 pub const SPHERE_RADIUS_RANGE: (f64, f64) = (0.15, 1.0);
+
+/// The most release phases one table entry may average over: phase indices run from 0 to
+/// `MAX_PHASES − 1`.
+pub const MAX_PHASES: u32 = 64;
+
+/// How far beyond δx the start separations of a pair without a platelet reach, in a: its phases are
+/// start offsets δx + [`PHASE_DX_WINDOW`] p, p in [0, 1), so that the bodies meet at different times
+/// after release. With δx = 8 this is the room the 32 a box leaves ([`CollisionRun::validate`]).
+pub const PHASE_DX_WINDOW: f64 = 6.0;
+
+/// The radical inverse of `k` in base `base` (Halton 1960): `k`'s digits mirrored about the point,
+/// the `k`-th point of van der Corput's sequence in that base. The first N points of any base's
+/// sequence fill [0, 1) evenly, and those of 2N contain those of N, so a mean over more phases
+/// reuses every pass of the mean over fewer.
+pub fn radical_inverse(mut k: u32, base: u32) -> f64 {
+    let (mut value, mut scale) = (0.0, 1.0 / f64::from(base));
+    while k > 0 {
+        value += f64::from(k % base) * scale;
+        k /= base;
+        scale /= f64::from(base);
+    }
+    value
+}
+
+/// The tilt about the vorticity (y) at which a platelet released flat (axis along the gradient)
+/// arrives a fraction `p` of the way along its half orbit: Jeffery's orbit for an oblate spheroid of
+/// aspect ratio r in simple shear, tan θ = r tan(π p) with π p = γ̇ t r/(1 + r²), followed through
+/// its branches (θ = π p at p = 0, 1/2, 1). The angle is uniform in time along the orbit, not in
+/// θ: equal phases are equal times spent, the weighting of a body whose release time is unknown.
+/// A flat platelet turns about +y (the axis from z toward x) in the lower half of the channel.
+pub fn jeffery_tilt(p: f64) -> f64 {
+    let [r, _, c] = crate::geometry::shapes::platelet_semi_axes();
+    let aspect = c / r;
+    let phi = std::f64::consts::PI * p;
+    let theta = (aspect * phi.sin()).atan2(phi.cos());
+    // atan2 lies in (−π, π]; the orbit angle grows with p.
+    if theta < 0.0 {
+        theta + 2.0 * std::f64::consts::PI
+    } else {
+        theta
+    }
+}
+
+/// How a pass of a given phase is released ([`CollisionRun::release`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Release {
+    /// The phase index (0: the release without a phase, both platelets flat at δx).
+    pub phase: u32,
+    /// Each body's orbit phase p in [0, 1) (platelets only; `None` for a cell or a sphere, whose
+    /// release has no orbit phase: a cell's shape about its rolling axis is symmetric).
+    pub orbit_phase: [Option<f64>; 2],
+    /// Each body's tilt about the vorticity from its flat release ([`jeffery_tilt`]), in radians.
+    pub tilt: [f64; 2],
+    /// The start separation along the flow, in a.
+    pub dx: f64,
+}
 
 /// Which bodies collide.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -189,6 +246,9 @@ pub struct CollisionRun {
     /// How each red blood cell's symmetry axis points at release (default along the vorticity, as
     /// in the lift scene); the lone lifts subtracted are released the same way.
     pub orientation: Orientation,
+    /// The release phase's index ([`CollisionRun::release`]; 0, the default, is the release without
+    /// a phase).
+    pub phase: u32,
 }
 
 impl CollisionRun {
@@ -219,6 +279,38 @@ impl CollisionRun {
             repulsion_range: DEFAULT_REPULSION_RANGE,
             sphere_radius: DEFAULT_SPHERE_RADIUS,
             orientation: Orientation::Vorticity,
+            phase: 0,
+        }
+    }
+
+    /// The release of this run's phase k: the k-th point of a nested low-discrepancy sequence over
+    /// the pair's phases. Two platelets: their orbit phases (p_c, p_w) are the radical inverses of k
+    /// in bases 2 and 3 (Halton's sequence on the torus of the two orbits), each body tilted to
+    /// [`jeffery_tilt`] of its phase. One platelet: its orbit phase the radical inverse in base 2.
+    /// No platelet (cells and spheres, whose release has no orbit): the start separation
+    /// δx + [`PHASE_DX_WINDOW`] × the radical inverse in base 2, so that the bodies meet at another
+    /// time after release. Phase 0 is the release without a phase.
+    pub fn release(&self) -> Release {
+        let kinds = self.pair.kinds();
+        let platelets = kinds.iter().filter(|k| **k == Kind::Platelet).count();
+        let mut orbit_phase = [None; 2];
+        let mut bases = [2u32, 3].into_iter();
+        for (k, kind) in kinds.iter().enumerate() {
+            if *kind == Kind::Platelet {
+                let base = bases.next().unwrap_or(2);
+                orbit_phase[k] = Some(radical_inverse(self.phase, base));
+            }
+        }
+        let dx = if platelets == 0 {
+            self.dx + PHASE_DX_WINDOW * radical_inverse(self.phase, 2)
+        } else {
+            self.dx
+        };
+        Release {
+            phase: self.phase,
+            orbit_phase,
+            tilt: orbit_phase.map(|p| p.map_or(0.0, jeffery_tilt)),
+            dx,
         }
     }
 }
@@ -434,6 +526,8 @@ pub struct CollisionReport {
     pub vertices: usize,
     /// Wall nodes.
     pub wall_nodes: usize,
+    /// How the pass was released (its phase).
+    pub release: Release,
     /// The sampled trajectory.
     pub trajectory: Vec<CollisionSample>,
 }
@@ -537,6 +631,27 @@ impl CollisionRun {
                 ));
             }
         }
+        if self.phase >= MAX_PHASES {
+            return Err(Self::bad(
+                "phase",
+                format!("{} must lie in [0, {}]", self.phase, MAX_PHASES - 1),
+            ));
+        }
+        let release = self.release();
+        if release.dx > 0.5 * lx - 2.0 {
+            return Err(Self::bad(
+                "phase",
+                format!(
+                    "phase {} starts the bodies at δx = {:.3}, beyond L_x/2 − 2 = {}: a pair without \
+                     a platelet takes its phases as start offsets up to δx + {PHASE_DX_WINDOW}, so with \
+                     phases δx must be at most {}",
+                    self.phase,
+                    release.dx,
+                    0.5 * lx - 2.0,
+                    0.5 * lx - 2.0 - PHASE_DX_WINDOW
+                ),
+            ));
+        }
         let kinds = self.pair.kinds();
         let lz_ok = self.lz.is_finite() && (4.0..=100.0).contains(&self.lz);
         // With a cell, the lift scene's rules check L_z (below).
@@ -611,16 +726,21 @@ impl CollisionRun {
             Kind::Platelet => platelet(self.tier.level),
             Kind::Sphere => sphere(self.tier.level, self.sphere_radius),
         };
-        let near_center = shape(kinds[0]).map_err(|e| Self::bad("level", e.to_string()))?;
-        let near_wall = shape(kinds[1]).map_err(|e| Self::bad("level", e.to_string()))?;
+        let near_center = shape(kinds[0])
+            .and_then(|m| tilted(m, release.tilt[0]))
+            .map_err(|e| Self::bad("level", e.to_string()))?;
+        let near_wall = shape(kinds[1])
+            .and_then(|m| tilted(m, release.tilt[1]))
+            .map_err(|e| Self::bad("level", e.to_string()))?;
         Ok([near_center, near_wall])
     }
 
-    /// The rigid body a kind is, for its lone reference run (`None` for a cell).
-    fn rigid_body(&self, kind: Kind) -> Option<RigidBody> {
+    /// The rigid body a kind is, released at `tilt`, for its lone reference run (`None` for a
+    /// cell).
+    fn rigid_body(&self, kind: Kind, tilt: f64) -> Option<RigidBody> {
         match kind {
             Kind::Rbc => None,
-            Kind::Platelet => Some(RigidBody::Platelet),
+            Kind::Platelet => Some(RigidBody::Platelet { tilt }),
             Kind::Sphere => Some(RigidBody::Sphere {
                 radius: self.sphere_radius,
             }),
@@ -695,13 +815,14 @@ impl CollisionRun {
             return Ok(self.not_simulated(&rests[0]));
         }
         let kinds = self.pair.kinds();
+        let release = self.release();
         let lz = self.lz;
         // Each body's lone reference at time t (computed on first use, to 1.25 t), with the seconds
         // spent on them summed.
         let lift_seconds = std::cell::Cell::new(0.0);
         let lift = |k: usize, t: f64| -> Result<f64, CollisionError> {
             let z0 = if k == 0 { self.z0 } else { self.z0 - self.dz };
-            let (z, seconds) = if let Some(body) = self.rigid_body(kinds[k]) {
+            let (z, seconds) = if let Some(body) = self.rigid_body(kinds[k], release.tilt[k]) {
                 lifts
                     .rigid_height_at(walls, lz, z0, tier, t, body)
                     .map_err(|source| CollisionError::Reference { z0, source })?
@@ -721,7 +842,7 @@ impl CollisionRun {
         let rest0: [(f64, f64); 2] = [0, 1].map(|k| (rests[k].area(), rests[k].volume()));
         let mut meshes = vec![
             rests[0].translated([0.5 * lx, 0.5 * ly, self.z0]),
-            rests[1].translated([0.5 * lx + self.dx, 0.5 * ly + self.dy, self.z0 - self.dz]),
+            rests[1].translated([0.5 * lx + release.dx, 0.5 * ly + self.dy, self.z0 - self.dz]),
         ];
         // The repulsion's range in edges of the coarser mesh: the cell's, when there is one.
         let coarse = if kinds[1] == Kind::Rbc { 1 } else { 0 };
@@ -771,7 +892,7 @@ impl CollisionRun {
         };
         let mut trajectory: Vec<CollisionSample> = Vec::new();
         let end = self.end();
-        let t_limit = PASSING_TIME_FACTOR * (self.dx + end) / self.passing_velocity();
+        let t_limit = PASSING_TIME_FACTOR * (release.dx + end) / self.passing_velocity();
         let mut next_sample = 0.0;
         let (mut area_drift, mut volume_drift) = (0.0f64, 0.0f64);
         let mut min_gap = f64::INFINITY;
@@ -904,6 +1025,7 @@ impl CollisionRun {
             tier,
             vertices: rests[0].n_vertices(),
             wall_nodes,
+            release,
             trajectory,
         })
     }
@@ -938,6 +1060,7 @@ impl CollisionRun {
             tier: self.tier,
             vertices: rest.n_vertices(),
             wall_nodes: 0,
+            release: self.release(),
             trajectory: Vec::new(),
         }
     }
@@ -1257,6 +1380,115 @@ mod tests {
         let report = far.run(&walls, &lifts).unwrap();
         assert!(!report.simulated && report.delta_near_center == 0.0 && report.steps == 0);
         assert_eq!(walls.len(), 0);
+    }
+
+    /// The phases' sequence: radical inverses in bases 2 and 3 (Halton 1960), nested (the first N
+    /// of 2N are the first N), filling [0, 1) evenly.
+    #[test]
+    fn the_phases_are_halton_points_and_the_first_n_of_2n_are_the_first_n() {
+        let base2: Vec<f64> = (0..8).map(|k| radical_inverse(k, 2)).collect();
+        assert_eq!(base2, [0.0, 0.5, 0.25, 0.75, 0.125, 0.625, 0.375, 0.875]);
+        let base3: Vec<f64> = (0..5).map(|k| radical_inverse(k, 3)).collect();
+        let want = [0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0 / 9.0, 4.0 / 9.0];
+        assert!(base3.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-15));
+        // Any N = 2^m points of base 2 are the N equally spaced points k/N.
+        let mut sixteen: Vec<f64> = (0..16).map(|k| radical_inverse(k, 2) * 16.0).collect();
+        sixteen.sort_by(f64::total_cmp);
+        assert!(sixteen.iter().enumerate().all(|(k, v)| *v == k as f64));
+    }
+
+    /// The tilt of a phase is Jeffery's orbit with time as its parameter: θ(0) = 0, θ(1/2) = π/2,
+    /// θ → π as p → 1, and dθ/dp = π (r² cos²θ + sin²θ)/r (Jeffery's equation
+    /// θ̇ = γ̇ (r² cos²θ + sin²θ)/(1 + r²) with π p = γ̇ t r/(1 + r²)), by central differences.
+    #[test]
+    fn a_phases_tilt_follows_jeffery_orbit_in_time() {
+        let r = 0.35 / 1.4;
+        assert_eq!(jeffery_tilt(0.0), 0.0);
+        assert!((jeffery_tilt(0.5) - 0.5 * std::f64::consts::PI).abs() < 1e-14);
+        assert!((jeffery_tilt(1.0 - 1e-9) - std::f64::consts::PI).abs() < 1e-8);
+        let h = 1e-6;
+        for k in 1..40 {
+            let p = f64::from(k) / 40.0;
+            let theta = jeffery_tilt(p);
+            let slope = (jeffery_tilt(p + h) - jeffery_tilt(p - h)) / (2.0 * h);
+            let (s, c) = theta.sin_cos();
+            let want = std::f64::consts::PI * (r * r * c * c + s * s) / r;
+            assert!(
+                (slope / want - 1.0).abs() < 1e-7,
+                "p = {p}: {slope} against {want}"
+            );
+            assert!(jeffery_tilt(p) > jeffery_tilt(p - 1.0 / 40.0));
+        }
+    }
+
+    /// A phase's release: two platelets tilted by their Halton orbit phases (bases 2 and 3) at the
+    /// same δx; one platelet by base 2 with its cell unturned; a cell pair at δx + 6 p. Phase 0 is the
+    /// release without one, bitwise. The platelet's top pole turns toward +x, the flow's way. Out of
+    /// range, and a start offset beyond the box, are refused naming `phase`.
+    #[test]
+    fn each_phase_releases_its_own_orbit_phases_or_start_and_bad_phases_are_refused() {
+        let pp = CollisionRun::new(Pair::Pp, 12.0, 1.0, 4.5, 0.0, 1.0, Fidelity::Draft);
+        let at = |run: CollisionRun, phase| CollisionRun { phase, ..run };
+        let flat = pp.validated_rests().unwrap();
+        assert_eq!(at(pp, 0).validated_rests().unwrap(), flat);
+        let r = at(pp, 5).release();
+        assert_eq!(r.orbit_phase, [Some(0.625), Some(radical_inverse(5, 3))]);
+        assert_eq!(r.tilt, [jeffery_tilt(0.625), jeffery_tilt(7.0 / 9.0)]);
+        assert_eq!(r.dx, pp.dx);
+        let turned = at(pp, 5).validated_rests().unwrap();
+        for (k, theta) in r.tilt.into_iter().enumerate() {
+            let top = (0..flat[k].n_vertices())
+                .max_by(|&a, &b| flat[k].vertices()[a][2].total_cmp(&flat[k].vertices()[b][2]))
+                .unwrap();
+            let c = flat[k].vertices()[top][2];
+            let moved = turned[k].vertices()[top];
+            let want = [c * theta.sin(), flat[k].vertices()[top][1], c * theta.cos()];
+            assert!(
+                (0..3).all(|i| (moved[i] - want[i]).abs() < 1e-14),
+                "{moved:?}"
+            );
+            assert!((turned[k].volume() / flat[k].volume() - 1.0).abs() < 1e-12);
+        }
+        let cp = CollisionRun::new(Pair::Cp, 12.0, 1.0, 4.5, 0.0, 2.0, Fidelity::Draft);
+        let r = at(cp, 3).release();
+        assert_eq!(r.orbit_phase, [Some(0.75), None]);
+        assert_eq!(r.tilt, [jeffery_tilt(0.75), 0.0]);
+        let cc = CollisionRun::new(Pair::Cc, 12.0, 1.0, 4.5, 0.0, 2.0, Fidelity::Draft);
+        let r = at(cc, 3).release();
+        assert_eq!(
+            (r.orbit_phase, r.tilt, r.dx),
+            ([None; 2], [0.0; 2], 8.0 + 6.0 * 0.75)
+        );
+        assert_eq!(at(cc, 0).release().dx, 8.0);
+        for (run, field) in [
+            (at(cc, MAX_PHASES), "phase"),
+            (
+                CollisionRun {
+                    dx: 9.0,
+                    ..at(cc, 7)
+                },
+                "phase",
+            ),
+        ] {
+            match run.validate() {
+                Err(CollisionError::Input { field: f, reason }) => {
+                    assert_eq!(f, field, "{reason}")
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+        CollisionRun {
+            dx: 9.0,
+            ..at(cc, 3)
+        }
+        .validate()
+        .unwrap();
+        CollisionRun {
+            dx: 14.0,
+            ..at(pp, 7)
+        }
+        .validate()
+        .unwrap();
     }
 
     /// Cells released flat reach 0.46 a below their centroids instead of 1.39 a, so the near-wall

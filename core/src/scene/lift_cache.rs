@@ -15,6 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use crate::bim::wall::{WallCache, WallError};
+use crate::geometry::mesh::TriMesh;
 use crate::geometry::shapes::{platelet, sphere};
 use crate::stokes::PeriodicBox;
 
@@ -29,8 +30,12 @@ const SPHERE_TAG: u64 = u64::from_le_bytes(*b"sphere\0\0");
 /// A rigid body whose lone trajectory a collision subtracts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RigidBody {
-    /// A platelet released flat (axis along z).
-    Platelet,
+    /// A platelet released with its axis tilted by `tilt` radians from z about +y, z toward x
+    /// (0: flat).
+    Platelet {
+        /// The tilt in radians.
+        tilt: f64,
+    },
     /// A sphere of this radius, in a.
     Sphere {
         /// Radius in a.
@@ -168,10 +173,10 @@ impl LiftCache {
         })
     }
 
-    /// The centroid height at time `t` of one rigid body (a platelet released flat, axis along z, or
-    /// a sphere) with its centroid at `z0`, alone in the channel of height `lz` (the collision
-    /// scenes' release), and the seconds spent computing it (0 when cached); computed to
-    /// [`LIFT_MARGIN`] times `t` like a lift.
+    /// The centroid height at time `t` of one rigid body (a platelet released flat, axis along z,
+    /// then tilted by `tilt` radians about +y, the z axis toward x; or a sphere) with its centroid
+    /// at `z0`, alone in the channel of height `lz` (the collision scenes' release), and the seconds
+    /// spent computing it (0 when cached); computed to [`LIFT_MARGIN`] times `t` like a lift.
     ///
     /// # Errors
     /// The wall, the mesh or the run failed.
@@ -185,7 +190,7 @@ impl LiftCache {
         body: RigidBody,
     ) -> Result<(f64, f64), ReferenceError> {
         let mut key: Vec<u64> = match body {
-            RigidBody::Platelet => vec![PLATELET_TAG],
+            RigidBody::Platelet { .. } => vec![PLATELET_TAG],
             RigidBody::Sphere { radius } => vec![SPHERE_TAG, radius.to_bits()],
         };
         key.extend([
@@ -198,15 +203,24 @@ impl LiftCache {
             RIGID_XI.to_bits(),
             RIGID_SOLVE_TOLERANCE.to_bits(),
         ]);
+        // A flat release keeps the key it had before releases could be tilted.
+        let tilt = match body {
+            RigidBody::Platelet { tilt } => tilt,
+            RigidBody::Sphere { .. } => 0.0,
+        };
+        if tilt != 0.0 {
+            key.push(tilt.to_bits());
+        }
         self.cached(key, t, |t_max| {
             let [lx, ly] = DEFAULT_LATERAL;
             let bx =
                 PeriodicBox::new([lx, ly, lz]).map_err(|e| ReferenceError::Setup(e.to_string()))?;
             let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
             let mesh = match body {
-                RigidBody::Platelet => platelet(tier.level),
+                RigidBody::Platelet { .. } => platelet(tier.level),
                 RigidBody::Sphere { radius } => sphere(tier.level, radius),
             }
+            .and_then(|m| tilted(m, tilt))
             .map_err(|e| ReferenceError::Setup(e.to_string()))?
             .translated([0.5 * lx, 0.5 * ly, z0]);
             let (t, z) = lone_trajectory(wall, &tier, &mesh, t_max, SAMPLE_INTERVAL)?;
@@ -316,6 +330,16 @@ impl Trajectory {
         let w = if tb > ta { (t - ta) / (tb - ta) } else { 1.0 };
         Some(self.z[k - 1] + w * (self.z[k] - self.z[k - 1]))
     }
+}
+
+/// The rotation of a mesh by `theta` about +y: (x, z) ↦ (x cos θ + z sin θ, −x sin θ + z cos θ), so
+/// that the z axis turns toward x.
+pub(crate) fn tilted(mesh: TriMesh, theta: f64) -> Result<TriMesh, crate::geometry::GeometryError> {
+    if theta == 0.0 {
+        return Ok(mesh);
+    }
+    let (s, c) = theta.sin_cos();
+    mesh.mapped(|[x, y, z]| [c * x + s * z, y, -s * x + c * z])
 }
 
 #[cfg(test)]

@@ -480,6 +480,39 @@ mod tests {
         assert!(errors[0] / errors[1] > 8.0, "{errors:?}");
     }
 
+    /// A platelet released at orbit phase p (tilted to θ = `jeffery_tilt(p)` about +y, as the
+    /// collision scenes release their phases) turns at Jeffery's rate for that tilt,
+    /// Ω_y = γ̇0 (r² cos²θ + sin²θ)/(1 + r²): the release puts the body on the orbit it would have
+    /// reached from flat. The rate is even in θ, so the direction of the tilt is pinned elsewhere:
+    /// the flat platelet turns about +y (the test above) and a phase's tilt turns the top pole
+    /// toward +x (the collision scene's release test). Draft mesh (level 2), within 4 % at
+    /// p = 0, 1/4, 1/2, 3/4 (edge-on, p = 1/2, the rate is 1/r² = 16 times the flat one).
+    #[test]
+    fn a_platelet_released_at_an_orbit_phase_turns_at_jeffery_rate_for_its_tilt() {
+        use crate::scene::collision::jeffery_tilt;
+        let walls = WallCache::new();
+        let bx = PeriodicBox::new([32.0, 9.0, 12.0]).unwrap();
+        let z0 = 4.5;
+        let shear = 1.0 - 2.0 * z0 / 12.0;
+        let tier = crate::scene::Fidelity::Draft.tier();
+        let wall = walls.get(bx, tier.wall_spacing, 1e-6).unwrap();
+        let r2 = 0.0625;
+        let mut errors = Vec::new();
+        for p in [0.0, 0.25, 0.5, 0.75] {
+            let theta: f64 = jeffery_tilt(p);
+            let m = super::super::lift_cache::tilted(platelet(tier.level).unwrap(), theta)
+                .unwrap()
+                .translated([16.0, 4.5, z0]);
+            let run =
+                RigidInChannel::new(wall.clone(), &tier, std::slice::from_ref(&m), None).unwrap();
+            let (_, w) = run.velocities(std::slice::from_ref(&m)).unwrap()[0];
+            let (s, c) = theta.sin_cos();
+            let jeffery = shear * (r2 * c * c + s * s) / (1.0 + r2);
+            errors.push((p, w[1] / jeffery - 1.0));
+        }
+        assert!(errors.iter().all(|(_, e)| e.abs() < 0.04), "{errors:?}");
+    }
+
     #[test]
     fn the_exponential_rotation_is_rodrigues() {
         // A quarter turn about z takes x to y; any rotation is orthogonal with determinant 1.
