@@ -611,6 +611,12 @@ async fn cached_table(
     }
     let table = studies::cached_table(q.lz, &sets[0], sets.get(1).map(Vec::as_slice))
         .map_err(|e| anyhow::anyhow!("assembling the {pair} table: {e}"))?;
+    // Each entry's mean over its release phases, their spread and late change, by sweep pair.
+    let mut entries = serde_json::Map::new();
+    for (part, rows) in parts.iter().zip(&sets) {
+        let e = studies::entries(rows).map_err(|e| anyhow::anyhow!("{part} entries: {e}"))?;
+        entries.insert((*part).to_string(), json!(e));
+    }
     Ok(Json(json!({
         "pair": pair,
         "lz": q.lz,
@@ -620,6 +626,7 @@ async fn cached_table(
         "dx_end": q.dx_end,
         "orientation": orientation,
         "results": sets.iter().map(Vec::len).collect::<Vec<_>>(),
+        "entries": entries,
         "table": table,
     })))
 }

@@ -111,7 +111,24 @@ pub enum JobSpec {
         /// left out of the identity when default; always default for `pp`, which has no cell).
         #[serde(default, skip_serializing_if = "Orientation::is_default")]
         orientation: Orientation,
+        /// The release phase's index (`hemoflux_core::scene::collision::CollisionRun::release`;
+        /// default 0, the release without a phase, left out of the identity so that jobs specified
+        /// before phases existed keep theirs).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        phase: u32,
     },
+}
+
+fn is_zero(v: &u32) -> bool {
+    *v == 0
+}
+
+/// Release phases a collision sweep averages each entry over unless told otherwise: one, the
+/// release without a phase.
+pub const DEFAULT_PHASES: u32 = 1;
+
+fn default_phases() -> u32 {
+    DEFAULT_PHASES
 }
 
 /// Default streamwise start offset of a collision's near-wall body, in a: a quarter of the 32 a box.
@@ -318,6 +335,10 @@ pub struct CollisionSweep {
     /// cell, ignores it (its jobs are the same with either).
     #[serde(default)]
     pub orientation: Orientation,
+    /// Release phases per entry, 1 to 64 (default [`DEFAULT_PHASES`]): each point of the grid is
+    /// run at phases 0 to `phases − 1`, one job each, and its table entry is their mean.
+    #[serde(default = "default_phases")]
+    pub phases: u32,
     /// Higher runs first. Default 0.
     #[serde(default)]
     pub priority: i64,
@@ -480,9 +501,17 @@ impl SweepRequest {
                 sphere_diameter_um,
                 fidelity,
                 orientation,
+                phases,
                 ..
             }) => {
                 positive("lz", *lz)?;
+                let max = hemoflux_core::scene::collision::MAX_PHASES;
+                if !(1..=max).contains(phases) {
+                    return Err(FieldError::new(
+                        "phases",
+                        format!("must lie in [1, {max}], got {phases}"),
+                    ));
+                }
                 // Platelets have no release orientation: one pp job whatever the sweep says.
                 let orientation = match pair {
                     Pair::Pp => Orientation::default(),
@@ -569,7 +598,7 @@ impl SweepRequest {
                 {
                     // The scene's own rules, which are separable: Ca alone, δy alone, (z0, δz)
                     // together.
-                    let probe = |i: usize, k: usize, y: usize, j: usize| {
+                    let probe = |i: usize, k: usize, y: usize, j: usize, phase: u32| {
                         let spec = JobSpec::Collision {
                             pair: *pair,
                             lz: *lz,
@@ -582,6 +611,7 @@ impl SweepRequest {
                             sphere_diameter_um: *sphere_diameter_um,
                             fidelity: *fidelity,
                             orientation,
+                            phase,
                         };
                         let Some(Err(hemoflux_core::scene::collision::CollisionError::Input {
                             field,
@@ -596,6 +626,7 @@ impl SweepRequest {
                             "dy" => format!("dy[{y}]"),
                             "dz" => format!("dz[{j}]"),
                             "sphere_radius" => "sphere_diameter_um".to_string(),
+                            "phase" => "phases".to_string(),
                             other => other.to_string(),
                         };
                         Err(FieldError::new(path, reason))
@@ -607,27 +638,37 @@ impl SweepRequest {
                             (0..z0s.len()).flat_map(|k| (0..dzs.len()).map(move |j| (0, k, 0, j))),
                         );
                     for (i, k, y, j) in combos {
-                        probe(i, k, y, j)?;
+                        probe(i, k, y, j, 0)?;
+                    }
+                    // A phase's release depends on δx and the pair alone.
+                    for phase in 1..*phases {
+                        probe(0, 0, 0, 0, phase)?;
                     }
                 }
-                let mut jobs = Vec::with_capacity(cas.len() * z0s.len() * dys.len() * dzs.len());
+                check_count(cas.len() * z0s.len() * dys.len() * dzs.len() * *phases as usize)?;
+                let mut jobs = Vec::with_capacity(
+                    cas.len() * z0s.len() * dys.len() * dzs.len() * *phases as usize,
+                );
                 for &ca in &cas {
                     for &z0 in &z0s {
                         for &dy in &dys {
                             for &dz in &dzs {
-                                jobs.push(JobSpec::Collision {
-                                    pair: *pair,
-                                    lz: *lz,
-                                    ca,
-                                    z0,
-                                    dy,
-                                    dz,
-                                    dx: *dx,
-                                    dx_end: *dx_end,
-                                    sphere_diameter_um: *sphere_diameter_um,
-                                    fidelity: *fidelity,
-                                    orientation,
-                                });
+                                for phase in 0..*phases {
+                                    jobs.push(JobSpec::Collision {
+                                        pair: *pair,
+                                        lz: *lz,
+                                        ca,
+                                        z0,
+                                        dy,
+                                        dz,
+                                        dx: *dx,
+                                        dx_end: *dx_end,
+                                        sphere_diameter_um: *sphere_diameter_um,
+                                        fidelity: *fidelity,
+                                        orientation,
+                                        phase,
+                                    });
+                                }
                             }
                         }
                     }
@@ -675,6 +716,7 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         sphere_diameter_um,
         fidelity,
         orientation,
+        phase,
     } = spec
     else {
         return None;
@@ -695,6 +737,7 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
             0.5 * d / hemoflux_core::theory::input::defaults::A_UM
         }),
         orientation: *orientation,
+        phase: *phase,
         ..defaults
     })
 }
@@ -869,6 +912,16 @@ pub fn execute(spec: &JobSpec) -> Result<Value, JobFailure> {
 mod tests {
     use super::*;
 
+    /// A draft collision sweep at L_z = 12, Ca = 1, δz = 2 over the `starts` given (z0 and δy as
+    /// JSON members), with `extra` members appended.
+    fn collision_sweep(pair: &str, starts: &str, extra: &str) -> SweepRequest {
+        SweepRequest::from_json(
+            format!(r#"{{"kind": "collision", "pair": "{pair}", "lz": 12, "ca": [1], {starts}, "dz": [2], "fidelity": "draft"{extra}}}"#)
+                .as_bytes(),
+        )
+        .unwrap()
+    }
+
     #[test]
     fn identity_ignores_formatting_and_key_order() {
         let a: JobSpec =
@@ -896,6 +949,43 @@ mod tests {
         }
         .values("z0")
         .is_err());
+    }
+
+    /// A sweep with N phases runs every point at phases 0 to N − 1; phase 0 is the job without a
+    /// phase (the identity it had before phases existed), and the jobs of N phases are among those
+    /// of 2N. Each phase reaches the scene. Out of range, and a δx that leaves a cell pair no room
+    /// for its start offsets, are refused naming `phases`; platelets take any δx.
+    #[test]
+    fn each_phase_is_a_job_and_the_phases_of_n_are_among_those_of_2n() {
+        let sweep = |pair: &str, extra: &str| {
+            collision_sweep(pair, r#""z0": [4.5], "dy": [0, 1]"#, extra).expand()
+        };
+        let one = sweep("cc", "").unwrap();
+        let four = sweep("cc", r#", "phases": 4"#).unwrap();
+        let eight = sweep("cc", r#", "phases": 8"#).unwrap();
+        assert_eq!((one.len(), four.len(), eight.len()), (2, 8, 16));
+        assert_eq!(four[0].id(), one[0].id());
+        assert!(!four[0].canonical_json().contains("phase"));
+        assert!(four[1].canonical_json().contains(r#""phase":1"#));
+        let ids: std::collections::HashSet<String> = eight.iter().map(JobSpec::id).collect();
+        assert!(four.iter().all(|j| ids.contains(&j.id())));
+        assert_eq!(ids.len(), 16);
+        let runs: Vec<_> = four.iter().map(|j| collision_run(j).unwrap()).collect();
+        assert_eq!(
+            runs.iter().map(|r| r.phase).collect::<Vec<_>>(),
+            [0, 1, 2, 3, 0, 1, 2, 3]
+        );
+        assert_eq!(runs[3].release().dx, 8.0 + 6.0 * 0.75);
+        for (pair, extra) in [
+            ("cc", r#", "phases": 0"#),
+            ("cc", r#", "phases": 65"#),
+            ("cc", r#", "phases": 8, "dx": 9"#),
+        ] {
+            let e = sweep(pair, extra).unwrap_err();
+            assert_eq!(e.field, "phases", "{extra}: {e:?}");
+        }
+        assert_eq!(sweep("pp", r#", "phases": 8, "dx": 14"#).unwrap().len(), 16);
+        assert_eq!(sweep("cc", r#", "phases": 2, "dx": 9"#).unwrap().len(), 4);
     }
 
     /// A job released rolling keeps the identity it had before the release was a field; a flat
@@ -937,13 +1027,9 @@ mod tests {
         assert_eq!(bad.field, "orientation", "{bad:?}");
         // Cells of a collision are released as asked, platelets are the same job either way.
         let pairs = |pair: &str, extra: &str| {
-            SweepRequest::from_json(
-                format!(r#"{{"kind": "collision", "pair": "{pair}", "lz": 12, "ca": [1], "z0": [4], "dy": [0], "dz": [2], "fidelity": "draft"{extra}}}"#)
-                    .as_bytes(),
-            )
-            .unwrap()
-            .expand()
-            .unwrap()
+            collision_sweep(pair, r#""z0": [4], "dy": [0]"#, extra)
+                .expand()
+                .unwrap()
         };
         let flat = r#", "orientation": "wall-normal""#;
         assert_ne!(pairs("cc", flat)[0].id(), pairs("cc", "")[0].id());

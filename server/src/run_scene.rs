@@ -243,6 +243,11 @@ pub(crate) struct CollisionArgs {
     /// wall-normal (lying flat); the lone lifts subtracted are released the same way.
     #[arg(long, default_value = "vorticity")]
     orientation: String,
+    /// The release phase's index, 0 to 63 (0: platelets flat at dx): platelets are tilted to
+    /// the Halton orbit phases of the index, a pair without a platelet starts at dx + 6 p
+    /// (docs/collision.md, "Release phases").
+    #[arg(long, default_value_t = 0)]
+    phase: u32,
     /// Directory keeping the single-cell lift trajectories subtracted, for the next run to reuse.
     #[arg(long)]
     cache_dir: Option<std::path::PathBuf>,
@@ -265,15 +270,17 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         repulsion_range: a.repulsion_range,
         sphere_radius: sphere_radius(a.sphere_diameter_um),
         orientation: orientation(&a.orientation)?,
+        phase: a.phase,
         tier,
         ..CollisionRun::new(pair, a.lz, a.ca, a.z0, a.dy, a.dz, fidelity)
     };
+    let dx = run.release().dx;
     // A progress line on stderr at every fifth of the separation to cover.
     let end = run
         .dx_end
         .unwrap_or(hemoflux_core::scene::collision::DEFAULT_DX_END);
-    let step = 0.2 * (run.dx + end);
-    let next = std::cell::Cell::new(-run.dx + step);
+    let step = 0.2 * (dx + end);
+    let next = std::cell::Cell::new(-dx + step);
     let progress = |s: &CollisionSample| {
         if s.separation >= next.get() {
             eprintln!(
@@ -312,7 +319,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
     let inputs = serde_json::json!({
         "pair": a.pair, "lz": run.lz, "ca": run.ca, "z0": run.z0, "dy": run.dy, "dz": run.dz,
         "dx": run.dx, "dx_end": end, "orientation": run.orientation, "fidelity": a.tier.fidelity,
-        "sphere_diameter_um": a.sphere_diameter_um,
+        "sphere_diameter_um": a.sphere_diameter_um, "phase": run.phase, "release": report.release,
     });
     if write_outputs(out, header, rows, &report, inputs, json)? {
         return Ok(());

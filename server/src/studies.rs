@@ -80,6 +80,9 @@ pub struct GridRequest {
     /// The cells' orientation at release, in the lift and in every collision with a cell.
     #[serde(default)]
     pub orientation: Option<Orientation>,
+    /// Release phases per table entry (1 to 64; each phase one job of every collision sweep).
+    #[serde(default)]
+    pub phases: Option<u32>,
 }
 
 /// `POST /v1/studies`.
@@ -127,6 +130,8 @@ pub struct StudyGrid {
     pub dx_end: Option<f64>,
     /// The cells' orientation at release.
     pub orientation: Orientation,
+    /// Release phases per table entry.
+    pub phases: u32,
 }
 
 impl StudyGrid {
@@ -149,6 +154,7 @@ impl StudyGrid {
             dx: crate::jobs::DEFAULT_DX,
             dx_end: None,
             orientation: Orientation::default(),
+            phases: crate::jobs::DEFAULT_PHASES,
         }
     }
 }
@@ -287,7 +293,15 @@ impl StudyRequest {
             dx: g.dx.unwrap_or(d.dx),
             dx_end: g.dx_end.or(d.dx_end),
             orientation: g.orientation.unwrap_or(d.orientation),
+            phases: g.phases.unwrap_or(d.phases),
         };
+        let max = hemoflux_core::scene::collision::MAX_PHASES;
+        if !(1..=max).contains(&grid.phases) {
+            return Err(FieldError::new(
+                "grid.phases",
+                format!("must lie in [1, {max}], got {}", grid.phases),
+            ));
+        }
         for (field, axis) in [("dy", &grid.dy), ("dz", &grid.dz)] {
             if let Some(k) = axis.iter().position(|&v| v < 0.0) {
                 return Err(FieldError::new(
@@ -342,8 +356,8 @@ impl StudyRequest {
             None => &[("cc", Pair::Cc)],
         };
         // The cap on every combination, before any is probed.
-        let combinations =
-            grid.lift_z0.len() + pairs.len() * grid.z0.len() * grid.dy.len() * grid.dz.len();
+        let combinations = grid.lift_z0.len()
+            + pairs.len() * grid.z0.len() * grid.dy.len() * grid.dz.len() * grid.phases as usize;
         if combinations > crate::jobs::MAX_SWEEP_JOBS {
             return Err(FieldError::new(
                 "grid",
@@ -382,9 +396,14 @@ impl StudyRequest {
                 if kept.is_empty() {
                     continue;
                 }
-                // In the order the start's sweep would expand them: δy outer, δz inner.
+                // In the order the start's sweep would expand them: δy outer, δz, then phases.
+                let n = grid.phases as usize;
                 for y in 0..grid.dy.len() {
-                    jobs.extend(by_dz.iter().map(|per_dy| per_dy[y].clone()));
+                    jobs.extend(
+                        by_dz
+                            .iter()
+                            .flat_map(|per_dy| per_dy[y * n..(y + 1) * n].to_vec()),
+                    );
                 }
                 starts.push(z0);
                 kept_dz.extend(kept);
@@ -437,6 +456,7 @@ impl StudyRequest {
             },
             fidelity: self.fidelity,
             orientation: grid.orientation,
+            phases: grid.phases,
             priority: self.priority,
         }
     }
@@ -482,25 +502,124 @@ pub fn lift_law(rows: &[ResultRow]) -> Result<LiftLaw, String> {
     best.ok_or_else(|| "lift: no lift run produced a fit of seed eq. 12".to_string())
 }
 
-/// The outcomes of a collision sweep's results.
+/// One table entry: the passes of one start and separation, over the release phases stored.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Entry {
+    /// The near-center body's start.
+    pub z0: f64,
+    /// The separations at the start.
+    pub dy: f64,
+    /// The start's height offset.
+    pub dz: f64,
+    /// The phases averaged (their indices).
+    pub phases: Vec<u32>,
+    /// The mean over them of each body's Δ (near-center, near-wall), signed, in a.
+    pub delta: [f64; 2],
+    /// The sample standard deviation of each body's Δ over the phases (0 with one phase).
+    pub spread: [f64; 2],
+    /// The standard error of the mean, spread/√n.
+    pub standard_error: [f64; 2],
+    /// The largest |late change| of each body's Δ over the phases (`delta_change_late`).
+    pub late_change: [f64; 2],
+    /// The mean final heights.
+    pub z_final: [f64; 2],
+}
+
+/// The entries of a collision sweep's results: the rows whose specs agree but for `phase` are one
+/// entry, its Δ their mean ([`Entry`]), in the order of each entry's first row.
+///
+/// # Errors
+/// A result without the numbers the table needs.
+pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
+    // Each entry's rows: (z0, dy, dz), phase, Δ, late change, final heights.
+    type Pass = (u32, [f64; 2], [f64; 2], [f64; 2]);
+    let mut groups: Vec<(String, [f64; 3], Vec<Pass>)> = Vec::new();
+    for r in rows {
+        let Some(out) = &r.output else { continue };
+        let what = format!("collision job {}", r.job_id);
+        let mut key = r.spec.clone();
+        if let Some(o) = key.as_object_mut() {
+            o.remove("phase");
+        }
+        let key = key.to_string();
+        let phase = r.spec.get("phase").and_then(Value::as_u64).unwrap_or(0) as u32;
+        let late = out
+            .get("delta_change_late")
+            .and_then(Value::as_array)
+            .map(|a| [0, 1].map(|k| a.get(k).and_then(Value::as_f64).unwrap_or(0.0)))
+            .unwrap_or([0.0; 2]);
+        let pass = (
+            phase,
+            [
+                number(out, "delta_near_center", &what)?,
+                number(out, "delta_near_wall", &what)?,
+            ],
+            late,
+            [
+                number(out, "z_final_near_center", &what)?,
+                number(out, "z_final_near_wall", &what)?,
+            ],
+        );
+        match groups.iter_mut().find(|g| g.0 == key) {
+            Some(g) => g.2.push(pass),
+            None => {
+                let start = [
+                    number(&r.spec, "z0", &what)?,
+                    number(&r.spec, "dy", &what)?,
+                    number(&r.spec, "dz", &what)?,
+                ];
+                groups.push((key, start, vec![pass]));
+            }
+        }
+    }
+    Ok(groups
+        .into_iter()
+        .map(|(_, [z0, dy, dz], mut passes)| {
+            passes.sort_by_key(|p| p.0);
+            let n = passes.len() as f64;
+            let mean = |f: &dyn Fn(&Pass) -> f64| passes.iter().map(f).sum::<f64>() / n;
+            let delta = [0, 1].map(|k| mean(&|p| p.1[k]));
+            let spread = [0, 1].map(|k| {
+                if passes.len() < 2 {
+                    0.0
+                } else {
+                    let ss: f64 = passes.iter().map(|p| (p.1[k] - delta[k]).powi(2)).sum();
+                    (ss / (n - 1.0)).sqrt()
+                }
+            });
+            Entry {
+                z0,
+                dy,
+                dz,
+                phases: passes.iter().map(|p| p.0).collect(),
+                delta,
+                spread,
+                standard_error: spread.map(|s| s / n.sqrt()),
+                late_change: [0, 1]
+                    .map(|k| passes.iter().map(|p| p.2[k].abs()).fold(0.0, f64::max)),
+                z_final: [0, 1].map(|k| mean(&|p| p.3[k])),
+            }
+        })
+        .collect())
+}
+
+/// The outcomes of a collision sweep's results, one per entry ([`entries`]: the mean over its
+/// release phases).
 ///
 /// # Errors
 /// A result without the numbers the table needs.
 pub fn outcomes(rows: &[ResultRow]) -> Result<Vec<PairOutcome>, String> {
-    rows.iter()
-        .filter_map(|r| r.output.as_ref().map(|out| (r, out)))
-        .map(|(r, out)| {
-            let what = format!("collision job {}", r.job_id);
-            Ok(PairOutcome {
-                dy: number(&r.spec, "dy", &what)?,
-                dz: number(&r.spec, "dz", &what)?,
-                z_final_near_center: number(out, "z_final_near_center", &what)?,
-                z_final_near_wall: number(out, "z_final_near_wall", &what)?,
-                delta_near_center: number(out, "delta_near_center", &what)?,
-                delta_near_wall: number(out, "delta_near_wall", &what)?,
-            })
+    Ok(entries(rows)?
+        .into_iter()
+        .map(|e| PairOutcome {
+            dy: e.dy,
+            dz: e.dz,
+            z_final_near_center: e.z_final[0],
+            z_final_near_wall: e.z_final[1],
+            delta_near_center: e.delta[0],
+            delta_near_wall: e.delta[1],
         })
-        .collect()
+        .collect())
 }
 
 /// The theory input of a study from its results, by role (module documentation).
@@ -1091,6 +1210,64 @@ mod tests {
                 "delta_near_center": center, "delta_near_wall": -wall,
             }),
         )
+    }
+
+    /// The results of one start that differ only in their phase are one entry: Δ their mean, the
+    /// spread their sample standard deviation, the late change the largest; the table takes the
+    /// mean. A study's grid takes phases in [1, 64], each phase one job of every collision sweep.
+    #[test]
+    fn phases_of_one_start_are_one_entry_and_its_mean_enters_the_table() {
+        let phased = |phase: u32, center: f64, late: f64| {
+            let mut r = collision(3.0, 1.0, center, 0.05);
+            r.spec["phase"] = json!(phase);
+            if phase == 0 {
+                r.spec.as_object_mut().unwrap().remove("phase");
+            }
+            r.output.as_mut().unwrap()["delta_change_late"] = json!([late, 0.0]);
+            r
+        };
+        let rows = vec![
+            phased(0, 0.1, 0.01),
+            collision(3.0, 2.0, 0.4, 0.02),
+            phased(2, 0.3, -0.03),
+            phased(1, 0.2, 0.0),
+        ];
+        let e = entries(&rows).unwrap();
+        assert_eq!(e.len(), 2);
+        assert_eq!(e[0].phases, [0, 1, 2]);
+        assert!((e[0].delta[0] - 0.2).abs() < 1e-15 && (e[0].delta[1] + 0.05).abs() < 1e-15);
+        assert!((e[0].spread[0] - 0.1).abs() < 1e-15 && e[0].spread[1].abs() < 1e-15);
+        assert!((e[0].standard_error[0] - 0.1 / 3f64.sqrt()).abs() < 1e-15);
+        assert_eq!(e[0].late_change, [0.03, 0.0]);
+        assert_eq!((e[1].phases.clone(), e[1].spread), (vec![0], [0.0; 2]));
+        let t = cached_table(12.0, &rows, None).unwrap();
+        let k = t.z.iter().position(|&z| z == 3.0).unwrap();
+        assert!(
+            (t.near_center[k][0][0] - 0.2).abs() < 1e-15,
+            "{:?}",
+            t.near_center
+        );
+        let mut r = request(None);
+        r.grid.phases = Some(0);
+        assert_eq!(r.plan().unwrap_err().field, "grid.phases");
+        r.grid = GridRequest {
+            z0: Some(Axis::List(vec![4.0])),
+            dy: Some(Axis::List(vec![0.0, 1.0])),
+            dz: Some(Axis::List(vec![1.0, 2.0])),
+            phases: Some(3),
+            ..GridRequest::default()
+        };
+        let plan = r.plan().unwrap();
+        let cc = &plan.sweeps.iter().find(|s| s.0 == "cc").unwrap().2;
+        assert_eq!(cc.len(), 12);
+        let phases: Vec<u32> = cc
+            .iter()
+            .map(|j| match j {
+                JobSpec::Collision { phase, .. } => *phase,
+                _ => unreachable!(),
+            })
+            .collect();
+        assert_eq!(phases, [0, 1, 2, 0, 1, 2, 0, 1, 2, 0, 1, 2]);
     }
 
     /// The lift law comes from the lowest start with a fit; tables.cp takes the platelet's
