@@ -184,6 +184,7 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/studies/{id}/retry", post(retry_study))
         .route("/v1/sweeps/{id}/cancel", post(cancel_sweep))
         .route("/v1/sweeps/{id}/retry", post(retry_sweep))
+        .route("/v1/results/{job_id}/remove", post(remove_result))
         .route("/v1/worker/lease", post(lease))
         .route("/v1/worker/heartbeat", post(heartbeat))
         .route("/v1/worker/complete", post(complete))
@@ -648,6 +649,37 @@ async fn retry_sweep(
     let id = existing_sweep(&s, &id).await?;
     Ok(Json(
         json!({ "id": id, "requeued_jobs": s.store.retry_sweep(id).await? }),
+    ))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RemoveRequest {
+    reason: String,
+}
+
+/// Removes a stored result (an operator's correction of one that is wrong): kept aside with its
+/// reason, the job queued again, its studies solved anew ([`crate::store::Store::remove_result`]);
+/// audited in the log.
+async fn remove_result(
+    State(s): State<AppState>,
+    Path(job_id): Path<String>,
+    body: Bytes,
+) -> Result<Json<Value>, ApiError> {
+    let req: RemoveRequest = parse(&body)?;
+    let n = req.reason.trim().chars().count();
+    if n == 0 || n > MESSAGE_LIMIT {
+        return Err(ApiError::BadRequest(FieldError::new(
+            "reason",
+            format!("must be 1 to {MESSAGE_LIMIT} characters, got {n}"),
+        )));
+    }
+    let Some(removal) = s.store.remove_result(&job_id, req.reason.trim()).await? else {
+        return Err(ApiError::NotFound(format!("a result for job {job_id}")));
+    };
+    tracing::warn!(job = %job_id, reason = %req.reason.trim(), state = %removal.state, studies = ?removal.studies, "result removed");
+    Ok(Json(
+        json!({ "job_id": job_id, "state": removal.state, "studies": removal.studies }),
     ))
 }
 

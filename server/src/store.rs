@@ -49,7 +49,7 @@ fn new_token() -> String {
 /// description (the file name's, as sqlx reads it) and SQL. sqlx checks each applied migration's
 /// checksum against this text, so an edited landed migration stops the store at startup.
 /// `embedded_migrations_are_the_directory` keeps the list equal to the directory.
-const MIGRATIONS: [(i64, &str, &str); 2] = [
+const MIGRATIONS: [(i64, &str, &str); 3] = [
     (
         20261212000001,
         "sweeps",
@@ -59,6 +59,11 @@ const MIGRATIONS: [(i64, &str, &str); 2] = [
         20261213000001,
         "studies",
         include_str!("../../migrations/20261213000001_studies.sql"),
+    ),
+    (
+        20261224000001,
+        "removed results",
+        include_str!("../../migrations/20261224000001_removed_results.sql"),
     ),
 ];
 
@@ -276,6 +281,15 @@ pub enum Completion {
     Rejected,
     /// The worker ended this lease itself (failed or released it); the result was not stored.
     Ended,
+}
+
+/// What removing a result changed ([`Store::remove_result`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Removal {
+    /// The job's state after it: `queued` (a live sweep holds it) or `cancelled`.
+    pub state: String,
+    /// The studies made running again, to be solved anew.
+    pub studies: Vec<i64>,
 }
 
 impl Store {
@@ -1024,6 +1038,80 @@ impl Store {
         .execute(&mut *tx)
         .await?
         .rows_affected())
+    }
+
+    /// Removes a job's result (one transaction): the row is kept in `removed_results` with `reason`,
+    /// the job queued again with a fresh attempt budget when a live sweep holds it (else cancelled),
+    /// and every done or failed study that holds it made running again, its input and profiles
+    /// cleared, so that it is assembled and solved anew once the job is done again. `None` when the
+    /// job has no result.
+    pub async fn remove_result(
+        &self,
+        job_id: &str,
+        reason: &str,
+    ) -> anyhow::Result<Option<Removal>> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let kept = sqlx::query(
+            "INSERT INTO removed_results (job_id, output, solver_version, fidelity, worker, host,
+                 started_ms, ended_ms, cpu_seconds, lease_token, removed_ms, reason)
+             SELECT job_id, output, solver_version, fidelity, worker, host, started_ms, ended_ms,
+                 cpu_seconds, lease_token, ?, ? FROM results WHERE job_id = ?",
+        )
+        .bind(now)
+        .bind(reason)
+        .bind(job_id)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if kept == 0 {
+            return Ok(None);
+        }
+        sqlx::query("DELETE FROM results WHERE job_id = ?")
+            .bind(job_id)
+            .execute(&mut *tx)
+            .await?;
+        let state: String = sqlx::query(
+            "UPDATE jobs SET state = CASE WHEN EXISTS (SELECT 1 FROM sweep_jobs s JOIN sweeps w ON w.id = s.sweep_id
+                                                      WHERE s.job_id = jobs.id AND w.cancelled = 0)
+                                      THEN 'queued' ELSE 'cancelled' END,
+                 max_attempts = attempts + ?, updated_ms = ?
+             WHERE id = ? RETURNING state",
+        )
+        .bind(self.max_attempts)
+        .bind(now)
+        .bind(job_id)
+        .fetch_one(&mut *tx)
+        .await?
+        .get(0);
+        let studies: Vec<i64> = sqlx::query(
+            "UPDATE studies SET state = 'running', input = NULL, profile = NULL, error = NULL, ended_ms = NULL
+             WHERE state IN ('done', 'failed') AND id IN (
+                 SELECT ss.study_id FROM study_sweeps ss JOIN sweep_jobs sj ON sj.sweep_id = ss.sweep_id
+                 WHERE sj.job_id = ?)
+             RETURNING id",
+        )
+        .bind(job_id)
+        .fetch_all(&mut *tx)
+        .await?
+        .into_iter()
+        .map(|r| r.get(0))
+        .collect();
+        tx.commit().await?;
+        let mut studies = studies;
+        studies.sort_unstable();
+        Ok(Some(Removal { state, studies }))
+    }
+
+    /// The reasons a job's results were removed, oldest first.
+    pub async fn removed_results(&self, job_id: &str) -> anyhow::Result<Vec<String>> {
+        let rows = sqlx::query(
+            "SELECT reason FROM removed_results WHERE job_id = ? ORDER BY removed_ms, rowid",
+        )
+        .bind(job_id)
+        .fetch_all(&self.read)
+        .await?;
+        Ok(rows.into_iter().map(|r| r.get(0)).collect())
     }
 
     /// The attempt history of a job: (attempt, worker, outcome, message).
