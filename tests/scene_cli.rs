@@ -355,6 +355,8 @@ fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_c
             "sphere_radius",
         ),
         ("--pair sc --z0 4 --dy 0 --dz 3.8", "dz"),
+        ("--pair pp --z0 4.5 --dy 0 --dz 1 --phase 64", "phase"),
+        ("--pair cc --z0 4 --dy 0 --dz 1 --dx 10 --phase 3", "phase"),
     ] {
         let o = run(&format!(
             "run collision {base} {args} --out {}",

@@ -474,6 +474,9 @@ fn a_job_that_kills_its_worker_fails_after_the_maximum_attempts() {
     });
 }
 
+/// Every bad request a client can send, at least 60 of them (submissions of every kind, studies,
+/// cross-site requests, routes, the worker protocol), is answered with the documented JSON error
+/// naming the field, and nothing is stored.
 #[test]
 fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
     let dir = scratch("bad");
@@ -525,7 +528,7 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
             ("wrong token", collision(json!({})), Some("guess"), 401, "token"),
             ("oversized body", format!("{{\"kind\": \"probe\", \"work\": [1], \"seed\": [{}1]}}", "0, ".repeat(400_000)), Some("s3cret"), 413, "body"),
         ];
-        assert!(cases.len() >= 20);
+        let cases_len = cases.len();
         for (name, body, token, want, field) in cases {
             let r = send(body, token).await.unwrap();
             let status = r.status().as_u16();
@@ -537,6 +540,84 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
             if status == 422 {
                 let v: Value = serde_json::from_str(&text).unwrap();
                 assert!(v["field"].as_str().is_some_and(|f| f.contains(field) || field == "body"), "{name}: {v}");
+            }
+        }
+        // More of every kind of request, each to its own endpoint: sweeps' phases, stops, lifts,
+        // probes, ranges and spheres; studies (the grid's phases among them); the worker protocol.
+        let lift = |patch: Value| {
+            let mut v = json!({"kind": "lift", "lz": 12, "ca": [1], "z0": [2], "fidelity": "draft"});
+            for (k, x) in patch.as_object().unwrap() {
+                v[k] = x.clone();
+            }
+            v.to_string()
+        };
+        let study = |patch: Value| {
+            let mut v = json!({"lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1, 0.2]});
+            for (k, x) in patch.as_object().unwrap() {
+                v[k] = x.clone();
+            }
+            v.to_string()
+        };
+        let now = now_ms();
+        let provenance = json!({"worker": "w", "host": "h", "started_ms": now - 10, "ended_ms": now, "cpu_seconds": 0});
+        let (sweeps, studies) = ("/v1/sweeps", "/v1/studies");
+        let more: Vec<(&str, &str, String, u16, &str)> = vec![
+            ("no phases", sweeps, collision(json!({"phases": 0})), 422, "phases"),
+            ("phases over 64", sweeps, collision(json!({"phases": 65})), 422, "phases"),
+            ("fractional phases", sweeps, collision(json!({"phases": 2.5})), 422, "phases"),
+            ("phases as a string", sweeps, collision(json!({"phases": "8"})), 422, "phases"),
+            ("negative phases", sweeps, collision(json!({"phases": -1})), 422, "phases"),
+            ("phases with no room for a cell pair's offsets", sweeps, collision(json!({"phases": 8, "dx": 10})), 422, "phases"),
+            ("unknown orientation", sweeps, collision(json!({"orientation": "sideways"})), 422, "orientation"),
+            ("stop at zero", sweeps, collision(json!({"dx_end": 0})), 422, "dx_end"),
+            ("stop beyond the box", sweeps, collision(json!({"dx_end": 40})), 422, "dx_end"),
+            ("range running backwards", sweeps, collision(json!({"dz": {"from": 2, "to": 1, "step": 0.5}})), 422, "dz.to"),
+            ("negative range step", sweeps, collision(json!({"dz": {"from": 1, "to": 2, "step": -0.5}})), 422, "dz.step"),
+            ("sphere too small", sweeps, collision(json!({"pair": "cs", "sphere_diameter_um": 0.1})), 422, "sphere_diameter_um"),
+            ("sphere too large", sweeps, collision(json!({"pair": "cs", "sphere_diameter_um": 50})), 422, "sphere_diameter_um"),
+            ("Ca not an axis", sweeps, collision(json!({"ca": 1})), 422, "ca"),
+            ("channel too tall", sweeps, collision(json!({"lz": 1e6})), 422, "lz"),
+            ("priority as a string", sweeps, collision(json!({"priority": "high"})), 422, "priority"),
+            ("NaN in an axis", sweeps, collision(json!({"dy": ["NaN"]})), 422, "dy"),
+            ("negative lift budget", sweeps, lift(json!({"t_star_max": -1})), 422, "t_star_max"),
+            ("no lift budget", sweeps, lift(json!({"t_star_max": 0})), 422, "t_star_max"),
+            ("lift without Ca", sweeps, lift(json!({"ca": []})), 422, "ca"),
+            ("lift Ca too large", sweeps, lift(json!({"ca": [1e9]})), 422, "ca[0]"),
+            ("probe without seeds", sweeps, json!({"kind": "probe", "work": [1], "seed": []}).to_string(), 422, "seed"),
+            ("negative probe work", sweeps, json!({"kind": "probe", "work": [-1], "seed": [1]}).to_string(), 422, "work[0]"),
+            ("probe crash not a flag", sweeps, json!({"kind": "probe", "work": [1], "seed": [1], "crash": "yes"}).to_string(), 422, "crash"),
+            ("study grid without phases", studies, study(json!({"grid": {"phases": 0}})), 422, "grid.phases"),
+            ("study grid phases over 64", studies, study(json!({"grid": {"phases": 65}})), 422, "grid.phases"),
+            ("negative hematocrit", studies, study(json!({"ht": [-0.1]})), 422, "ht[0]"),
+            ("no hematocrit", studies, study(json!({"ht": []})), 422, "ht"),
+            ("study channel negative", studies, study(json!({"lz": -1})), 422, "lz"),
+            ("study Ca zero", studies, study(json!({"ca": 0})), 422, "ca"),
+            ("unknown species", studies, study(json!({"trace": {"species": "leukocyte"}})), 422, "trace.species"),
+            ("sphere study without a diameter", studies, study(json!({"trace": {"species": "sphere"}})), 422, "trace"),
+            ("sphere study diameter out of range", studies, study(json!({"trace": {"species": "sphere", "diameter_um": 100}})), 422, "trace.diameter_um"),
+            ("unknown study field", studies, study(json!({"colour": "red"})), 422, "colour"),
+            ("unknown grid field", studies, study(json!({"grid": {"colour": "red"}})), 422, "grid.colour"),
+            ("study grid dz empty", studies, study(json!({"grid": {"dz": []}})), 422, "grid.dz"),
+            ("study lift inside the wall", studies, study(json!({"grid": {"lift_z0": [0.1]}})), 422, "grid.lift_z0[0]"),
+            ("study repeated key", studies, r#"{"lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1], "lz": 6}"#.into(), 422, "body"),
+            ("worker name with a newline", "/v1/worker/lease", json!({"worker": "a\nb", "host": "h"}).to_string(), 422, "worker"),
+            ("heartbeat without a token", "/v1/worker/heartbeat", json!({"job_id": "x"}).to_string(), 422, "lease_token"),
+            ("heartbeat for no lease", "/v1/worker/heartbeat", json!({"job_id": "x", "lease_token": "t"}).to_string(), 409, ""),
+            ("result for no lease", "/v1/worker/complete", json!({"job_id": "x", "lease_token": "t", "output": {}, "provenance": provenance}).to_string(), 409, ""),
+            ("failure without retryable", "/v1/worker/fail", json!({"job_id": "x", "lease_token": "t", "message": "m"}).to_string(), 422, "retryable"),
+            ("release with a repeated key", "/v1/worker/release", r#"{"job_id": "x", "lease_token": "t", "job_id": "y"}"#.into(), 422, "body"),
+            ("cancel of no sweep", "/v1/sweeps/99/cancel", "{}".into(), 404, ""),
+            ("retry of no sweep", "/v1/sweeps/99/retry", "{}".into(), 404, ""),
+        ];
+        let refusals = cases_len + more.len();
+        for (name, path, body, want, field) in more {
+            let r = client.post(format!("{url}{path}")).header("content-type", "application/json").bearer_auth("s3cret").body(body).send().await.unwrap();
+            let status = r.status().as_u16();
+            let v: Value = r.json().await.unwrap_or(Value::Null);
+            assert_eq!(status, want, "{name}: {v}");
+            assert!(v["error"].is_string(), "{name}: {v}");
+            if status == 422 {
+                assert_eq!(v["field"], field, "{name}: {v}");
             }
         }
         // Cross-site requests: a body a page may send without a preflight (text/plain, a form, none
@@ -562,6 +643,7 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
             ("a foreign host", method.clone(), "/v1/sweeps", vec![("content-type", "application/json".into()), ("host", "evil.example".into())], 403, "Host"),
             ("a rebound read", reqwest::Method::GET, "/v1/sweeps/1", vec![("host", format!("evil.example:{}", host.rsplit(':').next().unwrap()))], 403, "Host"),
         ];
+        let cross_len = cross.len();
         for (name, method, path, headers, want, field) in cross {
             let r = raw(method, path, headers, sweep.clone()).await.unwrap();
             let status = r.status().as_u16();
@@ -585,8 +667,13 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
         // A repeated key is named in the reason, wherever it is.
         let text = send(r#"{"kind": "lift", "lz": 12, "ca": [1], "z0": [2], "fidelity": "draft", "kind": "probe"}"#.into(), Some("s3cret")).await.unwrap().text().await.unwrap();
         assert!(text.contains("duplicate key `kind`"), "{text}");
-        // Nothing was stored: no sweep, no job.
+        // Every refusal above, the cross-site and route ones with them, and the worker's without a
+        // token below.
+        let refusals = refusals + cross_len + 2 + 1;
+        assert!(refusals >= 60, "{refusals} refusals");
+        // Nothing was stored: no sweep, no study, no job.
         assert_eq!(reqwest::get(format!("{url}/v1/sweeps/1")).await.unwrap().status().as_u16(), 404);
+        assert_eq!(reqwest::get(format!("{url}/v1/studies/1")).await.unwrap().status().as_u16(), 404);
         for state in ["queued", "leased", "done", "failed", "cancelled"] {
             assert_eq!(metric(&url, &format!("hemoflux_jobs{{state=\"{state}\"}}")).await, 0.0);
         }
@@ -935,6 +1022,48 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
         let profile2 = get(&url, &format!("/v1/studies/{id2}/profile")).await;
         assert_eq!(profile2["curves"], profile["curves"]);
         assert_eq!(metric(&url, "hemoflux_results_total").await, 2.0);
+
+        // An operator removes the collision's result: it is kept aside with its reason, the job is
+        // queued again, both studies that used it run again, and once a worker has recomputed it
+        // each is solved anew, to the same profile (the scene is deterministic).
+        let cc = end2["sweeps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["role"] == "cc")
+            .unwrap()["sweep"]
+            .as_i64()
+            .unwrap();
+        let rows = get(&url, &format!("/v1/sweeps/{cc}/results")).await;
+        let job = rows["results"][0]["job_id"].as_str().unwrap().to_string();
+        let remove = format!("/v1/results/{job}/remove");
+        for (body, field) in [(json!({}), "reason"), (json!({"reason": "  "}), "reason")] {
+            let (status, answer) = post(&url, &remove, &body).await;
+            assert_eq!((status, answer["field"].as_str()), (422, Some(field)), "{answer}");
+        }
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 2.0, "a refusal changed nothing");
+        let (status, removed) = post(&url, &remove, &json!({"reason": "wrong wall spacing"})).await;
+        assert_eq!(status, 200, "{removed}");
+        assert_eq!(removed["state"], "queued");
+        assert_eq!(removed["studies"], json!([id, id2]));
+        let (status, again) = post(&url, &remove, &json!({"reason": "twice"})).await;
+        assert_eq!(status, 404, "{again}");
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 1.0);
+        for study in [id, id2] {
+            let v = get(&url, &format!("/v1/studies/{study}")).await;
+            assert_eq!(v["state"], "running", "{v}");
+        }
+        let _w3 = worker(&url, "w3", &["--max-idle", "30"]);
+        for (study, solves) in [(id, 2), (id2, 2)] {
+            let end = study_end(&url, study, 300.0).await;
+            assert_eq!((end["state"].as_str(), end["solves"].as_i64()), (Some("done"), Some(solves)), "{end}");
+            let p = get(&url, &format!("/v1/studies/{study}/profile")).await;
+            assert_eq!(p["curves"], profile["curves"]);
+        }
+        let rows = get(&url, &format!("/v1/sweeps/{cc}/results")).await;
+        assert_eq!(rows["results"][0]["worker"], "w3");
+        let store = hemoflux_server::store::Store::open(&db).await.unwrap();
+        assert_eq!(store.removed_results(&job).await.unwrap(), ["wrong wall spacing"]);
     });
 }
 
@@ -1280,6 +1409,137 @@ fn a_coordinator_outage_counts_no_crash() {
         assert_eq!(metric(&url, "hemoflux_crashes_total").await, 0.0);
         assert_eq!(metric(&url, "hemoflux_results_total").await, 1.0);
     });
+}
+
+/// A worker with a spool loses no result to a coordinator outage it does not outlive: the job
+/// finishes while the coordinator is down, the worker keeps the report on disk and is killed while
+/// still offering it; after the restart another worker on the same spool sends that report before
+/// leasing anything, so the job is done with the first worker's result, computed once, no crash
+/// counted and the spool empty.
+#[test]
+fn a_kept_report_outlives_its_worker_and_the_coordinator_outage() {
+    let dir = scratch("spool");
+    let (db, spool) = (dir.join("db.sqlite"), dir.join("spool"));
+    let spool_arg = spool.to_str().unwrap();
+    let port = free_port();
+    let (mut c, url) = coordinator(&db, port, &["--lease-seconds", "30"]);
+    rt().block_on(async {
+        let (_, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [300], "seed": [3]}),
+        )
+        .await;
+        let id = created["id"].as_i64().unwrap();
+        let mut first = worker(&url, "first", &["--spool-dir", spool_arg]);
+        wait_for(&url, id, 30.0, |v| v["counts"]["leased"] == 1).await;
+        c.kill9();
+        let kept = |spool: &Path| -> Vec<PathBuf> {
+            std::fs::read_dir(spool)
+                .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+                .unwrap_or_default()
+        };
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while kept(&spool).is_empty() {
+            assert!(Instant::now() < deadline, "no report kept in 60 s");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        first.kill9();
+        let files = kept(&spool);
+        assert_eq!(files.len(), 1, "{files:?}");
+        let report: Value = serde_json::from_slice(&std::fs::read(&files[0]).unwrap()).unwrap();
+        assert_eq!(report["path"], "/v1/worker/complete");
+        assert_eq!(report["body"]["provenance"]["worker"], "first");
+        let (_c2, url2) = coordinator(&db, port, &["--lease-seconds", "30"]);
+        assert_eq!(url, url2);
+        let _second = worker(
+            &url,
+            "second",
+            &["--spool-dir", spool_arg, "--max-idle", "5"],
+        );
+        let status = wait_for(&url, id, 60.0, |v| v["complete"] == true).await;
+        assert_eq!(status["counts"]["done"], 1, "{status}");
+        let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
+        let rows = results["results"].as_array().unwrap();
+        assert_eq!(rows[0]["worker"], "first", "{rows:?}");
+        assert_eq!(rows[0]["output"], run_locally(300.0, 3.0));
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 1.0);
+        assert_eq!(metric(&url, "hemoflux_crashes_total").await, 0.0);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !kept(&spool).is_empty() {
+            assert!(
+                Instant::now() < deadline,
+                "the delivered report is still kept"
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    });
+}
+
+/// Stops the coordinator by `signal` (`KILL` or `TERM`) and waits for it to exit.
+fn stop_by(c: &mut Proc, signal: &str) {
+    let pid = c.0.id().to_string();
+    assert!(Command::new("kill")
+        .args([&format!("-{signal}"), &pid])
+        .status()
+        .unwrap()
+        .success());
+    c.0.wait().unwrap();
+}
+
+/// Outages of the coordinator during a sweep with both workers' leases open, by kill -9 and by
+/// SIGTERM, for 2 s under a 5 s lease and for 3 × a 1 s lease: every job done with exactly one
+/// result, no crash counted, and no job leased twice (computed twice) in any of the four: the
+/// restarted coordinator gives the open leases their duration again and the workers, still
+/// heartbeating, keep them.
+#[test]
+fn coordinator_outages_lose_nothing_count_no_crash_and_compute_nothing_twice() {
+    for (signal, lease, outage) in [
+        ("KILL", 5.0, 2.0),
+        ("TERM", 5.0, 2.0),
+        ("KILL", 1.0, 3.0),
+        ("TERM", 1.0, 3.0),
+    ] {
+        let case = format!("{signal}, lease {lease} s, outage {outage} s");
+        let dir = scratch(&format!("outage-{signal}-{lease}"));
+        let db = dir.join("db.sqlite");
+        let port = free_port();
+        let lease_arg = lease.to_string();
+        let flags = ["--lease-seconds", lease_arg.as_str()];
+        let (mut c, url) = coordinator(&db, port, &flags);
+        let jobs = 2;
+        rt().block_on(async {
+            let (_, created) = post(
+                &url,
+                "/v1/sweeps",
+                &json!({"kind": "probe", "work": [100], "seed": {"from": 1, "to": jobs, "step": 1}}),
+            )
+            .await;
+            let id = created["id"].as_i64().unwrap();
+            let _workers = [
+                worker(&url, "a", &["--max-idle", "20"]),
+                worker(&url, "b", &["--max-idle", "20"]),
+            ];
+            wait_for(&url, id, 30.0, |v| v["counts"]["leased"] == 2).await;
+            stop_by(&mut c, signal);
+            tokio::time::sleep(Duration::from_secs_f64(outage)).await;
+            let (_c2, url2) = coordinator(&db, port, &flags);
+            assert_eq!(url, url2);
+            let status = wait_for(&url, id, 120.0, |v| v["complete"] == true).await;
+            assert_eq!(status["counts"]["done"], jobs, "{case}: {status}");
+            assert_eq!(metric(&url, "hemoflux_results_total").await, f64::from(jobs), "{case}");
+            assert_eq!(metric(&url, "hemoflux_crashes_total").await, 0.0, "{case}");
+            let results = get(&url, &format!("/v1/sweeps/{id}/results")).await;
+            let store = hemoflux_server::store::Store::open(&db).await.unwrap();
+            for row in results["results"].as_array().unwrap() {
+                let job = row["job_id"].as_str().unwrap();
+                let attempts = store.attempts(job).await.unwrap();
+                assert_eq!(attempts.len(), 1, "{case}: job {job} leased {attempts:?}");
+                let seed = row["spec"]["seed"].as_f64().unwrap();
+                assert_eq!(row["output"], run_locally(100.0, seed), "{case}");
+            }
+        });
+    }
 }
 
 /// SIGTERM stops the coordinator gracefully: a large submission in flight when the signal comes is

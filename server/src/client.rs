@@ -611,6 +611,8 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
                 .args(["--name", &format!("demo-worker-{k}"), "--max-idle", "5"])
                 .arg("--cache-dir")
                 .arg(&cache)
+                .arg("--spool-dir")
+                .arg(out.join("spool"))
                 .stdout(log.try_clone().map_err(|e| fail(1, e))?)
                 .stderr(log)
                 .spawn()

@@ -3,7 +3,10 @@
 //! job runs, and reports the result with its provenance.
 //!
 //! SIGTERM (or Ctrl-C) lets the current job finish and be reported, then exits; an idle worker exits at
-//! once. Lost connections are retried with exponential backoff; a rejected token is fatal.
+//! once. Lost connections are retried with exponential backoff; a rejected token is fatal. With
+//! `--spool-dir`, a finished job's report is written to disk before it is sent and removed once the
+//! coordinator has answered it; a worker starting on that directory sends what an earlier one could
+//! not ([`Spool`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -37,6 +40,70 @@ pub struct WorkerArgs {
     /// worker using it (default: memory only, per process).
     #[arg(long, env = "HEMOFLUX_CACHE_DIR")]
     pub cache_dir: Option<std::path::PathBuf>,
+    /// Directory where each finished job's report is kept until the coordinator has answered it, so
+    /// that a worker stopped while the coordinator is unreachable loses no result: the next worker
+    /// started on the directory sends it first (default: memory only).
+    #[arg(long, env = "HEMOFLUX_SPOOL_DIR")]
+    pub spool_dir: Option<std::path::PathBuf>,
+}
+
+/// The reports a worker has not yet delivered, one file each (`JOB-ATTEMPT.json`: the coordinator's
+/// URL, the endpoint and the body), written with the one atomic writer before the first attempt to
+/// send and removed after the coordinator's answer, whatever it is (accepted, or refused because the
+/// job is done elsewhere, its lease was replaced, or the report is over a day old). A worker starting
+/// on the directory sends the reports addressed to its coordinator before it leases anything, each
+/// with the same patience as a fresh one ([`REPORT_PATIENCE`]); reports for another coordinator stay.
+/// A worker holds one job at a time, so the directory holds at most one report per worker stopped
+/// while the coordinator was unreachable.
+#[derive(Debug)]
+pub struct Spool {
+    dir: std::path::PathBuf,
+}
+
+impl Spool {
+    /// The spool in `dir`, created if missing.
+    ///
+    /// # Errors
+    /// The directory cannot be created.
+    pub fn open(dir: &std::path::Path) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        Ok(Self { dir: dir.into() })
+    }
+
+    /// Keeps a report on disk; its path.
+    fn keep(
+        &self,
+        job_id: &str,
+        attempt: i64,
+        report: &Value,
+    ) -> std::io::Result<std::path::PathBuf> {
+        let path = self.dir.join(format!("{job_id}-{attempt}.json"));
+        hemoflux_core::atomic::write_file(&path, report.to_string().as_bytes())?;
+        Ok(path)
+    }
+
+    /// Every report kept, in name order, with its path; a file that is not a report is named in the
+    /// log and left alone.
+    fn kept(&self) -> std::io::Result<Vec<(std::path::PathBuf, Value)>> {
+        let mut paths: Vec<_> = std::fs::read_dir(&self.dir)?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .collect();
+        paths.sort();
+        Ok(paths
+            .into_iter()
+            .filter_map(|p| {
+                let report = std::fs::read(&p)
+                    .ok()
+                    .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+                    .filter(|v| v["path"].is_string() && v["body"]["job_id"].is_string());
+                if report.is_none() {
+                    tracing::warn!(file = %p.display(), "not a kept report; left alone");
+                }
+                report.map(|r| (p, r))
+            })
+            .collect())
+    }
 }
 
 struct Client {
@@ -120,6 +187,15 @@ async fn run(cli: WorkerArgs) -> anyhow::Result<()> {
         base: cli.server.trim_end_matches('/').to_string(),
         token: cli.token.clone(),
     });
+    let spool = match &cli.spool_dir {
+        Some(dir) => Some(
+            Spool::open(dir).map_err(|e| anyhow::anyhow!("spool_dir: {}: {e}", dir.display()))?,
+        ),
+        None => None,
+    };
+    if let Some(spool) = &spool {
+        send_kept(&client, spool).await?;
+    }
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -170,7 +246,7 @@ async fn run(cli: WorkerArgs) -> anyhow::Result<()> {
             }
             StatusCode::OK => {
                 let lease: Lease = resp.json().await.context("reading the lease")?;
-                run_one(&client, &name, &host, lease).await?;
+                run_one(&client, &name, &host, lease, spool.as_ref()).await?;
                 idle_since = Instant::now();
             }
             StatusCode::UNAUTHORIZED => bail!("the coordinator rejected the token"),
@@ -184,7 +260,66 @@ async fn run(cli: WorkerArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-async fn run_one(client: &Arc<Client>, name: &str, host: &str, lease: Lease) -> anyhow::Result<()> {
+/// Sends the reports kept in `spool` for this worker's coordinator, removing each once answered.
+async fn send_kept(client: &Client, spool: &Spool) -> anyhow::Result<()> {
+    let kept = spool
+        .kept()
+        .map_err(|e| anyhow::anyhow!("spool_dir: {}: {e}", spool.dir.display()))?;
+    for (file, report) in kept {
+        if report["server"].as_str() != Some(client.base.as_str()) {
+            tracing::info!(file = %file.display(), server = %report["server"], "kept report for another coordinator; left alone");
+            continue;
+        }
+        let job_id = report["body"]["job_id"]
+            .as_str()
+            .unwrap_or_default()
+            .to_string();
+        tracing::info!(job = %job_id, file = %file.display(), "sending a kept report");
+        let path = report["path"].as_str().unwrap_or_default();
+        deliver(client, path, &report["body"], &job_id).await?;
+        remove_kept(&file);
+    }
+    Ok(())
+}
+
+/// Removes a delivered report from the spool (a failure is logged: the coordinator answers a report
+/// sent twice as a duplicate, and changes nothing).
+fn remove_kept(file: &std::path::Path) {
+    if let Err(e) = std::fs::remove_file(file) {
+        tracing::warn!(file = %file.display(), error = %e, "could not remove a delivered report");
+    }
+}
+
+/// Sends a report, retrying while the coordinator is unreachable (backoff doubling to 30 s) for up to
+/// [`REPORT_PATIENCE`]; any answer ends it (a 409 means the job is done elsewhere).
+async fn deliver(client: &Client, path: &str, body: &Value, job_id: &str) -> anyhow::Result<()> {
+    let mut backoff = Duration::from_millis(100);
+    let since = Instant::now();
+    loop {
+        match client.post(path, body.clone()).await {
+            Ok(r) => {
+                tracing::info!(job = %job_id, status = %r.status(), "reported");
+                return Ok(());
+            }
+            Err(e) if since.elapsed() < REPORT_PATIENCE => {
+                tracing::warn!(error = %e, "report failed; retrying in {backoff:?}");
+                tokio::time::sleep(backoff).await;
+                backoff = (backoff * 2).min(Duration::from_secs(30));
+            }
+            Err(e) => bail!(
+                "could not report job {job_id} to the coordinator for {REPORT_PATIENCE:?}: {e}"
+            ),
+        }
+    }
+}
+
+async fn run_one(
+    client: &Arc<Client>,
+    name: &str,
+    host: &str,
+    lease: Lease,
+    spool: Option<&Spool>,
+) -> anyhow::Result<()> {
     tracing::info!(job = %lease.job_id, attempt = lease.attempt, "running");
     let started_ms = now_ms();
     let spec = lease.spec.clone();
@@ -241,26 +376,18 @@ async fn run_one(client: &Arc<Client>, name: &str, host: &str, lease: Lease) -> 
             json!({ "job_id": lease.job_id, "lease_token": lease.lease_token, "message": message.chars().take(crate::api::MESSAGE_LIMIT).collect::<String>(), "retryable": retryable }),
         ),
     };
-    // Report, retrying while the coordinator is unreachable (backoff doubling to 30 s) for up to
-    // REPORT_PATIENCE; any answer ends it (a 409 means the job is done elsewhere).
-    let mut backoff = Duration::from_millis(100);
-    let since = Instant::now();
-    loop {
-        match client.post(path, body.clone()).await {
-            Ok(r) => {
-                tracing::info!(job = %lease.job_id, status = %r.status(), "reported");
-                return Ok(());
-            }
-            Err(e) if since.elapsed() < REPORT_PATIENCE => {
-                tracing::warn!(error = %e, "report failed; retrying in {backoff:?}");
-                tokio::time::sleep(backoff).await;
-                backoff = (backoff * 2).min(Duration::from_secs(30));
-            }
-            Err(e) => bail!(
-                "could not report job {} to the coordinator for {:?}: {e}",
-                lease.job_id,
-                REPORT_PATIENCE
-            ),
-        }
+    // On disk first (when spooling), so that the report outlives this process; a spool that cannot
+    // be written leaves the report in memory, as without one.
+    let kept = spool.and_then(|spool| {
+        let report = json!({ "server": client.base, "path": path, "body": body });
+        spool
+            .keep(&lease.job_id, lease.attempt, &report)
+            .map_err(|e| tracing::warn!(error = %e, "could not keep the report on disk"))
+            .ok()
+    });
+    deliver(client, path, &body, &lease.job_id).await?;
+    if let Some(file) = kept {
+        remove_kept(&file);
     }
+    Ok(())
 }
