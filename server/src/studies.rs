@@ -519,8 +519,11 @@ pub struct Entry {
     pub spread: [f64; 2],
     /// The standard error of the mean, spread/√n.
     pub standard_error: [f64; 2],
-    /// The largest |late change| of each body's Δ over the phases (`delta_change_late`).
+    /// The late change of the mean Δ of each body: the mean of the phases' signed
+    /// `delta_change_late` (the mean's change over the second half of the separation).
     pub late_change: [f64; 2],
+    /// The largest |late change| of each body's Δ over the phases.
+    pub largest_late_change: [f64; 2],
     /// The mean final heights.
     pub z_final: [f64; 2],
 }
@@ -533,7 +536,8 @@ pub struct Entry {
 pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
     // Each entry's rows: (z0, dy, dz), phase, Δ, late change, final heights.
     type Pass = (u32, [f64; 2], [f64; 2], [f64; 2]);
-    let mut groups: Vec<(String, [f64; 3], Vec<Pass>)> = Vec::new();
+    let mut groups: Vec<([f64; 3], Vec<Pass>)> = Vec::new();
+    let mut index: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     for r in rows {
         let Some(out) = &r.output else { continue };
         let what = format!("collision job {}", r.job_id);
@@ -560,21 +564,22 @@ pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
                 number(out, "z_final_near_wall", &what)?,
             ],
         );
-        match groups.iter_mut().find(|g| g.0 == key) {
-            Some(g) => g.2.push(pass),
+        match index.get(&key) {
+            Some(&g) => groups[g].1.push(pass),
             None => {
                 let start = [
                     number(&r.spec, "z0", &what)?,
                     number(&r.spec, "dy", &what)?,
                     number(&r.spec, "dz", &what)?,
                 ];
-                groups.push((key, start, vec![pass]));
+                index.insert(key, groups.len());
+                groups.push((start, vec![pass]));
             }
         }
     }
     Ok(groups
         .into_iter()
-        .map(|(_, [z0, dy, dz], mut passes)| {
+        .map(|([z0, dy, dz], mut passes)| {
             passes.sort_by_key(|p| p.0);
             let n = passes.len() as f64;
             let mean = |f: &dyn Fn(&Pass) -> f64| passes.iter().map(f).sum::<f64>() / n;
@@ -595,7 +600,8 @@ pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
                 delta,
                 spread,
                 standard_error: spread.map(|s| s / n.sqrt()),
-                late_change: [0, 1]
+                late_change: [0, 1].map(|k| mean(&|p| p.2[k])),
+                largest_late_change: [0, 1]
                     .map(|k| passes.iter().map(|p| p.2[k].abs()).fold(0.0, f64::max)),
                 z_final: [0, 1].map(|k| mean(&|p| p.3[k])),
             }
@@ -1213,7 +1219,8 @@ mod tests {
     }
 
     /// The results of one start that differ only in their phase are one entry: Δ their mean, the
-    /// spread their sample standard deviation, the late change the largest; the table takes the
+    /// spread their sample standard deviation, the late change the mean's, beside the largest of
+    /// any phase; the table takes the
     /// mean. A study's grid takes phases in [1, 64], each phase one job of every collision sweep.
     #[test]
     fn phases_of_one_start_are_one_entry_and_its_mean_enters_the_table() {
@@ -1238,7 +1245,8 @@ mod tests {
         assert!((e[0].delta[0] - 0.2).abs() < 1e-15 && (e[0].delta[1] + 0.05).abs() < 1e-15);
         assert!((e[0].spread[0] - 0.1).abs() < 1e-15 && e[0].spread[1].abs() < 1e-15);
         assert!((e[0].standard_error[0] - 0.1 / 3f64.sqrt()).abs() < 1e-15);
-        assert_eq!(e[0].late_change, [0.03, 0.0]);
+        assert!((e[0].late_change[0] + 0.02 / 3.0).abs() < 1e-15 && e[0].late_change[1] == 0.0);
+        assert_eq!(e[0].largest_late_change, [0.03, 0.0]);
         assert_eq!((e[1].phases.clone(), e[1].spread), (vec![0], [0.0; 2]));
         let t = cached_table(12.0, &rows, None).unwrap();
         let k = t.z.iter().position(|&z| z == 3.0).unwrap();
