@@ -51,7 +51,13 @@ impl Proc {
     }
 }
 
+/// A coordinator on `db` at `port` (0: any), without a token unless `extra` gives one.
 fn coordinator(db: &Path, port: u16, extra: &[&str]) -> (Proc, String) {
+    let open: &[&str] = if extra.contains(&"--token") {
+        &[]
+    } else {
+        &["--insecure-no-token"]
+    };
     let mut child = Command::new(hemoflux_bin())
         .args([
             "serve",
@@ -60,6 +66,7 @@ fn coordinator(db: &Path, port: u16, extra: &[&str]) -> (Proc, String) {
             "--bind",
             &format!("127.0.0.1:{port}"),
         ])
+        .args(open)
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -1065,6 +1072,132 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
         let store = hemoflux_server::store::Store::open(&db).await.unwrap();
         assert_eq!(store.removed_results(&job).await.unwrap(), ["wrong wall spacing"]);
     });
+}
+
+/// Without a token given the coordinator makes its admin token at first start, beside the
+/// database (`DB.token`, mode 0600, printed once), and asks for it on every write; a restart reads
+/// the same token back; a token file others may read is refused; `--insecure-no-token` is for
+/// loopback binds only, refused on any other before anything is created.
+#[test]
+fn the_coordinator_makes_an_admin_token_at_first_start_and_asks_for_it() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = scratch("admin-token");
+    let db = dir.join("db.sqlite");
+    let start = || {
+        let mut child = Command::new(hemoflux_bin())
+            .args([
+                "serve",
+                "--db",
+                db.to_str().unwrap(),
+                "--bind",
+                "127.0.0.1:0",
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let url = line
+            .trim()
+            .strip_prefix("listening on ")
+            .unwrap()
+            .to_string();
+        // The line about the token, and the rest drained so that the coordinator never blocks.
+        let (tx, rx) = std::sync::mpsc::channel();
+        let stderr = BufReader::new(child.stderr.take().unwrap());
+        std::thread::spawn(move || {
+            for line in stderr.lines().map_while(Result::ok) {
+                if line.contains("admin token") {
+                    let _ = tx.send(line);
+                }
+            }
+        });
+        let said = rx.recv_timeout(Duration::from_secs(10)).unwrap();
+        (Proc(child), url, said)
+    };
+    let path = dir.join("db.sqlite.token");
+    let (c, url, said) = start();
+    let token = std::fs::read_to_string(&path).unwrap().trim().to_string();
+    assert_eq!(token.len(), 64, "{token}");
+    assert!(said.contains(&token), "the first start prints it: {said}");
+    let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600);
+    let sweep = json!({"kind": "probe", "work": [1], "seed": [1]});
+    rt().block_on(async {
+        let (status, v) = post(&url, "/v1/sweeps", &sweep).await;
+        assert_eq!(status, 401, "{v}");
+        assert!(
+            v["error"].as_str().is_some_and(|e| e.contains("token")),
+            "{v}"
+        );
+        let client = reqwest::Client::new();
+        let with = client
+            .post(format!("{url}/v1/sweeps"))
+            .bearer_auth(&token)
+            .json(&sweep)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(with.status().as_u16(), 201);
+    });
+    drop(c);
+    let (c, url, said) = start();
+    assert!(
+        !said.contains(&token) && said.contains("db.sqlite.token"),
+        "{said}"
+    );
+    rt().block_on(async {
+        let client = reqwest::Client::new();
+        let again = client
+            .post(format!("{url}/v1/sweeps"))
+            .bearer_auth(&token)
+            .json(&sweep)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(
+            again.status().as_u16(),
+            201,
+            "the same token after a restart"
+        );
+    });
+    drop(c);
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let o = Command::new(hemoflux_bin())
+        .args([
+            "serve",
+            "--db",
+            db.to_str().unwrap(),
+            "--bind",
+            "127.0.0.1:0",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("db.sqlite.token") && err.contains("644"),
+        "{err}"
+    );
+    let open = dir.join("open.sqlite");
+    let o = Command::new(hemoflux_bin())
+        .args([
+            "serve",
+            "--db",
+            open.to_str().unwrap(),
+            "--bind",
+            "0.0.0.0:0",
+            "--insecure-no-token",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("insecure_no_token"), "{err}");
+    assert!(!open.exists() && !dir.join("open.sqlite.token").exists());
 }
 
 /// `--lease-seconds` outside 0.1 s … one day is refused before the coordinator starts, naming the

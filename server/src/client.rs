@@ -1,7 +1,7 @@
 //! The service side of the command line: `serve`, and the client commands `submit`, `status`,
 //! `results`, `run`.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -98,12 +98,98 @@ pub const MAX_CONNECTIONS: usize = 65_536;
 /// least every 50 ms) to a day; a lease in milliseconds then fits the store's clock arithmetic.
 pub const LEASE_SECONDS: (f64, f64) = (0.1, 86_400.0);
 
+/// How the coordinator guards its writes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TokenChoice {
+    /// The token given (`--token`, `HEMOFLUX_TOKEN`).
+    Given(String),
+    /// The admin token kept beside the database ([`admin_token`]).
+    Admin,
+    /// None (`--insecure-no-token`, loopback only).
+    None,
+}
+
+impl TokenChoice {
+    /// The choice the flags make.
+    pub fn from_flags(token: Option<String>, insecure_no_token: bool) -> Self {
+        match (token, insecure_no_token) {
+            (Some(t), _) => Self::Given(t),
+            (None, true) => Self::None,
+            (None, false) => Self::Admin,
+        }
+    }
+}
+
+/// The file beside `db` that holds its coordinator's admin token: `DB.token`.
+pub fn token_path(db: &Path) -> PathBuf {
+    let mut name = db.as_os_str().to_owned();
+    name.push(".token");
+    PathBuf::from(name)
+}
+
+/// A fresh token: 32 bytes of the system's randomness, in hex.
+fn random_token() -> std::io::Result<String> {
+    use std::io::Read;
+    let mut bytes = [0u8; 32];
+    std::fs::File::open("/dev/urandom")?.read_exact(&mut bytes)?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// The admin token of the coordinator on `db` ([`token_path`]), and whether this call created it.
+/// Created at first start, readable by its owner only (mode 0600, written whole and flushed before
+/// it is used); read back at every later start. A file that is not a token, or that others may read,
+/// is refused naming it.
+///
+/// # Errors
+/// The file cannot be created or read, or is refused.
+pub fn admin_token(db: &Path) -> Result<(String, bool), Failure> {
+    use std::io::Write;
+    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+    let path = token_path(db);
+    let named = |e: &dyn std::fmt::Display| fail(1, format!("admin token {}: {e}", path.display()));
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(&path)
+    {
+        Ok(mut file) => {
+            let token = random_token().map_err(|e| named(&e))?;
+            file.write_all(format!("{token}\n").as_bytes())
+                .and_then(|()| file.sync_all())
+                .map_err(|e| named(&e))?;
+            Ok((token, true))
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            let meta = std::fs::symlink_metadata(&path).map_err(|e| named(&e))?;
+            if !meta.file_type().is_file() {
+                return Err(named(&"not a regular file"));
+            }
+            if meta.permissions().mode() & 0o077 != 0 {
+                return Err(named(&format!(
+                    "mode {:o} lets others read it; chmod 600 it",
+                    meta.permissions().mode() & 0o777
+                )));
+            }
+            let text = std::fs::read_to_string(&path).map_err(|e| named(&e))?;
+            let token = text.trim();
+            if token.len() != 64 || !token.bytes().all(|b| b.is_ascii_hexdigit()) {
+                return Err(named(
+                    &"not a token (remove it, and a new one is made at the next start)",
+                ));
+            }
+            Ok((token.to_string(), false))
+        }
+        Err(e) => Err(named(&e)),
+    }
+}
+
 /// Runs the coordinator until killed.
 #[allow(clippy::too_many_arguments)]
 pub fn serve(
     db: &Path,
     bind: &str,
-    token: Option<String>,
+    token: TokenChoice,
     lease_seconds: f64,
     max_attempts: i64,
     header_timeout: f64,
@@ -145,6 +231,19 @@ pub fn serve(
     if max_attempts < 1 {
         return Err(fail(2, "max_attempts: must be ≥ 1"));
     }
+    if token == TokenChoice::None {
+        use std::net::ToSocketAddrs;
+        let addrs: Vec<_> = bind
+            .to_socket_addrs()
+            .map_err(|e| fail(2, format!("bind: {bind}: {e}")))?
+            .collect();
+        if let Some(open) = addrs.iter().find(|a| !a.ip().is_loopback()) {
+            return Err(fail(
+                2,
+                format!("insecure_no_token: only on a loopback address, not {open}"),
+            ));
+        }
+    }
     hemoflux_server::init_logging();
     runtime()?.block_on(async {
         let mut store = Store::open(db)
@@ -155,6 +254,23 @@ pub fn serve(
             .await
             .map_err(|e| fail(1, format!("bind {bind}: {e}")))?;
         let addr = listener.local_addr().map_err(|e| fail(1, e))?;
+        let token = match token {
+            TokenChoice::Given(t) => Some(t),
+            TokenChoice::None => None,
+            TokenChoice::Admin => {
+                let (token, created) = admin_token(db)?;
+                let path = token_path(db);
+                if created {
+                    eprintln!(
+                        "admin token {token} written to {} (clients and workers: --token or HEMOFLUX_TOKEN)",
+                        path.display()
+                    );
+                } else {
+                    eprintln!("admin token in {}", path.display());
+                }
+                Some(token)
+            }
+        };
         println!("listening on http://{addr}");
         tracing::info!(%addr, db = %db.display(), "coordinator started");
         let state = AppState {
@@ -578,16 +694,19 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
             .await
             .map_err(|e| fail(1, e))?;
         let url = format!("http://{}", listener.local_addr().map_err(|e| fail(1, e))?);
+        // The demo's coordinator guards its writes as `hemoflux serve` does: its workers get the
+        // token in their environment (not on a command line others may read).
+        let (token, _) = admin_token(&db)?;
         let state = AppState {
             store,
-            token: None,
+            token: Some(Arc::from(token.as_str())),
             lease_ms: 30_000,
             limits: Default::default(),
         };
         tokio::spawn(hemoflux_server::serve(listener, state));
         let server = ServerArgs {
             server: url.clone(),
-            token: None,
+            token: Some(token.clone()),
         };
         println!(
             "coordinator on {url} (database {}); {workers} workers, {threads} thread(s) each",
@@ -608,6 +727,7 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
             let child = std::process::Command::new(&exe)
                 .arg("worker")
                 .args(["--server", &url, "--threads", &threads.to_string()])
+                .env("HEMOFLUX_TOKEN", &token)
                 .args(["--name", &format!("demo-worker-{k}"), "--max-idle", "5"])
                 .arg("--cache-dir")
                 .arg(&cache)

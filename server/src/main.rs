@@ -60,9 +60,13 @@ enum Command {
         /// Address to listen on; loopback unless told otherwise. Port 0 picks a free port.
         #[arg(long, default_value = "127.0.0.1:8080")]
         bind: String,
-        /// Bearer token required on submissions and the worker protocol.
+        /// Bearer token required on submissions and the worker protocol (default: the admin token
+        /// in DB.token, created at first start).
         #[arg(long, env = "HEMOFLUX_TOKEN")]
         token: Option<String>,
+        /// Require no token (loopback binds only): anyone on this machine may submit and work.
+        #[arg(long, conflicts_with = "token")]
+        insecure_no_token: bool,
         /// Lease duration in seconds, 0.1 to 86400 (workers heartbeat at a third of it).
         #[arg(long, default_value_t = 30.0)]
         lease_seconds: f64,
@@ -434,6 +438,7 @@ fn main() -> ExitCode {
             db,
             bind,
             token,
+            insecure_no_token,
             lease_seconds,
             max_attempts,
             header_timeout,
@@ -442,7 +447,7 @@ fn main() -> ExitCode {
         } => client::serve(
             &db,
             &bind,
-            token,
+            client::TokenChoice::from_flags(token, insecure_no_token),
             lease_seconds,
             max_attempts,
             header_timeout,
