@@ -1166,16 +1166,12 @@ fn the_coordinator_makes_an_admin_token_at_first_start_and_asks_for_it() {
     });
     drop(c);
     std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
-    let o = Command::new(hemoflux_bin())
-        .args([
-            "serve",
-            "--db",
-            db.to_str().unwrap(),
-            "--bind",
-            "127.0.0.1:0",
-        ])
-        .output()
-        .unwrap();
+    let serve = |db: &Path, bind: &str, extra: &[&str]| {
+        let mut args = vec!["serve", "--db", db.to_str().unwrap(), "--bind", bind];
+        args.extend(extra);
+        Command::new(hemoflux_bin()).args(args).output().unwrap()
+    };
+    let o = serve(&db, "127.0.0.1:0", &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(
@@ -1183,17 +1179,7 @@ fn the_coordinator_makes_an_admin_token_at_first_start_and_asks_for_it() {
         "{err}"
     );
     let open = dir.join("open.sqlite");
-    let o = Command::new(hemoflux_bin())
-        .args([
-            "serve",
-            "--db",
-            open.to_str().unwrap(),
-            "--bind",
-            "0.0.0.0:0",
-            "--insecure-no-token",
-        ])
-        .output()
-        .unwrap();
+    let o = serve(&open, "0.0.0.0:0", &["--insecure-no-token"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("insecure_no_token"), "{err}");

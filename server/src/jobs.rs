@@ -595,24 +595,26 @@ impl SweepRequest {
                         }
                     }
                 }
+                // The job at one point of the grid.
+                let job = |ca: f64, z0: f64, dy: f64, dz: f64, phase: u32| JobSpec::Collision {
+                    pair: *pair,
+                    lz: *lz,
+                    ca,
+                    z0,
+                    dy,
+                    dz,
+                    dx: *dx,
+                    dx_end: *dx_end,
+                    sphere_diameter_um: *sphere_diameter_um,
+                    fidelity: *fidelity,
+                    orientation,
+                    phase,
+                };
                 {
                     // The scene's own rules, which are separable: Ca alone, δy alone, (z0, δz)
                     // together.
                     let probe = |i: usize, k: usize, y: usize, j: usize, phase: u32| {
-                        let spec = JobSpec::Collision {
-                            pair: *pair,
-                            lz: *lz,
-                            ca: cas[i],
-                            z0: z0s[k],
-                            dy: dys[y],
-                            dz: dzs[j],
-                            dx: *dx,
-                            dx_end: *dx_end,
-                            sphere_diameter_um: *sphere_diameter_um,
-                            fidelity: *fidelity,
-                            orientation,
-                            phase,
-                        };
+                        let spec = job(cas[i], z0s[k], dys[y], dzs[j], phase);
                         let Some(Err(hemoflux_core::scene::collision::CollisionError::Input {
                             field,
                             reason,
@@ -654,20 +656,7 @@ impl SweepRequest {
                         for &dy in &dys {
                             for &dz in &dzs {
                                 for phase in 0..*phases {
-                                    jobs.push(JobSpec::Collision {
-                                        pair: *pair,
-                                        lz: *lz,
-                                        ca,
-                                        z0,
-                                        dy,
-                                        dz,
-                                        dx: *dx,
-                                        dx_end: *dx_end,
-                                        sphere_diameter_um: *sphere_diameter_um,
-                                        fidelity: *fidelity,
-                                        orientation,
-                                        phase,
-                                    });
+                                    jobs.push(job(ca, z0, dy, dz, phase));
                                 }
                             }
                         }
