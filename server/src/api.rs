@@ -266,10 +266,23 @@ async fn sweep_results(
     Query(q): Query<ResultsQuery>,
 ) -> Result<Response, ApiError> {
     let id = existing_sweep(&s, &id).await?;
-    let rows = s.store.sweep_results(id).await?;
     match q.format.as_deref().unwrap_or("json") {
-        "json" => Ok(Json(json!({ "id": id, "results": rows })).into_response()),
+        "json" => {
+            // The stored JSON texts written through as they are: a large sweep's answer is
+            // assembled in one pass, not parsed, copied and serialized again.
+            let rows = s.store.sweep_results_stored(id).await?;
+            let mut out = format!("{{\"id\":{id},\"results\":[");
+            for (k, r) in rows.iter().enumerate() {
+                if k > 0 {
+                    out.push(',');
+                }
+                r.write_json(&mut out);
+            }
+            out.push_str("]}");
+            Ok(([(header::CONTENT_TYPE, "application/json")], out).into_response())
+        }
         "csv" => {
+            let rows = s.store.sweep_results(id).await?;
             let mut out = String::from("job_id,state,spec,output,worker,cpu_seconds,error\n");
             // Every text field quoted (RFC 4180), and one that a spreadsheet would read as a
             // formula (starting with = + - @, a tab or a return) prefixed with a quote mark.

@@ -209,6 +209,53 @@ pub struct ResultRow {
     pub error: Option<String>,
 }
 
+/// A [`ResultRow`] with its spec and output as the JSON text stored.
+#[derive(Debug, Clone)]
+pub struct StoredResultRow {
+    /// Job id.
+    pub job_id: String,
+    /// The job's canonical JSON.
+    pub spec: String,
+    /// State.
+    pub state: String,
+    /// Output JSON, when done.
+    pub output: Option<String>,
+    /// Worker that produced it.
+    pub worker: Option<String>,
+    /// CPU seconds.
+    pub cpu_seconds: Option<f64>,
+    /// Why the job failed, when it did.
+    pub error: Option<String>,
+}
+
+impl StoredResultRow {
+    /// Appends this row as the JSON object [`ResultRow`] serializes to, the stored spec and output
+    /// written as they are (no parse and no second serialization).
+    pub fn write_json(&self, out: &mut String) {
+        let text = |v: &str| serde_json::to_string(v).unwrap_or_else(|_| "null".into());
+        out.push_str("{\"job_id\":");
+        out.push_str(&text(&self.job_id));
+        out.push_str(",\"spec\":");
+        out.push_str(&self.spec);
+        out.push_str(",\"state\":");
+        out.push_str(&text(&self.state));
+        out.push_str(",\"output\":");
+        out.push_str(self.output.as_deref().unwrap_or("null"));
+        out.push_str(",\"worker\":");
+        out.push_str(&self.worker.as_deref().map_or_else(|| "null".into(), text));
+        out.push_str(",\"cpu_seconds\":");
+        out.push_str(&self.cpu_seconds.filter(|c| c.is_finite()).map_or_else(
+            || "null".into(),
+            |c| serde_json::to_string(&c).unwrap_or_else(|_| "null".into()),
+        ));
+        if let Some(e) = &self.error {
+            out.push_str(",\"error\":");
+            out.push_str(&text(e));
+        }
+        out.push('}');
+    }
+}
+
 /// What happened to a submitted sweep.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SweepCreated {
@@ -837,6 +884,26 @@ impl Store {
 
     /// The sweep's jobs in submission order with their results.
     pub async fn sweep_results(&self, id: i64) -> anyhow::Result<Vec<ResultRow>> {
+        self.sweep_results_stored(id)
+            .await?
+            .into_iter()
+            .map(|r| {
+                Ok(ResultRow {
+                    job_id: r.job_id,
+                    spec: serde_json::from_str(&r.spec)?,
+                    state: r.state,
+                    output: r.output.map(|o| serde_json::from_str(&o)).transpose()?,
+                    worker: r.worker,
+                    cpu_seconds: r.cpu_seconds,
+                    error: r.error,
+                })
+            })
+            .collect()
+    }
+
+    /// [`Store::sweep_results`] with each spec and output as the JSON text stored (canonical JSON,
+    /// written by the coordinator), for answers that pass them on without reading them.
+    pub async fn sweep_results_stored(&self, id: i64) -> anyhow::Result<Vec<StoredResultRow>> {
         let rows = sqlx::query(
             "SELECT j.id, j.spec, j.state, r.output, r.worker, r.cpu_seconds,
                     CASE WHEN j.state = 'failed' THEN
@@ -848,20 +915,18 @@ impl Store {
         .bind(id)
         .fetch_all(&self.read)
         .await?;
-        rows.into_iter()
-            .map(|r| {
-                let output: Option<String> = r.get(3);
-                Ok(ResultRow {
-                    job_id: r.get(0),
-                    spec: serde_json::from_str(&r.get::<String, _>(1))?,
-                    state: r.get(2),
-                    output: output.map(|o| serde_json::from_str(&o)).transpose()?,
-                    worker: r.get(4),
-                    cpu_seconds: r.get(5),
-                    error: r.get(6),
-                })
+        Ok(rows
+            .into_iter()
+            .map(|r| StoredResultRow {
+                job_id: r.get(0),
+                spec: r.get(1),
+                state: r.get(2),
+                output: r.get(3),
+                worker: r.get(4),
+                cpu_seconds: r.get(5),
+                error: r.get(6),
             })
-            .collect()
+            .collect())
     }
 
     /// Every result of this solver version, as shipped files hold them (`crate::shipped`), with
@@ -1168,7 +1233,51 @@ impl Store {
 
 #[cfg(test)]
 mod tests {
-    use super::MIGRATIONS;
+    use super::{ResultRow, StoredResultRow, MIGRATIONS};
+
+    /// A stored row written through as JSON is the JSON of the parsed row: done and failed rows,
+    /// text that needs escaping, absent fields.
+    #[test]
+    fn a_stored_row_written_through_is_the_parsed_rows_json() {
+        let rows = [
+            StoredResultRow {
+                job_id: "ab12".into(),
+                spec: r#"{"kind":"probe","seed":1,"work":2.5}"#.into(),
+                state: "done".into(),
+                output: Some(r#"{"mean":0.25,"steps":[1,2],"x":{"y":null}}"#.into()),
+                worker: Some("w-1".into()),
+                cpu_seconds: Some(1.5e-3),
+                error: None,
+            },
+            StoredResultRow {
+                job_id: "cd34".into(),
+                spec: r#"{"kind":"lift","z0":2}"#.into(),
+                state: "failed".into(),
+                output: None,
+                worker: None,
+                cpu_seconds: None,
+                error: Some("step 7: \"overlap\"\n\tat z = 1e-300 \u{1f}".into()),
+            },
+        ];
+        for r in &rows {
+            let mut out = String::new();
+            r.write_json(&mut out);
+            let written: serde_json::Value = serde_json::from_str(&out).unwrap();
+            let parsed = ResultRow {
+                job_id: r.job_id.clone(),
+                spec: serde_json::from_str(&r.spec).unwrap(),
+                state: r.state.clone(),
+                output: r
+                    .output
+                    .as_deref()
+                    .map(|o| serde_json::from_str(o).unwrap()),
+                worker: r.worker.clone(),
+                cpu_seconds: r.cpu_seconds,
+                error: r.error.clone(),
+            };
+            assert_eq!(written, serde_json::to_value(&parsed).unwrap(), "{out}");
+        }
+    }
 
     /// Every `VERSION_DESCRIPTION.sql` of `migrations/` is embedded, in order of version, with its
     /// description read as sqlx reads a file name (`_` as spaces) and its text unchanged.
