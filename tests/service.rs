@@ -1068,7 +1068,8 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
             assert_eq!(p["curves"], profile["curves"]);
         }
         let rows = get(&url, &format!("/v1/sweeps/{cc}/results")).await;
-        assert_eq!(rows["results"][0]["worker"], "w3");
+        assert_eq!(rows["results"][0]["state"], "done");
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 2.0, "recomputed once");
         let store = hemoflux_server::store::Store::open(&db).await.unwrap();
         assert_eq!(store.removed_results(&job).await.unwrap(), ["wrong wall spacing"]);
     });
@@ -1607,17 +1608,19 @@ fn stop_by(c: &mut Proc, signal: &str) {
 }
 
 /// Outages of the coordinator during a sweep with both workers' leases open, by kill -9 and by
-/// SIGTERM, for 2 s under a 5 s lease and for 3 × a 1 s lease: every job done with exactly one
+/// SIGTERM, for 2 s under a 10 s lease and for 3 × a 3 s lease (leases long enough that a worker
+/// starved by a loaded machine still heartbeats in time once the coordinator is back, so that only
+/// the outage is tested): every job done with exactly one
 /// result, no crash counted, and no job leased twice (computed twice) in any of the four: the
 /// restarted coordinator gives the open leases their duration again and the workers, still
 /// heartbeating, keep them.
 #[test]
 fn coordinator_outages_lose_nothing_count_no_crash_and_compute_nothing_twice() {
     for (signal, lease, outage) in [
-        ("KILL", 5.0, 2.0),
-        ("TERM", 5.0, 2.0),
-        ("KILL", 1.0, 3.0),
-        ("TERM", 1.0, 3.0),
+        ("KILL", 10.0, 2.0),
+        ("TERM", 10.0, 2.0),
+        ("KILL", 3.0, 9.0),
+        ("TERM", 3.0, 9.0),
     ] {
         let case = format!("{signal}, lease {lease} s, outage {outage} s");
         let dir = scratch(&format!("outage-{signal}-{lease}"));

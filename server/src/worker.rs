@@ -358,7 +358,6 @@ async fn run_one(
         })
     };
     let (outcome, cpu_seconds) = job.await.context("the job thread panicked")?;
-    beat.abort();
     let ended_ms = now_ms();
     let (path, body) = match outcome {
         Ok(output) => (
@@ -385,7 +384,11 @@ async fn run_one(
             .map_err(|e| tracing::warn!(error = %e, "could not keep the report on disk"))
             .ok()
     });
-    deliver(client, path, &body, &lease.job_id).await?;
+    // The heartbeats go on until the report is answered: a worker holding a finished result keeps
+    // its lease through a coordinator outage of any length, so the outage counts no crash.
+    let delivered = deliver(client, path, &body, &lease.job_id).await;
+    beat.abort();
+    delivered?;
     if let Some(file) = kept {
         remove_kept(&file);
     }
