@@ -20,6 +20,8 @@ mod cell_tests;
 #[cfg(test)]
 mod channel_tests;
 #[cfg(test)]
+mod near_contact_tests;
+#[cfg(test)]
 mod tests;
 #[cfg(test)]
 mod wall_scene_tests;

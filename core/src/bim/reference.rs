@@ -9,6 +9,100 @@ use serde::Serialize;
 use crate::geometry::error::GeometryError;
 use crate::geometry::shapes::{platelet, platelet_semi_axes, sphere};
 
+/// Brenner's (1961) exact drag λ = F/(6πµaU) of a sphere of radius a moving at U normal to a plane
+/// at center distance `h` (in a; h > 1), by the bispherical series
+/// λ = (4/3) sinh α Σ_{n≥1} n(n+1)/((2n−1)(2n+3)) (N_n/D_n − 1), cosh α = h, summed until a term is
+/// below 1e-15 of the sum: with `no_slip` the wall (N_n = 2 sinh(2n+1)α + (2n+1) sinh 2α,
+/// D_n = 4 sinh²(n+½)α − (2n+1)² sinh²α), without it a free plane surface (zero normal velocity
+/// and shear stress: N_n = 4 cosh²(n+½)α + (2n+1)² sinh²α, D_n = 2 sinh(2n+1)α − (2n+1) sinh 2α),
+/// which is the midplane of two equal spheres approaching each other at ±U, so that the free case
+/// is the squeeze resistance of a pair at surface gap 2(h − 1). The series needs about 3/α terms
+/// (α ≈ √(2(h − 1))), at most 20 000 here (h − 1 ≥ 1e-5).
+///
+/// # Errors
+/// `h` not finite or not in (1 + 1e-5, ∞).
+pub fn brenner_normal(h: f64, no_slip: bool) -> Result<f64, String> {
+    if !(h.is_finite() && h > 1.0 + 1e-5) {
+        return Err(format!(
+            "center distance h = {h}: must exceed 1 + 1e-5 radii"
+        ));
+    }
+    let alpha = h.acosh();
+    let (sa, s2a) = (alpha.sinh(), (2.0 * alpha).sinh());
+    let mut sum = 0.0;
+    for n in 1..=20_000u32 {
+        let k = f64::from(2 * n + 1);
+        let (numerator, denominator) = if no_slip {
+            (
+                2.0 * (k * alpha).sinh() + k * s2a,
+                4.0 * (0.5 * k * alpha).sinh().powi(2) - (k * sa).powi(2),
+            )
+        } else {
+            (
+                4.0 * (0.5 * k * alpha).cosh().powi(2) + (k * sa).powi(2),
+                2.0 * (k * alpha).sinh() - k * s2a,
+            )
+        };
+        let nf = f64::from(n);
+        let term = nf * (nf + 1.0) / ((2.0 * nf - 1.0) * (2.0 * nf + 3.0))
+            * (numerator / denominator - 1.0);
+        sum += term;
+        if term.abs() < 1e-15 * sum.abs() {
+            return Ok(4.0 / 3.0 * sa * sum);
+        }
+    }
+    Err(format!(
+        "center distance h = {h}: the series did not converge in 20 000 terms"
+    ))
+}
+
+/// The finest edge of a near-contact mesh, over √gap: the gap's pressure footprint has radius of
+/// order √(gap · a), and edges of 0.075 √gap resolve it (docs/bim-spec.md "Near contact").
+pub const CONTACT_FINEST: f64 = 0.075;
+/// How fast a near-contact mesh's edges grow with the distance from the gap (edge ≤ 0.3 d): the
+/// flat triangles' inset from the sphere, of order edge², then stays below a fraction of the local
+/// gap ε + d² where the lubrication pressure lives.
+pub const CONTACT_GRADING: f64 = 0.3;
+
+/// The squeeze resistance F/(6πµaU) of two unit spheres at surface gap `gap` pushed together at ±U
+/// in free space (Brenner's free-surface quantity, [`brenner_normal`] at h = 1 + gap/2), each
+/// meshed by [`graded_icosphere`](crate::geometry::graded_icosphere) from `level` toward the other
+/// with the finest edge `finest` and `grading`; returns it with the GMRES iterations and the
+/// vertices of one sphere.
+///
+/// # Errors
+/// A mesh that cannot be built or a failed solve.
+pub fn squeeze_resistance(
+    gap: f64,
+    level: u32,
+    finest: f64,
+    grading: f64,
+) -> Result<(f64, usize, usize), String> {
+    use super::periodic::{Body, Domain, RigidSystem};
+    let d = 2.0 + gap;
+    let mut bodies = Vec::with_capacity(2);
+    for (c, focus) in [
+        ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        ([d, 0.0, 0.0], [-1.0, 0.0, 0.0]),
+    ] {
+        let mesh = crate::geometry::graded_icosphere(level, focus, finest, grading)
+            .map_err(mesh_error)?
+            .translated(c);
+        bodies.push(Body { mesh, center: c });
+    }
+    let vertices = bodies[0].mesh.n_vertices();
+    let system = RigidSystem::new(bodies, Domain::Free).map_err(|e| e.to_string())?;
+    let m = system
+        .mobility(
+            &[[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
+            &[[0.0; 3]; 2],
+            &|_| [0.0; 3],
+        )
+        .map_err(|e| e.to_string())?;
+    let u = 0.5 * (m.bodies[0].0[0] - m.bodies[1].0[0]);
+    Ok((1.0 / (6.0 * PI * u), m.iterations, vertices))
+}
+
 /// Oberbeck's ellipsoid integrals χ0 = ∫₀^∞ dλ/Δ and α_i = ∫₀^∞ dλ/((a_i² + λ)Δ),
 /// Δ² = Π_j (a_j² + λ), by composite 5-point Gauss–Legendre after λ = L ((1 − v)⁻² − 1), which makes
 /// the integrands smooth on [0, 1] (L the largest a_j²).

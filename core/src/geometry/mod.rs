@@ -15,7 +15,7 @@ pub mod shapes;
 pub mod vec3;
 
 pub use error::GeometryError;
-pub use icosphere::{icosphere, icosphere_vertex_count, MAX_LEVEL};
+pub use icosphere::{graded_icosphere, icosphere, icosphere_vertex_count, MAX_LEVEL};
 pub use mesh::{MeshQuality, TriMesh};
 pub use shapes::{ellipsoid, platelet, platelet_semi_axes, rbc, sphere, EvansFung};
 
