@@ -1734,6 +1734,8 @@ fn slow_and_idle_clients_are_timed_out_and_connections_limited() {
         ("--header-timeout", "0"),
         ("--body-timeout", "1e9"),
         ("--max-connections", "0"),
+        ("--read-rate-mb", "0"),
+        ("--read-rate-mb", "nan"),
     ] {
         let o = Command::new(hemoflux_bin())
             .args([
@@ -1811,4 +1813,47 @@ fn slow_and_idle_clients_are_timed_out_and_connections_limited() {
         let r = reqwest::get(format!("{url}/healthz")).await.unwrap();
         assert_eq!(r.status().as_u16(), 200);
     });
+}
+
+/// Reads without the admin token share the read budget: at 0.1 MB/s (a bucket of 100 kB) twelve
+/// reads of the 26 kB API description are held until the budget covers them (about 2 s beyond the
+/// first 100 kB), while the same reads with the token are answered at once; every answer is whole.
+#[test]
+fn reads_without_the_token_share_the_read_budget() {
+    let dir = scratch("read-budget");
+    let (_c, url) = coordinator(
+        &dir.join("db.sqlite"),
+        0,
+        &["--token", "budget-secret", "--read-rate-mb", "0.1"],
+    );
+    let reads = |token: Option<&str>| {
+        rt().block_on(async {
+            let http = reqwest::Client::new();
+            let t0 = Instant::now();
+            let mut bytes = 0;
+            for _ in 0..12 {
+                let mut r = http.get(format!("{url}/v1/openapi.json"));
+                if let Some(t) = token {
+                    r = r.bearer_auth(t);
+                }
+                let r = r.send().await.unwrap();
+                assert_eq!(r.status().as_u16(), 200);
+                let body = r.bytes().await.unwrap();
+                serde_json::from_slice::<Value>(&body).unwrap();
+                bytes += body.len();
+            }
+            (t0.elapsed().as_secs_f64(), bytes)
+        })
+    };
+    let (fast, bytes) = reads(Some("budget-secret"));
+    let (held, _) = reads(None);
+    let least = (bytes as f64 - 1e5) / 1e5;
+    eprintln!(
+        "{bytes} bytes: {fast:.2} s with the token, {held:.2} s without (at least {least:.2})"
+    );
+    assert!(fast < 1.0, "with the token: {fast} s");
+    assert!(
+        held > 0.9 * least,
+        "without the token: {held} s for {bytes} bytes"
+    );
 }

@@ -102,6 +102,9 @@ pub struct Limits {
     pub body_timeout: std::time::Duration,
     /// Connections open at once; one more is closed as soon as it is accepted.
     pub max_connections: usize,
+    /// Bytes a second of answers to reads without the admin token, shared by all such readers
+    /// ([`ReadBudget`]).
+    pub read_rate: f64,
 }
 
 impl Default for Limits {
@@ -110,8 +113,70 @@ impl Default for Limits {
             header_timeout: std::time::Duration::from_secs(10),
             body_timeout: std::time::Duration::from_secs(30),
             max_connections: 256,
+            read_rate: DEFAULT_READ_RATE,
         }
     }
+}
+
+/// [`Limits::read_rate`] by default: 4 MB/s (docs/api.md "Limits").
+pub const DEFAULT_READ_RATE: f64 = 4e6;
+
+/// The answers to reads without the admin token share one token bucket of bytes: it refills at
+/// [`Limits::read_rate`] up to one second's worth, each answer takes its length from it, and an
+/// answer that finds it short is held until the bucket would have refilled to cover it. A reader
+/// that loops on a large read thus gets the rate, not the cores that the worker protocol needs
+/// (docs/benchmarks.md "With a reader beside the workers"); holders of the token are not counted.
+#[derive(Debug)]
+pub struct ReadBudget {
+    rate: f64,
+    /// The bucket's level in bytes (negative while answers wait) and when it was last taken from.
+    state: std::sync::Mutex<(f64, std::time::Instant)>,
+}
+
+impl ReadBudget {
+    /// A full bucket refilling at `rate` bytes a second (positive and finite).
+    pub fn new(rate: f64) -> Self {
+        ReadBudget {
+            rate,
+            state: std::sync::Mutex::new((rate, std::time::Instant::now())),
+        }
+    }
+
+    /// Takes `bytes` at `now` and returns how long their answer must wait.
+    pub fn take(&self, bytes: u64, now: std::time::Instant) -> std::time::Duration {
+        let mut state = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let (level, then) = *state;
+        let refilled = now.saturating_duration_since(then).as_secs_f64() * self.rate;
+        let level = (level + refilled).min(self.rate) - bytes as f64;
+        *state = (level, now.max(then));
+        if level >= 0.0 {
+            std::time::Duration::ZERO
+        } else {
+            std::time::Duration::from_secs_f64(-level / self.rate)
+        }
+    }
+}
+
+/// Holds each answer to a read without the admin token until the read budget covers its bytes.
+async fn read_budget(
+    State((budget, token)): State<(Arc<ReadBudget>, Option<Arc<str>>)>,
+    req: Request,
+    next: Next,
+) -> Response {
+    let exempt = token
+        .as_deref()
+        .is_some_and(|t| bearer_matches(req.headers(), t));
+    let response = next.run(req).await;
+    if !exempt {
+        let bytes = axum::body::HttpBody::size_hint(response.body())
+            .exact()
+            .unwrap_or(0);
+        let wait = budget.take(bytes, std::time::Instant::now());
+        if !wait.is_zero() {
+            tokio::time::sleep(wait).await;
+        }
+    }
+    response
 }
 
 /// Reads the whole body within the body timeout and the body limit, before any handler: 408 when it
@@ -158,22 +223,25 @@ async fn require_token(
     next: Next,
 ) -> Result<Response, ApiError> {
     if let Some(token) = &state.token {
-        let ok = req
-            .headers()
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            // The scheme is case-insensitive (RFC 9110 §11.1), the token is not.
-            .and_then(|v| {
-                v.get(..7)
-                    .filter(|s| s.eq_ignore_ascii_case("bearer "))
-                    .map(|_| &v[7..])
-            })
-            .is_some_and(|t| t.as_bytes() == token.as_bytes());
-        if !ok {
+        if !bearer_matches(req.headers(), token) {
             return Err(ApiError::Unauthorized);
         }
     }
     Ok(next.run(req).await)
+}
+
+/// Whether the request carries `Authorization: Bearer <token>`.
+fn bearer_matches(headers: &axum::http::HeaderMap, token: &str) -> bool {
+    headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        // The scheme is case-insensitive (RFC 9110 §11.1), the token is not.
+        .and_then(|v| {
+            v.get(..7)
+                .filter(|s| s.eq_ignore_ascii_case("bearer "))
+                .map(|_| &v[7..])
+        })
+        .is_some_and(|t| t.as_bytes() == token.as_bytes())
 }
 
 /// The router of API v1 for a coordinator answering to `hosts` ([`own_hosts`]).
@@ -191,8 +259,11 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/worker/fail", post(fail))
         .route("/v1/worker/release", post(release))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
+    let budget = (
+        Arc::new(ReadBudget::new(state.limits.read_rate)),
+        state.token.clone(),
+    );
     Router::new()
-        .route("/healthz", get(|| async { "ok\n" }))
         .route("/metrics", get(metrics))
         .route("/v1/openapi.json", get(openapi))
         .route("/v1/sweeps/{id}", get(sweep_status))
@@ -201,6 +272,8 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/studies/{id}", get(study_status))
         .route("/v1/studies/{id}/profile", get(study_profile))
         .route("/v1/studies/{id}/input", get(study_input))
+        .route_layer(middleware::from_fn_with_state(budget, read_budget))
+        .route("/healthz", get(|| async { "ok\n" }))
         .merge(protected)
         .fallback(|| async { ApiError::NotFound("route".into()) })
         .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
@@ -907,4 +980,29 @@ async fn openapi() -> Json<Value> {
         serde_json::from_str(include_str!("openapi.json"))
             .expect("the bundled OpenAPI document is valid JSON"),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ReadBudget;
+    use std::time::{Duration, Instant};
+
+    /// The bucket starts full at one second's worth, refills at the rate and never beyond it, and
+    /// an answer that overdraws it waits for the deficit at the rate.
+    #[test]
+    fn the_read_budget_is_a_token_bucket_of_one_second() {
+        let t0 = Instant::now();
+        let budget = ReadBudget::new(1000.0);
+        assert_eq!(budget.take(600, t0), Duration::ZERO);
+        assert_eq!(budget.take(400, t0), Duration::ZERO);
+        // Empty: 500 bytes more wait half a second, and the next 500 a second.
+        assert_eq!(budget.take(500, t0), Duration::from_millis(500));
+        assert_eq!(budget.take(500, t0), Duration::from_secs(1));
+        // Two seconds on, the deficit of 1000 is paid and the bucket is full again, not fuller.
+        let later = t0 + Duration::from_secs(4);
+        assert_eq!(budget.take(1000, later), Duration::ZERO);
+        assert_eq!(budget.take(100, later), Duration::from_millis(100));
+        // A clock read out of order refills nothing.
+        assert_eq!(budget.take(100, t0), Duration::from_millis(200));
+    }
 }

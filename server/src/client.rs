@@ -91,6 +91,9 @@ pub fn import(dir: &Path, db: &Path) -> Result<(), Failure> {
 /// The accepted `--header-timeout` and `--body-timeout`, in seconds.
 pub const TIMEOUT_SECONDS: (f64, f64) = (0.1, 3600.0);
 
+/// The range of `--read-rate-mb`, MB/s.
+pub const READ_RATE_MB: (f64, f64) = (0.1, 10_000.0);
+
 /// The most `--max-connections` a coordinator takes (each holds a descriptor).
 pub const MAX_CONNECTIONS: usize = 65_536;
 
@@ -195,6 +198,7 @@ pub fn serve(
     header_timeout: f64,
     body_timeout: f64,
     max_connections: usize,
+    read_rate_mb: f64,
 ) -> Result<(), Failure> {
     for (field, v) in [
         ("header_timeout", header_timeout),
@@ -216,10 +220,18 @@ pub fn serve(
             ),
         ));
     }
+    let (lo, hi) = READ_RATE_MB;
+    if !(read_rate_mb.is_finite() && (lo..=hi).contains(&read_rate_mb)) {
+        return Err(fail(
+            2,
+            format!("read_rate_mb: must be between {lo} and {hi} MB/s, got {read_rate_mb}"),
+        ));
+    }
     let limits = hemoflux_server::Limits {
         header_timeout: std::time::Duration::from_secs_f64(header_timeout),
         body_timeout: std::time::Duration::from_secs_f64(body_timeout),
         max_connections,
+        read_rate: read_rate_mb * 1e6,
     };
     let (lo, hi) = LEASE_SECONDS;
     if !(lease_seconds.is_finite() && (lo..=hi).contains(&lease_seconds)) {
@@ -390,13 +402,29 @@ pub fn run_job(spec: &JobSpec) -> Result<(), Failure> {
 }
 
 /// `hemoflux bench protocol`: coordinator and clients in this process, talking HTTP over loopback.
-pub fn bench_protocol(cycles: usize, connections: usize, reader: bool) -> Result<(), Failure> {
+pub fn bench_protocol(
+    cycles: usize,
+    connections: usize,
+    reader: bool,
+    read_rate_mb: f64,
+) -> Result<(), Failure> {
     if cycles == 0 || cycles > jobs::MAX_SWEEP_JOBS || connections == 0 {
         return Err(fail(
             2,
             format!("cycles: 1 to {}, connections ≥ 1", jobs::MAX_SWEEP_JOBS),
         ));
     }
+    let (lo, hi) = READ_RATE_MB;
+    if !(read_rate_mb.is_finite() && (lo..=hi).contains(&read_rate_mb)) {
+        return Err(fail(
+            2,
+            format!("read_rate_mb: must be between {lo} and {hi} MB/s"),
+        ));
+    }
+    let limits = hemoflux_server::Limits {
+        read_rate: read_rate_mb * 1e6,
+        ..Default::default()
+    };
     runtime()?.block_on(async {
         let dir = std::env::temp_dir().join(format!("hemoflux-bench-{}", std::process::id()));
         std::fs::create_dir_all(&dir).map_err(|e| fail(1, e))?;
@@ -410,7 +438,7 @@ pub fn bench_protocol(cycles: usize, connections: usize, reader: bool) -> Result
         store.submit(&request, &specs).await.map_err(|e| fail(1, e))?;
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.map_err(|e| fail(1, e))?;
         let url = format!("http://{}", listener.local_addr().map_err(|e| fail(1, e))?);
-        let state = AppState { store, token: None, lease_ms: 30_000, limits: Default::default() };
+        let state = AppState { store, token: None, lease_ms: 30_000, limits };
         tokio::spawn(hemoflux_server::serve(listener, state));
         let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let looping = reader.then(|| {

@@ -83,6 +83,10 @@ enum Command {
         /// Connections open at once; one more is closed when accepted.
         #[arg(long, default_value_t = 256)]
         max_connections: usize,
+        /// Megabytes a second of answers to reads without the admin token, shared by all such
+        /// readers (0.1 to 10000; docs/api.md "Limits").
+        #[arg(long, default_value_t = 4.0)]
+        read_rate_mb: f64,
     },
     /// Run the demo: a coordinator on an embedded SQLite file, worker processes, a draft study on a
     /// small grid with live progress, and its profiles written as CSV and SVG (docs/api.md).
@@ -334,6 +338,9 @@ enum BenchCommand {
         /// it) for as long as they run.
         #[arg(long)]
         reader: bool,
+        /// The coordinator's read budget for the reader, MB/s (as `serve --read-rate-mb`).
+        #[arg(long, default_value_t = 4.0)]
+        read_rate_mb: f64,
     },
 }
 
@@ -444,6 +451,7 @@ fn main() -> ExitCode {
             header_timeout,
             body_timeout,
             max_connections,
+            read_rate_mb,
         } => client::serve(
             &db,
             &bind,
@@ -453,6 +461,7 @@ fn main() -> ExitCode {
             header_timeout,
             body_timeout,
             max_connections,
+            read_rate_mb,
         ),
         Command::Submit { file, server } => client::submit(&file, &server),
         Command::Demo { workers, out } => client::demo(workers, &out),
@@ -520,8 +529,9 @@ fn main() -> ExitCode {
                     cycles,
                     connections,
                     reader,
+                    read_rate_mb,
                 },
-        } => client::bench_protocol(cycles, connections, reader),
+        } => client::bench_protocol(cycles, connections, reader, read_rate_mb),
         Command::Run {
             job: RunCommand::Lift { args, out, json },
         } => run_scene::lift(*args, out.as_deref(), json),
