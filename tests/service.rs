@@ -1857,3 +1857,63 @@ fn reads_without_the_token_share_the_read_budget() {
         "without the token: {held} s for {bytes} bytes"
     );
 }
+
+/// Reads have connections of their own beside the one writer, so a large submission being written
+/// holds none of them (hardening item 8: with one connection a 20 000-job POST held `/metrics` for
+/// 2–4 s). A first 20 000-job submission measures how long one takes; during a second, reads
+/// issued from a third of that time on (the write under way) are answered before it returns, and
+/// show the state from before it (WAL: the readers see the last commit).
+#[test]
+fn reads_are_answered_while_a_large_submission_is_written() {
+    let dir = scratch("reads-beside-writes");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    let sweep = |from: u64| json!({"kind": "probe", "work": [1e-6], "seed": {"from": from, "to": from + 19_999, "step": 1}});
+    rt().block_on(async {
+        let t0 = Instant::now();
+        let (status, _) = post(&url, "/v1/sweeps", &sweep(0)).await;
+        assert_eq!(status, 201);
+        let took = t0.elapsed();
+        let queued = metric(&url, "hemoflux_jobs{state=\"queued\"}").await;
+        assert_eq!(queued, 20_000.0);
+        let second = {
+            let url = url.clone();
+            let body = sweep(20_000);
+            tokio::spawn(async move {
+                let (status, _) = post(&url, "/v1/sweeps", &body).await;
+                (status, Instant::now())
+            })
+        };
+        let t1 = Instant::now();
+        tokio::time::sleep(took / 3).await;
+        let mut answered = Vec::new();
+        while !second.is_finished() {
+            let asked = Instant::now();
+            let queued = metric(&url, "hemoflux_jobs{state=\"queued\"}").await;
+            let status = get(&url, "/v1/sweeps/1").await;
+            answered.push((asked - t1, Instant::now(), queued, status["total"].clone()));
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let (status, returned) = second.await.unwrap();
+        assert_eq!(status, 201);
+        eprintln!(
+            "first submission {took:?}; second {:?}; {} reads during it",
+            returned - t1,
+            answered.len()
+        );
+        let during: Vec<_> = answered
+            .iter()
+            .filter(|(_, done, _, _)| *done < returned)
+            .collect();
+        assert!(
+            during.len() >= 2,
+            "reads answered during the submission: {answered:?}"
+        );
+        for (asked, _, queued, total) in during {
+            assert!(
+                *queued == 20_000.0 || *queued == 40_000.0,
+                "{asked:?}: {queued}"
+            );
+            assert_eq!(total, &json!(20_000));
+        }
+    });
+}

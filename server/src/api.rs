@@ -314,7 +314,7 @@ async fn sweep_status(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let id = existing_sweep(&s, &id).await?;
-    s.store.expire_leases().await?;
+    s.store.expire_leases_unless_busy().await?;
     let counts = s.store.sweep_counts(id).await?;
     let mean = s.store.sweep_mean_seconds(id).await?;
     let remaining = counts.queued + counts.leased;
@@ -474,7 +474,7 @@ async fn study_status(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let row = existing_study(&s, &id).await?;
-    s.store.expire_leases().await?;
+    s.store.expire_leases_unless_busy().await?;
     let (counts, sweeps) = studies::study_counts(&s.store, row.id).await?;
     let mut eta = None;
     for sweep in &sweeps {

@@ -49,6 +49,10 @@ pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> std::i
     }
     tokio::spawn(async move {
         loop {
+            // Reads expire leases only when the writer is free (Store::expire_leases_unless_busy).
+            if let Err(e) = store.expire_leases().await {
+                tracing::error!(error = %e, "expiring leases");
+            }
             if let Err(e) = studies::advance(&store).await {
                 tracing::error!(error = %e, "checking studies");
             }

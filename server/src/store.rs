@@ -602,30 +602,18 @@ impl Store {
 
     /// Returns expired leases to the queue (or fails the job after `max_attempts`), counting a crash.
     pub async fn expire_leases(&self) -> anyhow::Result<u64> {
-        let now = now_ms();
-        let mut tx = self.pool.begin().await?;
-        sqlx::query(
-            "UPDATE attempts SET outcome = 'expired', ended_ms = ?, message = 'lease expired'
-             WHERE outcome IS NULL AND token IN
-               (SELECT lease_token FROM jobs WHERE state = 'leased' AND lease_expires_ms < ?)",
-        )
-        .bind(now)
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
-        let n = sqlx::query(
-            "UPDATE jobs SET crashes = crashes + 1,
-                 state = CASE WHEN attempts >= max_attempts THEN 'failed' ELSE 'queued' END,
-                 lease_token = NULL, lease_worker = NULL, lease_host = NULL, lease_expires_ms = NULL, updated_ms = ?
-             WHERE state = 'leased' AND lease_expires_ms < ?",
-        )
-        .bind(now)
-        .bind(now)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        tx.commit().await?;
-        Ok(n)
+        let mut conn = self.pool.acquire().await?;
+        expire_on(&mut conn).await
+    }
+
+    /// [`Store::expire_leases`] if the writer is free now, else nothing (`Ok(0)`): for reads, which
+    /// must not wait behind a long write (a 20 000-job submission takes seconds); the coordinator
+    /// expires leases every two seconds and on every lease anyway.
+    pub async fn expire_leases_unless_busy(&self) -> anyhow::Result<u64> {
+        match self.pool.try_acquire() {
+            Some(mut conn) => expire_on(&mut conn).await,
+            None => Ok(0),
+        }
     }
 
     /// Gives every open lease `lease_ms` from now (never less than it had): called when a
@@ -1229,6 +1217,34 @@ impl Store {
             .await?;
         Ok(r.map(|r| (r.get(0), r.get(1), r.get(2))))
     }
+}
+
+/// The expiry of [`Store::expire_leases`] in one transaction on the writer's connection `conn`.
+async fn expire_on(conn: &mut sqlx::pool::PoolConnection<sqlx::Sqlite>) -> anyhow::Result<u64> {
+    let now = now_ms();
+    let mut tx = sqlx::Connection::begin(&mut **conn).await?;
+    sqlx::query(
+        "UPDATE attempts SET outcome = 'expired', ended_ms = ?, message = 'lease expired'
+         WHERE outcome IS NULL AND token IN
+           (SELECT lease_token FROM jobs WHERE state = 'leased' AND lease_expires_ms < ?)",
+    )
+    .bind(now)
+    .bind(now)
+    .execute(&mut *tx)
+    .await?;
+    let n = sqlx::query(
+        "UPDATE jobs SET crashes = crashes + 1,
+             state = CASE WHEN attempts >= max_attempts THEN 'failed' ELSE 'queued' END,
+             lease_token = NULL, lease_worker = NULL, lease_host = NULL, lease_expires_ms = NULL, updated_ms = ?
+         WHERE state = 'leased' AND lease_expires_ms < ?",
+    )
+    .bind(now)
+    .bind(now)
+    .execute(&mut *tx)
+    .await?
+    .rows_affected();
+    tx.commit().await?;
+    Ok(n)
 }
 
 #[cfg(test)]
