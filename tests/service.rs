@@ -1917,3 +1917,63 @@ fn reads_are_answered_while_a_large_submission_is_written() {
         }
     });
 }
+
+/// A sweep's results page by page: pages of 10 of a 25-job sweep have `next` 10, 20 and null, hold
+/// the whole answer's results in order, and a CSV page has its header and ten rows; a bad offset or
+/// limit is refused with 422 naming it.
+#[test]
+fn results_come_whole_or_a_page_at_a_time() {
+    let dir = scratch("results-pages");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let sweep =
+            json!({"kind": "probe", "work": [1e-6], "seed": {"from": 0, "to": 24, "step": 1}});
+        let (status, created) = post(&url, "/v1/sweeps", &sweep).await;
+        assert_eq!(status, 201, "{created}");
+        let whole = get(&url, "/v1/sweeps/1/results").await;
+        assert_eq!(whole["results"].as_array().unwrap().len(), 25);
+        assert_eq!(whole["next"], Value::Null);
+        let mut paged = Vec::new();
+        let mut offset = json!(0);
+        for want_next in [json!(10), json!(20), Value::Null] {
+            let page = get(
+                &url,
+                &format!("/v1/sweeps/1/results?offset={offset}&limit=10"),
+            )
+            .await;
+            assert_eq!(page["offset"], offset);
+            assert_eq!(page["next"], want_next, "{page}");
+            paged.extend(page["results"].as_array().unwrap().iter().cloned());
+            offset = want_next;
+        }
+        assert_eq!(Value::Array(paged), whole["results"]);
+        let csv = reqwest::get(format!(
+            "{url}/v1/sweeps/1/results?format=csv&offset=5&limit=10"
+        ))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+        assert_eq!(csv.lines().count(), 11, "{csv}");
+        assert!(csv
+            .lines()
+            .nth(1)
+            .unwrap()
+            .contains(whole["results"][5]["job_id"].as_str().unwrap()));
+        for (query, field) in [
+            ("offset=-1", "offset"),
+            ("offset=x", "offset"),
+            ("limit=0", "limit"),
+            ("limit=20001", "limit"),
+            ("limit=1.5", "limit"),
+        ] {
+            let r = reqwest::get(format!("{url}/v1/sweeps/1/results?{query}"))
+                .await
+                .unwrap();
+            assert_eq!(r.status().as_u16(), 422, "{query}");
+            let v: Value = r.json().await.unwrap();
+            assert_eq!(v["field"], field, "{query}: {v}");
+        }
+    });
+}

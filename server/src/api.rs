@@ -331,6 +331,36 @@ async fn sweep_status(
 #[derive(Debug, Deserialize)]
 struct ResultsQuery {
     format: Option<String>,
+    offset: Option<String>,
+    limit: Option<String>,
+}
+
+impl ResultsQuery {
+    /// The page asked for: `offset` ≥ 0 (default 0) and `limit` from 1 to
+    /// [`crate::jobs::MAX_SWEEP_JOBS`]
+    /// (default: every result from the offset on), each named when it is not such an integer.
+    fn page(&self) -> Result<(i64, Option<i64>), ApiError> {
+        let number = |field: &'static str, raw: &Option<String>, least: i64| {
+            raw.as_deref()
+                .map(|v| match v.parse::<i64>() {
+                    Ok(n) if n >= least => Ok(n),
+                    _ => Err(ApiError::BadRequest(FieldError::new(
+                        field,
+                        format!("expected an integer from {least}, got {v:?}"),
+                    ))),
+                })
+                .transpose()
+        };
+        let offset = number("offset", &self.offset, 0)?.unwrap_or(0);
+        let limit = number("limit", &self.limit, 1)?;
+        if let Some(l) = limit.filter(|&l| l > crate::jobs::MAX_SWEEP_JOBS as i64) {
+            return Err(ApiError::BadRequest(FieldError::new(
+                "limit",
+                format!("at most {} a page, got {l}", crate::jobs::MAX_SWEEP_JOBS),
+            )));
+        }
+        Ok((offset, limit))
+    }
 }
 
 async fn sweep_results(
@@ -339,23 +369,30 @@ async fn sweep_results(
     Query(q): Query<ResultsQuery>,
 ) -> Result<Response, ApiError> {
     let id = existing_sweep(&s, &id).await?;
+    let (offset, limit) = q.page()?;
     match q.format.as_deref().unwrap_or("json") {
         "json" => {
             // The stored JSON texts written through as they are: a large sweep's answer is
             // assembled in one pass, not parsed, copied and serialized again.
-            let rows = s.store.sweep_results_stored(id).await?;
-            let mut out = format!("{{\"id\":{id},\"results\":[");
+            let rows = s.store.sweep_results_stored(id, offset, limit).await?;
+            let mut out = format!("{{\"id\":{id},\"offset\":{offset},\"results\":[");
             for (k, r) in rows.iter().enumerate() {
                 if k > 0 {
                     out.push(',');
                 }
                 r.write_json(&mut out);
             }
-            out.push_str("]}");
+            // The next page's offset while a full page came back.
+            let full = limit.is_some_and(|l| rows.len() as i64 == l);
+            if full {
+                out.push_str(&format!("],\"next\":{}}}", offset + rows.len() as i64));
+            } else {
+                out.push_str("],\"next\":null}");
+            }
             Ok(([(header::CONTENT_TYPE, "application/json")], out).into_response())
         }
         "csv" => {
-            let rows = s.store.sweep_results(id).await?;
+            let rows = s.store.sweep_results_page(id, offset, limit).await?;
             let mut out = String::from("job_id,state,spec,output,worker,cpu_seconds,error\n");
             // Every text field quoted (RFC 4180), and one that a spreadsheet would read as a
             // formula (starting with = + - @, a tab or a return) prefixed with a quote mark.

@@ -872,7 +872,17 @@ impl Store {
 
     /// The sweep's jobs in submission order with their results.
     pub async fn sweep_results(&self, id: i64) -> anyhow::Result<Vec<ResultRow>> {
-        self.sweep_results_stored(id)
+        self.sweep_results_page(id, 0, None).await
+    }
+
+    /// [`Store::sweep_results`] from submission position `offset` on, at most `limit` of them.
+    pub async fn sweep_results_page(
+        &self,
+        id: i64,
+        offset: i64,
+        limit: Option<i64>,
+    ) -> anyhow::Result<Vec<ResultRow>> {
+        self.sweep_results_stored(id, offset, limit)
             .await?
             .into_iter()
             .map(|r| {
@@ -891,16 +901,24 @@ impl Store {
 
     /// [`Store::sweep_results`] with each spec and output as the JSON text stored (canonical JSON,
     /// written by the coordinator), for answers that pass them on without reading them.
-    pub async fn sweep_results_stored(&self, id: i64) -> anyhow::Result<Vec<StoredResultRow>> {
+    pub async fn sweep_results_stored(
+        &self,
+        id: i64,
+        offset: i64,
+        limit: Option<i64>,
+    ) -> anyhow::Result<Vec<StoredResultRow>> {
         let rows = sqlx::query(
             "SELECT j.id, j.spec, j.state, r.output, r.worker, r.cpu_seconds,
                     CASE WHEN j.state = 'failed' THEN
                       (SELECT a.message FROM attempts a WHERE a.job_id = j.id ORDER BY a.attempt DESC LIMIT 1)
                     END
              FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id LEFT JOIN results r ON r.job_id = j.id
-             WHERE s.sweep_id = ? ORDER BY s.position",
+             WHERE s.sweep_id = ? ORDER BY s.position LIMIT ? OFFSET ?",
         )
         .bind(id)
+        // SQLite reads a negative LIMIT as none.
+        .bind(limit.unwrap_or(-1))
+        .bind(offset)
         .fetch_all(&self.read)
         .await?;
         Ok(rows
