@@ -13,7 +13,11 @@ fn main() {
         .skip(1)
         .map(|a| a.parse().expect("icosphere levels"))
         .collect();
-    let levels = if levels.is_empty() { vec![2, 3] } else { levels };
+    let levels = if levels.is_empty() {
+        vec![2, 3]
+    } else {
+        levels
+    };
     println!("| level | order | LU seconds | GFLOP/s | relative residual |");
     println!("|---|---|---|---|---|");
     for level in levels {

@@ -139,12 +139,14 @@ impl Dense {
     }
 }
 
-/// An LU factorization with partial pivoting, for many right-hand sides.
+/// An LU factorization with partial pivoting, for many right-hand sides: faer's blocked, vectorized
+/// factorization, run on one thread so that its result does not depend on the thread count
+/// (docs/benchmarks.md "Dense LU": 5 to 10 times the rate of an unblocked loop at orders 1926 to
+/// 7686).
 #[derive(Debug, Clone)]
 pub struct Lu {
     n: usize,
-    lu: Vec<f64>,
-    perm: Vec<usize>,
+    lu: faer::linalg::solvers::PartialPivLu<f64>,
 }
 
 impl Dense {
@@ -153,42 +155,22 @@ impl Dense {
     /// # Panics
     /// If the matrix is not square.
     #[track_caller]
-    pub fn lu(mut self) -> Option<Lu> {
+    pub fn lu(self) -> Option<Lu> {
         let n = self.rows;
         assert_eq!(n, self.cols, "lu: matrix is not square");
-        let mut perm: Vec<usize> = (0..n).collect();
-        for k in 0..n {
-            let (p, pivot) = (k..n)
-                .map(|i| (i, self.data[i * n + k].abs()))
-                .fold((k, -1.0), |best, c| if c.1 > best.1 { c } else { best });
-            if !(pivot > 0.0 && pivot.is_finite()) {
-                return None;
-            }
-            if p != k {
-                for c in 0..n {
-                    self.data.swap(k * n + c, p * n + c);
-                }
-                perm.swap(k, p);
-            }
-            let akk = self.data[k * n + k];
-            let (top, rest) = self.data.split_at_mut((k + 1) * n);
-            let row_k = &top[k * n..(k + 1) * n];
-            for i in 0..n - k - 1 {
-                let row_i = &mut rest[i * n..(i + 1) * n];
-                let f = row_i[k] / akk;
-                row_i[k] = f;
-                if f != 0.0 {
-                    for c in k + 1..n {
-                        row_i[c] -= f * row_k[c];
-                    }
-                }
-            }
+        if self.data.iter().any(|v| !v.is_finite()) {
+            return None;
         }
-        Some(Lu {
-            n,
-            lu: self.data,
-            perm,
-        })
+        let a = faer::MatRef::from_row_major_slice(&self.data, n, n);
+        // faer is built without its thread pool: the factorization runs on this thread.
+        let lu = faer::linalg::solvers::PartialPivLu::new(a);
+        let diagonal = lu.U().diagonal();
+        (0..n)
+            .all(|k| {
+                let p = diagonal[k];
+                p != 0.0 && p.is_finite()
+            })
+            .then_some(Lu { n, lu })
     }
 }
 
@@ -199,22 +181,17 @@ impl Lu {
     /// If b has the wrong length.
     #[track_caller]
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
+        use faer::linalg::solvers::Solve;
         let n = self.n;
         assert_eq!(
             b.len(),
             n,
             "Lu::solve: right-hand side has the wrong length"
         );
-        let mut x: Vec<f64> = self.perm.iter().map(|&p| b[p]).collect();
-        for i in 0..n {
-            let s: f64 = (0..i).map(|c| self.lu[i * n + c] * x[c]).sum();
-            x[i] -= s;
-        }
-        for i in (0..n).rev() {
-            let s: f64 = (i + 1..n).map(|c| self.lu[i * n + c] * x[c]).sum();
-            x[i] = (x[i] - s) / self.lu[i * n + i];
-        }
-        x
+        let x = self
+            .lu
+            .solve(faer::MatRef::from_column_major_slice(b, n, 1));
+        (0..n).map(|i| x[(i, 0)]).collect()
     }
 }
 
