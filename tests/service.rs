@@ -58,6 +58,12 @@ fn coordinator(db: &Path, port: u16, extra: &[&str]) -> (Proc, String) {
     } else {
         &["--insecure-no-token"]
     };
+    let (child, url) = serve(db, port, &[open, extra].concat(), Stdio::null());
+    (Proc(child), url)
+}
+
+/// `hemoflux serve` on `db` at `port` with `args` and `stderr`, and the URL its first line gives.
+fn serve(db: &Path, port: u16, args: &[&str], stderr: Stdio) -> (Child, String) {
     let mut child = Command::new(hemoflux_bin())
         .args([
             "serve",
@@ -66,10 +72,9 @@ fn coordinator(db: &Path, port: u16, extra: &[&str]) -> (Proc, String) {
             "--bind",
             &format!("127.0.0.1:{port}"),
         ])
-        .args(open)
-        .args(extra)
+        .args(args)
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(stderr)
         .spawn()
         .unwrap();
     let mut line = String::new();
@@ -81,7 +86,7 @@ fn coordinator(db: &Path, port: u16, extra: &[&str]) -> (Proc, String) {
         .strip_prefix("listening on ")
         .unwrap_or_else(|| panic!("coordinator said {line:?}"))
         .to_string();
-    (Proc(child), url)
+    (child, url)
 }
 
 fn worker(url: &str, name: &str, extra: &[&str]) -> Proc {
@@ -1085,27 +1090,7 @@ fn the_coordinator_makes_an_admin_token_at_first_start_and_asks_for_it() {
     let dir = scratch("admin-token");
     let db = dir.join("db.sqlite");
     let start = || {
-        let mut child = Command::new(hemoflux_bin())
-            .args([
-                "serve",
-                "--db",
-                db.to_str().unwrap(),
-                "--bind",
-                "127.0.0.1:0",
-            ])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let url = line
-            .trim()
-            .strip_prefix("listening on ")
-            .unwrap()
-            .to_string();
+        let (mut child, url) = serve(&db, 0, &[], Stdio::piped());
         // The line about the token, and the rest drained so that the coordinator never blocks.
         let (tx, rx) = std::sync::mpsc::channel();
         let stderr = BufReader::new(child.stderr.take().unwrap());

@@ -94,6 +94,18 @@ pub const TIMEOUT_SECONDS: (f64, f64) = (0.1, 3600.0);
 /// The range of `--read-rate-mb`, MB/s.
 pub const READ_RATE_MB: (f64, f64) = (0.1, 10_000.0);
 
+/// `--read-rate-mb` in bytes a second, or exit 2 naming it outside [`READ_RATE_MB`].
+fn read_rate(read_rate_mb: f64) -> Result<f64, Failure> {
+    let (lo, hi) = READ_RATE_MB;
+    if !(read_rate_mb.is_finite() && (lo..=hi).contains(&read_rate_mb)) {
+        return Err(fail(
+            2,
+            format!("read_rate_mb: must be between {lo} and {hi} MB/s, got {read_rate_mb}"),
+        ));
+    }
+    Ok(read_rate_mb * 1e6)
+}
+
 /// The most `--max-connections` a coordinator takes (each holds a descriptor).
 pub const MAX_CONNECTIONS: usize = 65_536;
 
@@ -220,18 +232,11 @@ pub fn serve(
             ),
         ));
     }
-    let (lo, hi) = READ_RATE_MB;
-    if !(read_rate_mb.is_finite() && (lo..=hi).contains(&read_rate_mb)) {
-        return Err(fail(
-            2,
-            format!("read_rate_mb: must be between {lo} and {hi} MB/s, got {read_rate_mb}"),
-        ));
-    }
     let limits = hemoflux_server::Limits {
         header_timeout: std::time::Duration::from_secs_f64(header_timeout),
         body_timeout: std::time::Duration::from_secs_f64(body_timeout),
         max_connections,
-        read_rate: read_rate_mb * 1e6,
+        read_rate: read_rate(read_rate_mb)?,
     };
     let (lo, hi) = LEASE_SECONDS;
     if !(lease_seconds.is_finite() && (lo..=hi).contains(&lease_seconds)) {
@@ -414,15 +419,8 @@ pub fn bench_protocol(
             format!("cycles: 1 to {}, connections ≥ 1", jobs::MAX_SWEEP_JOBS),
         ));
     }
-    let (lo, hi) = READ_RATE_MB;
-    if !(read_rate_mb.is_finite() && (lo..=hi).contains(&read_rate_mb)) {
-        return Err(fail(
-            2,
-            format!("read_rate_mb: must be between {lo} and {hi} MB/s"),
-        ));
-    }
     let limits = hemoflux_server::Limits {
-        read_rate: read_rate_mb * 1e6,
+        read_rate: read_rate(read_rate_mb)?,
         ..Default::default()
     };
     runtime()?.block_on(async {

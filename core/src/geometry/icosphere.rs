@@ -45,6 +45,23 @@ fn icosahedron() -> (Vec<Vec3>, Vec<[usize; 3]>) {
     (raw.into_iter().map(normalize).collect(), faces)
 }
 
+/// The four triangles of `[a, b, c]` split at its edge midpoints, each midpoint projected to the
+/// unit sphere and added to `vertices` once, shared through `midpoint` (keyed by the ordered edge).
+fn split_in_four(
+    [a, b, c]: [usize; 3],
+    vertices: &mut Vec<Vec3>,
+    midpoint: &mut HashMap<(usize, usize), usize>,
+) -> [[usize; 3]; 4] {
+    let mut mid = |i: usize, j: usize| -> usize {
+        *midpoint.entry((i.min(j), i.max(j))).or_insert_with(|| {
+            vertices.push(normalize(add(vertices[i], vertices[j])));
+            vertices.len() - 1
+        })
+    };
+    let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
+    [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]
+}
+
 /// The level-`level` icosphere on the unit sphere (every vertex at radius 1 to rounding), outward
 /// oriented. Cost O(4^ℓ).
 ///
@@ -62,15 +79,8 @@ pub fn icosphere(level: u32) -> Result<TriMesh, GeometryError> {
     for _ in 0..level {
         let mut midpoint: HashMap<(usize, usize), usize> = HashMap::new();
         let mut refined = Vec::with_capacity(4 * triangles.len());
-        for &[a, b, c] in &triangles {
-            let mut mid = |i: usize, j: usize| -> usize {
-                *midpoint.entry((i.min(j), i.max(j))).or_insert_with(|| {
-                    vertices.push(normalize(add(vertices[i], vertices[j])));
-                    vertices.len() - 1
-                })
-            };
-            let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
-            refined.extend_from_slice(&[[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+        for &t in &triangles {
+            refined.extend_from_slice(&split_in_four(t, &mut vertices, &mut midpoint));
         }
         triangles = refined;
     }
@@ -158,14 +168,7 @@ pub fn graded_icosphere(
                 next.push([a, b, c]);
                 continue;
             }
-            let mut mid = |i: usize, j: usize| -> usize {
-                *midpoint.entry(key(i, j)).or_insert_with(|| {
-                    vertices.push(normalize(add(vertices[i], vertices[j])));
-                    vertices.len() - 1
-                })
-            };
-            let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
-            next.extend_from_slice(&[[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+            next.extend_from_slice(&split_in_four([a, b, c], &mut vertices, &mut midpoint));
         }
         leaves = next;
     }
