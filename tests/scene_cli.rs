@@ -228,6 +228,80 @@ fn a_quick_draft_cell_cell_collision_passes_and_reports_both_displacements() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A cell pair followed past δx_end, each cell alone (coarse: level 1, wall spacing 1; the
+/// plumbing, docs/collision.md "Continuing a pass" has the draft numbers): the run goes on past
+/// the separation's end on quarter-unit samples, stops early only when settled, and reports as Δ
+/// the mean of the samples from δx_end on and as its late change how far that mean moved since
+/// the mean over the first half of them.
+#[test]
+fn a_continued_cell_pair_reports_the_time_mean_of_its_displacement() {
+    let (budget, window) = (6.0, 2.0);
+    let o = run(&format!(
+        "run collision --pair cc --lz 12 --ca 1 --z0 4 --dy 0 --dz 2.5 --dx 4 --dx-end 4 --fidelity draft --level 1 --wall-spacing 1 --settle-time {budget} --settle-window {window} --json"
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}: {}", v[k]));
+    let traj = v["trajectory"].as_array().unwrap();
+    let at = |p: &serde_json::Value, k: &str| p[k].as_f64().unwrap();
+    let continued = f("continued");
+    let t_end = f("t_final");
+    eprintln!(
+        "continued {continued:.2} of {budget}, outcome {}, Δ {:.4} / {:.4}, late {}",
+        v["outcome"],
+        f("delta_near_center"),
+        f("delta_near_wall"),
+        v["delta_change_late"]
+    );
+    assert!(
+        continued >= window - 1e-9 && continued <= budget + 1e-9,
+        "{continued}"
+    );
+    let separated = t_end - continued;
+    let after: Vec<_> = traj
+        .iter()
+        .filter(|p| at(p, "t") >= separated - 1e-9)
+        .collect();
+    assert_eq!(
+        after.len(),
+        (continued / 0.25).round() as usize + 1,
+        "quarter-unit samples"
+    );
+    assert!(at(after[0], "separation") >= 4.0 - 1e-9);
+    assert!((at(after[after.len() - 1], "t") - t_end).abs() < 1e-9);
+    assert!(
+        at(after[after.len() - 1], "separation") > at(after[0], "separation") + 0.1,
+        "the cells alone still move apart with the flow"
+    );
+    let mean = |part: &[&serde_json::Value], key: &str| {
+        part.iter().map(|p| at(p, key)).sum::<f64>() / part.len() as f64
+    };
+    let late = v["delta_change_late"].as_array().unwrap();
+    let half = &after[..after.len().div_ceil(2)];
+    for (k, key) in ["delta_near_center", "delta_near_wall"].iter().enumerate() {
+        let m = mean(&after, key);
+        assert!((f(key) - m).abs() < 1e-12, "{key}: {} against {m}", f(key));
+        let change = m - mean(half, key);
+        assert!(
+            (late[k].as_f64().unwrap() - change).abs() < 1e-12,
+            "{key}: {change}"
+        );
+    }
+    let within = |d: f64, l: f64| l.abs() <= 0.01f64.max(0.1 * d.abs());
+    let settled = within(f("delta_near_center"), late[0].as_f64().unwrap())
+        && within(f("delta_near_wall"), late[1].as_f64().unwrap());
+    assert_eq!(
+        v["outcome"]["kind"] == "settled",
+        settled,
+        "{}",
+        v["outcome"]
+    );
+    if continued < budget - 1e-9 {
+        assert!(settled, "a continued pass stops early only when settled");
+    }
+    assert!(f("area_drift") < 5e-3 && f("volume_drift") < 1e-6);
+}
+
 /// Two platelets pass through the whole pipeline on a coarse mesh (level 1, wall spacing 1: the
 /// plumbing, not the numbers; docs/collision.md has the draft ones): rigid bodies keep their shape
 /// to rounding, the lone platelets subtracted barely move (no lift), and Δ is each body's height

@@ -624,9 +624,10 @@ struct TableQuery {
     sphere_diameter_um: Option<f64>,
     #[serde(default)]
     orientation: crate::jobs::Orientation,
+    settle_time: Option<f64>,
 }
 
-/// `GET /v1/tables/{pair}?lz=&ca=&fidelity=[&dx=][&dx_end=][&orientation=]`: the Δ table of the
+/// `GET /v1/tables/{pair}?lz=&ca=&fidelity=[&dx=][&dx_end=][&orientation=][&settle_time=]`: the Δ table of the
 /// stored collisions of that pair in that channel (docs/api.md "Tables").
 async fn cached_table(
     State(s): State<AppState>,
@@ -702,8 +703,11 @@ async fn cached_table(
             })
             .is_ok_and(|o| o == orientation)
     };
+    // Only cell pairs are continued; 0 is the run without continuation.
+    let settle_time = q.settle_time.filter(|t| *t != 0.0);
     let mut sets = Vec::with_capacity(parts.len());
     for part in parts {
+        let continued = if *part == "cc" { settle_time } else { None };
         let rows: Vec<_> = s
             .store
             .collision_results(part, fidelity.as_str().unwrap_or_default())
@@ -716,6 +720,7 @@ async fn cached_table(
                     && same(f("dx"), Some(dx))
                     && same(f("dx_end"), q.dx_end)
                     && same(f("sphere_diameter_um"), q.sphere_diameter_um)
+                    && same(f("settle_time"), continued)
                     && released(r)
             })
             .collect();
@@ -749,6 +754,7 @@ async fn cached_table(
         "dx": dx,
         "dx_end": q.dx_end,
         "orientation": orientation,
+        "settle_time": settle_time,
         "results": sets.iter().map(Vec::len).collect::<Vec<_>>(),
         "entries": entries,
         "table": table,

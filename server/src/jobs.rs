@@ -116,6 +116,11 @@ pub enum JobSpec {
         /// before phases existed keep theirs).
         #[serde(default, skip_serializing_if = "is_zero")]
         phase: u32,
+        /// How long a cell pair is followed past δx_end until its Δ settles, in 1/γ̇c
+        /// (`hemoflux_core::scene::collision::CollisionRun::settle_time`; absent: the run stops at
+        /// δx_end, the identity jobs had before continuation existed).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        settle_time: Option<f64>,
     },
 }
 
@@ -339,6 +344,10 @@ pub struct CollisionSweep {
     /// run at phases 0 to `phases − 1`, one job each, and its table entry is their mean.
     #[serde(default = "default_phases")]
     pub phases: u32,
+    /// How long each cell pair may be followed past δx_end until both Δ settle, in 1/γ̇c (0 to
+    /// 1000; absent or 0: every run stops at δx_end). Pairs with a platelet or a sphere refuse it.
+    #[serde(default)]
+    pub settle_time: Option<f64>,
     /// Higher runs first. Default 0.
     #[serde(default)]
     pub priority: i64,
@@ -502,9 +511,12 @@ impl SweepRequest {
                 fidelity,
                 orientation,
                 phases,
+                settle_time,
                 ..
             }) => {
                 positive("lz", *lz)?;
+                // No continuation is the job without one: 0 keeps the identity of before.
+                let settle_time = settle_time.filter(|t| *t != 0.0);
                 let max = hemoflux_core::scene::collision::MAX_PHASES;
                 if !(1..=max).contains(phases) {
                     return Err(FieldError::new(
@@ -609,6 +621,7 @@ impl SweepRequest {
                     fidelity: *fidelity,
                     orientation,
                     phase,
+                    settle_time,
                 };
                 {
                     // The scene's own rules, which are separable: Ca alone, δy alone, (z0, δz)
@@ -706,6 +719,7 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         fidelity,
         orientation,
         phase,
+        settle_time,
     } = spec
     else {
         return None;
@@ -727,6 +741,7 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         }),
         orientation: *orientation,
         phase: *phase,
+        settle_time: settle_time.unwrap_or(0.0),
         ..defaults
     })
 }
@@ -975,6 +990,33 @@ mod tests {
         }
         assert_eq!(sweep("pp", r#", "phases": 8, "dx": 14"#).unwrap().len(), 16);
         assert_eq!(sweep("cc", r#", "phases": 2, "dx": 9"#).unwrap().len(), 4);
+    }
+
+    /// A cell pair's continuation is part of its job: absent or 0 keeps the identity of the job
+    /// without one, a budget is another job and reaches the scene; out of range, or on a pair with
+    /// a platelet, it is refused at expansion naming `settle_time`, before anything is stored.
+    #[test]
+    fn a_continuation_budget_is_part_of_a_cell_pairs_identity() {
+        let sweep = |pair: &str, extra: &str| {
+            collision_sweep(pair, r#""z0": [4.5], "dy": [0]"#, extra).expand()
+        };
+        let plain = sweep("cc", "").unwrap();
+        let zero = sweep("cc", r#", "settle_time": 0"#).unwrap();
+        let long = sweep("cc", r#", "settle_time": 120"#).unwrap();
+        assert_eq!(zero[0].id(), plain[0].id());
+        assert!(!plain[0].canonical_json().contains("settle_time"));
+        assert_ne!(long[0].id(), plain[0].id());
+        assert_eq!(collision_run(&long[0]).unwrap().settle_time, 120.0);
+        assert_eq!(collision_run(&plain[0]).unwrap().settle_time, 0.0);
+        for (pair, extra) in [
+            ("cc", r#", "settle_time": -1"#),
+            ("cc", r#", "settle_time": 1001"#),
+            ("cc", r#", "settle_time": 10"#),
+            ("pp", r#", "settle_time": 60"#),
+        ] {
+            let e = sweep(pair, extra).unwrap_err();
+            assert_eq!(e.field, "settle_time", "{pair} {extra}: {e:?}");
+        }
     }
 
     /// A job released rolling keeps the identity it had before the release was a field; a flat

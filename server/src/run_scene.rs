@@ -248,6 +248,14 @@ pub(crate) struct CollisionArgs {
     /// (docs/collision.md, "Release phases").
     #[arg(long, default_value_t = 0)]
     phase: u32,
+    /// How long a pair of cells may be followed past dx_end, each cell alone, until both Δ
+    /// change by at most the settling tolerance over --settle-window, in 1/γ̇c (0: stop at dx_end;
+    /// docs/collision.md, "Continuing a pass").
+    #[arg(long, default_value_t = 0.0)]
+    settle_time: f64,
+    /// The window over which a continued pass judges its late change, in 1/γ̇c.
+    #[arg(long, default_value_t = hemoflux_core::scene::collision::DEFAULT_SETTLE_WINDOW)]
+    settle_window: f64,
     /// Directory keeping the single-cell lift trajectories subtracted, for the next run to reuse.
     #[arg(long)]
     cache_dir: Option<std::path::PathBuf>,
@@ -271,6 +279,8 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         sphere_radius: sphere_radius(a.sphere_diameter_um),
         orientation: orientation(&a.orientation)?,
         phase: a.phase,
+        settle_time: a.settle_time,
+        settle_window: a.settle_window,
         tier,
         ..CollisionRun::new(pair, a.lz, a.ca, a.z0, a.dy, a.dz, fidelity)
     };
@@ -320,6 +330,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         "pair": a.pair, "lz": run.lz, "ca": run.ca, "z0": run.z0, "dy": run.dy, "dz": run.dz,
         "dx": run.dx, "dx_end": end, "orientation": run.orientation, "fidelity": a.tier.fidelity,
         "sphere_diameter_um": a.sphere_diameter_um, "phase": run.phase, "release": report.release,
+        "settle_time": run.settle_time, "settle_window": run.settle_window,
     });
     if write_outputs(out, header, rows, &report, inputs, json)? {
         return Ok(());
@@ -329,10 +340,18 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         report.delta_near_center, report.delta_near_wall, report.z_final_near_center, report.z_final_near_wall, report.steps, report.seconds + report.lift_seconds, report.area_drift, report.volume_drift
     );
     use hemoflux_core::scene::collision::PassOutcome;
+    let late = if report.continued > 0.0 {
+        format!(
+            "its time mean from dx_end on, over {:.1} time units, moved since the mean over the first half of them",
+            report.continued
+        )
+    } else {
+        "Δ changed over the last half of the separation".to_string()
+    };
     match report.outcome {
         PassOutcome::Settled => println!("outcome settled"),
         PassOutcome::Unsettled => println!(
-            "outcome unsettled: Δ still changed by more than max(0.01 a, 10 % of |Δ|) over the last half of the separation"
+            "outcome unsettled: by more than max(0.01 a, 10 % of |Δ|), {late}"
         ),
         PassOutcome::Receding { time, separation, largest } => println!(
             "outcome receding: the bodies never meet (at t = {time:.1} the separation is {separation:.3} after {largest:.3}); Δ = 0 by rule"
@@ -341,7 +360,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
     }
     if report.simulated {
         println!(
-            "(t = {:.2}; own lift to {:.4} / {:.4} in {:.1} s of the total; Δ changed {:+.1e} / {:+.1e} over the last half of the separation; smallest gap {:.3} a between the bodies, {:.3} a to the wall; interaction at release {:.1e} against lift {:.1e} a γ̇c; dt {:.3e}, smallest {:.3e}, {} rejected; {} vertices per cell, {} wall nodes)",
+            "(t = {:.2}; own lift to {:.4} / {:.4} in {:.1} s of the total; late change {:+.1e} / {:+.1e} ({late}); smallest gap {:.3} a between the bodies, {:.3} a to the wall; interaction at release {:.1e} against lift {:.1e} a γ̇c; dt {:.3e}, smallest {:.3e}, {} rejected; {} vertices per cell, {} wall nodes)",
             report.t_final, report.z_lift_near_center, report.z_lift_near_wall, report.lift_seconds, report.delta_change_late[0], report.delta_change_late[1], report.min_gap, report.min_wall_gap, report.start_interaction, report.start_lift, report.dt, report.min_dt, report.rejected_steps, report.vertices, report.wall_nodes
         );
     } else if report.outcome == PassOutcome::BeyondCutoff {

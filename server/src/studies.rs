@@ -83,6 +83,10 @@ pub struct GridRequest {
     /// Release phases per table entry (1 to 64; each phase one job of every collision sweep).
     #[serde(default)]
     pub phases: Option<u32>,
+    /// How long each cell–cell pass may be followed past δx_end until its Δ settles, in 1/γ̇c
+    /// (0 to 1000; default 0: stop at δx_end). Pairs with a platelet or a sphere are not continued.
+    #[serde(default)]
+    pub settle_time: Option<f64>,
 }
 
 /// `POST /v1/studies`.
@@ -132,6 +136,8 @@ pub struct StudyGrid {
     pub orientation: Orientation,
     /// Release phases per table entry.
     pub phases: u32,
+    /// The cell–cell passes' continuation budget (0: none).
+    pub settle_time: f64,
 }
 
 impl StudyGrid {
@@ -155,6 +161,7 @@ impl StudyGrid {
             dx_end: None,
             orientation: Orientation::default(),
             phases: crate::jobs::DEFAULT_PHASES,
+            settle_time: 0.0,
         }
     }
 }
@@ -294,6 +301,7 @@ impl StudyRequest {
             dx_end: g.dx_end.or(d.dx_end),
             orientation: g.orientation.unwrap_or(d.orientation),
             phases: g.phases.unwrap_or(d.phases),
+            settle_time: g.settle_time.unwrap_or(d.settle_time),
         };
         let max = hemoflux_core::scene::collision::MAX_PHASES;
         if !(1..=max).contains(&grid.phases) {
@@ -457,6 +465,7 @@ impl StudyRequest {
             fidelity: self.fidelity,
             orientation: grid.orientation,
             phases: grid.phases,
+            settle_time: (pair == Pair::Cc).then_some(grid.settle_time),
             priority: self.priority,
         }
     }
@@ -998,6 +1007,32 @@ mod tests {
             }
         }
         assert!(flat.sweeps[1].2.len() > rolling.sweeps[1].2.len());
+    }
+
+    /// `grid.settle_time` continues the cell–cell passes only: every cc job carries it, the
+    /// lift and the platelet pairs keep the jobs they had; out of range it is refused naming
+    /// `grid.settle_time`.
+    #[test]
+    fn a_studys_continuation_reaches_the_cell_pairs_only() {
+        let mut long = request(Some(TraceSpecies::Platelet));
+        long.grid.settle_time = Some(120.0);
+        let plan = long.plan().unwrap();
+        let plain = request(Some(TraceSpecies::Platelet)).plan().unwrap();
+        assert_eq!(plan.grid.settle_time, 120.0);
+        for ((role, _, jobs), (_, _, before)) in plan.sweeps.iter().zip(&plain.sweeps) {
+            if *role == "cc" {
+                assert!(jobs.iter().all(|j| matches!(
+                    j,
+                    JobSpec::Collision { settle_time: Some(t), .. } if *t == 120.0
+                )));
+                assert_eq!(jobs.len(), before.len());
+            } else {
+                assert_eq!(jobs, before, "{role}");
+            }
+        }
+        let mut bad = request(None);
+        bad.grid.settle_time = Some(-5.0);
+        assert_eq!(bad.plan().unwrap_err().field, "grid.settle_time");
     }
 
     /// The demo's study (`hemoflux demo`, README): a lift and the three cc starts its grid allows.

@@ -13,6 +13,16 @@
 //! each positive for a body pushed away from the other (the seed's Δz₁ and Δz₂). The table's z is the
 //! body's final height.
 //!
+//! Continuing a pass ([`CollisionRun::settle_time`], cell pairs only): past δx_end the two cells
+//! are followed each alone in the channel (the box holds no farther separation before the other's
+//! next image is nearer, and what is left of the interaction there is small), sampled every
+//! [`SAMPLE_INTERVAL`] in step with each other, and Δ is the time mean of the equal-time Δ from
+//! δx_end on: after a pass both cells and their lone references lift in bursts out of phase with
+//! each other, so the equal-time Δ fluctuates about a mean instead of settling. The run stops once
+//! the mean over at least [`CollisionRun::settle_window`] has moved by at most the settling
+//! tolerance since the mean over the first half of that time, or at the budget (docs/collision.md
+//! "Continuing a pass" has the measurements).
+//!
 //! Which pairs this module runs: [`Pair::Cc`], two red blood cells, both with the symmetry axis along
 //! the vorticity at release as in the lift scene, no rigid-body unknowns; [`Pair::Pp`], two rigid
 //! platelets released flat (axis along the gradient, so each tumbles in the flow–gradient plane on
@@ -76,6 +86,14 @@ pub const SETTLE_ABSOLUTE: f64 = 0.01;
 
 /// … and this fraction of its |Δ| ([`PassOutcome::Unsettled`] otherwise).
 pub const SETTLE_RELATIVE: f64 = 0.1;
+
+/// The shortest time a continued pass averages its Δ over unless told otherwise, in 1/γ̇c: two
+/// periods of the bursts of a lone cell's lift near the center (docs/collision.md, "Continuing a
+/// pass"), so that the mean holds whole bursts.
+pub const DEFAULT_SETTLE_WINDOW: f64 = 40.0;
+
+/// The longest continuation a pass may be given, in 1/γ̇c.
+pub const MAX_SETTLE_TIME: f64 = 1000.0;
 
 /// The lowest centroid a platelet may start at, in a: its radius (0.50 a) and 0.1 a, so that it
 /// clears the wall when it tumbles edge-on.
@@ -249,6 +267,15 @@ pub struct CollisionRun {
     /// The release phase's index ([`CollisionRun::release`]; 0, the default, is the release without
     /// a phase).
     pub phase: u32,
+    /// How long a pair of cells may be followed past δx_end, each cell alone in the channel, their
+    /// Δ then being the time mean from δx_end on: the run stops once the mean over at least
+    /// `settle_window` has moved by at most the settling tolerance since half that time, or when
+    /// the budget is spent (0, the default: the run stops at δx_end and Δ is the value there;
+    /// docs/collision.md "Continuing a pass").
+    pub settle_time: f64,
+    /// The shortest averaging time of a continued pass, in 1/γ̇c (default
+    /// [`DEFAULT_SETTLE_WINDOW`]).
+    pub settle_window: f64,
 }
 
 impl CollisionRun {
@@ -280,6 +307,8 @@ impl CollisionRun {
             sphere_radius: DEFAULT_SPHERE_RADIUS,
             orientation: Orientation::Vorticity,
             phase: 0,
+            settle_time: 0.0,
+            settle_window: DEFAULT_SETTLE_WINDOW,
         }
     }
 
@@ -476,7 +505,8 @@ pub struct CollisionReport {
     pub simulated: bool,
     /// How the pass ended, and what its Δ means.
     pub outcome: PassOutcome,
-    /// Δ_c (module documentation), in a.
+    /// Δ_c (module documentation), in a: its value at δx_end, or for a continued pass
+    /// ([`CollisionRun::settle_time`]) its time mean from δx_end on.
     pub delta_near_center: f64,
     /// Δ_w, in a.
     pub delta_near_wall: f64,
@@ -489,7 +519,8 @@ pub struct CollisionReport {
     /// The near-wall body's.
     pub z_lift_near_wall: f64,
     /// How much Δ_c and Δ_w still changed over the last half of the separation after passing (from
-    /// s = δx_end/2 to δx_end).
+    /// s = δx_end/2 to δx_end); for a continued pass, how far the time mean moved from the mean
+    /// over the first half of the continuation to the mean over all of it.
     pub delta_change_late: [f64; 2],
     /// |ū_z(pair) − ū_z(alone)| at release, the larger of the two bodies' (area-weighted mean vertex
     /// velocity), in a γ̇c: the interaction at the start.
@@ -498,6 +529,9 @@ pub struct CollisionReport {
     pub start_lift: f64,
     /// Final time.
     pub t_final: f64,
+    /// How long the cells were followed alone past δx_end ([`CollisionRun::settle_time`]; 0 when
+    /// the run stopped there).
+    pub continued: f64,
     /// Steps taken.
     pub steps: usize,
     /// The largest step.
@@ -593,6 +627,39 @@ impl CollisionRun {
         }
         if !(self.cutoff.is_finite() && self.cutoff > 0.0) {
             return Err(Self::bad("cutoff", "must be a positive number"));
+        }
+        if !(self.settle_time.is_finite() && (0.0..=MAX_SETTLE_TIME).contains(&self.settle_time)) {
+            return Err(Self::bad(
+                "settle_time",
+                format!(
+                    "{} must lie in [0, {MAX_SETTLE_TIME}] (1/γ̇c)",
+                    self.settle_time
+                ),
+            ));
+        }
+        if self.settle_time > 0.0 && self.pair != Pair::Cc {
+            return Err(Self::bad(
+                "settle_time",
+                "only a pair of cells is continued past δx_end (rigid pairs settle by δx_end)",
+            ));
+        }
+        if !(self.settle_window.is_finite() && self.settle_window >= 1.0) {
+            return Err(Self::bad(
+                "settle_window",
+                format!(
+                    "{} must be a number of at least 1 (1/γ̇c)",
+                    self.settle_window
+                ),
+            ));
+        }
+        if self.settle_time > 0.0 && self.settle_time < self.settle_window {
+            return Err(Self::bad(
+                "settle_time",
+                format!(
+                    "{} is shorter than the window the settling is judged over ({})",
+                    self.settle_time, self.settle_window
+                ),
+            ));
         }
         let (r_min, r_max) = SPHERE_RADIUS_RANGE;
         if self.pair.kinds().contains(&Kind::Sphere)
@@ -849,11 +916,20 @@ impl CollisionRun {
         let repulsion = self.repulsion(&rests[coarse]);
         let mut cells = match kinds {
             [Kind::Rbc, Kind::Rbc] => Dynamics::Cells(CellsInChannel::new(
-                wall, &tier, self.ca, &rests[0], 2, 0, repulsion,
+                wall.clone(),
+                &tier,
+                self.ca,
+                &rests[0],
+                2,
+                0,
+                repulsion,
             )?),
-            [a, b] if a != Kind::Rbc && b != Kind::Rbc => {
-                Dynamics::Rigid(RigidInChannel::new(wall, &tier, &meshes, repulsion)?)
-            }
+            [a, b] if a != Kind::Rbc && b != Kind::Rbc => Dynamics::Rigid(RigidInChannel::new(
+                wall.clone(),
+                &tier,
+                &meshes,
+                repulsion,
+            )?),
             [a, _] => {
                 let (ci, bi) = if a == Kind::Rbc { (0, 1) } else { (1, 0) };
                 let cells = CellsInChannel::new(
@@ -865,8 +941,12 @@ impl CollisionRun {
                     rests[bi].n_vertices(),
                     None,
                 )?;
-                let body =
-                    RigidInChannel::new(wall, &tier, std::slice::from_ref(&meshes[bi]), None)?;
+                let body = RigidInChannel::new(
+                    wall.clone(),
+                    &tier,
+                    std::slice::from_ref(&meshes[bi]),
+                    None,
+                )?;
                 Dynamics::Mixed(Box::new(CellAndBody::new(cells, body, repulsion)), ci)
             }
         };
@@ -954,29 +1034,78 @@ impl CollisionRun {
                 }
             }
             for (k, (m, shift)) in meshes.iter_mut().zip(shifts.iter_mut()).enumerate() {
-                let c = m.centroid();
-                if c[0] >= lx {
-                    let d = lx * (c[0] / lx).floor();
-                    *m = m.translated([-d, 0.0, 0.0]);
-                    *shift += d;
+                let (area, volume, wall) = after_step(m, shift, rest0[k], lx, lz);
+                area_drift = area_drift.max(area);
+                volume_drift = volume_drift.max(volume);
+                min_wall_gap = min_wall_gap.min(wall);
+            }
+        }
+        let deltas =
+            |s: &CollisionSample, zc: f64, zw: f64| [s.z_near_center - zc, zw - s.z_near_wall];
+        let mut control = *cells.control();
+        // Followed past δx_end, each cell alone: Δ the time mean from there, and its late change.
+        let mut window_change = None;
+        let separated = control.t;
+        if receding.is_none() && self.settle_time > 0.0 {
+            // The lone lifts to the end of the budget at once (one run each, cached).
+            lift(0, separated + self.settle_time)?;
+            lift(1, separated + self.settle_time)?;
+            let mut alone = Vec::with_capacity(2);
+            for rest in &rests {
+                let mut one = CellsInChannel::new(wall.clone(), &tier, self.ca, rest, 1, 0, None)?;
+                one.control.t = separated;
+                alone.push(one);
+            }
+            let mut history: Vec<(f64, [f64; 2])> = Vec::new();
+            let mut target = separated;
+            loop {
+                let now = state(&meshes, &shifts, target);
+                let d = deltas(&now, lift(0, target)?, lift(1, target)?);
+                history.push((target, d));
+                if target > separated {
+                    let mut kept = now;
+                    kept.gap = body_gap(&meshes[0], &meshes[1], &bx);
+                    progress(&kept);
+                    trajectory.push(kept);
                 }
-                let (a0, v0) = rest0[k];
-                area_drift = area_drift.max((m.area() / a0 - 1.0).abs());
-                volume_drift = volume_drift.max((m.volume() / v0 - 1.0).abs());
-                min_wall_gap = min_wall_gap.min(
-                    m.vertices()
-                        .iter()
-                        .map(|x| x[2].min(lz - x[2]))
-                        .fold(f64::INFINITY, f64::min),
-                );
+                if target - separated >= self.settle_window - 1e-9 {
+                    let (mean, late) = running_mean(&history);
+                    window_change = Some((mean, late));
+                    if settled(mean, late) == PassOutcome::Settled {
+                        break;
+                    }
+                }
+                if target >= separated + self.settle_time - 1e-9 {
+                    break;
+                }
+                target += SAMPLE_INTERVAL;
+                for (k, one) in alone.iter_mut().enumerate() {
+                    let mesh = std::slice::from_mut(&mut meshes[k]);
+                    while target - one.control.t > 1e-9 {
+                        let limit = target - one.control.t;
+                        one.advance(mesh, Some(limit))
+                            .map_err(|e| step_failed(e, k))?;
+                    }
+                    let (area, volume, wall) =
+                        after_step(&mut mesh[0], &mut shifts[k], rest0[k], lx, lz);
+                    area_drift = area_drift.max(area);
+                    volume_drift = volume_drift.max(volume);
+                    min_wall_gap = min_wall_gap.min(wall);
+                }
+            }
+            for one in &alone {
+                let c = &one.control;
+                control.steps += c.steps;
+                control.rejected += c.rejected;
+                control.min_dt = control.min_dt.min(c.min_dt);
+                control.max_estimate = control.max_estimate.max(c.max_estimate);
+                control.t = control.t.max(c.t);
             }
         }
         let seconds = t0.elapsed().as_secs_f64();
         let last = *trajectory.last().unwrap_or(&trajectory[0]);
-        let t = cells.control().t;
+        let t = control.t;
         let (zc, zw) = (lift(0, t)?, lift(1, t)?);
-        let deltas =
-            |s: &CollisionSample, zc: f64, zw: f64| [s.z_near_center - zc, zw - s.z_near_wall];
         // Δ along the way, for the settling to be seen (the lone lifts reach 1.25 T: no recomputing).
         for s in &mut trajectory {
             let d = deltas(s, lift(0, s.t)?, lift(1, s.t)?);
@@ -986,13 +1115,14 @@ impl CollisionRun {
         let (delta, delta_change_late, outcome) = match receding {
             Some(outcome) => ([0.0; 2], [0.0; 2], outcome),
             None => {
-                let delta = deltas(&last, zc, zw);
-                let late = match half_way {
-                    Some(h) if h.t < t => {
+                let (delta, late) = match (window_change, half_way) {
+                    (Some(mean_and_late), _) => mean_and_late,
+                    (None, Some(h)) if h.t < t => {
+                        let delta = deltas(&last, zc, zw);
                         let before = deltas(&h, lift(0, h.t)?, lift(1, h.t)?);
-                        [delta[0] - before[0], delta[1] - before[1]]
+                        (delta, [delta[0] - before[0], delta[1] - before[1]])
                     }
-                    _ => [0.0; 2],
+                    _ => (deltas(&last, zc, zw), [0.0; 2]),
                 };
                 (delta, late, settled(delta, late))
             }
@@ -1011,17 +1141,18 @@ impl CollisionRun {
             start_interaction,
             start_lift,
             t_final: t,
-            steps: cells.control().steps,
-            dt: cells.control().dt_max,
-            min_dt: cells.control().min_dt,
-            rejected_steps: cells.control().rejected,
+            continued: t - separated,
+            steps: control.steps,
+            dt: control.dt_max,
+            min_dt: control.min_dt,
+            rejected_steps: control.rejected,
             seconds,
             lift_seconds: lift_seconds.get(),
             area_drift,
             volume_drift,
             min_gap,
             min_wall_gap,
-            max_step_estimate: cells.control().max_estimate,
+            max_step_estimate: control.max_estimate,
             tier,
             vertices: rests[0].n_vertices(),
             wall_nodes,
@@ -1046,6 +1177,7 @@ impl CollisionRun {
             start_interaction: 0.0,
             start_lift: 0.0,
             t_final: 0.0,
+            continued: 0.0,
             steps: 0,
             dt: 0.0,
             min_dt: 0.0,
@@ -1066,6 +1198,46 @@ impl CollisionRun {
     }
 }
 
+/// After a step: the body moved back into the box along x when it left it (what it moved added to
+/// `shift`, its unwrapped offset), and its |A/A₀ − 1|, |V/V₀ − 1| against `rest` (area, volume)
+/// and its lowest vertex's distance to either wall.
+fn after_step(
+    m: &mut TriMesh,
+    shift: &mut f64,
+    rest: (f64, f64),
+    lx: f64,
+    lz: f64,
+) -> (f64, f64, f64) {
+    let c = m.centroid();
+    if c[0] >= lx {
+        let d = lx * (c[0] / lx).floor();
+        *m = m.translated([-d, 0.0, 0.0]);
+        *shift += d;
+    }
+    let wall = m
+        .vertices()
+        .iter()
+        .map(|x| x[2].min(lz - x[2]))
+        .fold(f64::INFINITY, f64::min);
+    (
+        (m.area() / rest.0 - 1.0).abs(),
+        (m.volume() / rest.1 - 1.0).abs(),
+        wall,
+    )
+}
+
+/// The mean of each body's Δ over equally spaced samples from δx_end on, and how much it moved
+/// from the mean over the first half of that time to the mean over all of it (its late change).
+fn running_mean(samples: &[(f64, [f64; 2])]) -> ([f64; 2], [f64; 2]) {
+    let mean = |part: &[(f64, [f64; 2])]| {
+        let n = part.len().max(1) as f64;
+        [0, 1].map(|k| part.iter().map(|(_, d)| d[k]).sum::<f64>() / n)
+    };
+    let all = mean(samples);
+    let first = mean(&samples[..samples.len().div_ceil(2)]);
+    (all, [all[0] - first[0], all[1] - first[1]])
+}
+
 /// The outcome of a pass that separated: settled when each |late change| is within
 /// max([`SETTLE_ABSOLUTE`], [`SETTLE_RELATIVE`] |Δ|).
 fn settled(delta: [f64; 2], late: [f64; 2]) -> PassOutcome {
@@ -1074,6 +1246,39 @@ fn settled(delta: [f64; 2], late: [f64; 2]) -> PassOutcome {
         PassOutcome::Settled
     } else {
         PassOutcome::Unsettled
+    }
+}
+
+/// A failed step of cells in the channel as the pair's error: the cell's index plus `first` names
+/// the body (a pair's cells are stepped together from 0; a cell followed alone is its own 0).
+fn step_failed(e: StepFailure, first: usize) -> CollisionError {
+    match e {
+        StepFailure::Cell(e) => CollisionError::Cell(e),
+        StepFailure::WallPenetration {
+            step,
+            time,
+            cell,
+            vertex,
+            z,
+        } => CollisionError::WallPenetration {
+            step,
+            time,
+            body: body(cell + first),
+            vertex,
+            z,
+        },
+        StepFailure::AreaChange {
+            step,
+            time,
+            cell,
+            change,
+        } => CollisionError::AreaChange {
+            step,
+            time,
+            body: body(cell + first),
+            change,
+            limit: AREA_CHANGE_LIMIT,
+        },
     }
 }
 
@@ -1107,34 +1312,10 @@ impl Dynamics {
     /// One accepted step of both bodies.
     fn advance(&mut self, meshes: &mut [TriMesh]) -> Result<(), CollisionError> {
         match self {
-            Dynamics::Cells(c) => c.advance(meshes, None).map(|_| ()).map_err(|e| match e {
-                StepFailure::Cell(e) => CollisionError::Cell(e),
-                StepFailure::WallPenetration {
-                    step,
-                    time,
-                    cell,
-                    vertex,
-                    z,
-                } => CollisionError::WallPenetration {
-                    step,
-                    time,
-                    body: body(cell),
-                    vertex,
-                    z,
-                },
-                StepFailure::AreaChange {
-                    step,
-                    time,
-                    cell,
-                    change,
-                } => CollisionError::AreaChange {
-                    step,
-                    time,
-                    body: body(cell),
-                    change,
-                    limit: AREA_CHANGE_LIMIT,
-                },
-            }),
+            Dynamics::Cells(c) => c
+                .advance(meshes, None)
+                .map(|_| ())
+                .map_err(|e| step_failed(e, 0)),
             Dynamics::Rigid(r) => r.advance(meshes, None).map(|_| ()).map_err(|e| match e {
                 RigidFailure::Solve { step, time, source } => {
                     CollisionError::Rigid { step, time, source }
@@ -1367,6 +1548,43 @@ mod tests {
                 },
                 "lz",
             ),
+            (
+                CollisionRun {
+                    settle_time: -1.0,
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "settle_time",
+            ),
+            (
+                CollisionRun {
+                    settle_time: MAX_SETTLE_TIME + 1.0,
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "settle_time",
+            ),
+            (
+                CollisionRun {
+                    settle_time: 40.0,
+                    pair: Pair::Pp,
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "settle_time",
+            ),
+            (
+                CollisionRun {
+                    settle_time: 10.0,
+                    settle_window: 20.0,
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "settle_time",
+            ),
+            (
+                CollisionRun {
+                    settle_window: f64::NAN,
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "settle_window",
+            ),
         ];
         for (r, field) in cases {
             match r.run(&walls, &lifts) {
@@ -1380,6 +1598,17 @@ mod tests {
         let report = far.run(&walls, &lifts).unwrap();
         assert!(!report.simulated && report.delta_near_center == 0.0 && report.steps == 0);
         assert_eq!(walls.len(), 0);
+    }
+
+    /// A continued pass's Δ is the mean of its samples and its late change the move from the
+    /// mean over the first half of them: exact on a ramp (mean at the middle) and zero on a
+    /// constant.
+    #[test]
+    fn a_continued_pass_averages_its_samples_and_compares_the_halves() {
+        let ramp: Vec<(f64, [f64; 2])> = (0..5).map(|k| (k as f64, [k as f64, 0.25])).collect();
+        assert_eq!(running_mean(&ramp), ([2.0, 0.25], [1.0, 0.0]));
+        let even: Vec<(f64, [f64; 2])> = (0..4).map(|k| (k as f64, [k as f64, -1.0])).collect();
+        assert_eq!(running_mean(&even), ([1.5, -1.0], [1.0, 0.0]));
     }
 
     /// The phases' sequence: radical inverses in bases 2 and 3 (Halton 1960), nested (the first N
