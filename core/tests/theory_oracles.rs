@@ -1,6 +1,6 @@
-//! The theory solver against the oracles of VALIDATION.md ("Theory-solver oracles"): the local limit of
-//! the collision flux, the semi-infinite simple-shear profile, the trace-species quadrature, and the P1
-//! convergence rate on smooth data.
+//! The theory solver against the oracles of docs/references.md ("Theory-solver oracles"): the local
+//! limit of the collision flux, the semi-infinite simple-shear profile, the trace-species
+//! quadrature, and the P1 convergence rate on smooth data.
 
 use hemoflux_core::theory::channel::Channel;
 use hemoflux_core::theory::collision::PairKernel;
@@ -23,8 +23,9 @@ fn gaussian_table(amp: f64, r: f64) -> DeltaTable {
     })
 }
 
-/// K1 = ½∫∫Δ²|δz| and K2 = ∫∫Δ δz|δz| over all δz, δy (VALIDATION.md), by a fine midpoint rule over
-/// the interpolated table, Δ being odd in δz and even in δy.
+/// K1 = ½∫∫Δ²|δz| and K2 = ∫∫Δ δz|δz| over all δz, δy (docs/references.md "Theory-solver
+/// oracles"), by a fine midpoint rule over the interpolated table, Δ being odd in δz and even in
+/// δy.
 fn moments(table: &Interpolator, r: f64) -> (f64, f64) {
     let n = 600;
     let d = r / n as f64;

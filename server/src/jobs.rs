@@ -139,7 +139,7 @@ fn default_phases() -> u32 {
 /// Default streamwise start offset of a collision's near-wall body, in a: a quarter of the 32 a box.
 pub const DEFAULT_DX: f64 = 8.0;
 
-/// Streamwise length of the periodic box, in a (DESIGN.md §2).
+/// Streamwise length of the periodic box, in a (docs/design.md "Defaults").
 pub const BOX_LX: f64 = 32.0;
 
 fn default_dx() -> f64 {

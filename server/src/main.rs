@@ -229,7 +229,8 @@ enum BimCommand {
         run: ShearArgs,
     },
     /// A red blood cell in unbounded simple shear (Skalak, area modulus 100 µγ̇a, bending
-    /// 3.3e-3 a² Gs; DESIGN.md §2): revolution period, Taylor deformation, area and volume change.
+    /// 3.3e-3 a² Gs; docs/design.md "Defaults"): revolution period, Taylor deformation, area and
+    /// volume change.
     RbcShear {
         #[command(flatten)]
         run: ShearArgs,

@@ -1,6 +1,6 @@
 //! A capsule or a red blood cell (an elastic membrane around fluid of the same viscosity) in unbounded
-//! simple shear or in quiescent fluid (DESIGN.md §3; VALIDATION.md "Spherical capsule in unbounded
-//! simple shear").
+//! simple shear or in quiescent fluid (docs/design.md "Membranes at viscosity ratio 1";
+//! docs/references.md "Spherical capsule in unbounded simple shear").
 //!
 //! At viscosity ratio 1 the membrane moves with the fluid, and the fluid velocity is the background
 //! plus the single layer of the membrane's force density (Pozrikidis 1992, §5):

@@ -1,5 +1,6 @@
-//! Membranes at viscosity ratio 1 in the walled periodic channel (DESIGN.md §3): the velocity of
-//! every vertex from the single layers of the membranes' force densities and the wall's response.
+//! Membranes at viscosity ratio 1 in the walled periodic channel (docs/design.md "Membranes at
+//! viscosity ratio 1"): the velocity of every vertex from the single layers of the membranes' force
+//! densities and the wall's response.
 //!
 //! With µ = 1, surfaces S_m carrying vertex densities f_m and the wall's nodal traction f_W,
 //!

@@ -1,6 +1,6 @@
-//! Rigid bodies coupled to the no-slip wall of the periodic box (DESIGN.md §3): the wall's traction f
-//! is eliminated through the FFT-diagonalized wall operator W, so the unknowns stay the bodies'
-//! double-layer densities.
+//! Rigid bodies coupled to the no-slip wall of the periodic box (docs/design.md "Rigid bodies and
+//! the wall"): the wall's traction f is eliminated through the FFT-diagonalized wall operator W, so
+//! the unknowns stay the bodies' double-layer densities.
 //!
 //! With u = u∞ + D[q] + C + S_W[f] (C the completion Stokeslets and rotlets, S_W the wall's single
 //! layer) and u∞ = 0 on the wall, no slip on the wall is W f = −(D[q] + C) there, and the bodies'

@@ -1,4 +1,5 @@
-//! Boundary-integral operators on closed triangle meshes (seed §II.C; DESIGN.md §3).
+//! Boundary-integral operators on closed triangle meshes (seed §II.C; docs/design.md "Boundary
+//! integral method").
 //!
 //! Owns: quadrature over flat triangles (regular, near-singular, singular) and the free-space
 //! single-layer operator with piecewise-linear densities collocated at the vertices. Kernels come from

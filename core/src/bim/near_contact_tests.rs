@@ -1,12 +1,13 @@
 //! Near contact: Brenner's (1961) bispherical series for a sphere approaching a plane, and two equal
 //! spheres squeezed together at gaps down to 0.01 a with meshes graded toward the gap
-//! (VALIDATION.md "Near contact and roughness"; docs/bim-spec.md "Near contact").
+//! (docs/references.md "Near contact and roughness"; docs/bim-spec.md "Near contact").
 
 use super::reference::{brenner_normal, squeeze_resistance, CONTACT_FINEST, CONTACT_GRADING};
 
-/// The no-slip series reproduces the tabulated λ⊥ (VALIDATION.md, five digits) and tends to Cox &
-/// Brenner's (1967) 1/ε + (1/5) ln(1/ε) + 0.971; the free-surface series to Jeffrey & Onishi's
-/// (1984) squeeze 1/(2ξ) + (9/20) ln(1/ξ) + O(1) at surface gap ξ = 2ε, whose O(1) settles.
+/// The no-slip series reproduces the tabulated λ⊥ (docs/references.md "One wall, normal approach",
+/// five digits) and tends to Cox & Brenner's (1967) 1/ε + (1/5) ln(1/ε) + 0.971; the free-surface
+/// series to Jeffrey & Onishi's (1984) squeeze 1/(2ξ) + (9/20) ln(1/ξ) + O(1) at surface gap
+/// ξ = 2ε, whose O(1) settles.
 #[test]
 fn brenner_series_match_the_table_and_the_lubrication_limits() {
     for (h, want) in [

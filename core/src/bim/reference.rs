@@ -250,9 +250,10 @@ fn mesh_error(e: GeometryError) -> String {
     format!("mesh: {e}")
 }
 
-/// Simple cubic arrays: (φ, K, source). VALIDATION.md: the dilute series of Hasimoto (1959) and
-/// Sangani & Acrivos (1982) below φ = 0.027, Zick & Homsy (1982, Table 2) from there on; φ = π/6
-/// (touching spheres, K = 42.1) is out of reach of a boundary-integral method.
+/// Simple cubic arrays: (φ, K, source). docs/references.md "Simple cubic arrays": the dilute series
+/// of Hasimoto (1959) and Sangani & Acrivos (1982) below φ = 0.027, Zick & Homsy (1982, Table 2)
+/// from there on; φ = π/6 (touching spheres, K = 42.1) is out of reach of a boundary-integral
+/// method.
 pub const CUBIC_ARRAYS: [(f64, f64, &str); 8] = [
     (0.001, 1.2121, "Hasimoto series"),
     (0.008, 1.5246, "Hasimoto series"),
@@ -341,8 +342,8 @@ pub fn sphere_over_wall_split(
     .map_err(|e| e.to_string())
 }
 
-/// Brenner's λ⊥ (VALIDATION.md) with the box and wall spacing each is computed in:
-/// (h/a, λ⊥, L, L_z, spacing).
+/// Brenner's λ⊥ (docs/references.md "One wall, normal approach") with the box and wall spacing each
+/// is computed in: (h/a, λ⊥, L, L_z, spacing).
 pub const BRENNER_CASES: [(f64, f64, f64, f64, f64); 5] = [
     (3.0, 1.5692, 24.0, 24.0, 0.5),
     (2.0, 2.1255, 16.0, 16.0, 0.5),
@@ -357,8 +358,8 @@ pub const BRENNER_CASES: [(f64, f64, f64, f64, f64); 5] = [
 /// 96 × 96 × 48; docs/bim-spec.md "Motion parallel to the wall").
 pub const GCB_BOX: [f64; 2] = [64.0, 32.0];
 
-/// Faxén's midplane drag between two walls (VALIDATION.md), (β, F/6πµaU, L): β = a/l for the
-/// channel of height 2l = 2a/β, in an L × L × 2l box.
+/// Faxén's midplane drag between two walls (docs/references.md "Between two walls (Faxén)"),
+/// (β, F/6πµaU, L): β = a/l for the channel of height 2l = 2a/β, in an L × L × 2l box.
 pub const FAXEN: [(f64, f64, f64); 2] = [(0.2, 1.2456, 96.0), (0.5, 1.7918, 96.0)];
 
 /// The wall cases: Brenner's normal-approach drag of a sphere, each in the box of
@@ -492,7 +493,8 @@ pub fn midplane_drag(beta: f64, lat: f64, spacing: f64, level: u32) -> Result<f6
     Ok(1.0 / (6.0 * PI * m.bodies[0].0[0]))
 }
 
-/// Goldman, Cox & Brenner's (1967) resistance functions of a sphere near one wall (VALIDATION.md):
+/// Goldman, Cox & Brenner's (1967) resistance functions of a sphere near one wall
+/// (docs/references.md "One wall, parallel translation and rotation"):
 /// (h/a, Ft*, Tt*, Tr*, Fs*, Ts*).
 pub const GCB: [(f64, f64, f64, f64, f64, f64); 3] = [
     (3.7622, 1.1738, 0.0004, 1.0059, 1.1671, 0.9971),
@@ -582,9 +584,10 @@ pub fn wall_parallel_in(
 }
 
 /// The membrane cases of `hemoflux validate membrane`: uniaxial tension of the discrete laws against
-/// the closed forms and the tabulated T1/Gs of VALIDATION.md; a spherical capsule in simple shear at
-/// mesh `level` against small-deformation theory (Ca_G = 0.01, both laws: D and the inclination π/4)
-/// and against Ramanujan & Pozrikidis (1998) at Ca_E = 0.05 (D ≈ 0.261).
+/// the closed forms and the tabulated T1/Gs of docs/references.md "Uniaxial tension"; a spherical
+/// capsule in simple shear at mesh `level` against small-deformation theory (Ca_G = 0.01, both
+/// laws: D and the inclination π/4) and against Ramanujan & Pozrikidis (1998) at Ca_E = 0.05
+/// (D ≈ 0.261).
 ///
 /// # Errors
 /// A capsule run that fails, with the case it belongs to.

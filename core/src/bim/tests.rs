@@ -1,6 +1,7 @@
 //! The single-layer operator against the exact solutions for a rigid sphere in unbounded Stokes flow
-//! (VALIDATION.md "Free space"): with µ = a = 1, a sphere translating with U has the uniform density
-//! f = (3/2) U (minus the traction), rotating with Ω the density f = 3 Ω × n; drag 6πU, torque 8πΩ.
+//! (docs/references.md "Free space"): with µ = a = 1, a sphere translating with U has the uniform
+//! density f = (3/2) U (minus the traction), rotating with Ω the density f = 3 Ω × n; drag 6πU,
+//! torque 8πΩ.
 
 use super::single_layer::{apply, apply_local, assemble, moments};
 use crate::geometry::shapes::sphere;
@@ -277,9 +278,9 @@ fn completed_double_layer_is_second_kind_for_gmres() {
     );
 }
 
-/// Simple cubic arrays (VALIDATION.md): K(0.001) = 1.2121 (the dilute series), K(0.027) = 2.008,
-/// K(0.125) = 4.292 within 1 % at level 3; the dense array of Zick & Homsy (1982, Table 2)
-/// K(0.343) = 15.4 (gap 0.30 a between neighbours) within 2 % at level 4.
+/// Simple cubic arrays (docs/references.md "Simple cubic arrays"): K(0.001) = 1.2121 (the dilute
+/// series), K(0.027) = 2.008, K(0.125) = 4.292 within 1 % at level 3; the dense array of Zick &
+/// Homsy (1982, Table 2) K(0.343) = 15.4 (gap 0.30 a between neighbours) within 2 % at level 4.
 ///
 /// Measured (release build, `hemoflux validate rigid`): level 3 errors 0.28 %, 0.44 %, 0.89 %; at
 /// φ = 0.125 the error falls 3.4 % → 0.89 % → 0.22 % from level 2 to 4 (rates 1.95, 2.02), at
@@ -310,12 +311,13 @@ fn cubic_array_drag_matches_hasimoto_and_zick_homsy() {
     assert!(rate > 1.7, "rate {rate}: {errors:?}");
 }
 
-/// A freely suspended sphere in unbounded simple shear u∞ = γ̇ z e_x (VALIDATION.md) rotates at
-/// Ω = (γ̇/2) e_y and translates with the fluid at its center (exactly, to rounding: linear flows are
-/// in the range of the discretization). Two spheres sedimenting along their line of centres at
-/// distance d fall faster than one, U/U₁ = 1 + 3/(2d) − 1/d³ − 15/(4d⁴) + O(d⁻⁶) (method of
-/// reflections; Batchelor 1976, the mobility functions A₁₁ + A₁₂), with U₁ the single sphere's velocity
-/// on the same mesh (so the mesh's own drag error cancels). Measured at d = 6, level 3: 6.2e-4.
+/// A freely suspended sphere in unbounded simple shear u∞ = γ̇ z e_x (docs/references.md "Free
+/// space") rotates at Ω = (γ̇/2) e_y and translates with the fluid at its center (exactly, to
+/// rounding: linear flows are in the range of the discretization). Two spheres sedimenting along
+/// their line of centres at distance d fall faster than one, U/U₁ = 1 + 3/(2d) − 1/d³ − 15/(4d⁴) +
+/// O(d⁻⁶) (method of reflections; Batchelor 1976, the mobility functions A₁₁ + A₁₂), with U₁ the
+/// single sphere's velocity on the same mesh (so the mesh's own drag error cancels). Measured at
+/// d = 6, level 3: 6.2e-4.
 #[test]
 fn free_bodies_in_shear_and_sedimenting_pairs() {
     use super::periodic::{Body, Domain, RigidSystem};

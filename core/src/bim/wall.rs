@@ -1,5 +1,5 @@
 //! The no-slip wall z = 0 (≡ z = Lz) of the periodic box as a uniform grid of traction nodes, and its
-//! single-layer operator diagonalized by 2-D FFTs (DESIGN.md §3, "The wall is cheap if you let it be").
+//! single-layer operator diagonalized by 2-D FFTs (docs/design.md "The wall").
 //!
 //! Nodes sit at (i h, j h, 0), i < N_x = L_x/h, j < N_y = L_y/h (square cells, so both sides must be
 //! multiples of h). The traction f exerted by the wall on the fluid enters every velocity as

@@ -1,5 +1,5 @@
 //! Rigid spheres near the wall of the periodic box against Brenner's (1961) normal-approach drag
-//! (VALIDATION.md "One wall, normal approach"), and how large the box must be.
+//! (docs/references.md "One wall, normal approach"), and how large the box must be.
 //!
 //! The sphere sits at the centre of an L × L square of the wall, at height h, in a box of height L_z.
 //! Two effects separate the box from a single unbounded wall:

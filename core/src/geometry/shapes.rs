@@ -13,7 +13,7 @@ use super::vec3::Vec3;
 pub const PLATELET_DIAMETER_UM: f64 = 2.8;
 /// Platelet thickness, in µm.
 pub const PLATELET_THICKNESS_UM: f64 = 0.7;
-/// The length unit a, in µm (DESIGN.md §2: RBC volume-equivalent radius).
+/// The length unit a, in µm (docs/design.md "Units": RBC volume-equivalent radius).
 pub const A_UM: f64 = 2.82;
 
 fn check_positive(parameter: &'static str, value: f64) -> Result<(), GeometryError> {
@@ -81,7 +81,7 @@ pub fn platelet(level: u32) -> Result<TriMesh, GeometryError> {
 }
 
 /// The Evans–Fung (1972) biconcave rest shape of a red blood cell: the surface of revolution
-/// z = ±(R0/2)·√(1 − ρ²)·(C0 + C2ρ² + C4ρ⁴), ρ = r/R0 (VALIDATION.md, "RBC rest shape").
+/// z = ±(R0/2)·√(1 − ρ²)·(C0 + C2ρ² + C4ρ⁴), ρ = r/R0 (docs/references.md "RBC rest shape").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EvansFung {
     /// Rim radius R0, in µm. Default 3.91.

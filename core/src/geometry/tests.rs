@@ -1,5 +1,6 @@
-//! Closed-form checks of the meshes and their convergence under refinement (VALIDATION.md, "RBC rest
-//! shape"; DESIGN.md §7). Rates are measured from levels 2 to 5 against the mean edge length h.
+//! Closed-form checks of the meshes and their convergence under refinement (docs/references.md
+//! "RBC rest shape"; docs/design.md "Numerical checks"). Rates are measured from levels 2 to 5
+//! against the mean edge length h.
 
 use std::f64::consts::PI;
 
@@ -121,9 +122,9 @@ fn ellipsoid_and_platelet_volume() {
     }
 }
 
-/// Exact Evans–Fung quantities against VALIDATION.md (stated there to the digits given: V = 94.1 µm³,
-/// A = 134.1 µm², a_eq = 2.8215 µm, ν = 0.644, center thickness 0.81 µm, maximum thickness 2.57 µm at
-/// ρ ≈ 0.70): each within half a unit of its last digit.
+/// Exact Evans–Fung quantities against docs/references.md "RBC rest shape" (stated there to the
+/// digits given: V = 94.1 µm³, A = 134.1 µm², a_eq = 2.8215 µm, ν = 0.644, center thickness
+/// 0.81 µm, maximum thickness 2.57 µm at ρ ≈ 0.70): each within half a unit of its last digit.
 #[test]
 fn evans_fung_closed_forms_match_validation() {
     let ef = EvansFung::default();

@@ -1,4 +1,5 @@
-//! Membrane elasticity of red blood cells and capsules on linear triangles (DESIGN.md §3 "Membrane").
+//! Membrane elasticity of red blood cells and capsules on linear triangles (docs/design.md
+//! "Membrane").
 //!
 //! Owns: the in-plane constitutive laws (Skalak, and the neo-Hookean law of capsule benchmarks) as
 //! energy densities per reference area W(I1, I2) of the strain invariants I1 = λ1² + λ2² − 2,
@@ -65,10 +66,10 @@ impl Law {
 }
 
 impl Law {
-    /// Uniaxial tension in closed form (VALIDATION.md): the transverse stretch λ2 at which T2 = 0 and
-    /// the tension T1, for the axial stretch λ1. Skalak: λ2² = (1 + Cλ1²)/(1 + Cλ1⁴),
-    /// T1 = Gs(λ1/λ2)[λ1² − 1 + Cλ2²(λ1²λ2² − 1)]; neo-Hookean: λ2 = λ1^(−1/2),
-    /// T1 = Es/(3λ1λ2)(λ1² − 1/(λ1λ2)²).
+    /// Uniaxial tension in closed form (docs/references.md "Uniaxial tension"): the transverse
+    /// stretch λ2 at which T2 = 0 and the tension T1, for the axial stretch λ1. Skalak:
+    /// λ2² = (1 + Cλ1²)/(1 + Cλ1⁴), T1 = Gs(λ1/λ2)[λ1² − 1 + Cλ2²(λ1²λ2² − 1)]; neo-Hookean:
+    /// λ2 = λ1^(−1/2), T1 = Es/(3λ1λ2)(λ1² − 1/(λ1λ2)²).
     pub fn uniaxial(&self, l1: f64) -> (f64, f64) {
         match *self {
             Law::Skalak { gs, c } => {

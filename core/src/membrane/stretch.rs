@@ -1,5 +1,5 @@
-//! Quasi-static optical-tweezers stretching of a red blood cell (Mills et al. 2004; VALIDATION.md
-//! "Optical-tweezers stretching").
+//! Quasi-static optical-tweezers stretching of a red blood cell (Mills et al. 2004;
+//! docs/references.md "Optical-tweezers stretching").
 //!
 //! Two beads pull the Evans–Fung rest shape apart along x with total forces ±F, each spread over the
 //! vertices within a contact radius of the rim's extreme points in proportion to their areas. The
@@ -245,7 +245,8 @@ impl Stretch {
     }
 }
 
-/// Mills et al.'s (2004) mean diameters (VALIDATION.md): (force pN, axial µm, transverse µm).
+/// Mills et al.'s (2004) mean diameters (docs/references.md "Optical-tweezers stretching"):
+/// (force pN, axial µm, transverse µm).
 pub const MILLS_2004: [(f64, f64, f64); 4] = [
     (16.0, 9.26, 6.20),
     (47.0, 11.86, 5.07),

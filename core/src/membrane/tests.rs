@@ -1,14 +1,14 @@
-//! The membrane laws against the uniaxial-tension closed forms of VALIDATION.md, and the discrete
-//! forces against the gradient of the discrete energy.
+//! The membrane laws against the uniaxial-tension closed forms of docs/references.md ("Uniaxial
+//! tension"), and the discrete forces against the gradient of the discrete energy.
 
 use super::{patch_tensions, Law, Membrane, MembraneError};
 use crate::geometry::shapes::rbc;
 use crate::geometry::vec3::Vec3;
 
-/// Uniaxial tension T2 = 0 (VALIDATION.md): Skalak λ2² = (1 + Cλ1²)/(1 + Cλ1⁴),
-/// T1 = Gs(λ1/λ2)[λ1² − 1 + Cλ2²(λ1²λ2² − 1)]; neo-Hookean λ2 = λ1^(−1/2),
-/// T1 = Es/(3λ1λ2)(λ1² − 1/(λ1λ2)²). The discrete patch reproduces the closed forms to 1e-12 and the
-/// tabulated T1/Gs to their four digits.
+/// Uniaxial tension T2 = 0 (docs/references.md "Uniaxial tension"): Skalak
+/// λ2² = (1 + Cλ1²)/(1 + Cλ1⁴), T1 = Gs(λ1/λ2)[λ1² − 1 + Cλ2²(λ1²λ2² − 1)]; neo-Hookean
+/// λ2 = λ1^(−1/2), T1 = Es/(3λ1λ2)(λ1² − 1/(λ1λ2)²). The discrete patch reproduces the closed forms
+/// to 1e-12 and the tabulated T1/Gs to their four digits.
 #[test]
 fn uniaxial_tension_matches_the_closed_forms() {
     let gs = 1.0;

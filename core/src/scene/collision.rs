@@ -1,5 +1,5 @@
-//! Two bodies passing each other in pressure-driven flow (seed §II.D, §III.B; DESIGN.md §4): the
-//! source of the theory's displacement tables Δ(z, δy, δz).
+//! Two bodies passing each other in pressure-driven flow (seed §II.D, §III.B; docs/design.md
+//! "Scenes"): the source of the theory's displacement tables Δ(z, δy, δz).
 //!
 //! The near-center body starts at (L_x/2, L_y/2, z0), the near-wall body at
 //! (L_x/2 + δx, L_y/2 + δy, z0 − δz), in the lift scene's channel and background

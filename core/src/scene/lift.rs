@@ -1,5 +1,6 @@
-//! One red blood cell lifting off the wall in pressure-driven flow (seed §II.D and §III.A; DESIGN.md
-//! §4): the source of the theory's lift law u_lift = ξ γ̇0(z)/z^α (seed eq. 12).
+//! One red blood cell lifting off the wall in pressure-driven flow (seed §II.D and §III.A;
+//! docs/design.md "Scenes"): the source of the theory's lift law u_lift = ξ γ̇0(z)/z^α (seed
+//! eq. 12).
 //!
 //! The cell starts from its rest shape with its centroid at (L_x/2, L_y/2, z0) in the periodic channel
 //! (L_x, L_y, L_z) whose wall z = 0 ≡ L_z is the wall grid of [`crate::bim::wall`]; the background is

@@ -1,6 +1,6 @@
-//! The simulations whose outputs are the theory's inputs (seed §II.D; DESIGN.md §4): one red blood
-//! cell lifting off the wall ([`lift`]), with the fidelity tiers that fix its numerical parameters
-//! together ([`Fidelity`]).
+//! The simulations whose outputs are the theory's inputs (seed §II.D; docs/design.md "Scenes"): one
+//! red blood cell lifting off the wall ([`lift`]), with the fidelity tiers that fix its numerical
+//! parameters together ([`Fidelity`]).
 //!
 //! Each scene models only what it needs: the lift scene has one membrane, the wall and the
 //! Poiseuille background, and no rigid-body unknowns; the cell–cell collision two membranes; the

@@ -1,6 +1,6 @@
 //! Rigid bodies (platelets, spheres) in the walled channel under the Poiseuille background, stepped
-//! together with one adaptive step: the rigid half of the collision scenes (DESIGN.md §4: no membrane
-//! mechanics).
+//! together with one adaptive step: the rigid half of the collision scenes (docs/design.md
+//! "Scenes": no membrane mechanics).
 //!
 //! Each evaluation solves the force- and torque-free mobility problem of the completed double layer
 //! with the wall ([`crate::bim::periodic::RigidSystem::with_wall`], seed eq. 8b) at the bodies'

@@ -1,11 +1,12 @@
 //! The triply periodic Stokeslet by Hasimoto's (1959) Ewald split, summed directly: real-space images
 //! within a cutoff plus an explicit sum over wave vectors. This is the slow, obvious reference the fast
-//! particle-mesh sum is tested against (DESIGN.md §3 "Sums"); it costs O(N²·images + N·waves).
+//! particle-mesh sum is tested against (docs/design.md "Sums"); it costs O(N²·images + N·waves).
 //!
 //! With µ = 1 and S = I/r + rr/r³, the velocity at x_m of point forces f_n in a box of volume V is
 //! 8π u(x_m) = Σ_n Σ_images S_R(r)·f_n + (1/V) Σ_{k≠0} Ŝ_F(k)·f̂(k) e^{ik·x_m} − (4ξ/√π) f_m
-//! (VALIDATION.md, "Periodic Stokeslet"), where the image sum skips the point itself, f̂(k) =
-//! Σ_n f_n e^{−ik·x_n}, and the k = 0 term is excluded: the cell-mean velocity is zero.
+//! (docs/references.md "Periodic Stokeslet (Hasimoto split)"), where the image sum skips the point
+//! itself, f̂(k) = Σ_n f_n e^{−ik·x_n}, and the k = 0 term is excluded: the cell-mean velocity is
+//! zero.
 
 use std::f64::consts::PI;
 use std::sync::Arc;
@@ -150,7 +151,8 @@ impl EwaldParams {
 
 /// The Hasimoto real-space Stokeslet applied to f:
 /// S_R·f = [erfc(ξr) − (2ξr/√π)e^{−ξ²r²}] f/r + [erfc(ξr) + (2ξr/√π)e^{−ξ²r²}] r(r·f)/r³,
-/// in 1/a times the units of f (VALIDATION.md; Hasimoto 1959). Singular at r = 0 like S.
+/// in 1/a times the units of f (docs/references.md "Periodic Stokeslet (Hasimoto split)";
+/// Hasimoto 1959). Singular at r = 0 like S.
 pub fn hasimoto_real_apply(r: Vec3, xi: f64, f: Vec3) -> Vec3 {
     let r2 = dot(r, r);
     let rn = r2.sqrt();

@@ -1,7 +1,8 @@
 //! The triply periodic Stokeslet sum by smooth particle-mesh Ewald (SPME): the fast path of
-//! DESIGN.md §3 "Sums", tested against the direct reference [`super::ewald::DirectEwald`].
+//! docs/design.md "Sums", tested against the direct reference [`super::ewald::DirectEwald`].
 //!
-//! The split is Hasimoto's (1959), exactly as in the direct sum (VALIDATION.md, "Periodic Stokeslet"):
+//! The split is Hasimoto's (1959), exactly as in the direct sum (docs/references.md "Periodic
+//! Stokeslet (Hasimoto split)"):
 //! 8π u(x_m) = Σ_{n, images} S_R(r)·f_n + (1/V) Σ_{k≠0} Ŝ_F(k)·f̂(k) e^{ik·x_m} − (4ξ/√π) f_m.
 //! - Real space: a cell list of cells no narrower than r_c, so the pair search is O(N) for fixed ξ
 //!   and r_c; the scalar factors of S_R are tabulated once (cubic Hermite in ξr, built from the same

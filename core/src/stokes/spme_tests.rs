@@ -1,6 +1,6 @@
 //! Checks of the smooth particle-mesh Ewald sum against the direct Hasimoto–Ewald reference
-//! (DESIGN.md §3 "Sums"): error against the requested tolerance, convergence with grid refinement at
-//! the B-spline order's rate, translation invariance, thread independence and typed errors.
+//! (docs/design.md "Sums"): error against the requested tolerance, convergence with grid refinement
+//! at the B-spline order's rate, translation invariance, thread independence and typed errors.
 
 use super::ewald::{DirectEwald, EwaldParams, Parallelism, PeriodicBox};
 use super::spme::{Spme, SpmeParams};

@@ -1,6 +1,6 @@
-//! Checks of the direct Hasimoto–Ewald sum (VALIDATION.md, "Periodic Stokeslet (Hasimoto split)"):
-//! ξ-independence, a brute-force lattice sum, symmetries, the zero cell mean, the self term, and the
-//! error against the requested tolerance.
+//! Checks of the direct Hasimoto–Ewald sum (docs/references.md "Periodic Stokeslet (Hasimoto
+//! split)"): ξ-independence, a brute-force lattice sum, symmetries, the zero cell mean, the self
+//! term, and the error against the requested tolerance.
 // Tensor components are clearest as indices (G_ij, G_ji).
 #![allow(clippy::needless_range_loop)]
 
@@ -71,10 +71,11 @@ fn apply(l: Vec3, params: EwaldParams, x: &[Vec3], f: &[Vec3]) -> Vec<Vec3> {
 
 const BOX: Vec3 = [3.0, 2.0, 1.5];
 
-/// (a) The split sum does not depend on ξ (VALIDATION.md: three ξ agree to 1e-9 in a non-cubic box
-/// with zero net force). Tolerance 1e-15 for each, ξ = 2, 3.5, 5 /a; bound: max relative difference
-/// 1e-9. The same holds with a net force: the Hasimoto real-space kernel has zero volume integral
-/// (see `hasimoto_real_kernel_has_zero_mean`), so the k = 0 term it would carry vanishes for every ξ;
+/// (a) The split sum does not depend on ξ (docs/references.md "Periodic Stokeslet (Hasimoto
+/// split)": three ξ agree to 1e-9 in a non-cubic box with zero net force). Tolerance 1e-15 for
+/// each, ξ = 2, 3.5, 5 /a; bound: max relative difference 1e-9. The same holds with a net force:
+/// the Hasimoto real-space kernel has zero volume integral (see
+/// `hasimoto_real_kernel_has_zero_mean`), so the k = 0 term it would carry vanishes for every ξ;
 /// zero net force is sufficient for ξ-independence, not necessary.
 #[test]
 fn result_is_independent_of_xi() {
@@ -396,8 +397,8 @@ fn self_term_is_the_regular_part_at_the_point() {
 /// max-norm velocity error relative to |u|max, against a 1e-15 run with a 1.3× larger ξ, in two
 /// configurations: 40 points in the small 3 × 2 × 1.5 box and 100 points in the channel box
 /// 32 × 9 × 12. The estimates e^{−ξ²r_c²} = e^{−k_max²/4ξ²} = tol are the exponential factors of the
-/// truncation errors only (VALIDATION.md writes "error ≈"); the algebraic prefactor depends on the
-/// configuration (the absolute error scales with ξ|f|, |u|max with |f|/d for the closest pair
+/// truncation errors only (docs/references.md writes "error ≈"); the algebraic prefactor depends on
+/// the configuration (the absolute error scales with ξ|f|, |u|max with |f|/d for the closest pair
 /// distance d). Measured error/tol: small box 1.06, 1.53, 1.50, 1.52, 2.01, 1.44; channel box 0.08,
 /// 0.10, 0.11, 0.15, 0.11, 0.11. So a request is met to within a factor 2, not strictly, and can be
 /// ten times pessimistic in a dilute box. The test asserts error ≤ 3·tol at every tolerance.

@@ -101,7 +101,8 @@ impl Channel {
     /// Relative velocity of a pair a distance δz apart whose displaced body starts at `z`:
     /// δu = δu0 + κ δz/2 with δu0 = |du/dz|(z) δz, the center-of-mass velocity difference to first order
     /// in δz taken at the displaced body (seed §II.B). This is the form whose small-Δ limit is
-    /// VALIDATION.md's F ≈ −K1(γ̇ n_A n_B)′ − K2 γ̇ n_A n_B′ in any shear profile.
+    /// F ≈ −K1(γ̇ n_A n_B)′ − K2 γ̇ n_A n_B′ of docs/references.md "Theory-solver oracles" in any
+    /// shear profile.
     #[inline]
     pub fn relative_velocity(&self, z: f64, dz: f64) -> f64 {
         (self.velocity_shear(z) + 0.5 * self.kappa) * dz

@@ -22,7 +22,7 @@ pub mod defaults {
     pub const CELL_HALF_EXTENT: f64 = 1.285 / 2.82;
     /// Capillary number Ca = µ γ̇c a / Es.
     pub const CA: f64 = 1.0;
-    /// Membrane shear modulus Es in µN/m (DESIGN.md §2).
+    /// Membrane shear modulus Es in µN/m (docs/design.md "Defaults").
     pub const SHEAR_MODULUS_UN_PER_M: f64 = 6.8;
     /// Plasma viscosity µ in mPa·s.
     pub const VISCOSITY_MPA_S: f64 = 1.2;

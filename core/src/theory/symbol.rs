@@ -10,12 +10,13 @@
 //!
 //! the sum over the near-center body displaced up and the near-wall body displaced down; the
 //! in-phase part is a drift, which moves a perturbation without growing it. A perturbation decays at
-//! the rate k² D(k) if and only if D(k) > 0. At k = 0 the bracket over k² is Δ² + Δ δz, the moments of
-//! VALIDATION.md's local flux, so D(0) > 0 for every table with a Δ > 0. A table that is held at its
-//! last value up to the cutoff and then drops to zero (a top hat in δz) has D(k) < 0 near kR ≈ 5–6:
-//! the steady profile then grows a train of spikes spaced about R apart that no mesh refinement
-//! removes. The check evaluates S(k) = D(k)/D(0) on every z-plane of the interpolated table (as the
-//! flux reads it, extension to R included) for 32 wavenumbers up to 8π/R and reports the smallest.
+//! the rate k² D(k) if and only if D(k) > 0. At k = 0 the bracket over k² is Δ² + Δ δz, the moments
+//! of the local flux (docs/references.md "Theory-solver oracles"), so D(0) > 0 for every table with
+//! a Δ > 0. A table that is held at its last value up to the cutoff and then drops to zero (a top
+//! hat in δz) has D(k) < 0 near kR ≈ 5–6: the steady profile then grows a train of spikes spaced
+//! about R apart that no mesh refinement removes. The check evaluates S(k) = D(k)/D(0) on every
+//! z-plane of the interpolated table (as the flux reads it, extension to R included) for 32
+//! wavenumbers up to 8π/R and reports the smallest.
 
 use super::table::{Interpolator, Role};
 
@@ -46,8 +47,9 @@ pub struct Plane {
     /// The height of the plane, in a.
     pub z: f64,
     /// 2K1 + K2 = Σ_roles ∫₀^R dδz ∫_{−R}^{R} dδy δz (Δ² + Δ δz): D(0) of the bracket above, and the
-    /// collisions' diffusivity per unit cell number density in the local limit (VALIDATION.md:
-    /// F ≈ −K1(γ̇n²)′ − K2 γ̇ n n′ = −(2K1 + K2) γ̇ n n′ − K1 γ̇′ n²).
+    /// collisions' diffusivity per unit cell number density in the local limit
+    /// (docs/references.md "Theory-solver oracles": F ≈ −K1(γ̇n²)′ − K2 γ̇ n n′ =
+    /// −(2K1 + K2) γ̇ n n′ − K1 γ̇′ n²).
     pub moment: f64,
     /// The smallest S(k) = D(k)/D(0) over k ∈ (0, 8π/R] and where, if Δ is not zero on the plane.
     pub minimum: Option<SymbolMinimum>,
