@@ -1030,6 +1030,45 @@ mod tests {
     use super::ReadBudget;
     use std::time::{Duration, Instant};
 
+    /// The API description and the router agree: every route of [`super::router`] (read from its
+    /// source, each `.route("PATH", METHOD(…))`) is a path and method of `openapi.json`, and every
+    /// path and method there is a route. A route added without its document fails here.
+    #[test]
+    fn the_openapi_document_describes_every_route_and_no_other() {
+        let source = include_str!("api.rs");
+        let body = source
+            .split("pub fn router(")
+            .nth(1)
+            .and_then(|rest| rest.split("\n}\n").next())
+            .expect("the router's function");
+        let mut routes = std::collections::BTreeSet::new();
+        for line in body.lines().map(str::trim) {
+            let Some(rest) = line.strip_prefix(".route(\"") else {
+                continue;
+            };
+            let (path, call) = rest.split_once("\", ").expect("a route's path and handler");
+            let method = call.split('(').next().expect("a method router");
+            routes.insert((path.to_string(), method.to_string()));
+        }
+        assert!(
+            routes.len() > 10,
+            "the router's routes were read: {routes:?}"
+        );
+        let doc: serde_json::Value = serde_json::from_str(include_str!("openapi.json")).unwrap();
+        let mut documented = std::collections::BTreeSet::new();
+        for (path, ops) in doc["paths"].as_object().expect("paths") {
+            for method in ops.as_object().expect("operations").keys() {
+                documented.insert((path.clone(), method.clone()));
+            }
+        }
+        let missing: Vec<_> = routes.difference(&documented).collect();
+        let extra: Vec<_> = documented.difference(&routes).collect();
+        assert!(
+            missing.is_empty() && extra.is_empty(),
+            "routes without a document: {missing:?}; documented without a route: {extra:?}"
+        );
+    }
+
     /// The bucket starts full at one second's worth, refills at the rate and never beyond it, and
     /// an answer that overdraws it waits for the deficit at the rate.
     #[test]
