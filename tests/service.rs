@@ -9,8 +9,18 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 
+/// `hemoflux-worker`, from its own package, built beside `hemoflux` (`cargo test --workspace` builds
+/// it: the worker package's own tests need it).
 fn worker_bin() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_hemoflux-worker"))
+    let worker =
+        hemoflux_bin().with_file_name(format!("hemoflux-worker{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        worker.is_file(),
+        "{} is not built: run the tests with `cargo test --workspace`, or build it first with \
+         `cargo build -p hemoflux-worker`",
+        worker.display()
+    );
+    worker
 }
 
 fn hemoflux_bin() -> PathBuf {

@@ -306,17 +306,30 @@ impl DenseSystem {
 
 /// Why GMRES stopped without reaching its tolerance.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("GMRES did not converge in {iterations} iterations (relative residual {residual:.3e})")]
-pub struct GmresError {
-    /// Iterations done.
-    pub iterations: usize,
-    /// Relative residual reached.
-    pub residual: f64,
+pub enum GmresError {
+    /// The iteration budget ran out.
+    #[error(
+        "GMRES did not converge in {iterations} iterations (relative residual {residual:.3e})"
+    )]
+    NotConverged {
+        /// Iterations done.
+        iterations: usize,
+        /// Relative residual reached.
+        residual: f64,
+    },
+    /// The right-hand side or the operator's output is not finite (NaN or infinite): stopped at
+    /// once rather than iterating on it.
+    #[error("GMRES stopped after {iterations} iterations: the residual is not finite (NaN or infinity in the right-hand side or the operator)")]
+    NonFinite {
+        /// Iterations done.
+        iterations: usize,
+    },
 }
 
 /// Restarted GMRES(m) for A x = b with A given by its action `apply(x, out)` (out = A x), from x = 0.
 /// Stops when ‖b − A x‖ ≤ `tol` ‖b‖; returns x and the iterations used. Arnoldi with modified
-/// Gram–Schmidt and Givens rotations (Saad & Schultz 1986).
+/// Gram–Schmidt and Givens rotations (Saad & Schultz 1986). A residual or a Krylov vector that is
+/// not finite stops it at once ([`GmresError::NonFinite`]).
 pub fn gmres(
     apply: impl Fn(&[f64], &mut [f64]),
     b: &[f64],
@@ -328,6 +341,9 @@ pub fn gmres(
     let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     let b_norm = norm(b);
     let mut x = vec![0.0; n];
+    if !b_norm.is_finite() {
+        return Err(GmresError::NonFinite { iterations: 0 });
+    }
     if b_norm == 0.0 {
         return Ok((x, 0));
     }
@@ -341,11 +357,14 @@ pub fn gmres(
             r[i] = b[i] - ax[i];
         }
         let beta = norm(&r);
+        if !beta.is_finite() {
+            return Err(GmresError::NonFinite { iterations });
+        }
         if beta <= tol * b_norm {
             return Ok((x, iterations));
         }
         if iterations >= max_iterations {
-            return Err(GmresError {
+            return Err(GmresError::NotConverged {
                 iterations,
                 residual: beta / b_norm,
             });
@@ -368,6 +387,9 @@ pub fn gmres(
                 }
             }
             let hk1 = norm(&w);
+            if !hk1.is_finite() {
+                return Err(GmresError::NonFinite { iterations });
+            }
             h[k + 1][k] = hk1;
             for j in 0..k {
                 let t = cs[j] * h[j][k] + sn[j] * h[j + 1][k];
@@ -409,6 +431,33 @@ pub fn gmres(
 #[cfg(test)]
 mod gmres_tests {
     use super::*;
+
+    #[test]
+    fn gmres_stops_at_once_on_a_non_finite_residual() {
+        let calls = std::cell::Cell::new(0);
+        // diag(1, …, 8), which needs eight iterations, turning NaN at its third application.
+        let apply = |x: &[f64], out: &mut [f64]| {
+            calls.set(calls.get() + 1);
+            for (k, (o, v)) in out.iter_mut().zip(x).enumerate() {
+                *o = if calls.get() >= 3 {
+                    f64::NAN
+                } else {
+                    (k + 1) as f64 * v
+                };
+            }
+        };
+        let b = vec![1.0; 8];
+        match gmres(apply, &b, 1e-12, 20, 1000) {
+            Err(GmresError::NonFinite { iterations }) => assert!(iterations <= 3, "{iterations}"),
+            other => panic!("expected NonFinite, got {other:?}"),
+        }
+        assert!(calls.get() <= 3, "{} applications", calls.get());
+        let nan_rhs = vec![f64::NAN; 8];
+        assert_eq!(
+            gmres(|x, out| out.copy_from_slice(x), &nan_rhs, 1e-12, 20, 1000),
+            Err(GmresError::NonFinite { iterations: 0 })
+        );
+    }
 
     #[test]
     fn gmres_solves_a_nonsymmetric_second_kind_system() {

@@ -14,10 +14,12 @@ use serde::de::DeserializeOwned;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-use crate::error::{ApiError, FieldError};
-use crate::jobs::SweepRequest;
-use crate::store::{Completion, Provenance, Store, StudyRow};
+use crate::error::ApiError;
+use crate::store::{Completion, Store, StudyRow};
 use crate::studies::{self, StudyRequest};
+use hemoflux_jobs::field::FieldError;
+use hemoflux_jobs::protocol::{check_name, check_provenance, Provenance, MESSAGE_LIMIT};
+use hemoflux_jobs::spec::SweepRequest;
 
 /// Largest request body, bytes.
 pub const BODY_LIMIT: usize = 1 << 20;
@@ -209,10 +211,10 @@ pub struct AppState {
     pub limits: Limits,
 }
 
-/// Parses a JSON body through the one body parser ([`crate::body::object`]: no repeated keys), then
+/// Parses a JSON body through the one body parser ([`hemoflux_jobs::body::object`]: no repeated keys), then
 /// into `T`, naming the offending field by its path.
 fn parse<T: DeserializeOwned>(body: &Bytes) -> Result<T, ApiError> {
-    let v = crate::body::object(body).map_err(ApiError::BadRequest)?;
+    let v = hemoflux_jobs::body::object(body).map_err(ApiError::BadRequest)?;
     serde_path_to_error::deserialize(v)
         .map_err(|e| ApiError::BadRequest(FieldError::from_path_error(e)))
 }
@@ -337,7 +339,7 @@ struct ResultsQuery {
 
 impl ResultsQuery {
     /// The page asked for: `offset` ≥ 0 (default 0) and `limit` from 1 to
-    /// [`crate::jobs::MAX_SWEEP_JOBS`]
+    /// [`hemoflux_jobs::spec::MAX_SWEEP_JOBS`]
     /// (default: every result from the offset on), each named when it is not such an integer.
     fn page(&self) -> Result<(i64, Option<i64>), ApiError> {
         let number = |field: &'static str, raw: &Option<String>, least: i64| {
@@ -353,10 +355,13 @@ impl ResultsQuery {
         };
         let offset = number("offset", &self.offset, 0)?.unwrap_or(0);
         let limit = number("limit", &self.limit, 1)?;
-        if let Some(l) = limit.filter(|&l| l > crate::jobs::MAX_SWEEP_JOBS as i64) {
+        if let Some(l) = limit.filter(|&l| l > hemoflux_jobs::spec::MAX_SWEEP_JOBS as i64) {
             return Err(ApiError::BadRequest(FieldError::new(
                 "limit",
-                format!("at most {} a page, got {l}", crate::jobs::MAX_SWEEP_JOBS),
+                format!(
+                    "at most {} a page, got {l}",
+                    hemoflux_jobs::spec::MAX_SWEEP_JOBS
+                ),
             )));
         }
         Ok((offset, limit))
@@ -618,22 +623,21 @@ async fn study_input(
 struct TableQuery {
     lz: f64,
     ca: f64,
-    fidelity: crate::jobs::Fidelity,
+    fidelity: hemoflux_jobs::spec::Fidelity,
     dx: Option<f64>,
     dx_end: Option<f64>,
     sphere_diameter_um: Option<f64>,
     #[serde(default)]
-    orientation: crate::jobs::Orientation,
+    orientation: hemoflux_jobs::spec::Orientation,
     settle_time: Option<f64>,
 }
 
-/// `GET /v1/tables/{pair}?lz=&ca=&fidelity=[&dx=][&dx_end=][&orientation=][&settle_time=]`: the Δ table of the
-/// stored collisions of that pair in that channel (docs/api.md "Tables").
-async fn cached_table(
-    State(s): State<AppState>,
-    Path(pair): Path<String>,
-    Query(raw): Query<std::collections::HashMap<String, String>>,
-) -> Result<Json<Value>, ApiError> {
+/// The query of `GET /v1/tables/{pair}` read and checked (numbers where they parse, the field named
+/// on error), and the sweep pairs whose results make the table (cp: cp and pc; cs: cs and sc).
+fn table_query(
+    pair: &str,
+    raw: std::collections::HashMap<String, String>,
+) -> Result<(TableQuery, &'static [&'static str]), ApiError> {
     // The query as a JSON object (numbers where they parse), read with the field named on error.
     let object: serde_json::Map<String, Value> = raw
         .into_iter()
@@ -648,7 +652,7 @@ async fn cached_table(
         .collect();
     let q: TableQuery = serde_path_to_error::deserialize(Value::Object(object))
         .map_err(|e| ApiError::BadRequest(FieldError::from_path_error(e)))?;
-    let parts: &[&str] = match pair.as_str() {
+    let parts: &'static [&'static str] = match pair {
         "cc" => &["cc"],
         "pp" => &["pp"],
         "cp" => &["cp", "pc"],
@@ -660,7 +664,7 @@ async fn cached_table(
             )))
         }
     };
-    match (pair.as_str(), q.sphere_diameter_um) {
+    match (pair, q.sphere_diameter_um) {
         ("cs", None) => {
             return Err(ApiError::BadRequest(FieldError::new(
                 "sphere_diameter_um",
@@ -683,7 +687,18 @@ async fn cached_table(
             )));
         }
     }
-    let dx = q.dx.unwrap_or(crate::jobs::DEFAULT_DX);
+    Ok((q, parts))
+}
+
+/// `GET /v1/tables/{pair}?lz=&ca=&fidelity=[&dx=][&dx_end=][&orientation=][&settle_time=]`: the Δ table of the
+/// stored collisions of that pair in that channel (docs/api.md "Tables").
+async fn cached_table(
+    State(s): State<AppState>,
+    Path(pair): Path<String>,
+    Query(raw): Query<std::collections::HashMap<String, String>>,
+) -> Result<Json<Value>, ApiError> {
+    let (q, parts) = table_query(&pair, raw)?;
+    let dx = q.dx.unwrap_or(hemoflux_jobs::spec::DEFAULT_DX);
     let fidelity = serde_json::to_value(q.fidelity).map_err(anyhow::Error::from)?;
     let same = |a: Option<f64>, b: Option<f64>| match (a, b) {
         (Some(a), Some(b)) => (a - b).abs() <= 1e-9 * b.abs().max(1.0),
@@ -692,13 +707,13 @@ async fn cached_table(
     };
     // Platelet pairs have no cell to orient: their jobs always carry the default.
     let orientation = match pair.as_str() {
-        "pp" => crate::jobs::Orientation::default(),
+        "pp" => hemoflux_jobs::spec::Orientation::default(),
         _ => q.orientation,
     };
     let released = |r: &crate::store::ResultRow| {
         r.spec
             .get("orientation")
-            .map_or(Ok(crate::jobs::Orientation::default()), |v| {
+            .map_or(Ok(hemoflux_jobs::spec::Orientation::default()), |v| {
                 serde_json::from_value(v.clone())
             })
             .is_ok_and(|o| o == orientation)
@@ -819,82 +834,6 @@ struct LeaseRequest {
     host: String,
 }
 
-/// The longest worker or host name, in characters.
-pub const NAME_LIMIT: usize = 200;
-
-/// The longest failure message stored, in characters (a worker cuts its own to this).
-pub const MESSAGE_LIMIT: usize = 4000;
-
-/// How far a result's times may lie from the coordinator's clock, ms: a day.
-pub const CLOCK_SLACK_MS: i64 = 86_400_000;
-
-/// Whether a worker or host name may hold `c`: an ASCII letter, a digit or one of `. _ : @ + - /`.
-pub fn is_name_char(c: char) -> bool {
-    c.is_ascii_alphanumeric() || "._:@+-/".contains(c)
-}
-
-/// A worker or host name: 1 to [`NAME_LIMIT`] characters for which [`is_name_char`] holds, starting
-/// with a letter or digit (so that no spreadsheet reads it as a formula).
-///
-/// # Errors
-/// The field, and what is wrong.
-pub fn check_name(field: &str, v: &str) -> Result<(), FieldError> {
-    let n = v.chars().count();
-    if n == 0 || n > NAME_LIMIT {
-        return Err(FieldError::new(
-            field,
-            format!("must be 1 to {NAME_LIMIT} characters, got {n}"),
-        ));
-    }
-    if let Some(c) = v.chars().find(|&c| !is_name_char(c)) {
-        return Err(FieldError::new(
-            field,
-            format!("{c:?} is not allowed: letters, digits and . _ : @ + - / only"),
-        ));
-    }
-    if !v.starts_with(|c: char| c.is_ascii_alphanumeric()) {
-        return Err(FieldError::new(
-            field,
-            "must start with a letter or a digit",
-        ));
-    }
-    Ok(())
-}
-
-/// A result's provenance: valid names, times ordered (and, given the coordinator's clock `now`, within
-/// [`CLOCK_SLACK_MS`] of it), CPU seconds finite and non-negative.
-///
-/// # Errors
-/// The first field that is wrong.
-pub fn check_provenance(p: &Provenance, now: Option<i64>) -> Result<(), FieldError> {
-    check_name("provenance.worker", &p.worker)?;
-    check_name("provenance.host", &p.host)?;
-    for (field, t) in [
-        ("provenance.started_ms", p.started_ms),
-        ("provenance.ended_ms", p.ended_ms),
-    ] {
-        if let Some(now) = now.filter(|now| (t - now).abs() > CLOCK_SLACK_MS) {
-            return Err(FieldError::new(
-                field,
-                format!("{t} is more than a day from the coordinator's clock ({now})"),
-            ));
-        }
-    }
-    if p.ended_ms < p.started_ms {
-        return Err(FieldError::new(
-            "provenance.ended_ms",
-            format!("{} is before started_ms {}", p.ended_ms, p.started_ms),
-        ));
-    }
-    if !(p.cpu_seconds.is_finite() && p.cpu_seconds >= 0.0) {
-        return Err(FieldError::new(
-            "provenance.cpu_seconds",
-            format!("must be a finite number ≥ 0, got {}", p.cpu_seconds),
-        ));
-    }
-    Ok(())
-}
-
 async fn lease(State(s): State<AppState>, body: Bytes) -> Result<Response, ApiError> {
     let req: LeaseRequest = parse(&body)?;
     check_name("worker", &req.worker)?;
@@ -935,11 +874,11 @@ struct CompleteRequest {
 
 async fn complete(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
     let req: CompleteRequest = parse(&body)?;
-    check_provenance(&req.provenance, Some(crate::store::now_ms()))?;
+    check_provenance(&req.provenance, Some(hemoflux_jobs::protocol::now_ms()))?;
     // The output must be what the job's kind promises (a job unknown here is refused below as a
     // lease that does not exist).
     if let Some(spec) = s.store.job_spec(&req.job_id).await? {
-        crate::jobs::check_output(&spec, &req.output)?;
+        hemoflux_jobs::spec::check_output(&spec, &req.output)?;
     }
     match s
         .store

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use clap::Args;
-use hemoflux_server::jobs::{self, JobSpec};
+use hemoflux_jobs::spec::{self as jobs, JobSpec};
 use hemoflux_server::{AppState, Store};
 use serde_json::Value;
 
@@ -698,6 +698,24 @@ pub fn study(
 /// The demo's study (docs/api.md "The demo").
 pub const DEMO_STUDY: &str = include_str!("../../examples/demo-study.json");
 
+/// The `hemoflux-worker` program built beside this one (one `cargo build` makes both), which the
+/// demo starts as its worker processes.
+fn worker_beside_this_program() -> Result<PathBuf, Failure> {
+    let exe = std::env::current_exe().map_err(|e| fail(1, format!("locating hemoflux: {e}")))?;
+    let worker = exe.with_file_name(format!("hemoflux-worker{}", std::env::consts::EXE_SUFFIX));
+    if !worker.is_file() {
+        return Err(fail(
+            1,
+            format!(
+                "{} not found: the demo runs hemoflux-worker from beside hemoflux; build both with \
+                 `cargo build --release` at the workspace root",
+                worker.display()
+            ),
+        ));
+    }
+    Ok(worker)
+}
+
 /// `hemoflux demo [--workers N] [--out DIR]`: a coordinator on `DIR/hemoflux.sqlite`, N worker
 /// processes sharing `DIR/cache`, the demo study with live progress, and its profiles in `DIR`.
 pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
@@ -707,7 +725,7 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
     std::fs::create_dir_all(out).map_err(|e| fail(1, format!("{}: {e}", out.display())))?;
     let db = out.join("hemoflux.sqlite");
     let cache = out.join("cache");
-    let exe = std::env::current_exe().map_err(|e| fail(1, format!("locating hemoflux: {e}")))?;
+    let worker = worker_beside_this_program()?;
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let threads = (cores / workers).max(1);
     // The coordinator's warnings and errors (a study that cannot be checked) beside the progress.
@@ -750,8 +768,7 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
         for k in 0..workers {
             let log = std::fs::File::create(out.join(format!("worker-{k}.log")))
                 .map_err(|e| fail(1, e))?;
-            let child = std::process::Command::new(&exe)
-                .arg("worker")
+            let child = std::process::Command::new(&worker)
                 .args(["--server", &url, "--threads", &threads.to_string()])
                 .env("HEMOFLUX_TOKEN", &token)
                 .args(["--name", &format!("demo-worker-{k}"), "--max-idle", "5"])

@@ -142,6 +142,48 @@ pub(crate) fn law_height(xi: f64, alpha: f64, z0: f64, t_star: f64) -> f64 {
     (z0.powf(alpha + 1.0) + (alpha + 1.0) * xi * t_star).powf(1.0 / (alpha + 1.0))
 }
 
+/// `DIR/lifts.svg`: each run's rise against t*, and the lift law from the first run's start when
+/// given, to t* = `end`.
+fn write_lifts_svg(
+    dir: &Path,
+    runs: &[LiftTrace],
+    law: Option<(f64, f64)>,
+    end: f64,
+) -> Result<(), Failure> {
+    let mut lines: Vec<Series> = runs
+        .iter()
+        .map(|r| Series {
+            label: r.label(),
+            points: r.samples.iter().map(|&(t, z)| (t, z - r.z0())).collect(),
+            dashed: false,
+        })
+        .collect();
+    if let Some((xi, alpha)) = law {
+        let z0 = runs[0].z0();
+        lines.push(Series {
+            label: format!("ξ/z^α, ξ = {xi}, α = {alpha}, from z0 = {z0:.2}"),
+            points: (0..=200)
+                .map(|k| {
+                    let t = end * k as f64 / 200.0;
+                    (t, law_height(xi, alpha, z0, t) - z0)
+                })
+                .collect(),
+            dashed: true,
+        });
+    }
+    let svg = profile_output::panels_svg(
+        "Lift against t* (seed eq. 11)",
+        &[Panel {
+            x_label: "t* = ∫ γ̇0 dt".into(),
+            y_label: "rise z − z0 (a)".into(),
+            lines,
+        }],
+    );
+    profile_output::write_files_atomically(dir, &[("lifts.svg", svg)])
+        .map_err(|e| io_failure(dir, e))?;
+    Ok(())
+}
+
 pub(crate) fn compare_lifts(
     dirs: &[PathBuf],
     every: f64,
@@ -195,37 +237,7 @@ pub(crate) fn compare_lifts(
         },
     );
     if let Some(dir) = out {
-        let mut lines: Vec<Series> = runs
-            .iter()
-            .map(|r| Series {
-                label: r.label(),
-                points: r.samples.iter().map(|&(t, z)| (t, z - r.z0())).collect(),
-                dashed: false,
-            })
-            .collect();
-        if let Some((xi, alpha)) = law {
-            let z0 = runs[0].z0();
-            lines.push(Series {
-                label: format!("ξ/z^α, ξ = {xi}, α = {alpha}, from z0 = {z0:.2}"),
-                points: (0..=200)
-                    .map(|k| {
-                        let t = end * k as f64 / 200.0;
-                        (t, law_height(xi, alpha, z0, t) - z0)
-                    })
-                    .collect(),
-                dashed: true,
-            });
-        }
-        let svg = profile_output::panels_svg(
-            "Lift against t* (seed eq. 11)",
-            &[Panel {
-                x_label: "t* = ∫ γ̇0 dt".into(),
-                y_label: "rise z − z0 (a)".into(),
-                lines,
-            }],
-        );
-        profile_output::write_files_atomically(dir, &[("lifts.svg", svg)])
-            .map_err(|e| io_failure(dir, e))?;
+        write_lifts_svg(dir, &runs, law, end)?;
     }
     if json {
         let v = json!({

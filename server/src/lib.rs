@@ -1,39 +1,22 @@
-//! hemoflux-server: the sweep service (coordinator, SQLite store, HTTP API v1) and what the `hemoflux`
-//! command line shares with the worker (job specs and their execution, the protocol's types).
+//! hemoflux-server: the coordinator of the sweep service (SQLite store, job state machine, HTTP API
+//! v1, studies) and the `hemoflux` command line. The job model it shares with the worker (specs,
+//! sweeps, identity, execution, the protocol's types) is `hemoflux-jobs`.
 //!
 //! Owns: HTTP, SQL, the job state machine. Does no numerics beyond calling `hemoflux-core`.
 
 pub mod api;
-pub mod body;
 pub mod error;
-pub mod jobs;
 pub mod load;
 pub mod profile_output;
 pub mod shipped;
 pub mod store;
 pub mod studies;
 pub mod transitions;
-pub mod worker;
 
 pub use api::{router, AppState, Limits};
 pub use store::Store;
 
-/// Logs to stderr (level from `RUST_LOG`, default info), in colour only on a terminal.
-pub fn init_logging() {
-    init_logging_at("info");
-}
-
-/// [`init_logging`] with another default level.
-pub fn init_logging_at(default: &str) {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| default.into()),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
-}
+pub use hemoflux_jobs::{init_logging, init_logging_at};
 
 /// Serves the API on `listener` until the process is stopped, answering only requests addressed to
 /// the listener's own address ([`api::own_hosts`]). Studies are checked for completion at

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 
-use crate::store::Lease;
+use hemoflux_jobs::protocol::Lease;
 
 /// What a load run measured.
 #[derive(Debug, Clone)]
@@ -67,7 +67,7 @@ pub async fn drive(
                     break;
                 }
                 let lease: Lease = r.error_for_status()?.json().await?;
-                let now = crate::store::now_ms();
+                let now = hemoflux_jobs::protocol::now_ms();
                 let r = post(
                     "/v1/worker/complete",
                     json!({

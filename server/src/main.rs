@@ -112,9 +112,6 @@ enum Command {
         #[command(flatten)]
         server: client::ServerArgs,
     },
-    /// A worker, as `hemoflux-worker` (the demo's child processes run this).
-    #[command(hide = true)]
-    Worker(hemoflux_server::worker::WorkerArgs),
     /// Submit a sweep (JSON, see docs/api.md).
     Submit {
         /// Sweep request file.
@@ -432,6 +429,71 @@ pub(crate) fn io_failure(path: &Path, e: std::io::Error) -> Failure {
     }
 }
 
+/// `hemoflux bim …`.
+fn bim(what: BimCommand) -> Result<(), Failure> {
+    match what {
+        BimCommand::Solve { spec, json } => bim_solve(&spec, json),
+        BimCommand::CapsuleShear { law, c, run } => capsule_shear(law, c, &run),
+        BimCommand::RbcShear { run: a } => {
+            use hemoflux_core::bim::cell::CellRun;
+            if !(a.ca.is_finite() && a.ca > 0.0) {
+                Err(Failure {
+                    code: 2,
+                    message: "ca: must be a positive number".into(),
+                })
+            } else {
+                cell_run(
+                    CellRun {
+                        integrator: a.integrator(),
+                        ..CellRun::rbc_in_shear(a.ca, a.level, a.strain, a.cfl)
+                    },
+                    a.json,
+                )
+            }
+        }
+        BimCommand::Stretch {
+            force_pn,
+            c,
+            level,
+            bending,
+            json,
+        } => stretch(force_pn, c, level, bending, json),
+    }
+}
+
+/// `hemoflux validate …`.
+fn validate_command(what: ValidateCommand) -> Result<(), Failure> {
+    use hemoflux_core::bim::reference;
+    match what {
+        ValidateCommand::Rigid { level, json } => validate(level, json, reference::all_rigid_cases),
+        ValidateCommand::Wall { level, json } => validate(level, json, reference::wall_cases),
+        ValidateCommand::Membrane { level, json } => {
+            validate(level, json, reference::membrane_cases)
+        }
+    }
+}
+
+/// `hemoflux run …`.
+fn run_command(job: RunCommand) -> Result<(), Failure> {
+    match job {
+        RunCommand::Lift { args, out, json } => run_scene::lift(*args, out.as_deref(), json),
+        RunCommand::Collision { args, out, json } => {
+            run_scene::collision(*args, out.as_deref(), json)
+        }
+        RunCommand::Table {
+            args,
+            out,
+            runs,
+            json,
+        } => run_scene::table(*args, &out, runs.as_deref(), json),
+        RunCommand::Probe { work, seed } => client::run_job(&hemoflux_jobs::spec::JobSpec::Probe {
+            work,
+            seed,
+            crash: false,
+        }),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -472,58 +534,12 @@ fn main() -> ExitCode {
             out,
             server,
         } => client::study(&file, watch, out.as_deref(), &server),
-        Command::Worker(args) => hemoflux_server::worker::main(args).map_err(|e| Failure {
-            code: 1,
-            message: format!("{e:#}"),
-        }),
         Command::Status { id, watch, server } => client::status(id, watch, &server),
         Command::Results { id, format, server } => client::results(id, &format, &server),
         Command::Export { db, study, out } => client::export(&db, study, &out),
         Command::Import { dir, db } => client::import(&dir, &db),
-        Command::Bim {
-            what: BimCommand::Solve { spec, json },
-        } => bim_solve(&spec, json),
-        Command::Bim {
-            what: BimCommand::CapsuleShear { law, c, run },
-        } => capsule_shear(law, c, &run),
-        Command::Bim {
-            what: BimCommand::RbcShear { run: a },
-        } => {
-            use hemoflux_core::bim::cell::CellRun;
-            if !(a.ca.is_finite() && a.ca > 0.0) {
-                Err(Failure {
-                    code: 2,
-                    message: "ca: must be a positive number".into(),
-                })
-            } else {
-                cell_run(
-                    CellRun {
-                        integrator: a.integrator(),
-                        ..CellRun::rbc_in_shear(a.ca, a.level, a.strain, a.cfl)
-                    },
-                    a.json,
-                )
-            }
-        }
-        Command::Bim {
-            what:
-                BimCommand::Stretch {
-                    force_pn,
-                    c,
-                    level,
-                    bending,
-                    json,
-                },
-        } => stretch(force_pn, c, level, bending, json),
-        Command::Validate {
-            what: ValidateCommand::Rigid { level, json },
-        } => validate(level, json, hemoflux_core::bim::reference::all_rigid_cases),
-        Command::Validate {
-            what: ValidateCommand::Wall { level, json },
-        } => validate(level, json, hemoflux_core::bim::reference::wall_cases),
-        Command::Validate {
-            what: ValidateCommand::Membrane { level, json },
-        } => validate(level, json, hemoflux_core::bim::reference::membrane_cases),
+        Command::Bim { what } => bim(what),
+        Command::Validate { what } => validate_command(what),
         Command::Bench {
             what:
                 BenchCommand::Protocol {
@@ -533,21 +549,7 @@ fn main() -> ExitCode {
                     read_rate_mb,
                 },
         } => client::bench_protocol(cycles, connections, reader, read_rate_mb),
-        Command::Run {
-            job: RunCommand::Lift { args, out, json },
-        } => run_scene::lift(*args, out.as_deref(), json),
-        Command::Run {
-            job: RunCommand::Collision { args, out, json },
-        } => run_scene::collision(*args, out.as_deref(), json),
-        Command::Run {
-            job:
-                RunCommand::Table {
-                    args,
-                    out,
-                    runs,
-                    json,
-                },
-        } => run_scene::table(*args, &out, runs.as_deref(), json),
+        Command::Run { job } => run_command(job),
         Command::CompareLifts {
             dirs,
             every,
@@ -555,13 +557,6 @@ fn main() -> ExitCode {
             out,
             json,
         } => compare::compare_lifts(&dirs, every, law.as_deref(), out.as_deref(), json),
-        Command::Run {
-            job: RunCommand::Probe { work, seed },
-        } => client::run_job(&hemoflux_server::jobs::JobSpec::Probe {
-            work,
-            seed,
-            crash: false,
-        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -655,30 +650,7 @@ fn run_profile(
     }
     profile_output::write_atomically(out, &prepared, &predictions, &summaries)
         .map_err(|e| io_failure(out, e))?;
-    if json {
-        println!("{summaries}");
-    } else {
-        for p in &predictions {
-            let s = &p.summary;
-            println!(
-                "Ht {:.3}: cell-free layer {:.3} a ({:.2} µm), centerline φ {:.4}, D̄ {:.4}, {} Newton iterations",
-                s.ht, s.cfl_thickness_a, s.cfl_thickness_um, s.centerline_phi, s.d_bar, s.newton_iterations
-            );
-            if let (Some(z), Some(w)) = (s.trace_peak_z_a, s.trace_wall_ratio) {
-                println!("         trace peak at {z:.3} a, near-wall (200 nm) concentration {w:.3} × mean");
-            }
-            for w in &s.warnings {
-                println!("         warning: {w}");
-            }
-        }
-        println!("wrote {}", out.display());
-    }
-    if json {
-        // stdout is the JSON; the warnings go to stderr beside it.
-        for w in predictions.iter().flat_map(|p| &p.summary.warnings) {
-            eprintln!("warning: {w}");
-        }
-    }
+    print_profiles(&predictions, &summaries, out, json);
     if failures.is_empty() {
         return Ok(());
     }
@@ -693,6 +665,35 @@ fn run_profile(
             hts.len()
         ),
     })
+}
+
+/// What `hemoflux profile` prints: the summaries as JSON (and the warnings on stderr beside them),
+/// or a line per hematocrit.
+fn print_profiles(predictions: &[Prediction], summaries: &Value, out: &Path, json: bool) {
+    if json {
+        println!("{summaries}");
+        // stdout is the JSON; the warnings go to stderr beside it.
+        for w in predictions.iter().flat_map(|p| &p.summary.warnings) {
+            eprintln!("warning: {w}");
+        }
+        return;
+    }
+    for p in predictions {
+        let s = &p.summary;
+        println!(
+            "Ht {:.3}: cell-free layer {:.3} a ({:.2} µm), centerline φ {:.4}, D̄ {:.4}, {} Newton iterations",
+            s.ht, s.cfl_thickness_a, s.cfl_thickness_um, s.centerline_phi, s.d_bar, s.newton_iterations
+        );
+        if let (Some(z), Some(w)) = (s.trace_peak_z_a, s.trace_wall_ratio) {
+            println!(
+                "         trace peak at {z:.3} a, near-wall (200 nm) concentration {w:.3} × mean"
+            );
+        }
+        for w in &s.warnings {
+            println!("         warning: {w}");
+        }
+    }
+    println!("wrote {}", out.display());
 }
 
 /// Exit code of `hemoflux profile` when some hematocrits solved (and were written) and others did not.

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use crate::jobs::{JobSpec, SOLVER_VERSION};
-use crate::store::Provenance;
+use hemoflux_jobs::protocol::Provenance;
+use hemoflux_jobs::spec::{JobSpec, SOLVER_VERSION};
 
 /// One shipped result.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -83,7 +83,7 @@ impl ShippedResult {
             return Err("output: not a JSON object".into());
         }
         // A shipped result may be older than a day: the clock is not checked.
-        crate::api::check_provenance(&self.provenance, None).map_err(|e| e.to_string())
+        hemoflux_jobs::protocol::check_provenance(&self.provenance, None).map_err(|e| e.to_string())
     }
 }
 

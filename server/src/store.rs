@@ -17,15 +17,9 @@ use sqlx::sqlite::{
 };
 use sqlx::Row;
 
-use crate::jobs::{JobSpec, SweepRequest, SOLVER_VERSION};
 use crate::transitions::{self, CompleteDecision, JobState};
-
-/// Milliseconds since the Unix epoch.
-pub fn now_ms() -> i64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as i64)
-}
+use hemoflux_jobs::protocol::{now_ms, Lease, Provenance};
+use hemoflux_jobs::spec::{JobSpec, SweepRequest, SOLVER_VERSION};
 
 /// Random-enough lease token: 128 bits from the clock, the process and a counter, hashed.
 fn new_token() -> String {
@@ -118,37 +112,6 @@ pub struct Store {
     pub check_pending: Arc<std::sync::atomic::AtomicBool>,
     /// Attempts after which a job that keeps crashing or failing is failed for good.
     pub max_attempts: i64,
-}
-
-/// A leased job, as handed to a worker.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Lease {
-    /// Job id.
-    pub job_id: String,
-    /// The job.
-    pub spec: JobSpec,
-    /// Fences heartbeats and the result.
-    pub lease_token: String,
-    /// Attempt number, 1-based.
-    pub attempt: i64,
-    /// The lease lasts this long without a heartbeat.
-    pub lease_ms: i64,
-}
-
-/// Provenance a worker reports with a result.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Provenance {
-    /// Worker name.
-    pub worker: String,
-    /// Host name.
-    pub host: String,
-    /// Start, ms since the epoch.
-    pub started_ms: i64,
-    /// End, ms since the epoch.
-    pub ended_ms: i64,
-    /// CPU seconds used.
-    pub cpu_seconds: f64,
 }
 
 /// Counts of a sweep's jobs per state.

@@ -24,12 +24,12 @@ use serde_json::{json, Value};
 use hemoflux_core::scene::table::{regrid, PairOutcome};
 use hemoflux_core::theory::{PreparedTheory, TheoryInput};
 
-use crate::error::FieldError;
-use crate::jobs::{
-    Axis, CollisionSweep, Fidelity, JobSpec, LiftSweep, Orientation, Pair, SweepRequest,
-};
 use crate::profile_output;
 use crate::store::{ResultRow, Store, StudyEnd, SweepCounts};
+use hemoflux_jobs::field::FieldError;
+use hemoflux_jobs::spec::{
+    Axis, CollisionSweep, Fidelity, JobSpec, LiftSweep, Orientation, Pair, SweepRequest,
+};
 
 /// The theory's element size (and its integration step) for a study's solve, in a: a/48. A
 /// study's tables end in a sharp peak of φ near their last height and a boundary layer at the
@@ -157,10 +157,10 @@ impl StudyGrid {
             z0: (2..=top).map(|k| k as f64).collect(),
             dy: vec![0.0, 1.0, 2.0],
             dz: (1..=6).map(|k| 0.5 * k as f64).collect(),
-            dx: crate::jobs::DEFAULT_DX,
+            dx: hemoflux_jobs::spec::DEFAULT_DX,
             dx_end: None,
             orientation: Orientation::default(),
-            phases: crate::jobs::DEFAULT_PHASES,
+            phases: hemoflux_jobs::spec::DEFAULT_PHASES,
             settle_time: 0.0,
         }
     }
@@ -241,12 +241,66 @@ fn grid_field(e: FieldError, k: usize, j: usize) -> FieldError {
 impl StudyRequest {
     /// Parses a request body, naming a bad field by its path.
     pub fn from_json(body: &[u8]) -> Result<Self, FieldError> {
-        let v: Value = crate::body::object(body)?;
+        let v: Value = hemoflux_jobs::body::object(body)?;
         serde_path_to_error::deserialize(v).map_err(FieldError::from_path_error)
     }
 
     /// Validates every field and plans the sweeps.
     pub fn plan(&self) -> Result<StudyPlan, FieldError> {
+        self.check_scalars()?;
+        let grid = self.resolved_grid()?;
+        let lift = SweepRequest::Lift(LiftSweep {
+            lz: self.lz,
+            ca: Axis::List(vec![self.ca]),
+            z0: Axis::List(grid.lift_z0.clone()),
+            fidelity: self.fidelity,
+            t_star_max: grid.t_star_max,
+            orientation: grid.orientation,
+            priority: self.priority,
+        });
+        let lift_jobs = lift.expand().map_err(|e| {
+            let field = e.field.replace("z0", "lift_z0");
+            let field = match field.as_str() {
+                "ca[0]" => "ca".to_string(),
+                "lz" => field,
+                other => format!("grid.{other}"),
+            };
+            FieldError::new(field, e.reason)
+        })?;
+        let mut sweeps = vec![("lift", lift, lift_jobs)];
+        let pairs: &[(&'static str, Pair)] = match self.trace {
+            Some(TraceSpecies::Platelet) => &[
+                ("cc", Pair::Cc),
+                ("cp", Pair::Cp),
+                ("pc", Pair::Pc),
+                ("pp", Pair::Pp),
+            ],
+            Some(TraceSpecies::Sphere { .. }) => {
+                &[("cc", Pair::Cc), ("cs", Pair::Cs), ("sc", Pair::Sc)]
+            }
+            None => &[("cc", Pair::Cc)],
+        };
+        // The cap on every combination, before any is probed.
+        let combinations = grid.lift_z0.len()
+            + pairs.len() * grid.z0.len() * grid.dy.len() * grid.dz.len() * grid.phases as usize;
+        if combinations > hemoflux_jobs::spec::MAX_SWEEP_JOBS {
+            return Err(FieldError::new(
+                "grid",
+                format!(
+                    "expands to {combinations} combinations, more than the cap of {} jobs",
+                    hemoflux_jobs::spec::MAX_SWEEP_JOBS
+                ),
+            ));
+        }
+        for &(role, pair) in pairs {
+            let (request, jobs) = self.pair_sweep(role, pair, &grid)?;
+            sweeps.push((role, request, jobs));
+        }
+        Ok(StudyPlan { grid, sweeps })
+    }
+
+    /// L_z, Ca, D̄, the hematocrits and the trace sphere's size.
+    fn check_scalars(&self) -> Result<(), FieldError> {
         for (field, v) in [("lz", self.lz), ("ca", self.ca)] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(FieldError::new(
@@ -285,6 +339,11 @@ impl StudyRequest {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// The grid with the defaults for L_z where it says nothing, checked as table axes.
+    fn resolved_grid(&self) -> Result<StudyGrid, FieldError> {
         let d = StudyGrid::defaults(self.lz);
         let g = &self.grid;
         let axis = |a: &Option<Axis>, field: &str, default: &Vec<f64>| match a {
@@ -332,108 +391,74 @@ impl StudyRequest {
                 ));
             }
         }
-        let lift = SweepRequest::Lift(LiftSweep {
-            lz: self.lz,
-            ca: Axis::List(vec![self.ca]),
-            z0: Axis::List(grid.lift_z0.clone()),
-            fidelity: self.fidelity,
-            t_star_max: grid.t_star_max,
-            orientation: grid.orientation,
-            priority: self.priority,
-        });
-        let lift_jobs = lift.expand().map_err(|e| {
-            let field = e.field.replace("z0", "lift_z0");
-            let field = match field.as_str() {
-                "ca[0]" => "ca".to_string(),
-                "lz" => field,
-                other => format!("grid.{other}"),
-            };
-            FieldError::new(field, e.reason)
-        })?;
-        let mut sweeps = vec![("lift", lift, lift_jobs)];
-        let pairs: &[(&'static str, Pair)] = match self.trace {
-            Some(TraceSpecies::Platelet) => &[
-                ("cc", Pair::Cc),
-                ("cp", Pair::Cp),
-                ("pc", Pair::Pc),
-                ("pp", Pair::Pp),
-            ],
-            Some(TraceSpecies::Sphere { .. }) => {
-                &[("cc", Pair::Cc), ("cs", Pair::Cs), ("sc", Pair::Sc)]
+        Ok(grid)
+    }
+
+    /// The sweep of one pair (`role` in the study): its jobs at every start of the grid the scene
+    /// runs, δz by δz; starts the pair does not run (a body in or too near a wall, bodies that barely
+    /// pass) are left out, and if none is left the study is refused naming the first reason.
+    fn pair_sweep(
+        &self,
+        role: &str,
+        pair: Pair,
+        grid: &StudyGrid,
+    ) -> Result<(SweepRequest, Vec<JobSpec>), FieldError> {
+        let mut jobs = Vec::new();
+        let mut starts: Vec<f64> = Vec::new();
+        let mut kept_dz: Vec<f64> = Vec::new();
+        let mut first_refusal: Option<FieldError> = None;
+        for (k, &z0) in grid.z0.iter().enumerate() {
+            // Each δz on its own: its jobs (one per δy) or why the scene refuses it.
+            let mut kept = Vec::new();
+            let mut by_dz: Vec<Vec<JobSpec>> = Vec::new();
+            for (j, &dz) in grid.dz.iter().enumerate() {
+                match self.collision_sweep(pair, grid, z0, vec![dz]).expand() {
+                    Ok(per_dy) => {
+                        kept.push(dz);
+                        by_dz.push(per_dy);
+                    }
+                    // A body in or too near a wall, or bodies that barely pass: this pair
+                    // does not run the start (module documentation).
+                    Err(e)
+                        if (e.field.starts_with("dz") || e.field.starts_with("z0"))
+                            && !e.reason.contains("overlapping") =>
+                    {
+                        first_refusal.get_or_insert(e);
+                    }
+                    Err(e) => return Err(grid_field(e, k, j)),
+                }
             }
-            None => &[("cc", Pair::Cc)],
-        };
-        // The cap on every combination, before any is probed.
-        let combinations = grid.lift_z0.len()
-            + pairs.len() * grid.z0.len() * grid.dy.len() * grid.dz.len() * grid.phases as usize;
-        if combinations > crate::jobs::MAX_SWEEP_JOBS {
+            if kept.is_empty() {
+                continue;
+            }
+            // In the order the start's sweep would expand them: δy outer, δz, then phases.
+            let n = grid.phases as usize;
+            for y in 0..grid.dy.len() {
+                jobs.extend(
+                    by_dz
+                        .iter()
+                        .flat_map(|per_dy| per_dy[y * n..(y + 1) * n].to_vec()),
+                );
+            }
+            starts.push(z0);
+            kept_dz.extend(kept);
+        }
+        if jobs.is_empty() {
+            let why =
+                first_refusal.map_or_else(String::new, |e| format!(": {}: {}", e.field, e.reason));
             return Err(FieldError::new(
                 "grid",
-                format!(
-                    "expands to {combinations} combinations, more than the cap of {} jobs",
-                    crate::jobs::MAX_SWEEP_JOBS
-                ),
+                format!("no start of the grid is valid for the {role} pair{why}"),
             ));
         }
-        for &(role, pair) in pairs {
-            let mut jobs = Vec::new();
-            let mut starts: Vec<f64> = Vec::new();
-            let mut kept_dz: Vec<f64> = Vec::new();
-            let mut first_refusal: Option<FieldError> = None;
-            for (k, &z0) in grid.z0.iter().enumerate() {
-                // Each δz on its own: its jobs (one per δy) or why the scene refuses it.
-                let mut kept = Vec::new();
-                let mut by_dz: Vec<Vec<JobSpec>> = Vec::new();
-                for (j, &dz) in grid.dz.iter().enumerate() {
-                    match self.collision_sweep(pair, &grid, z0, vec![dz]).expand() {
-                        Ok(per_dy) => {
-                            kept.push(dz);
-                            by_dz.push(per_dy);
-                        }
-                        // A body in or too near a wall, or bodies that barely pass: this pair
-                        // does not run the start (module documentation).
-                        Err(e)
-                            if (e.field.starts_with("dz") || e.field.starts_with("z0"))
-                                && !e.reason.contains("overlapping") =>
-                        {
-                            first_refusal.get_or_insert(e);
-                        }
-                        Err(e) => return Err(grid_field(e, k, j)),
-                    }
-                }
-                if kept.is_empty() {
-                    continue;
-                }
-                // In the order the start's sweep would expand them: δy outer, δz, then phases.
-                let n = grid.phases as usize;
-                for y in 0..grid.dy.len() {
-                    jobs.extend(
-                        by_dz
-                            .iter()
-                            .flat_map(|per_dy| per_dy[y * n..(y + 1) * n].to_vec()),
-                    );
-                }
-                starts.push(z0);
-                kept_dz.extend(kept);
-            }
-            if jobs.is_empty() {
-                let why = first_refusal
-                    .map_or_else(String::new, |e| format!(": {}: {}", e.field, e.reason));
-                return Err(FieldError::new(
-                    "grid",
-                    format!("no start of the grid is valid for the {role} pair{why}"),
-                ));
-            }
-            // One sweep per pair: its axes span the starts kept, its jobs are the valid combinations.
-            kept_dz.sort_by(f64::total_cmp);
-            kept_dz.dedup();
-            let request = SweepRequest::Collision(CollisionSweep {
-                z0: Axis::List(starts),
-                ..self.collision_fields(pair, &grid, grid.z0[0], kept_dz)
-            });
-            sweeps.push((role, request, jobs));
-        }
-        Ok(StudyPlan { grid, sweeps })
+        // One sweep per pair: its axes span the starts kept, its jobs are the valid combinations.
+        kept_dz.sort_by(f64::total_cmp);
+        kept_dz.dedup();
+        let request = SweepRequest::Collision(CollisionSweep {
+            z0: Axis::List(starts),
+            ..self.collision_fields(pair, grid, grid.z0[0], kept_dz)
+        });
+        Ok((request, jobs))
     }
 
     fn collision_sweep(&self, pair: Pair, grid: &StudyGrid, z0: f64, dz: Vec<f64>) -> SweepRequest {
@@ -902,7 +927,7 @@ fn end_name(end: &StudyEnd) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::store::Provenance;
+    use hemoflux_jobs::protocol::Provenance;
 
     fn request(trace: Option<TraceSpecies>) -> StudyRequest {
         StudyRequest {
@@ -943,7 +968,7 @@ mod tests {
         let cc = &rbc.sweeps[1].2;
         assert!(!cc.is_empty() && cc.len() < 4 * 3 * 6, "{} jobs", cc.len());
         for job in cc {
-            let run = crate::jobs::collision_run(job).expect("a cc job");
+            let run = hemoflux_jobs::spec::collision_run(job).expect("a cc job");
             assert!(run.validate().is_ok(), "{job:?}");
         }
         // Start by start, in the order that start's own sweep expands (δy outer, δz inner).
@@ -975,7 +1000,7 @@ mod tests {
         let roles: Vec<&str> = spheres.sweeps.iter().map(|s| s.0).collect();
         assert_eq!(roles, ["lift", "cc", "cs", "sc"]);
         for job in &spheres.sweeps[2].2 {
-            let run = crate::jobs::collision_run(job).expect("a cs job");
+            let run = hemoflux_jobs::spec::collision_run(job).expect("a cs job");
             assert!((run.sphere_radius - 1.0 / 2.82).abs() < 1e-12);
             assert!(run.validate().is_ok(), "{job:?}");
         }

@@ -1,11 +1,13 @@
 //! hemoflux-worker: leases jobs from a coordinator over HTTP, runs them with the same code as
 //! `hemoflux run`, heartbeats while a job runs, and reports the result with its provenance
-//! (`hemoflux_server::worker`).
+//! ([`worker`]).
 //!
 //! SIGTERM (or Ctrl-C) lets the current job finish and be reported, then exits; an idle worker exits at
 //! once. Lost connections are retried with exponential backoff; a rejected token is fatal.
 
 use clap::Parser;
+
+mod worker;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -15,9 +17,9 @@ use clap::Parser;
 )]
 struct Cli {
     #[command(flatten)]
-    args: hemoflux_server::worker::WorkerArgs,
+    args: worker::WorkerArgs,
 }
 
 fn main() -> anyhow::Result<()> {
-    hemoflux_server::worker::main(Cli::parse().args)
+    worker::main(Cli::parse().args)
 }

@@ -595,14 +595,7 @@ impl CellRun {
                 let t = (step + 1) as f64 * dt;
                 history.push(sample(&mesh, t));
                 let (_, last) = turns[turns.len() - 1];
-                let mut a = angle(&mesh);
-                while a - last > std::f64::consts::PI {
-                    a -= 2.0 * std::f64::consts::PI;
-                }
-                while a - last < -std::f64::consts::PI {
-                    a += 2.0 * std::f64::consts::PI;
-                }
-                turns.push((t, a));
+                turns.push((t, unwrapped(angle(&mesh), last)));
             }
         }
         let last = *history.last().unwrap_or(&history[0]);
@@ -611,11 +604,7 @@ impl CellRun {
             .rev()
             .find(|s| s.strain <= last.strain - 1.0 + 1e-9)
             .unwrap_or(&history[0]);
-        let half = turns.len() / 2;
-        let (t_a, a_a) = turns[half];
-        let (t_b, a_b) = turns[turns.len() - 1];
-        let revolution_period = ((a_b - a_a).abs() >= std::f64::consts::PI)
-            .then(|| 2.0 * std::f64::consts::PI * (t_b - t_a) / (a_b - a_a).abs());
+        let revolution_period = revolution_period(&turns);
         let max_displacement = mesh
             .vertices()
             .iter()
@@ -641,6 +630,26 @@ impl CellRun {
             final_vertices: mesh.vertices().to_vec(),
         })
     }
+}
+
+/// The angle `a` moved by whole turns to within half a turn of `last`.
+fn unwrapped(mut a: f64, last: f64) -> f64 {
+    while a - last > std::f64::consts::PI {
+        a -= 2.0 * std::f64::consts::PI;
+    }
+    while a - last < -std::f64::consts::PI {
+        a += 2.0 * std::f64::consts::PI;
+    }
+    a
+}
+
+/// The period of a rotation from its unwrapped angles (time, angle), measured over the second half
+/// of them: `None` unless that half turns by at least half a revolution.
+fn revolution_period(turns: &[(f64, f64)]) -> Option<f64> {
+    let (t_a, a_a) = turns[turns.len() / 2];
+    let (t_b, a_b) = turns[turns.len() - 1];
+    ((a_b - a_a).abs() >= std::f64::consts::PI)
+        .then(|| 2.0 * std::f64::consts::PI * (t_b - t_a) / (a_b - a_a).abs())
 }
 
 /// `density` (a force density at the vertices of the closed surface `mesh`) less the uniform

@@ -21,7 +21,7 @@ use std::collections::HashMap;
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-use super::periodic::{
+use super::double_layer::{
     bounding_box, near_row, near_shifts, nearest_point, subtract_near_free_stresslets, Body,
 };
 use super::wall::WallOperator;
@@ -85,7 +85,7 @@ pub struct WallCoupling {
 }
 
 /// Adds to the three rows of a wall node at `y`, in `dl`, the real-space remainder of the double
-/// layer of the source vertices `sources` (as [`super::periodic::remainder_row`]), and in `sl_t`,
+/// layer of the source vertices `sources` (as [`super::double_layer::remainder_row`]), and in `sl_t`,
 /// the node's rows of the transposed wall single layer at those vertices, h² S_R/8π per pair (the
 /// Hasimoto real-space Stokeslet over the same images): one erfc per image pair for both.
 #[allow(clippy::too_many_arguments)]

@@ -8,6 +8,7 @@
 pub mod cell;
 pub mod channel;
 pub mod coupling;
+pub mod double_layer;
 pub mod periodic;
 pub mod quadrature;
 pub mod reference;

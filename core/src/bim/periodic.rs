@@ -24,18 +24,14 @@
 
 use std::f64::consts::PI;
 
-use super::quadrature::rule_into;
+use super::double_layer::{bounding_box, near_row, near_shifts, nearest_point, remainder_row};
+pub use super::double_layer::{Body, NEAR_GAP};
 use crate::geometry::mesh::TriMesh;
 use crate::geometry::vec3::{add, dot, sub, Vec3};
 use crate::linalg::{gmres, Dense, GmresError};
-use crate::stokes::ewald::{hasimoto_stresslet_real_block, Singularity};
+use crate::stokes::ewald::Singularity;
 use crate::stokes::{DirectEwald, Parallelism, StokesError};
 
-/// Images whose bounding box comes within this gap (in a) of the target body's are integrated with
-/// the near-singular free-space rules rather than by the point rule.
-pub const NEAR_GAP: f64 = 1.5;
-/// Subdivision depth for near-singular triangles.
-const NEAR_DEPTH: u32 = 4;
 /// GMRES relative residual.
 const TOLERANCE: f64 = 1e-10;
 
@@ -67,15 +63,6 @@ pub enum RigidError {
         /// Entries given.
         got: usize,
     },
-}
-
-/// One rigid body: its surface (positioned in the box) and the point its torque refers to.
-#[derive(Debug, Clone)]
-pub struct Body {
-    /// Surface mesh at its position.
-    pub mesh: TriMesh,
-    /// Reference point for torques and angular velocities.
-    pub center: Vec3,
 }
 
 /// Velocity and angular velocity of every body, the density, and the iterations used. In a box the
@@ -151,25 +138,7 @@ impl RigidSystem {
         domain: Domain,
         cached: Option<(&OwnBlocks, &[Rotation])>,
     ) -> Result<Self, RigidError> {
-        let mut offsets = Vec::with_capacity(bodies.len() + 1);
-        let mut points = Vec::new();
-        let mut vector_areas = Vec::new();
-        for b in &bodies {
-            offsets.push(points.len());
-            points.extend_from_slice(b.mesh.vertices());
-            let mut m = vec![[0.0; 3]; b.mesh.n_vertices()];
-            for (t, tri) in b.mesh.triangles().iter().enumerate() {
-                let av = b.mesh.face_area_vector(t);
-                for &v in tri {
-                    for d in 0..3 {
-                        // The area vector is twice the area times the normal.
-                        m[v][d] += av[d] / 6.0;
-                    }
-                }
-            }
-            vector_areas.extend(m);
-        }
-        offsets.push(points.len());
+        let (offsets, points, vector_areas) = collocation_points(&bodies);
         if let Some((own, rotations)) = cached {
             own.check(&offsets, rotations)?;
         }
@@ -187,22 +156,8 @@ impl RigidSystem {
         };
         let l = ewald.map_or([f64::INFINITY; 3], |e| e.periodic_box().lengths());
         let boxes: Vec<(Vec3, Vec3)> = bodies.iter().map(|b| bounding_box(&b.mesh)).collect();
-        // Near image shifts per (target body, source body); in free space every body, unshifted.
-        let mut near: Vec<Vec<Vec<[i64; 3]>>> = Vec::with_capacity(bodies.len());
-        let mut near_images = 0;
-        for ta in &boxes {
-            let mut row = Vec::with_capacity(bodies.len());
-            for sb in &boxes {
-                let shifts = if ewald.is_some() {
-                    near_shifts(*ta, *sb, l)
-                } else {
-                    vec![[0, 0, 0]]
-                };
-                near_images += shifts.len();
-                row.push(shifts);
-            }
-            near.push(row);
-        }
+        let near = near_image_shifts(&boxes, ewald.is_some(), l);
+        let near_images = near.iter().flatten().map(Vec::len).sum();
         let mut dense = Dense::zeros(3 * n, 3 * n);
         let normals: Vec<Vec<Vec3>> = bodies.iter().map(|b| b.mesh.face_normals()).collect();
         let threads = crate::threads().get();
@@ -270,25 +225,7 @@ impl RigidSystem {
                 own_near_turned(near, r, offsets[b], &mut dense);
             }
         }
-        let mut modes = Vec::with_capacity(bodies.len());
-        for (b, body) in bodies.iter().enumerate() {
-            let (m, areas) = super::rigid::rigid_modes(&body.mesh, body.center);
-            let o = offsets[b];
-            let nb = body.mesh.n_vertices();
-            for mode in &m {
-                for i in 0..nb {
-                    for k in 0..nb {
-                        for r in 0..3 {
-                            for c in 0..3 {
-                                dense[(3 * (o + i) + r, 3 * (o + k) + c)] +=
-                                    mode[i][r] * mode[k][c] * areas[k];
-                            }
-                        }
-                    }
-                }
-            }
-            modes.push((m, areas));
-        }
+        let modes = add_rigid_projection(&bodies, &offsets, &mut dense);
         Ok(RigidSystem {
             bodies,
             domain,
@@ -535,68 +472,24 @@ impl RigidSystem {
         if let Some((blocks, rotations)) = own {
             blocks.check(&self.offsets, rotations)?;
         }
-        if incident.len() != self.points.len() {
-            return Err(RigidError::WrongCount {
-                field: "incident",
-                expected: self.points.len(),
-                got: incident.len(),
-            });
-        }
-        if let Some(g) = guess {
-            if g.len() != self.points.len() {
-                return Err(RigidError::WrongCount {
-                    field: "guess",
-                    expected: self.points.len(),
-                    got: g.len(),
-                });
-            }
-        }
-        for (field, got) in [("forces", forces.len()), ("torques", torques.len())] {
-            if got != self.bodies.len() {
+        let n = self.points.len();
+        let m = self.bodies.len();
+        for (field, got, expected) in [
+            ("incident", incident.len(), n),
+            ("guess", guess.map_or(n, <[Vec3]>::len), n),
+            ("forces", forces.len(), m),
+            ("torques", torques.len(), m),
+        ] {
+            if got != expected {
                 return Err(RigidError::WrongCount {
                     field,
-                    expected: self.bodies.len(),
+                    expected,
                     got,
                 });
             }
         }
         let (centers, strengths) = self.loads(forces, torques);
-        let mut u = vec![[0.0; 3]; self.points.len()];
-        match &self.domain {
-            Domain::Periodic(ewald) => ewald.evaluate_singularities(
-                &centers,
-                &strengths,
-                &self.points,
-                Parallelism::Threads(crate::threads()),
-                &mut u,
-            )?,
-            Domain::Free => {
-                for (x, ux) in self.points.iter().zip(u.iter_mut()) {
-                    for (c, st) in centers.iter().zip(&strengths) {
-                        let v = super::rigid::completion(sub(*x, *c), st.force, st.torque);
-                        for d in 0..3 {
-                            ux[d] += v[d];
-                        }
-                    }
-                }
-            }
-        }
-        if let (Some(w), Domain::Periodic(ewald)) = (&self.wall, &self.domain) {
-            if w.lateral_mean() == super::coupling::LateralMean::Excluded {
-                let [lx, ly, lz] = ewald.periodic_box().lengths();
-                let a = lx * ly;
-                for (x, ux) in self.points.iter().zip(u.iter_mut()) {
-                    for (c, st) in centers.iter().zip(&strengths) {
-                        let dz = x[2] - c[2];
-                        let k = super::coupling::mean_green(dz, lz) / a;
-                        let kp = super::coupling::mean_green_slope(dz, lz) / (2.0 * a);
-                        // (8π/A)K F_∥ and (4π/A)K′ ẑ × T, over 8π.
-                        ux[0] -= k * st.force[0] - kp * st.torque[1];
-                        ux[1] -= k * st.force[1] + kp * st.torque[0];
-                    }
-                }
-            }
-        }
+        let u = self.completion_on_surfaces(&centers, &strengths)?;
         // u = u∞ + D[q] + completion on the surface, = −P q: so A q = −completion − u∞.
         let mut rhs: Vec<f64> = u
             .iter()
@@ -675,6 +568,65 @@ impl RigidSystem {
             }
             wall_force = Some(total);
         }
+        let motions = self.rigid_motions(&density);
+        Ok(Motion {
+            bodies: motions,
+            density,
+            iterations,
+            wall_force,
+        })
+    }
+
+    /// The completion flow of the bodies' forces and torques (point singularities at their centers)
+    /// at every surface point: summed over the lattice in a box, less the lateral mean's part with a
+    /// wall that excludes it.
+    fn completion_on_surfaces(
+        &self,
+        centers: &[Vec3],
+        strengths: &[Singularity],
+    ) -> Result<Vec<Vec3>, RigidError> {
+        let mut u = vec![[0.0; 3]; self.points.len()];
+        match &self.domain {
+            Domain::Periodic(ewald) => ewald.evaluate_singularities(
+                centers,
+                strengths,
+                &self.points,
+                Parallelism::Threads(crate::threads()),
+                &mut u,
+            )?,
+            Domain::Free => {
+                for (x, ux) in self.points.iter().zip(u.iter_mut()) {
+                    for (c, st) in centers.iter().zip(strengths) {
+                        let v = super::rigid::completion(sub(*x, *c), st.force, st.torque);
+                        for d in 0..3 {
+                            ux[d] += v[d];
+                        }
+                    }
+                }
+            }
+        }
+        if let (Some(w), Domain::Periodic(ewald)) = (&self.wall, &self.domain) {
+            if w.lateral_mean() == super::coupling::LateralMean::Excluded {
+                let [lx, ly, lz] = ewald.periodic_box().lengths();
+                let a = lx * ly;
+                for (x, ux) in self.points.iter().zip(u.iter_mut()) {
+                    for (c, st) in centers.iter().zip(strengths) {
+                        let dz = x[2] - c[2];
+                        let k = super::coupling::mean_green(dz, lz) / a;
+                        let kp = super::coupling::mean_green_slope(dz, lz) / (2.0 * a);
+                        // (8π/A)K F_∥ and (4π/A)K′ ẑ × T, over 8π.
+                        ux[0] -= k * st.force[0] - kp * st.torque[1];
+                        ux[1] -= k * st.force[1] + kp * st.torque[0];
+                    }
+                }
+            }
+        }
+        Ok(u)
+    }
+
+    /// Each body's (U, Ω) from the density: the rigid-mode projections fitted to a rigid motion; in
+    /// a box without a wall, relative to the cell mean of the physical flow.
+    fn rigid_motions(&self, density: &[Vec3]) -> Vec<(Vec3, Vec3)> {
         let mut motions = Vec::with_capacity(self.bodies.len());
         for (b, body) in self.bodies.iter().enumerate() {
             let o = self.offsets[b];
@@ -702,7 +654,7 @@ impl RigidSystem {
             // frame of zero volume flux, in which Hasimoto's and Zick & Homsy's K are defined).
             let mut mean = [0.0; 3];
             for (b, body) in self.bodies.iter().enumerate() {
-                let q = self.interior_moment(b, &density);
+                let q = self.interior_moment(b, density);
                 let vb = body.mesh.volume();
                 for d in 0..3 {
                     mean[d] += vb * q[d];
@@ -715,12 +667,7 @@ impl RigidSystem {
                 }
             }
         }
-        Ok(Motion {
-            bodies: motions,
-            density,
-            iterations,
-            wall_force,
-        })
+        motions
     }
 
     /// The bodies' centers and their forces and torques as point singularities there.
@@ -785,61 +732,11 @@ impl RigidSystem {
             Domain::Free => None,
             Domain::Periodic(e) => Some(e),
         };
-        let l = ewald.map_or([f64::INFINITY; 3], |e| e.periodic_box().lengths());
         let boxes: Vec<(Vec3, Vec3)> = self.bodies.iter().map(|b| bounding_box(&b.mesh)).collect();
         let normals: Vec<Vec<Vec3>> = self.bodies.iter().map(|b| b.mesh.face_normals()).collect();
-        // The dense part target by target: near images and the real-space remainder.
-        let dense = |y: Vec3| -> Vec3 {
-            let mut row = vec![0.0; 9 * n];
-            for (b, body) in self.bodies.iter().enumerate() {
-                let shifts = if ewald.is_some() {
-                    near_shifts((y, y), boxes[b], l)
-                } else {
-                    vec![[0, 0, 0]]
-                };
-                let own = &self.points[self.offsets[b]..self.offsets[b + 1]];
-                for shift in &shifts {
-                    let s = if ewald.is_some() {
-                        [0, 1, 2].map(|d| shift[d] as f64 * l[d])
-                    } else {
-                        [0.0; 3]
-                    };
-                    let k = nearest_point(own, sub(y, s));
-                    near_row(
-                        &body.mesh,
-                        &normals[b],
-                        s,
-                        self.offsets[b],
-                        y,
-                        self.offsets[b] + k,
-                        None,
-                        n,
-                        &mut row,
-                    );
-                }
-                if let Some(ewald) = ewald {
-                    remainder_row(
-                        ewald,
-                        &self.points,
-                        &self.vector_areas,
-                        self.offsets[b]..self.offsets[b + 1],
-                        &shifts,
-                        l,
-                        y,
-                        n,
-                        &mut row,
-                    );
-                }
-            }
-            [0, 1, 2].map(|r| {
-                row[r * 3 * n..(r + 1) * 3 * n]
-                    .iter()
-                    .zip(&q)
-                    .map(|(a, b)| a * b)
-                    .sum()
-            })
-        };
-        let mut u = super::single_layer::rows_in_parallel(targets.len(), |t| dense(targets[t]));
+        let mut u = super::single_layer::rows_in_parallel(targets.len(), |t| {
+            self.double_layer_at(targets[t], &q, &boxes, &normals)
+        });
         let (centers, strengths) = self.loads(forces, torques);
         let Some(ewald) = ewald else {
             for (y, uy) in targets.iter().zip(u.iter_mut()) {
@@ -883,6 +780,73 @@ impl RigidSystem {
             }
         }
         Ok(u)
+    }
+
+    /// The dense part of [`RigidSystem::velocity_at`] at one target `y`: the near images' double
+    /// layers by the near-singular rules (density subtracted at the nearest vertex) and the
+    /// real-space remainder, applied to the density `q` (the bodies' `boxes` and face `normals`
+    /// given).
+    fn double_layer_at(
+        &self,
+        y: Vec3,
+        q: &[f64],
+        boxes: &[(Vec3, Vec3)],
+        normals: &[Vec<Vec3>],
+    ) -> Vec3 {
+        let n = self.points.len();
+        let ewald = match &self.domain {
+            Domain::Free => None,
+            Domain::Periodic(e) => Some(e),
+        };
+        let l = ewald.map_or([f64::INFINITY; 3], |e| e.periodic_box().lengths());
+        let mut row = vec![0.0; 9 * n];
+        for (b, body) in self.bodies.iter().enumerate() {
+            let shifts = if ewald.is_some() {
+                near_shifts((y, y), boxes[b], l)
+            } else {
+                vec![[0, 0, 0]]
+            };
+            let own = &self.points[self.offsets[b]..self.offsets[b + 1]];
+            for shift in &shifts {
+                let s = if ewald.is_some() {
+                    [0, 1, 2].map(|d| shift[d] as f64 * l[d])
+                } else {
+                    [0.0; 3]
+                };
+                let k = nearest_point(own, sub(y, s));
+                near_row(
+                    &body.mesh,
+                    &normals[b],
+                    s,
+                    self.offsets[b],
+                    y,
+                    self.offsets[b] + k,
+                    None,
+                    n,
+                    &mut row,
+                );
+            }
+            if let Some(ewald) = ewald {
+                remainder_row(
+                    ewald,
+                    &self.points,
+                    &self.vector_areas,
+                    self.offsets[b]..self.offsets[b + 1],
+                    &shifts,
+                    l,
+                    y,
+                    n,
+                    &mut row,
+                );
+            }
+        }
+        [0, 1, 2].map(|r| {
+            row[r * 3 * n..(r + 1) * 3 * n]
+                .iter()
+                .zip(q)
+                .map(|(a, b)| a * b)
+                .sum()
+        })
     }
 
     /// (1/V_b)∫ x (q·n) dS over body `b`'s surface, by the lumped P1 rule: the mean over the
@@ -1053,194 +1017,79 @@ impl OwnBlocks {
     }
 }
 
-/// The index of the point of `points` nearest `y`.
-pub(crate) fn nearest_point(points: &[Vec3], y: Vec3) -> usize {
-    let mut best = (0, f64::INFINITY);
-    for (k, x) in points.iter().enumerate() {
-        let d = dot(sub(*x, y), sub(*x, y));
-        if d < best.1 {
-            best = (k, d);
-        }
-    }
-    best.0
-}
-
-pub(crate) fn bounding_box(mesh: &TriMesh) -> (Vec3, Vec3) {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for x in mesh.vertices() {
-        for d in 0..3 {
-            lo[d] = lo[d].min(x[d]);
-            hi[d] = hi[d].max(x[d]);
-        }
-    }
-    (lo, hi)
-}
-
-/// Lattice shifts n (the source box moved by n·L) that bring the source's bounding box within
-/// [`NEAR_GAP`] of the target's.
-pub(crate) fn near_shifts(target: (Vec3, Vec3), source: (Vec3, Vec3), l: Vec3) -> Vec<[i64; 3]> {
-    let range: Vec<(i64, i64)> = (0..3)
-        .map(|d| {
-            // Gap along d is max(0, s_lo + nL − t_hi, t_lo − s_hi − nL).
-            let lo = ((target.0[d] - source.1[d] - NEAR_GAP) / l[d]).floor() as i64;
-            let hi = ((target.1[d] - source.0[d] + NEAR_GAP) / l[d]).ceil() as i64;
-            (lo, hi)
-        })
-        .collect();
-    let mut out = Vec::new();
-    for i in range[0].0..=range[0].1 {
-        for j in range[1].0..=range[1].1 {
-            for k in range[2].0..=range[2].1 {
-                let n = [i, j, k];
-                let gap2: f64 = (0..3)
-                    .map(|d| {
-                        let s = n[d] as f64 * l[d];
-                        (source.0[d] + s - target.1[d])
-                            .max(target.0[d] - source.1[d] - s)
-                            .max(0.0)
-                            .powi(2)
-                    })
-                    .sum();
-                if gap2 < NEAR_GAP * NEAR_GAP {
-                    out.push(n);
+/// Every body's vertices in one numbering: where each body's start (and, last, their count), the
+/// points, and the lumped P1 vector areas m_j = Σ_{t∋j} A_t n_t / 3.
+fn collocation_points(bodies: &[Body]) -> (Vec<usize>, Vec<Vec3>, Vec<Vec3>) {
+    let mut offsets = Vec::with_capacity(bodies.len() + 1);
+    let mut points = Vec::new();
+    let mut vector_areas = Vec::new();
+    for b in bodies {
+        offsets.push(points.len());
+        points.extend_from_slice(b.mesh.vertices());
+        let mut m = vec![[0.0; 3]; b.mesh.n_vertices()];
+        for (t, tri) in b.mesh.triangles().iter().enumerate() {
+            let av = b.mesh.face_area_vector(t);
+            for &v in tri {
+                for d in 0..3 {
+                    // The area vector is twice the area times the normal.
+                    m[v][d] += av[d] / 6.0;
                 }
             }
         }
+        vector_areas.extend(m);
     }
-    out
+    offsets.push(points.len());
+    (offsets, points, vector_areas)
 }
 
-/// Adds to the three rows of global vertex `i` (at `x`) the free-space, density-subtracted double
-/// layer of `mesh` shifted by `shift`, whose vertices start at column block `col0`. `own` is the
-/// local index of the target in `mesh` when the mesh is the target's own unshifted surface (the
-/// triangles touching it contribute nothing then).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn near_row(
-    mesh: &TriMesh,
-    normals: &[Vec3],
-    shift: Vec3,
-    col0: usize,
-    x: Vec3,
-    i: usize,
-    own: Option<usize>,
-    n: usize,
-    row: &mut [f64],
-) {
-    let at = |r: usize, col: usize| r * 3 * n + col;
-    // The stresslet's factor −6/(8π) of (r·n) r ⊗ r / r⁵.
-    const FACTOR: f64 = -6.0 / (8.0 * PI);
-    let mut points = Vec::with_capacity(64);
-    // The density subtraction's block at the target: minus the sum of every block added, once.
-    let mut subtracted = [[0.0; 3]; 3];
-    for (t, tri) in mesh.triangles().iter().enumerate() {
-        if own.is_some_and(|k| tri.contains(&k)) {
-            continue;
-        }
-        let v = mesh.triangle_vertices(t).map(|p| add(p, shift));
-        let nt = normals[t];
-        rule_into(&v, x, None, NEAR_DEPTH, &mut points);
-        // The 3 × 3 blocks of the triangle's three vertices, summed over its points in registers
-        // (independent of `row`, so the points' divisions and square roots overlap).
-        let mut blocks = [[[0.0; 3]; 3]; 3];
-        for p in &points {
-            let r = sub(p.x, x);
-            let r2 = dot(r, r);
-            let c = FACTOR * dot(r, nt) * p.w / (r2 * r2 * r2.sqrt());
-            for (block, &b) in blocks.iter_mut().zip(&p.bary) {
-                let w = c * b;
-                for rr in 0..3 {
-                    let wr = w * r[rr];
-                    for cc in 0..3 {
-                        block[rr][cc] += wr * r[cc];
+/// Near image shifts per (target body, source body) from the bodies' bounding boxes; in free space
+/// (`periodic` false) every body, unshifted.
+fn near_image_shifts(boxes: &[(Vec3, Vec3)], periodic: bool, l: Vec3) -> Vec<Vec<Vec<[i64; 3]>>> {
+    boxes
+        .iter()
+        .map(|ta| {
+            boxes
+                .iter()
+                .map(|sb| {
+                    if periodic {
+                        near_shifts(*ta, *sb, l)
+                    } else {
+                        vec![[0, 0, 0]]
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Adds each body's rigid-mode projection Σ_modes φ φᵀ (area-weighted) to its diagonal block of
+/// `dense`, and returns the modes and lumped areas per body.
+#[allow(clippy::type_complexity)]
+fn add_rigid_projection(
+    bodies: &[Body],
+    offsets: &[usize],
+    dense: &mut Dense,
+) -> Vec<(Vec<Vec<Vec3>>, Vec<f64>)> {
+    let mut modes = Vec::with_capacity(bodies.len());
+    for (b, body) in bodies.iter().enumerate() {
+        let (m, areas) = super::rigid::rigid_modes(&body.mesh, body.center);
+        let o = offsets[b];
+        let nb = body.mesh.n_vertices();
+        for mode in &m {
+            for i in 0..nb {
+                for k in 0..nb {
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            dense[(3 * (o + i) + r, 3 * (o + k) + c)] +=
+                                mode[i][r] * mode[k][c] * areas[k];
+                        }
                     }
                 }
             }
         }
-        for (block, &k) in blocks.iter().zip(tri) {
-            for rr in 0..3 {
-                for cc in 0..3 {
-                    row[at(rr, 3 * (col0 + k) + cc)] += block[rr][cc];
-                    subtracted[rr][cc] += block[rr][cc];
-                }
-            }
-        }
+        modes.push((m, areas));
     }
-    for rr in 0..3 {
-        for cc in 0..3 {
-            row[at(rr, 3 * i + cc)] -= subtracted[rr][cc];
-        }
-    }
-}
-
-/// Adds to the three rows of a target at `x` the real-space remainder of the double layer of the source
-/// vertices `sources` by the point rule: the Hasimoto real-space stresslet over all images within the
-/// cutoff minus the free stresslet of the `near` images (both skipped at zero separation, where
-/// their difference vanishes).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn remainder_row(
-    ewald: &DirectEwald,
-    points: &[Vec3],
-    vector_areas: &[Vec3],
-    sources: std::ops::Range<usize>,
-    near: &[[i64; 3]],
-    l: Vec3,
-    x: Vec3,
-    n: usize,
-    row: &mut [f64],
-) {
-    let xi = ewald.params().xi;
-    let tiny = 1e-12 * l.iter().fold(f64::INFINITY, |a, &b| a.min(b));
-    let at = |r: usize, col: usize| r * 3 * n + col;
-    for j in sources {
-        let d = sub(x, points[j]);
-        let m = vector_areas[j];
-        // The operator maps q_j to −(1/8π) T(r):(q_j ⊗ m_j), the block −(1/8π) T_ick m_k.
-        let mut b = [[0.0; 3]; 3];
-        for r in ewald.real_space_separations(d) {
-            if dot(r, r).sqrt() <= tiny {
-                continue;
-            }
-            let t = hasimoto_stresslet_real_block(r, xi, m);
-            for rr in 0..3 {
-                for c in 0..3 {
-                    b[rr][c] += t[rr][c];
-                }
-            }
-        }
-        subtract_near_free_stresslets(d, m, near, l, tiny, &mut b);
-        for rr in 0..3 {
-            for c in 0..3 {
-                row[at(rr, 3 * j + c)] -= b[rr][c] / (8.0 * PI);
-            }
-        }
-    }
-}
-
-/// Subtracts from the real-space stresslet block `b` of the separation `d` (source vector area `m`)
-/// the free stresslets of the `near` images, the ones the near-singular rules integrate instead
-/// (skipped at separations up to `tiny`, where the difference vanishes).
-pub(crate) fn subtract_near_free_stresslets(
-    d: Vec3,
-    m: Vec3,
-    near: &[[i64; 3]],
-    l: Vec3,
-    tiny: f64,
-    b: &mut [[f64; 3]; 3],
-) {
-    for shift in near {
-        let r = sub(d, [0, 1, 2].map(|k| shift[k] as f64 * l[k]));
-        let r2 = dot(r, r);
-        if r2.sqrt() <= tiny {
-            continue;
-        }
-        let c = -6.0 * dot(r, m) / (r2 * r2 * r2.sqrt());
-        for rr in 0..3 {
-            for cc in 0..3 {
-                b[rr][cc] -= c * r[rr] * r[cc];
-            }
-        }
-    }
+    modes
 }
 
 /// The drag coefficient K = F/(6π a U_s) of a simple cubic array of unit spheres at volume fraction

@@ -87,7 +87,7 @@ pub fn assemble(mesh: &TriMesh, center: Vec3) -> Dense {
 /// (3 × 3N): (1/8π)∫ T(y − x_i)·(q(y) − q(x_i))·n dS_y with P1 densities.
 fn double_layer_row(mesh: &TriMesh, normals: &[Vec3], i: usize, row: &mut [f64]) {
     let x = mesh.vertices()[i];
-    super::periodic::near_row(
+    super::double_layer::near_row(
         mesh,
         normals,
         [0.0; 3],

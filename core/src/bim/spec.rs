@@ -219,6 +219,20 @@ impl BimSpec {
 
     /// [`BimSpec::validate`], returning the bodies' meshes it builds for the geometric checks.
     fn validated_meshes(&self) -> Result<Vec<TriMesh>, SpecError> {
+        self.check_domain()?;
+        if self.bodies.is_empty() {
+            return Err(bad("bodies", "at least one body is needed"));
+        }
+        for (k, b) in self.bodies.iter().enumerate() {
+            self.check_body(k, b)?;
+        }
+        let meshes = self.meshes()?;
+        self.check_placement(&meshes)?;
+        Ok(meshes)
+    }
+
+    /// The box, the sums' tolerance, the wall and the background flow.
+    fn check_domain(&self) -> Result<(), SpecError> {
         if let Some(l) = self.periodic_box {
             for (i, v) in l.iter().enumerate() {
                 if !(v.is_finite() && *v > 0.0) {
@@ -269,84 +283,87 @@ impl BimSpec {
             }
             _ => {}
         }
-        if self.bodies.is_empty() {
-            return Err(bad("bodies", "at least one body is needed"));
-        }
-        for (k, b) in self.bodies.iter().enumerate() {
-            let f = |name: &str| format!("bodies[{k}].{name}");
-            if !(1..=MAX_LEVEL).contains(&b.level) {
-                return Err(bad(
-                    f("level"),
-                    format!("must lie in 1..={MAX_LEVEL}, got {}", b.level),
-                ));
-            }
-            let sizes: Vec<(String, f64)> = match b.shape {
-                Shape::Sphere { radius } => vec![(f("shape.radius"), radius)],
-                Shape::Spheroid { equatorial, polar } => vec![
-                    (f("shape.equatorial"), equatorial),
-                    (f("shape.polar"), polar),
-                ],
-                Shape::Ellipsoid { semi_axes } => (0..3)
-                    .map(|i| (f(&format!("shape.semi_axes[{i}]")), semi_axes[i]))
-                    .collect(),
-                Shape::Platelet | Shape::Rbc => Vec::new(),
-            };
-            for (name, v) in sizes {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(bad(name, format!("must be positive, got {v}")));
-                }
-            }
-            if b.center.iter().any(|c| !c.is_finite()) {
-                return Err(bad(f("center"), "must be finite"));
-            }
-            if let Some(l) = self.periodic_box {
-                for (i, (c, li)) in b.center.iter().zip(l).enumerate() {
-                    if !(0.0..li).contains(c) {
-                        return Err(bad(
-                            format!("bodies[{k}].center[{i}]"),
-                            format!("must lie in [0, {li}), got {c}"),
-                        ));
-                    }
-                }
-            }
+        Ok(())
+    }
 
-            if !(norm(b.axis) > 0.0 && b.axis.iter().all(|c| c.is_finite())) {
-                return Err(bad(f("axis"), "must be a finite nonzero vector"));
+    /// Body `k`'s level, size, position, axis and loads or motion.
+    fn check_body(&self, k: usize, b: &BodySpec) -> Result<(), SpecError> {
+        let f = |name: &str| format!("bodies[{k}].{name}");
+        if !(1..=MAX_LEVEL).contains(&b.level) {
+            return Err(bad(
+                f("level"),
+                format!("must lie in 1..={MAX_LEVEL}, got {}", b.level),
+            ));
+        }
+        let sizes: Vec<(String, f64)> = match b.shape {
+            Shape::Sphere { radius } => vec![(f("shape.radius"), radius)],
+            Shape::Spheroid { equatorial, polar } => vec![
+                (f("shape.equatorial"), equatorial),
+                (f("shape.polar"), polar),
+            ],
+            Shape::Ellipsoid { semi_axes } => (0..3)
+                .map(|i| (f(&format!("shape.semi_axes[{i}]")), semi_axes[i]))
+                .collect(),
+            Shape::Platelet | Shape::Rbc => Vec::new(),
+        };
+        for (name, v) in sizes {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(name, format!("must be positive, got {v}")));
             }
-            let given = b.force.is_some() || b.torque.is_some();
-            let prescribed = b.velocity.is_some() || b.angular_velocity.is_some();
-            if given && prescribed {
-                return Err(bad(
-                    f(if b.velocity.is_some() {
-                        "velocity"
-                    } else {
-                        "angular_velocity"
-                    }),
-                    "a body has either force and torque or a prescribed motion, not both",
-                ));
-            }
-            if prescribed && (b.velocity.is_none() || b.angular_velocity.is_none()) {
-                return Err(bad(
-                    f(if b.velocity.is_none() {
-                        "velocity"
-                    } else {
-                        "angular_velocity"
-                    }),
-                    "a prescribed motion needs both velocity and angular_velocity",
-                ));
-            }
-            for (name, v) in [
-                ("force", b.force),
-                ("torque", b.torque),
-                ("velocity", b.velocity),
-                ("angular_velocity", b.angular_velocity),
-            ] {
-                if v.is_some_and(|v| v.iter().any(|c| !c.is_finite())) {
-                    return Err(bad(f(name), "must be finite"));
+        }
+        if b.center.iter().any(|c| !c.is_finite()) {
+            return Err(bad(f("center"), "must be finite"));
+        }
+        if let Some(l) = self.periodic_box {
+            for (i, (c, li)) in b.center.iter().zip(l).enumerate() {
+                if !(0.0..li).contains(c) {
+                    return Err(bad(
+                        format!("bodies[{k}].center[{i}]"),
+                        format!("must lie in [0, {li}), got {c}"),
+                    ));
                 }
             }
         }
-        let meshes = self.meshes()?;
+        if !(norm(b.axis) > 0.0 && b.axis.iter().all(|c| c.is_finite())) {
+            return Err(bad(f("axis"), "must be a finite nonzero vector"));
+        }
+        let given = b.force.is_some() || b.torque.is_some();
+        let prescribed = b.velocity.is_some() || b.angular_velocity.is_some();
+        if given && prescribed {
+            return Err(bad(
+                f(if b.velocity.is_some() {
+                    "velocity"
+                } else {
+                    "angular_velocity"
+                }),
+                "a body has either force and torque or a prescribed motion, not both",
+            ));
+        }
+        if prescribed && (b.velocity.is_none() || b.angular_velocity.is_none()) {
+            return Err(bad(
+                f(if b.velocity.is_none() {
+                    "velocity"
+                } else {
+                    "angular_velocity"
+                }),
+                "a prescribed motion needs both velocity and angular_velocity",
+            ));
+        }
+        for (name, v) in [
+            ("force", b.force),
+            ("torque", b.torque),
+            ("velocity", b.velocity),
+            ("angular_velocity", b.angular_velocity),
+        ] {
+            if v.is_some_and(|v| v.iter().any(|c| !c.is_finite())) {
+                return Err(bad(f(name), "must be finite"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The bodies' meshes clear of the wall, of their own periodic images and of each other.
+    fn check_placement(&self, meshes: &[TriMesh]) -> Result<(), SpecError> {
         if let (true, Some(l)) = (self.wall, self.periodic_box) {
             for (k, m) in meshes.iter().enumerate() {
                 if m.vertices().iter().any(|x| x[2] <= 0.0 || x[2] >= l[2]) {
@@ -385,7 +402,7 @@ impl BimSpec {
                 }
             }
         }
-        Ok(meshes)
+        Ok(())
     }
 
     /// The bodies' meshes at their positions.
@@ -413,15 +430,8 @@ impl BimSpec {
             .collect()
     }
 
-    /// Solves the problem: one mobility solve for the free bodies in the background flow, and six
-    /// per body with a prescribed motion (its columns of the mobility), then the block system that
-    /// mixes the two.
-    ///
-    /// # Errors
-    /// Invalid fields, or a solve that fails (named "solve").
-    pub fn solve(&self) -> Result<BimReport, SpecError> {
-        let meshes = self.validated_meshes()?;
-        let t0 = Instant::now();
+    /// The rigid system of the bodies at their meshes, in free space, a box, or a box with the wall.
+    fn system(&self, meshes: Vec<TriMesh>) -> Result<RigidSystem, SpecError> {
         let bodies: Vec<Body> = meshes
             .into_iter()
             .zip(&self.bodies)
@@ -455,6 +465,19 @@ impl BimSpec {
             }
         }
         .map_err(|e| bad("solve", e.to_string()))?;
+        Ok(system)
+    }
+
+    /// Solves the problem: one mobility solve for the free bodies in the background flow, and six
+    /// per body with a prescribed motion (its columns of the mobility), then the block system that
+    /// mixes the two.
+    ///
+    /// # Errors
+    /// Invalid fields, or a solve that fails (named "solve").
+    pub fn solve(&self) -> Result<BimReport, SpecError> {
+        let meshes = self.validated_meshes()?;
+        let t0 = Instant::now();
+        let system = self.system(meshes)?;
         let n = self.bodies.len();
         let rate = self.background.rate;
         let kind = self.background.kind;

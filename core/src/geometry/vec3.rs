@@ -55,47 +55,17 @@ pub fn normalize(a: Vec3) -> Vec3 {
     }
 }
 
-/// Eigenvalues (ascending) and unit eigenvectors of a symmetric 3 × 3 matrix by cyclic Jacobi
-/// rotations, converged to rounding (at most 50 sweeps; a handful in practice).
+/// Eigenvalues (ascending) and unit eigenvectors of a symmetric 3 × 3 matrix (nalgebra's
+/// symmetric eigensolver: Householder tridiagonalization and implicit QR).
 pub fn symmetric_eigen(m: [[f64; 3]; 3]) -> ([f64; 3], [Vec3; 3]) {
-    let mut a = m;
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _ in 0..50 {
-        let off = a[0][1].powi(2) + a[0][2].powi(2) + a[1][2].powi(2);
-        let diag = a[0][0].powi(2) + a[1][1].powi(2) + a[2][2].powi(2);
-        if off <= 1e-30 * diag || off == 0.0 {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q] == 0.0 {
-                continue;
-            }
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            // A ← Jᵀ A J with J the rotation in the (p, q) plane; V ← V J.
-            for row in &mut a {
-                let (akp, akq) = (row[p], row[q]);
-                row[p] = c * akp - s * akq;
-                row[q] = s * akp + c * akq;
-            }
-            let (ap, aq) = (a[p], a[q]);
-            for k in 0..3 {
-                a[p][k] = c * ap[k] - s * aq[k];
-                a[q][k] = s * ap[k] + c * aq[k];
-            }
-            for row in &mut v {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
-    }
+    let eigen = nalgebra::Matrix3::from_fn(|i, j| m[i][j]).symmetric_eigen();
     let mut order = [0, 1, 2];
-    order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
-    let values = order.map(|k| a[k][k]);
-    let vectors = order.map(|k| [v[0][k], v[1][k], v[2][k]]);
+    order.sort_by(|&i, &j| eigen.eigenvalues[i].total_cmp(&eigen.eigenvalues[j]));
+    let values = order.map(|k| eigen.eigenvalues[k]);
+    let vectors = order.map(|k| {
+        let v = eigen.eigenvectors.column(k);
+        [v[0], v[1], v[2]]
+    });
     (values, vectors)
 }
 
@@ -117,7 +87,7 @@ mod tests {
     }
 
     #[test]
-    fn jacobi_recovers_the_eigenpairs_of_a_rotated_diagonal_matrix() {
+    fn the_eigensolver_recovers_the_eigenpairs_of_a_rotated_diagonal_matrix() {
         // R diag(3, −1, 0.5) Rᵀ with R a rotation by 0.7 about (1, 2, 2)/3.
         let k = [1.0 / 3.0, 2.0 / 3.0, 2.0 / 3.0];
         let (c, s) = (0.7f64.cos(), 0.7f64.sin());

@@ -39,11 +39,12 @@
 //! inside the other (winding number, [`TriMesh::winding_number`]); the smallest vertex–vertex
 //! distance between the bodies is reported.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use crate::bim::cell::{rest_shape, CellError, Shape};
 use crate::bim::periodic::RigidError;
-use crate::bim::wall::{WallCache, WallError};
+use crate::bim::wall::{WallCache, WallError, WallOperator};
 use crate::geometry::mesh::TriMesh;
 use crate::geometry::shapes::{platelet, sphere};
 use crate::geometry::vec3::{norm, Vec3};
@@ -602,9 +603,8 @@ impl CollisionRun {
         }
     }
 
-    /// The two bodies' rest meshes (near-center, near-wall), after every input is checked.
-    fn validated_rests(&self) -> Result<[TriMesh; 2], CollisionError> {
-        let [lx, ly] = DEFAULT_LATERAL;
+    /// The finite numbers and the ranges of the repulsion, cutoff, continuation and sphere size.
+    fn check_numbers(&self) -> Result<(), CollisionError> {
         let end = self.end();
         for (field, v) in [
             ("dy", self.dy),
@@ -675,6 +675,13 @@ impl CollisionRun {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// The start offsets δy, δz, δx and δx_end, and the phase's start offset.
+    fn check_offsets(&self) -> Result<(), CollisionError> {
+        let [lx, ly] = DEFAULT_LATERAL;
+        let end = self.end();
         if !(0.0..=0.5 * ly).contains(&self.dy) {
             return Err(Self::bad(
                 "dy",
@@ -719,6 +726,11 @@ impl CollisionRun {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// L_z and both bodies' start heights, by the lift scene's rules for a cell.
+    fn check_heights(&self) -> Result<(), CollisionError> {
         let kinds = self.pair.kinds();
         let lz_ok = self.lz.is_finite() && (4.0..=100.0).contains(&self.lz);
         // With a cell, the lift scene's rules check L_z (below).
@@ -786,7 +798,17 @@ impl CollisionRun {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The two bodies' rest meshes (near-center, near-wall), after every input is checked.
+    fn validated_rests(&self) -> Result<[TriMesh; 2], CollisionError> {
+        self.check_numbers()?;
+        self.check_offsets()?;
+        self.check_heights()?;
         self.check_passing()?;
+        let release = self.release();
+        let kinds = self.pair.kinds();
         let shape = |k: Kind| match k {
             Kind::Rbc => rest_shape(Shape::Rbc, self.tier.level)
                 .and_then(|shape| self.orientation.turned(shape)),
@@ -881,234 +903,48 @@ impl CollisionRun {
         if self.beyond_cutoff() {
             return Ok(self.not_simulated(&rests[0]));
         }
-        let kinds = self.pair.kinds();
         let release = self.release();
-        let lz = self.lz;
-        // Each body's lone reference at time t (computed on first use, to 1.25 t), with the seconds
-        // spent on them summed.
-        let lift_seconds = std::cell::Cell::new(0.0);
-        let lift = |k: usize, t: f64| -> Result<f64, CollisionError> {
-            let z0 = if k == 0 { self.z0 } else { self.z0 - self.dz };
-            let (z, seconds) = if let Some(body) = self.rigid_body(kinds[k], release.tilt[k]) {
-                lifts
-                    .rigid_height_at(walls, lz, z0, tier, t, body)
-                    .map_err(|source| CollisionError::Reference { z0, source })?
-            } else {
-                lifts
-                    .height_at(walls, &self.lift_of(z0), t)
-                    .map_err(|source| CollisionError::Lift { z0, source })?
-            };
-            lift_seconds.set(lift_seconds.get() + seconds);
-            Ok(z)
+        let lone = LoneReferences {
+            run: self,
+            walls,
+            lifts,
+            tilt: release.tilt,
+            seconds: std::cell::Cell::new(0.0),
         };
         let t0 = Instant::now();
         let [lx, ly] = DEFAULT_LATERAL;
-        let bx = PeriodicBox::new([lx, ly, lz])?;
+        let bx = PeriodicBox::new([lx, ly, self.lz])?;
         let wall = walls.get(bx, tier.wall_spacing, tier.tolerance.min(1e-6))?;
-        let wall_nodes = wall.nodes().len();
-        let rest0: [(f64, f64); 2] = [0, 1].map(|k| (rests[k].area(), rests[k].volume()));
-        let mut meshes = vec![
+        let meshes = vec![
             rests[0].translated([0.5 * lx, 0.5 * ly, self.z0]),
             rests[1].translated([0.5 * lx + release.dx, 0.5 * ly + self.dy, self.z0 - self.dz]),
         ];
-        // The repulsion's range in edges of the coarser mesh: the cell's, when there is one.
-        let coarse = if kinds[1] == Kind::Rbc { 1 } else { 0 };
-        let repulsion = self.repulsion(&rests[coarse]);
-        let mut cells = match kinds {
-            [Kind::Rbc, Kind::Rbc] => Dynamics::Cells(CellsInChannel::new(
-                wall.clone(),
-                &tier,
-                self.ca,
-                &rests[0],
-                2,
-                0,
-                repulsion,
-            )?),
-            [a, b] if a != Kind::Rbc && b != Kind::Rbc => Dynamics::Rigid(RigidInChannel::new(
-                wall.clone(),
-                &tier,
-                &meshes,
-                repulsion,
-            )?),
-            [a, _] => {
-                let (ci, bi) = if a == Kind::Rbc { (0, 1) } else { (1, 0) };
-                let cells = CellsInChannel::new(
-                    wall.clone(),
-                    &tier,
-                    self.ca,
-                    &rests[ci],
-                    1,
-                    rests[bi].n_vertices(),
-                    None,
-                )?;
-                let body = RigidInChannel::new(
-                    wall.clone(),
-                    &tier,
-                    std::slice::from_ref(&meshes[bi]),
-                    None,
-                )?;
-                Dynamics::Mixed(Box::new(CellAndBody::new(cells, body, repulsion)), ci)
-            }
-        };
-        let (start_interaction, start_lift) = cells.start_interaction(&meshes)?;
-        // Unwrapped x of each body: its current x plus what the recentering took off.
-        let mut shifts = [0.0f64; 2];
-        // The state after each step; the gap between the bodies (all vertex pairs) only for the
-        // samples kept.
-        let state = |meshes: &[TriMesh], shifts: &[f64; 2], t: f64| {
-            let (c, w) = (meshes[0].centroid(), meshes[1].centroid());
-            CollisionSample {
-                t,
-                separation: (c[0] + shifts[0]) - (w[0] + shifts[1]),
-                z_near_center: c[2],
-                z_near_wall: w[2],
-                dy: w[1] - c[1],
-                gap: f64::INFINITY,
-                extent_y: [0, 1].map(|k| meshes[k].extent(1)),
-                extent_z: [0, 1].map(|k| meshes[k].extent(2)),
-                delta_near_center: None,
-                delta_near_wall: None,
-            }
-        };
-        let mut trajectory: Vec<CollisionSample> = Vec::new();
-        let end = self.end();
-        let t_limit = PASSING_TIME_FACTOR * (release.dx + end) / self.passing_velocity();
-        let mut next_sample = 0.0;
-        let (mut area_drift, mut volume_drift) = (0.0f64, 0.0f64);
-        let mut min_gap = f64::INFINITY;
-        let mut min_wall_gap = f64::INFINITY;
-        let mut half_way: Option<CollisionSample> = None;
-        let mut largest = f64::NEG_INFINITY;
-        let mut receding = None;
-        loop {
-            let mut now = state(&meshes, &shifts, cells.control().t);
-            let passed = now.separation >= end;
-            let due = now.t >= next_sample;
-            if due || passed {
-                now.gap = body_gap(&meshes[0], &meshes[1], &bx);
-                min_gap = min_gap.min(now.gap);
-                if due {
-                    next_sample += SAMPLE_INTERVAL;
-                    if now.t > 0.0 {
-                        progress(&now);
-                    }
-                }
-                trajectory.push(now);
-            }
-            if now.separation >= 0.5 * end && half_way.is_none() {
-                half_way = Some(now);
-            }
-            if passed {
-                break;
-            }
-            largest = largest.max(now.separation);
-            if largest < 0.0 && now.separation < largest - RECEDE {
-                if trajectory.last().is_none_or(|s| s.t < now.t) {
-                    now.gap = body_gap(&meshes[0], &meshes[1], &bx);
-                    trajectory.push(now);
-                }
-                receding = Some(PassOutcome::Receding {
-                    time: now.t,
-                    separation: now.separation,
-                    largest,
-                });
-                break;
-            }
-            if cells.control().t >= t_limit {
-                return Err(CollisionError::NotPassed {
-                    time: cells.control().t,
-                    separation: now.separation,
-                    target: end,
-                });
-            }
-            cells.advance(&mut meshes)?;
-            let t = cells.control().t;
-            for (k, (a, b)) in [(0, 1), (1, 0)].into_iter().enumerate() {
-                if let Some(vertex) = vertex_inside(&meshes[a], &meshes[b], &bx) {
-                    return Err(CollisionError::Overlap {
-                        step: cells.control().steps - 1,
-                        time: t,
-                        body: body(k),
-                        vertex,
-                    });
-                }
-            }
-            for (k, (m, shift)) in meshes.iter_mut().zip(shifts.iter_mut()).enumerate() {
-                let (area, volume, wall) = after_step(m, shift, rest0[k], lx, lz);
-                area_drift = area_drift.max(area);
-                volume_drift = volume_drift.max(volume);
-                min_wall_gap = min_wall_gap.min(wall);
-            }
-        }
-        let deltas =
-            |s: &CollisionSample, zc: f64, zw: f64| [s.z_near_center - zc, zw - s.z_near_wall];
+        let mut pass = Pass::new(&rests, meshes, bx);
+        let mut cells = self.dynamics(&wall, &rests, &pass.meshes)?;
+        let (start_interaction, start_lift) = cells.start_interaction(&pass.meshes)?;
+        let (half_way, receding) = self.follow_pass(&mut pass, &mut cells, release.dx, progress)?;
         let mut control = *cells.control();
-        // Followed past δx_end, each cell alone: Δ the time mean from there, and its late change.
-        let mut window_change = None;
         let separated = control.t;
-        if receding.is_none() && self.settle_time > 0.0 {
-            // The lone lifts to the end of the budget at once (one run each, cached).
-            lift(0, separated + self.settle_time)?;
-            lift(1, separated + self.settle_time)?;
-            let mut alone = Vec::with_capacity(2);
-            for rest in &rests {
-                let mut one = CellsInChannel::new(wall.clone(), &tier, self.ca, rest, 1, 0, None)?;
-                one.control.t = separated;
-                alone.push(one);
-            }
-            let mut history: Vec<(f64, [f64; 2])> = Vec::new();
-            let mut target = separated;
-            loop {
-                let now = state(&meshes, &shifts, target);
-                let d = deltas(&now, lift(0, target)?, lift(1, target)?);
-                history.push((target, d));
-                if target > separated {
-                    let mut kept = now;
-                    kept.gap = body_gap(&meshes[0], &meshes[1], &bx);
-                    progress(&kept);
-                    trajectory.push(kept);
-                }
-                if target - separated >= self.settle_window - 1e-9 {
-                    let (mean, late) = running_mean(&history);
-                    window_change = Some((mean, late));
-                    if settled(mean, late) == PassOutcome::Settled {
-                        break;
-                    }
-                }
-                if target >= separated + self.settle_time - 1e-9 {
-                    break;
-                }
-                target += SAMPLE_INTERVAL;
-                for (k, one) in alone.iter_mut().enumerate() {
-                    let mesh = std::slice::from_mut(&mut meshes[k]);
-                    while target - one.control.t > 1e-9 {
-                        let limit = target - one.control.t;
-                        one.advance(mesh, Some(limit))
-                            .map_err(|e| step_failed(e, k))?;
-                    }
-                    let (area, volume, wall) =
-                        after_step(&mut mesh[0], &mut shifts[k], rest0[k], lx, lz);
-                    area_drift = area_drift.max(area);
-                    volume_drift = volume_drift.max(volume);
-                    min_wall_gap = min_wall_gap.min(wall);
-                }
-            }
-            for one in &alone {
-                let c = &one.control;
-                control.steps += c.steps;
-                control.rejected += c.rejected;
-                control.min_dt = control.min_dt.min(c.min_dt);
-                control.max_estimate = control.max_estimate.max(c.max_estimate);
-                control.t = control.t.max(c.t);
-            }
-        }
+        let window_change = if receding.is_none() && self.settle_time > 0.0 {
+            self.continue_alone(&mut pass, &wall, &rests, &lone, &mut control, progress)?
+        } else {
+            None
+        };
         let seconds = t0.elapsed().as_secs_f64();
+        let Pass {
+            mut trajectory,
+            area_drift,
+            volume_drift,
+            min_gap,
+            min_wall_gap,
+            ..
+        } = pass;
         let last = *trajectory.last().unwrap_or(&trajectory[0]);
         let t = control.t;
-        let (zc, zw) = (lift(0, t)?, lift(1, t)?);
+        let (zc, zw) = (lone.height(0, t)?, lone.height(1, t)?);
         // Δ along the way, for the settling to be seen (the lone lifts reach 1.25 T: no recomputing).
         for s in &mut trajectory {
-            let d = deltas(s, lift(0, s.t)?, lift(1, s.t)?);
+            let d = deltas(s, lone.height(0, s.t)?, lone.height(1, s.t)?);
             s.delta_near_center = Some(d[0]);
             s.delta_near_wall = Some(d[1]);
         }
@@ -1119,7 +955,7 @@ impl CollisionRun {
                     (Some(mean_and_late), _) => mean_and_late,
                     (None, Some(h)) if h.t < t => {
                         let delta = deltas(&last, zc, zw);
-                        let before = deltas(&h, lift(0, h.t)?, lift(1, h.t)?);
+                        let before = deltas(&h, lone.height(0, h.t)?, lone.height(1, h.t)?);
                         (delta, [delta[0] - before[0], delta[1] - before[1]])
                     }
                     _ => (deltas(&last, zc, zw), [0.0; 2]),
@@ -1147,7 +983,7 @@ impl CollisionRun {
             min_dt: control.min_dt,
             rejected_steps: control.rejected,
             seconds,
-            lift_seconds: lift_seconds.get(),
+            lift_seconds: lone.seconds.get(),
             area_drift,
             volume_drift,
             min_gap,
@@ -1155,10 +991,205 @@ impl CollisionRun {
             max_step_estimate: control.max_estimate,
             tier,
             vertices: rests[0].n_vertices(),
-            wall_nodes,
+            wall_nodes: wall.nodes().len(),
             release,
             trajectory,
         })
+    }
+
+    /// The pair's dynamics: two cells, two rigid bodies, or a cell beside a rigid body, with the
+    /// repulsion's range in edges of the coarser mesh (the cell's, when there is one).
+    fn dynamics(
+        &self,
+        wall: &Arc<WallOperator>,
+        rests: &[TriMesh; 2],
+        meshes: &[TriMesh],
+    ) -> Result<Dynamics, CollisionError> {
+        let kinds = self.pair.kinds();
+        let tier = self.tier;
+        let coarse = if kinds[1] == Kind::Rbc { 1 } else { 0 };
+        let repulsion = self.repulsion(&rests[coarse]);
+        Ok(match kinds {
+            [Kind::Rbc, Kind::Rbc] => Dynamics::Cells(CellsInChannel::new(
+                wall.clone(),
+                &tier,
+                self.ca,
+                &rests[0],
+                2,
+                0,
+                repulsion,
+            )?),
+            [a, b] if a != Kind::Rbc && b != Kind::Rbc => {
+                Dynamics::Rigid(RigidInChannel::new(wall.clone(), &tier, meshes, repulsion)?)
+            }
+            [a, _] => {
+                let (ci, bi) = if a == Kind::Rbc { (0, 1) } else { (1, 0) };
+                let cells = CellsInChannel::new(
+                    wall.clone(),
+                    &tier,
+                    self.ca,
+                    &rests[ci],
+                    1,
+                    rests[bi].n_vertices(),
+                    None,
+                )?;
+                let body = RigidInChannel::new(
+                    wall.clone(),
+                    &tier,
+                    std::slice::from_ref(&meshes[bi]),
+                    None,
+                )?;
+                Dynamics::Mixed(Box::new(CellAndBody::new(cells, body, repulsion)), ci)
+            }
+        })
+    }
+
+    /// Steps the pair until the bodies are δx_end apart, sampling as it goes; returns the first
+    /// sample at half that separation, and the outcome if the bodies turned back instead of passing
+    /// (they had started `dx` apart).
+    ///
+    /// # Errors
+    /// A failed step, bodies that overlap, or a pass not done within [`PASSING_TIME_FACTOR`] times
+    /// its passing time.
+    fn follow_pass(
+        &self,
+        pass: &mut Pass,
+        cells: &mut Dynamics,
+        dx: f64,
+        progress: &dyn Fn(&CollisionSample),
+    ) -> Result<(Option<CollisionSample>, Option<PassOutcome>), CollisionError> {
+        let end = self.end();
+        let t_limit = PASSING_TIME_FACTOR * (dx + end) / self.passing_velocity();
+        let mut next_sample = 0.0;
+        let mut half_way: Option<CollisionSample> = None;
+        let mut largest = f64::NEG_INFINITY;
+        loop {
+            let mut now = pass.sample(cells.control().t);
+            let passed = now.separation >= end;
+            let due = now.t >= next_sample;
+            if due || passed {
+                now.gap = pass.gap();
+                pass.min_gap = pass.min_gap.min(now.gap);
+                if due {
+                    next_sample += SAMPLE_INTERVAL;
+                    if now.t > 0.0 {
+                        progress(&now);
+                    }
+                }
+                pass.trajectory.push(now);
+            }
+            if now.separation >= 0.5 * end && half_way.is_none() {
+                half_way = Some(now);
+            }
+            if passed {
+                return Ok((half_way, None));
+            }
+            largest = largest.max(now.separation);
+            if largest < 0.0 && now.separation < largest - RECEDE {
+                if pass.trajectory.last().is_none_or(|s| s.t < now.t) {
+                    now.gap = pass.gap();
+                    pass.trajectory.push(now);
+                }
+                let receding = PassOutcome::Receding {
+                    time: now.t,
+                    separation: now.separation,
+                    largest,
+                };
+                return Ok((half_way, Some(receding)));
+            }
+            if cells.control().t >= t_limit {
+                return Err(CollisionError::NotPassed {
+                    time: cells.control().t,
+                    separation: now.separation,
+                    target: end,
+                });
+            }
+            cells.advance(&mut pass.meshes)?;
+            let t = cells.control().t;
+            for (k, (a, b)) in [(0, 1), (1, 0)].into_iter().enumerate() {
+                if let Some(vertex) = vertex_inside(&pass.meshes[a], &pass.meshes[b], &pass.bx) {
+                    return Err(CollisionError::Overlap {
+                        step: cells.control().steps - 1,
+                        time: t,
+                        body: body(k),
+                        vertex,
+                    });
+                }
+            }
+            pass.moved(0);
+            pass.moved(1);
+        }
+    }
+
+    /// Follows each cell alone past δx_end ([`CollisionRun::settle_time`]), each in a channel of
+    /// its own and both to the same quarter-unit samples, until the time mean of Δ settles or the
+    /// budget is spent; adds the steps to `control` and returns the mean and its late change
+    /// (`None` only if the budget ended before one window).
+    ///
+    /// # Errors
+    /// A failed step or lone reference.
+    fn continue_alone(
+        &self,
+        pass: &mut Pass,
+        wall: &Arc<WallOperator>,
+        rests: &[TriMesh; 2],
+        lone: &LoneReferences,
+        control: &mut StepControl,
+        progress: &dyn Fn(&CollisionSample),
+    ) -> Result<Option<MeanAndLate>, CollisionError> {
+        let separated = control.t;
+        // The lone lifts to the end of the budget at once (one run each, cached).
+        lone.height(0, separated + self.settle_time)?;
+        lone.height(1, separated + self.settle_time)?;
+        let mut alone = Vec::with_capacity(2);
+        for rest in rests {
+            let mut one = CellsInChannel::new(wall.clone(), &self.tier, self.ca, rest, 1, 0, None)?;
+            one.control.t = separated;
+            alone.push(one);
+        }
+        let mut history: Vec<(f64, [f64; 2])> = Vec::new();
+        let mut window_change = None;
+        let mut target = separated;
+        loop {
+            let now = pass.sample(target);
+            let d = deltas(&now, lone.height(0, target)?, lone.height(1, target)?);
+            history.push((target, d));
+            if target > separated {
+                let mut kept = now;
+                kept.gap = pass.gap();
+                progress(&kept);
+                pass.trajectory.push(kept);
+            }
+            if target - separated >= self.settle_window - 1e-9 {
+                let (mean, late) = running_mean(&history);
+                window_change = Some((mean, late));
+                if settled(mean, late) == PassOutcome::Settled {
+                    break;
+                }
+            }
+            if target >= separated + self.settle_time - 1e-9 {
+                break;
+            }
+            target += SAMPLE_INTERVAL;
+            for (k, one) in alone.iter_mut().enumerate() {
+                let mesh = std::slice::from_mut(&mut pass.meshes[k]);
+                while target - one.control.t > 1e-9 {
+                    let limit = target - one.control.t;
+                    one.advance(mesh, Some(limit))
+                        .map_err(|e| step_failed(e, k))?;
+                }
+                pass.moved(k);
+            }
+        }
+        for one in &alone {
+            let c = &one.control;
+            control.steps += c.steps;
+            control.rejected += c.rejected;
+            control.min_dt = control.min_dt.min(c.min_dt);
+            control.max_estimate = control.max_estimate.max(c.max_estimate);
+            control.t = control.t.max(c.t);
+        }
+        Ok(window_change)
     }
 
     /// The report of a pair beyond the cutoff: Δ = 0, the bodies where they started.
@@ -1196,6 +1227,116 @@ impl CollisionRun {
             trajectory: Vec::new(),
         }
     }
+}
+
+/// Both bodies' time mean of Δ (near-center, near-wall) and its late change.
+type MeanAndLate = ([f64; 2], [f64; 2]);
+
+/// Each body's lone reference at time t, computed on first use (to 1.25 t) and cached in the
+/// [`LiftCache`], with the seconds spent computing them summed.
+struct LoneReferences<'a> {
+    run: &'a CollisionRun,
+    walls: &'a WallCache,
+    lifts: &'a LiftCache,
+    /// Each body's release tilt.
+    tilt: [f64; 2],
+    seconds: std::cell::Cell<f64>,
+}
+
+impl LoneReferences<'_> {
+    /// Body `k`'s lone height at time `t`.
+    fn height(&self, k: usize, t: f64) -> Result<f64, CollisionError> {
+        let run = self.run;
+        let kind = run.pair.kinds()[k];
+        let z0 = if k == 0 { run.z0 } else { run.z0 - run.dz };
+        let (z, seconds) = if let Some(body) = run.rigid_body(kind, self.tilt[k]) {
+            self.lifts
+                .rigid_height_at(self.walls, run.lz, z0, run.tier, t, body)
+                .map_err(|source| CollisionError::Reference { z0, source })?
+        } else {
+            self.lifts
+                .height_at(self.walls, &run.lift_of(z0), t)
+                .map_err(|source| CollisionError::Lift { z0, source })?
+        };
+        self.seconds.set(self.seconds.get() + seconds);
+        Ok(z)
+    }
+}
+
+/// The two bodies of a pass in the box, and what is measured along it.
+struct Pass {
+    meshes: Vec<TriMesh>,
+    /// What the recentering took off each body's x: its unwrapped x is its x plus this.
+    shifts: [f64; 2],
+    /// Each body's rest area and volume.
+    rest: [(f64, f64); 2],
+    bx: PeriodicBox,
+    trajectory: Vec<CollisionSample>,
+    area_drift: f64,
+    volume_drift: f64,
+    min_gap: f64,
+    min_wall_gap: f64,
+}
+
+impl Pass {
+    fn new(rests: &[TriMesh; 2], meshes: Vec<TriMesh>, bx: PeriodicBox) -> Self {
+        Pass {
+            meshes,
+            shifts: [0.0; 2],
+            rest: [0, 1].map(|k| (rests[k].area(), rests[k].volume())),
+            bx,
+            trajectory: Vec::new(),
+            area_drift: 0.0,
+            volume_drift: 0.0,
+            min_gap: f64::INFINITY,
+            min_wall_gap: f64::INFINITY,
+        }
+    }
+
+    /// The state at time `t`, without the gap between the bodies (all vertex pairs: only for the
+    /// samples kept, [`Pass::gap`]).
+    fn sample(&self, t: f64) -> CollisionSample {
+        let meshes = &self.meshes;
+        let (c, w) = (meshes[0].centroid(), meshes[1].centroid());
+        CollisionSample {
+            t,
+            separation: (c[0] + self.shifts[0]) - (w[0] + self.shifts[1]),
+            z_near_center: c[2],
+            z_near_wall: w[2],
+            dy: w[1] - c[1],
+            gap: f64::INFINITY,
+            extent_y: [0, 1].map(|k| meshes[k].extent(1)),
+            extent_z: [0, 1].map(|k| meshes[k].extent(2)),
+            delta_near_center: None,
+            delta_near_wall: None,
+        }
+    }
+
+    /// The gap between the bodies.
+    fn gap(&self) -> f64 {
+        body_gap(&self.meshes[0], &self.meshes[1], &self.bx)
+    }
+
+    /// After body `k` moved: recentred along x, and its area and volume drift and wall gap counted.
+    fn moved(&mut self, k: usize) {
+        let [lx, _, lz] = self.bx.lengths();
+        let (area, volume, wall) = after_step(
+            &mut self.meshes[k],
+            &mut self.shifts[k],
+            self.rest[k],
+            lx,
+            lz,
+        );
+        self.area_drift = self.area_drift.max(area);
+        self.volume_drift = self.volume_drift.max(volume);
+        self.min_wall_gap = self.min_wall_gap.min(wall);
+    }
+}
+
+/// Each body's Δ at a sample from the lone heights `zc` (near-center) and `zw` (near-wall): how far
+/// the near-center body rose and the near-wall body sank beyond its lone reference.
+fn deltas(s: &CollisionSample, zc: f64, zw: f64) -> [f64; 2] {
+    [s.z_near_center - zc, zw - s.z_near_wall]
 }
 
 /// After a step: the body moved back into the box along x when it left it (what it moved added to

@@ -423,29 +423,7 @@ impl LiftRun {
             }
             let taken = cells
                 .advance(std::slice::from_mut(&mut mesh), limit)
-                .map_err(|e| match e {
-                    StepFailure::Cell(e) => LiftError::Cell(e),
-                    StepFailure::WallPenetration {
-                        step,
-                        time,
-                        vertex,
-                        z,
-                        ..
-                    } => LiftError::WallPenetration {
-                        step,
-                        time,
-                        vertex,
-                        z,
-                    },
-                    StepFailure::AreaChange {
-                        step, time, change, ..
-                    } => LiftError::AreaChange {
-                        step,
-                        time,
-                        change,
-                        limit: AREA_CHANGE_LIMIT,
-                    },
-                })?;
+                .map_err(LiftError::from)?;
             let t = cells.control.t;
             let c = mesh.centroid();
             t_star += 0.5 * taken * (local_shear_rate(z_before, lz) + local_shear_rate(c[2], lz));
@@ -497,6 +475,35 @@ impl LiftRun {
             wall_nodes,
             trajectory,
         })
+    }
+}
+
+impl From<StepFailure> for LiftError {
+    /// A failed step of the one cell, as the lift reports it.
+    fn from(e: StepFailure) -> Self {
+        match e {
+            StepFailure::Cell(e) => LiftError::Cell(e),
+            StepFailure::WallPenetration {
+                step,
+                time,
+                vertex,
+                z,
+                ..
+            } => LiftError::WallPenetration {
+                step,
+                time,
+                vertex,
+                z,
+            },
+            StepFailure::AreaChange {
+                step, time, change, ..
+            } => LiftError::AreaChange {
+                step,
+                time,
+                change,
+                limit: AREA_CHANGE_LIMIT,
+            },
+        }
     }
 }
 

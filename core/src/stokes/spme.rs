@@ -394,6 +394,113 @@ impl fmt::Debug for Spme {
     }
 }
 
+/// The real-space sum's cell layout for a box of sides `l` and cutoff `r_cut`: cells per side, their
+/// widths, and for each cell the cells (with the box shift of their unwrapped image) a pair within
+/// `r_cut` can reach.
+///
+/// # Errors
+/// More than [`MAX_CELLS`] cells or [`MAX_NEIGHBOUR_CELLS`] visits per cell.
+#[allow(clippy::type_complexity)]
+fn cell_layout(
+    l: [f64; 3],
+    r_cut: f64,
+) -> Result<([usize; 3], [f64; 3], Vec<Vec<Neighbour>>), StokesError> {
+    // Cells at least r_c/CELL_SPLIT wide: every pair within r_c sits in cells at most `reach`
+    // apart.
+    let cells_f = l.map(|li| (CELL_SPLIT * li / r_cut).floor().max(1.0));
+    let n_cells_f: f64 = cells_f.iter().product();
+    if n_cells_f > MAX_CELLS as f64 {
+        return Err(StokesError::TooExpensive {
+            what: "cells",
+            count: n_cells_f.min(usize::MAX as f64) as usize,
+            limit: MAX_CELLS,
+        });
+    }
+    let cells = cells_f.map(|c| c as usize);
+    let cell_width = [l[0] / cells_f[0], l[1] / cells_f[1], l[2] / cells_f[2]];
+    let reach_f = cell_width.map(|w| (r_cut / w).ceil());
+    let visits_f: f64 = reach_f.iter().map(|r| 2.0 * r + 1.0).product();
+    if visits_f > MAX_NEIGHBOUR_CELLS as f64 {
+        return Err(StokesError::TooExpensive {
+            what: "real-space images",
+            count: visits_f.min(usize::MAX as f64) as usize,
+            limit: MAX_NEIGHBOUR_CELLS,
+        });
+    }
+    let reach = reach_f.map(|r| r as i64);
+    let n_cells = cells.iter().product::<usize>();
+    let mut neighbours = Vec::with_capacity(n_cells);
+    for c0 in 0..cells[0] {
+        for c1 in 0..cells[1] {
+            for c2 in 0..cells[2] {
+                let home = [c0 as i64, c1 as i64, c2 as i64];
+                let mut list = Vec::new();
+                for o0 in -reach[0]..=reach[0] {
+                    for o1 in -reach[1]..=reach[1] {
+                        for o2 in -reach[2]..=reach[2] {
+                            let off = [o0, o1, o2];
+                            // The unwrapped cell home + off is cell (home + off) mod n, shifted
+                            // by floor((home + off)/n) box lengths.
+                            let mut cell = 0usize;
+                            let mut shift = [0.0; 3];
+                            // Skip visits whose nearest point is beyond r_c.
+                            let mut gap2 = 0.0;
+                            for a in 0..3 {
+                                let n = cells[a] as i64;
+                                let u = home[a] + off[a];
+                                cell = cell * cells[a] + u.rem_euclid(n) as usize;
+                                shift[a] = u.div_euclid(n) as f64 * l[a];
+                                let g = ((off[a].abs() - 1).max(0)) as f64 * cell_width[a];
+                                gap2 += g * g;
+                            }
+                            if gap2 < r_cut * r_cut {
+                                list.push(Neighbour { cell, shift });
+                            }
+                        }
+                    }
+                }
+                neighbours.push(list);
+            }
+        }
+    }
+    Ok((cells, cell_width, neighbours))
+}
+
+/// The wave vectors along each axis and the Fourier multiplier (influence function times Hasimoto's
+/// scalar over the volume) in the layout [y][z][x], zero at the origin and on the Nyquist planes.
+fn fourier_multiplier(bx: &PeriodicBox, params: &SpmeParams) -> ([Vec<f64>; 3], Vec<f64>) {
+    let l = bx.lengths();
+    // Fourier multiplier in the layout [y][z][x].
+    let k = params.grid;
+    let vol = bx.volume();
+    let kvec: [Vec<f64>; 3] = std::array::from_fn(|a| {
+        (0..k[a])
+            .map(|i| 2.0 * PI * signed_index(i, k[a]).0 / l[a])
+            .collect()
+    });
+    let infl: [Vec<f64>; 3] = std::array::from_fn(|a| influence_1d(k[a], params.order));
+    let mut fourier = vec![0.0; params.grid_points()];
+    for iy in 0..k[1] {
+        for iz in 0..k[2] {
+            for ix in 0..k[0] {
+                let nyquist = signed_index(ix, k[0]).1
+                    || signed_index(iy, k[1]).1
+                    || signed_index(iz, k[2]).1;
+                if nyquist || (ix == 0 && iy == 0 && iz == 0) {
+                    continue;
+                }
+                let k2 = kvec[0][ix].powi(2) + kvec[1][iy].powi(2) + kvec[2][iz].powi(2);
+                fourier[(iy * k[2] + iz) * k[0] + ix] = infl[0][ix]
+                    * infl[1][iy]
+                    * infl[2][iz]
+                    * hasimoto_fourier_scalar(k2, params.xi)
+                    / vol;
+            }
+        }
+    }
+    (kvec, fourier)
+}
+
 impl Spme {
     /// Does all the setup once: the FFT plans for the three axis lengths, the Fourier multiplier
     /// |b(k)|²Ŝ_F(k)/V on every grid mode, the real-space cell layout with its neighbour visits, and
@@ -409,64 +516,7 @@ impl Spme {
         let l = bx.lengths();
         let r_cut = params.r_cut;
 
-        // Cells at least r_c/CELL_SPLIT wide: every pair within r_c sits in cells at most `reach`
-        // apart.
-        let cells_f = l.map(|li| (CELL_SPLIT * li / r_cut).floor().max(1.0));
-        let n_cells_f: f64 = cells_f.iter().product();
-        if n_cells_f > MAX_CELLS as f64 {
-            return Err(StokesError::TooExpensive {
-                what: "cells",
-                count: n_cells_f.min(usize::MAX as f64) as usize,
-                limit: MAX_CELLS,
-            });
-        }
-        let cells = cells_f.map(|c| c as usize);
-        let cell_width = [l[0] / cells_f[0], l[1] / cells_f[1], l[2] / cells_f[2]];
-        let reach_f = cell_width.map(|w| (r_cut / w).ceil());
-        let visits_f: f64 = reach_f.iter().map(|r| 2.0 * r + 1.0).product();
-        if visits_f > MAX_NEIGHBOUR_CELLS as f64 {
-            return Err(StokesError::TooExpensive {
-                what: "real-space images",
-                count: visits_f.min(usize::MAX as f64) as usize,
-                limit: MAX_NEIGHBOUR_CELLS,
-            });
-        }
-        let reach = reach_f.map(|r| r as i64);
-        let n_cells = cells.iter().product::<usize>();
-        let mut neighbours = Vec::with_capacity(n_cells);
-        for c0 in 0..cells[0] {
-            for c1 in 0..cells[1] {
-                for c2 in 0..cells[2] {
-                    let home = [c0 as i64, c1 as i64, c2 as i64];
-                    let mut list = Vec::new();
-                    for o0 in -reach[0]..=reach[0] {
-                        for o1 in -reach[1]..=reach[1] {
-                            for o2 in -reach[2]..=reach[2] {
-                                let off = [o0, o1, o2];
-                                // The unwrapped cell home + off is cell (home + off) mod n, shifted
-                                // by floor((home + off)/n) box lengths.
-                                let mut cell = 0usize;
-                                let mut shift = [0.0; 3];
-                                // Skip visits whose nearest point is beyond r_c.
-                                let mut gap2 = 0.0;
-                                for a in 0..3 {
-                                    let n = cells[a] as i64;
-                                    let u = home[a] + off[a];
-                                    cell = cell * cells[a] + u.rem_euclid(n) as usize;
-                                    shift[a] = u.div_euclid(n) as f64 * l[a];
-                                    let g = ((off[a].abs() - 1).max(0)) as f64 * cell_width[a];
-                                    gap2 += g * g;
-                                }
-                                if gap2 < r_cut * r_cut {
-                                    list.push(Neighbour { cell, shift });
-                                }
-                            }
-                        }
-                    }
-                    neighbours.push(list);
-                }
-            }
-        }
+        let (cells, cell_width, neighbours) = cell_layout(l, r_cut)?;
 
         // Real-space table, accurate to ~1e-2 of the truncation estimate e^{−(ξr_c)²}: the cubic
         // Hermite error is ≤ h⁴/384 · max|f⁗|, with max|α⁗| ≈ 22.7 and max|β⁗| ≈ 14.2 on [0, ∞) (by
@@ -486,35 +536,9 @@ impl Spme {
         }
         let table = real_space_table(table_h, intervals_f as usize);
 
-        // Fourier multiplier in the layout [y][z][x].
-        let k = params.grid;
-        let vol = bx.volume();
-        let kvec: [Vec<f64>; 3] = std::array::from_fn(|a| {
-            (0..k[a])
-                .map(|i| 2.0 * PI * signed_index(i, k[a]).0 / l[a])
-                .collect()
-        });
-        let infl: [Vec<f64>; 3] = std::array::from_fn(|a| influence_1d(k[a], params.order));
-        let mut fourier = vec![0.0; params.grid_points()];
-        for iy in 0..k[1] {
-            for iz in 0..k[2] {
-                for ix in 0..k[0] {
-                    let nyquist = signed_index(ix, k[0]).1
-                        || signed_index(iy, k[1]).1
-                        || signed_index(iz, k[2]).1;
-                    if nyquist || (ix == 0 && iy == 0 && iz == 0) {
-                        continue;
-                    }
-                    let k2 = kvec[0][ix].powi(2) + kvec[1][iy].powi(2) + kvec[2][iz].powi(2);
-                    fourier[(iy * k[2] + iz) * k[0] + ix] = infl[0][ix]
-                        * infl[1][iy]
-                        * infl[2][iz]
-                        * hasimoto_fourier_scalar(k2, params.xi)
-                        / vol;
-                }
-            }
-        }
+        let (kvec, fourier) = fourier_multiplier(&bx, &params);
         let mut planner = FftPlanner::<f64>::new();
+        let k = params.grid;
         let forward = std::array::from_fn(|a| planner.plan_fft_forward(k[a]));
         let inverse = std::array::from_fn(|a| planner.plan_fft_inverse(k[a]));
         Ok(Spme {
@@ -747,7 +771,7 @@ impl Spme {
     }
 
     /// The Fourier part (1/V) Σ_{k≠0} Ŝ_F·f̂ e^{ik·x} (times 8π) of the sources' forces at every
-    /// target, by SPME.
+    /// target, by SPME: spread, forward FFT, multiply, inverse FFT, interpolate.
     fn fourier_space(
         &self,
         x: &[Vec3],
@@ -757,11 +781,41 @@ impl Spme {
         par: Parallelism,
     ) -> Vec<Vec3> {
         let k = self.params.grid;
-        let p = self.params.order;
         let m = self.params.grid_points();
+        let (first, weights) = self.stencils(x, par);
+        let (mut g1, mut g2) = self.spread(&first, &weights, f, sources, par);
+        let zero = Complex64::new(0.0, 0.0);
+        // Forward 3-D FFT: z lines, rotate to [z][x][y], y lines, rotate to [y][z][x], x lines.
+        let mut h1 = vec![zero; m];
+        let mut h2 = vec![zero; m];
+        for (g, h) in [(&mut g1, &mut h1), (&mut g2, &mut h2)] {
+            fft_lines(par, g, &self.forward[2]);
+            rotate_forward(par, g, h, [k[0], k[1], k[2]]);
+            fft_lines(par, h, &self.forward[1]);
+            rotate_forward(par, h, g, [k[2], k[0], k[1]]);
+            fft_lines(par, g, &self.forward[0]);
+        }
+
+        self.multiply(&g1, &g2, &mut h1, &mut h2, par);
+
+        // Inverse 3-D FFT: x lines, rotate back to [z][x][y], y lines, rotate back to [x][y][z], z.
+        for (h, g) in [(&mut h1, &mut g1), (&mut h2, &mut g2)] {
+            fft_lines(par, h, &self.inverse[0]);
+            rotate_back(par, h, g, [k[1], k[2], k[0]]);
+            fft_lines(par, g, &self.inverse[1]);
+            rotate_back(par, g, h, [k[2], k[0], k[1]]);
+            fft_lines(par, h, &self.inverse[2]);
+        }
+
+        self.interpolate(&first, &weights, &h1, &h2, targets, par)
+    }
+
+    /// Spline stencils: per point and axis, the first grid index and p weights (ascending index).
+    fn stencils(&self, x: &[Vec3], par: Parallelism) -> (Vec<[usize; 3]>, Vec<f64>) {
+        let k = self.params.grid;
+        let p = self.params.order;
         let l = self.bx.lengths();
         let n = x.len();
-        // Spline stencils: per point and axis, the first grid index and p weights (ascending index).
         let mut first = vec![[0usize; 3]; n];
         let mut weights = vec![0.0; n * 3 * p];
         par_chunks2(par, &mut first, &mut weights, 1, 3 * p, |i0, firsts, ws| {
@@ -784,8 +838,22 @@ impl Spme {
         })
         .expect("spline stencils cannot fail");
 
-        // Spread (layout [x][y][z]): each thread owns whole x planes and takes every point's share
-        // of them, in point order.
+        (first, weights)
+    }
+
+    /// The sources' forces spread on the grid in the layout [x][y][z]: (f_x + i f_y, f_z).
+    fn spread(
+        &self,
+        first: &[[usize; 3]],
+        weights: &[f64],
+        f: &[Vec3],
+        sources: &std::ops::Range<usize>,
+        par: Parallelism,
+    ) -> (Vec<Complex64>, Vec<Complex64>) {
+        let k = self.params.grid;
+        let p = self.params.order;
+        let m = self.params.grid_points();
+        // Each thread owns whole x planes and takes every point's share of them, in point order.
         let zero = Complex64::new(0.0, 0.0);
         let mut g1 = vec![zero; m];
         let mut g2 = vec![zero; m];
@@ -820,24 +888,26 @@ impl Spme {
             Ok(())
         })
         .expect("spreading cannot fail");
+        (g1, g2)
+    }
 
-        // Forward 3-D FFT: z lines, rotate to [z][x][y], y lines, rotate to [y][z][x], x lines.
-        let mut h1 = vec![zero; m];
-        let mut h2 = vec![zero; m];
-        for (g, h) in [(&mut g1, &mut h1), (&mut g2, &mut h2)] {
-            fft_lines(par, g, &self.forward[2]);
-            rotate_forward(par, g, h, [k[0], k[1], k[2]]);
-            fft_lines(par, h, &self.forward[1]);
-            rotate_forward(par, h, g, [k[2], k[0], k[1]]);
-            fft_lines(par, g, &self.forward[0]);
-        }
-
+    /// The transformed grids (layout [y][z][x]) times the multiplier, into `h1`, `h2`.
+    fn multiply(
+        &self,
+        g1: &[Complex64],
+        g2: &[Complex64],
+        h1: &mut [Complex64],
+        h2: &mut [Complex64],
+        par: Parallelism,
+    ) {
+        let k = self.params.grid;
+        let zero = Complex64::new(0.0, 0.0);
         // Multiply in [y][z][x]: unpack Q̂x, Q̂y from Z = Q̂x + iQ̂y with Q̂(−m) = conj Q̂(m), apply
         // c(m)(k²I − kk), pack φ̂x + iφ̂y.
         let fourier = &self.fourier;
         let kv = &self.kvec;
         let zplane = k[2] * k[0];
-        par_chunks2(par, &mut h1, &mut h2, zplane, zplane, |y0, o1, o2| {
+        par_chunks2(par, h1, h2, zplane, zplane, |y0, o1, o2| {
             for (dy, (p1, p2)) in o1.chunks_mut(zplane).zip(o2.chunks_mut(zplane)).enumerate() {
                 let iy = y0 + dy;
                 let ny = (k[1] - iy) % k[1];
@@ -872,17 +942,21 @@ impl Spme {
             Ok(())
         })
         .expect("the Fourier multiply cannot fail");
+    }
 
-        // Inverse 3-D FFT: x lines, rotate back to [z][x][y], y lines, rotate back to [x][y][z], z.
-        for (h, g) in [(&mut h1, &mut g1), (&mut h2, &mut g2)] {
-            fft_lines(par, h, &self.inverse[0]);
-            rotate_back(par, h, g, [k[1], k[2], k[0]]);
-            fft_lines(par, g, &self.inverse[1]);
-            rotate_back(par, g, h, [k[2], k[0], k[1]]);
-            fft_lines(par, h, &self.inverse[2]);
-        }
-
-        // Interpolate with the same stencils: u = Σ_g W(x − g) φ(g).
+    /// The velocities at the targets from the back-transformed grids, with the same stencils:
+    /// u = Σ_g W(x − g) φ(g).
+    fn interpolate(
+        &self,
+        first: &[[usize; 3]],
+        weights: &[f64],
+        h1: &[Complex64],
+        h2: &[Complex64],
+        targets: &std::ops::Range<usize>,
+        par: Parallelism,
+    ) -> Vec<Vec3> {
+        let k = self.params.grid;
+        let p = self.params.order;
         let mut u = vec![[0.0; 3]; targets.len()];
         par_chunks(par, &mut u, 1, |i0, chunk| {
             for (j, uj) in chunk.iter_mut().enumerate() {

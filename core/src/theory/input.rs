@@ -7,7 +7,7 @@
 use serde::{Deserialize, Deserializer, Serialize};
 
 use super::error::TheoryError;
-use super::table::DeltaTable;
+use super::table::{validate_axis, DeltaTable};
 
 /// Every default of the theory input, in one place.
 pub mod defaults {
@@ -360,26 +360,6 @@ pub(crate) fn validate_samples(field: &str, z: &[f64], u: &[f64]) -> Result<(), 
     }
     for (k, &v) in u.iter().enumerate() {
         finite(&format!("{field}.u[{k}]"), v)?;
-    }
-    Ok(())
-}
-
-/// Checks that an axis is non-empty, finite and strictly increasing.
-pub(crate) fn validate_axis(field: &str, axis: &[f64]) -> Result<(), TheoryError> {
-    if axis.is_empty() {
-        return Err(TheoryError::invalid(field, "must not be empty"));
-    }
-    for (k, &v) in axis.iter().enumerate() {
-        finite(&format!("{field}[{k}]"), v)?;
-        if k > 0 && v <= axis[k - 1] {
-            return Err(TheoryError::invalid(
-                format!("{field}[{k}]"),
-                format!(
-                    "axis must be strictly increasing ({} then {v})",
-                    axis[k - 1]
-                ),
-            ));
-        }
     }
     Ok(())
 }

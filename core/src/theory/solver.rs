@@ -331,6 +331,132 @@ fn element_gradient(mesh: &Mesh) -> Dense {
     m
 }
 
+/// The trace species' mesh (graded toward its closest approach to the wall), its cross tensor with
+/// the cells, its own tensor (platelets), Brownian diffusivity and mean volume fraction.
+fn trace_setup(
+    input: &TheoryInput,
+    channel: &Channel,
+    mesh: &Mesh,
+    t: &Trace,
+) -> Result<TraceSetup, TheoryError> {
+    let half = channel.half;
+    let z0 = input.trace_min_center(t);
+    let tmesh = Mesh::graded(
+        z0,
+        half,
+        input.element_size,
+        TRACE_WALL_REFINEMENT,
+        TRACE_GRADING_RATIO,
+    );
+    let cp = input
+        .tables
+        .cp
+        .as_ref()
+        .ok_or_else(|| TheoryError::invalid("tables.cp", "required with a trace species"))?;
+    let cp_table = Interpolator::new(cp, input.cutoff);
+    let kernel = PairKernel {
+        channel,
+        table: &cp_table,
+        step: input.integration_step,
+    };
+    let cross = CollisionTensor::assemble(&kernel, &tmesh, mesh, CELL_VOLUME, TestSpace::Elements);
+    let volume = trace_volume(t, input.physics.a_um);
+    let (own, d_brownian, mean_fraction) = match t {
+        Trace::Platelet {
+            volume_fraction,
+            brownian,
+            ..
+        } => {
+            let pp = input.tables.pp.as_ref().ok_or_else(|| {
+                TheoryError::invalid("tables.pp", "required with a platelet trace species")
+            })?;
+            let pp_table = Interpolator::new(pp, input.cutoff);
+            let kernel = PairKernel {
+                channel,
+                table: &pp_table,
+                step: input.integration_step,
+            };
+            let d = if *brownian {
+                let d_eq = 2.0 * (volume / CELL_VOLUME).cbrt() * input.physics.a_um;
+                input.physics.brownian_diffusivity(d_eq)
+            } else {
+                0.0
+            };
+            (
+                Some(CollisionTensor::assemble(
+                    &kernel,
+                    &tmesh,
+                    &tmesh,
+                    volume,
+                    TestSpace::Elements,
+                )),
+                d,
+                *volume_fraction,
+            )
+        }
+        Trace::Sphere { diameter_um } => (
+            None,
+            input.physics.brownian_diffusivity(*diameter_um),
+            defaults::SPHERE_VOLUME_FRACTION,
+        ),
+    };
+    let gradient = element_gradient(&tmesh);
+    Ok(TraceSetup {
+        trace: t.clone(),
+        mesh: tmesh,
+        cross,
+        own,
+        gradient,
+        d_brownian,
+        mean_fraction,
+    })
+}
+
+/// What [`PreparedTheory::new`] warns of: an integration step coarser than the elements, and a table
+/// whose collision operator is anti-diffusive at some wavelength (`cc_planes` are the cell table's).
+fn preparation_warnings(input: &TheoryInput, cc_planes: &[symbol::Plane]) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if input.integration_step > input.element_size {
+        // Measured on the synthetic tables at a/64 with the default step 0.05 a: the element
+        // means of the flux carry the quadrature's noise, and a spurious near-wall peak appears.
+        warnings.push(format!(
+            "integration_step {} a is coarser than element_size {} a: the collision flux's \
+             quadrature is coarser than the mesh and its noise reaches the profile; set \
+             integration_step ≤ element_size (docs/benchmarks.md)",
+            input.integration_step, input.element_size
+        ));
+    }
+    let mut check = |name: &str, planes: &[symbol::Plane]| {
+        if let Some(m) = symbol::worst(planes) {
+            if m.value < symbol::SYMBOL_WARNING {
+                warnings.push(format!(
+                    "tables.{name}: the collision operator is anti-diffusive at wavelength {:.2} a \
+                     (its symbol D(k)/D(0) = {:.4} at z = {:.2} a): Δ does not decay smoothly to \
+                     zero at the cutoff R = {}, and the profile may carry spikes spaced about that \
+                     far apart",
+                    2.0 * PI / m.k,
+                    m.value,
+                    m.z,
+                    input.cutoff
+                ));
+            }
+        }
+    };
+    check("cc", cc_planes);
+    if input.trace.is_some() {
+        for (name, table) in [("cp", &input.tables.cp), ("pp", &input.tables.pp)] {
+            if let Some(t) = table {
+                let interp = Interpolator::new(t, input.cutoff);
+                check(
+                    name,
+                    &symbol::planes(&interp, interp.z_axis(), input.integration_step),
+                );
+            }
+        }
+    }
+    warnings
+}
+
 impl PreparedTheory {
     /// Validates the input and assembles the elements' lift integrals, the collision tensors and the
     /// tables' symbol check.
@@ -359,125 +485,9 @@ impl PreparedTheory {
 
         let trace = match &input.trace {
             None => None,
-            Some(t) => {
-                let z0 = input.trace_min_center(t);
-                let tmesh = Mesh::graded(
-                    z0,
-                    half,
-                    input.element_size,
-                    TRACE_WALL_REFINEMENT,
-                    TRACE_GRADING_RATIO,
-                );
-                let cp = input.tables.cp.as_ref().ok_or_else(|| {
-                    TheoryError::invalid("tables.cp", "required with a trace species")
-                })?;
-                let cp_table = Interpolator::new(cp, input.cutoff);
-                let kernel = PairKernel {
-                    channel: &channel,
-                    table: &cp_table,
-                    step: input.integration_step,
-                };
-                let cross = CollisionTensor::assemble(
-                    &kernel,
-                    &tmesh,
-                    &mesh,
-                    CELL_VOLUME,
-                    TestSpace::Elements,
-                );
-                let volume = trace_volume(t, input.physics.a_um);
-                let (own, d_brownian, mean_fraction) = match t {
-                    Trace::Platelet {
-                        volume_fraction,
-                        brownian,
-                        ..
-                    } => {
-                        let pp = input.tables.pp.as_ref().ok_or_else(|| {
-                            TheoryError::invalid(
-                                "tables.pp",
-                                "required with a platelet trace species",
-                            )
-                        })?;
-                        let pp_table = Interpolator::new(pp, input.cutoff);
-                        let kernel = PairKernel {
-                            channel: &channel,
-                            table: &pp_table,
-                            step: input.integration_step,
-                        };
-                        let d = if *brownian {
-                            let d_eq = 2.0 * (volume / CELL_VOLUME).cbrt() * input.physics.a_um;
-                            input.physics.brownian_diffusivity(d_eq)
-                        } else {
-                            0.0
-                        };
-                        (
-                            Some(CollisionTensor::assemble(
-                                &kernel,
-                                &tmesh,
-                                &tmesh,
-                                volume,
-                                TestSpace::Elements,
-                            )),
-                            d,
-                            *volume_fraction,
-                        )
-                    }
-                    Trace::Sphere { diameter_um } => (
-                        None,
-                        input.physics.brownian_diffusivity(*diameter_um),
-                        defaults::SPHERE_VOLUME_FRACTION,
-                    ),
-                };
-                let gradient = element_gradient(&tmesh);
-                Some(TraceSetup {
-                    trace: t.clone(),
-                    mesh: tmesh,
-                    cross,
-                    own,
-                    gradient,
-                    d_brownian,
-                    mean_fraction,
-                })
-            }
+            Some(t) => Some(trace_setup(input, &channel, &mesh, t)?),
         };
-        let mut warnings = Vec::new();
-        if input.integration_step > input.element_size {
-            // Measured on the synthetic tables at a/64 with the default step 0.05 a: the element
-            // means of the flux carry the quadrature's noise, and a spurious near-wall peak appears.
-            warnings.push(format!(
-                "integration_step {} a is coarser than element_size {} a: the collision flux's \
-                 quadrature is coarser than the mesh and its noise reaches the profile; set \
-                 integration_step ≤ element_size (docs/benchmarks.md)",
-                input.integration_step, input.element_size
-            ));
-        }
-        let mut check = |name: &str, planes: &[symbol::Plane]| {
-            if let Some(m) = symbol::worst(planes) {
-                if m.value < symbol::SYMBOL_WARNING {
-                    warnings.push(format!(
-                        "tables.{name}: the collision operator is anti-diffusive at wavelength {:.2} a \
-                         (its symbol D(k)/D(0) = {:.4} at z = {:.2} a): Δ does not decay smoothly to \
-                         zero at the cutoff R = {}, and the profile may carry spikes spaced about that \
-                         far apart",
-                        2.0 * PI / m.k,
-                        m.value,
-                        m.z,
-                        input.cutoff
-                    ));
-                }
-            }
-        };
-        check("cc", &cc_planes);
-        if input.trace.is_some() {
-            for (name, table) in [("cp", &input.tables.cp), ("pp", &input.tables.pp)] {
-                if let Some(t) = table {
-                    let interp = Interpolator::new(t, input.cutoff);
-                    check(
-                        name,
-                        &symbol::planes(&interp, interp.z_axis(), input.integration_step),
-                    );
-                }
-            }
-        }
+        let warnings = preparation_warnings(input, &cc_planes);
         Ok(PreparedTheory {
             warnings,
             input: input.clone(),
@@ -728,31 +738,13 @@ impl PreparedTheory {
         let scale = t.mean_fraction;
         let sizes: Vec<f64> = (0..t.mesh.n).map(|e| t.mesh.size(e)).collect();
         let cross = t.cross.contract_partner(&rbc.phi, nn);
-        // Collisional drift velocity of a trace body on each element: the flux for a unit profile.
-        let ones = vec![1.0; nn];
-        let mut drift = vec![0.0; nn - 1];
-        cross.mul_add(&ones, &mut drift);
-        for (e, v) in drift.iter_mut().enumerate() {
-            *v /= t.mesh.size(e);
-        }
+        let drift = collisional_drift(&cross, &sizes);
         // Galerkin residual at cell-density scale s (the RBC profile times s): element integrals of the
         // flux, then the mean-fraction row; Newton runs in w = ln φ because the trace concentration
         // spans orders of magnitude between the cell-free layer and the cell-laden core and must stay
         // positive. The converged φ solves the same Galerkin system.
         let system_at = |diffusivity: f64| {
-            let mut linear = cross.clone();
-            linear.add_scaled(-diffusivity, &t.gradient);
-            // Upwind stabilization: where the collisional drift v dominates diffusion over an element
-            // (cell Péclet |v| h / 2D > 1) the centred scheme oscillates; the numerical diffusivity
-            // |v| h / 2 keeps the cell Péclet number at most 1 and vanishes under refinement.
-            for (e, &v) in drift.iter().enumerate() {
-                let d_num = (0.5 * v.abs() * sizes[e] - diffusivity).max(0.0);
-                if d_num > 0.0 {
-                    for col in 0..nn {
-                        linear[(e, col)] -= d_num * t.gradient[(e, col)];
-                    }
-                }
-            }
+            let linear = upwinded_operator(&cross, &t.gradient, &drift, &sizes, diffusivity);
             let weights = &weights;
             let sizes = &sizes;
             move |w: &[f64], want_jac: bool| {
@@ -813,16 +805,7 @@ impl PreparedTheory {
         let mut d_done = f64::INFINITY;
         let mut factor = 0.1f64;
         let out = loop {
-            let d_try = if d_done.is_infinite() {
-                1.0f64.max(10.0 * target)
-            } else {
-                d_done * factor
-            };
-            let d_try = if d_try < 1e-6 || d_try <= target {
-                target
-            } else {
-                d_try
-            };
+            let d_try = next_diffusivity(d_done, factor, target);
             match newton::solve(w.clone(), &self.input.newton, system_at(d_try)) {
                 Ok(out) => {
                     history.extend(out.history.iter().copied());
@@ -856,6 +839,58 @@ impl PreparedTheory {
             residual: out.residual,
             history,
         })
+    }
+}
+
+/// The collisional drift velocity of a trace body on each element (sizes `sizes`): the flux of the
+/// `cross` operator for a unit profile, per element length.
+fn collisional_drift(cross: &Dense, sizes: &[f64]) -> Vec<f64> {
+    let ones = vec![1.0; cross.cols()];
+    let mut drift = vec![0.0; sizes.len()];
+    cross.mul_add(&ones, &mut drift);
+    for (v, h) in drift.iter_mut().zip(sizes) {
+        *v /= h;
+    }
+    drift
+}
+
+/// The trace flux's linear operator at `diffusivity`: collisions less diffusion, with upwind
+/// stabilization. Where the collisional drift v dominates diffusion over an element (cell Péclet
+/// |v| h / 2D > 1) the centred scheme oscillates; the numerical diffusivity |v| h / 2 keeps the cell
+/// Péclet number at most 1 and vanishes under refinement.
+fn upwinded_operator(
+    cross: &Dense,
+    gradient: &Dense,
+    drift: &[f64],
+    sizes: &[f64],
+    diffusivity: f64,
+) -> Dense {
+    let mut linear = cross.clone();
+    linear.add_scaled(-diffusivity, gradient);
+    for (e, &v) in drift.iter().enumerate() {
+        let d_num = (0.5 * v.abs() * sizes[e] - diffusivity).max(0.0);
+        if d_num > 0.0 {
+            for col in 0..linear.cols() {
+                linear[(e, col)] -= d_num * gradient[(e, col)];
+            }
+        }
+    }
+    linear
+}
+
+/// The next diffusivity of the continuation toward `target`: from max(1, 10 target) at the start
+/// (`d_done` infinite), then `d_done` times `factor`, and `target` itself once that falls below it
+/// or below 1e-6.
+fn next_diffusivity(d_done: f64, factor: f64, target: f64) -> f64 {
+    let d_try = if d_done.is_infinite() {
+        1.0f64.max(10.0 * target)
+    } else {
+        d_done * factor
+    };
+    if d_try < 1e-6 || d_try <= target {
+        target
+    } else {
+        d_try
     }
 }
 

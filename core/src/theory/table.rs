@@ -15,7 +15,6 @@
 use serde::{Deserialize, Serialize};
 
 use super::error::TheoryError;
-use super::input::validate_axis;
 
 /// Which body of a pair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -304,6 +303,31 @@ impl Interpolator {
         let c11 = lerp(at(jz, jy, id), at(jz, jy, jd), td);
         lerp(lerp(c00, c01, ty), lerp(c10, c11, ty), tz)
     }
+}
+
+/// Checks that an axis is non-empty, finite and strictly increasing.
+pub(crate) fn validate_axis(field: &str, axis: &[f64]) -> Result<(), TheoryError> {
+    if axis.is_empty() {
+        return Err(TheoryError::invalid(field, "must not be empty"));
+    }
+    for (k, &v) in axis.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(TheoryError::invalid(
+                format!("{field}[{k}]"),
+                "must be a finite number",
+            ));
+        }
+        if k > 0 && v <= axis[k - 1] {
+            return Err(TheoryError::invalid(
+                format!("{field}[{k}]"),
+                format!(
+                    "axis must be strictly increasing ({} then {v})",
+                    axis[k - 1]
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

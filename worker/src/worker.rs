@@ -1,4 +1,4 @@
-//! The worker (`hemoflux-worker`, and `hemoflux worker` for the demo's child processes): leases jobs
+//! The worker (`hemoflux-worker`, also the demo's child processes): leases jobs
 //! from a coordinator over HTTP, runs them with the same code as `hemoflux run`, heartbeats while a
 //! job runs, and reports the result with its provenance.
 //!
@@ -12,9 +12,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::jobs::{self, JobFailure};
-use crate::store::{now_ms, Lease, Provenance};
 use anyhow::{bail, Context};
+use hemoflux_jobs::protocol::{
+    check_name, is_name_char, now_ms, Lease, Provenance, MESSAGE_LIMIT, NAME_LIMIT,
+};
+use hemoflux_jobs::spec::{self as jobs, JobFailure};
 use reqwest::StatusCode;
 use serde_json::{json, Value};
 
@@ -136,8 +138,8 @@ fn host_name() -> String {
         .map(|s| {
             // Only what a provenance name may hold (api::check_name), at most its length.
             s.chars()
-                .filter(|&c| crate::api::is_name_char(c))
-                .take(crate::api::NAME_LIMIT - 12)
+                .filter(|&c| is_name_char(c))
+                .take(NAME_LIMIT - 12)
                 .collect::<String>()
         })
         .filter(|s| s.starts_with(|c: char| c.is_ascii_alphanumeric()))
@@ -158,10 +160,17 @@ fn thread_cpu_seconds() -> Option<f64> {
 /// # Errors
 /// Bad options, a rejected token, or a result that could not be reported.
 pub fn main(cli: WorkerArgs) -> anyhow::Result<()> {
-    crate::init_logging();
+    hemoflux_jobs::init_logging();
     if cli.threads == 0 {
         bail!("threads: must be ≥ 1");
     }
+    // Every option is checked before anything is created or contacted.
+    let host = host_name();
+    let name = cli
+        .name
+        .clone()
+        .unwrap_or_else(|| format!("{host}-{}", std::process::id()));
+    check_name("--name", &name).map_err(|e| anyhow::anyhow!("{e}"))?;
     // The scenes' numerics use this many threads (their results do not depend on it).
     hemoflux_core::set_threads(std::num::NonZeroUsize::new(cli.threads));
     if let Some(dir) = &cli.cache_dir {
@@ -172,16 +181,10 @@ pub fn main(cli: WorkerArgs) -> anyhow::Result<()> {
         .worker_threads(2)
         .enable_all()
         .build()?;
-    rt.block_on(run(cli))
+    rt.block_on(run(cli, host, name))
 }
 
-async fn run(cli: WorkerArgs) -> anyhow::Result<()> {
-    let host = host_name();
-    let name = cli
-        .name
-        .clone()
-        .unwrap_or_else(|| format!("{host}-{}", std::process::id()));
-    crate::api::check_name("--name", &name).map_err(|e| anyhow::anyhow!("{e}"))?;
+async fn run(cli: WorkerArgs, host: String, name: String) -> anyhow::Result<()> {
     let client = Arc::new(Client {
         http: reqwest::Client::new(),
         base: cli.server.trim_end_matches('/').to_string(),
@@ -372,7 +375,7 @@ async fn run_one(
         Err(JobFailure { retryable, message }) => (
             "/v1/worker/fail",
             // The coordinator stores at most MESSAGE_LIMIT characters of it.
-            json!({ "job_id": lease.job_id, "lease_token": lease.lease_token, "message": message.chars().take(crate::api::MESSAGE_LIMIT).collect::<String>(), "retryable": retryable }),
+            json!({ "job_id": lease.job_id, "lease_token": lease.lease_token, "message": message.chars().take(MESSAGE_LIMIT).collect::<String>(), "retryable": retryable }),
         ),
     };
     // On disk first (when spooling), so that the report outlives this process; a spool that cannot

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
-use crate::error::FieldError;
+use crate::field::FieldError;
 
 pub use hemoflux_core::scene::lift::Orientation;
 
@@ -430,255 +430,301 @@ impl SweepRequest {
     /// Validates every field and expands the grid, in axis order.
     pub fn expand(&self) -> Result<Vec<JobSpec>, FieldError> {
         match self {
-            SweepRequest::Probe(ProbeSweep {
-                work, seed, crash, ..
-            }) => {
-                let (w, s) = (work.values("work")?, seed.values("seed")?);
-                check_count(w.len() * s.len())?;
-                for (k, &x) in w.iter().enumerate() {
-                    if !(x > 0.0 && x <= 1e4) {
-                        return Err(FieldError::new(
-                            format!("work[{k}]"),
-                            "must lie in (0, 10000] million steps",
-                        ));
-                    }
-                }
-                Ok(w.iter()
-                    .flat_map(|&work| {
-                        s.iter().map(move |&seed| JobSpec::Probe {
-                            work,
-                            seed,
-                            crash: *crash,
-                        })
-                    })
-                    .collect())
+            SweepRequest::Probe(s) => s.expand(),
+            SweepRequest::Lift(s) => s.expand(),
+            SweepRequest::Collision(s) => s.expand(),
+        }
+    }
+}
+
+impl ProbeSweep {
+    fn expand(&self) -> Result<Vec<JobSpec>, FieldError> {
+        let ProbeSweep {
+            work, seed, crash, ..
+        } = self;
+        let (w, s) = (work.values("work")?, seed.values("seed")?);
+        check_count(w.len() * s.len())?;
+        for (k, &x) in w.iter().enumerate() {
+            if !(x > 0.0 && x <= 1e4) {
+                return Err(FieldError::new(
+                    format!("work[{k}]"),
+                    "must lie in (0, 10000] million steps",
+                ));
             }
-            SweepRequest::Lift(LiftSweep {
-                lz,
-                ca,
-                z0,
-                fidelity,
-                t_star_max,
-                orientation,
-                ..
-            }) => {
-                positive("lz", *lz)?;
-                if let Some(t) = t_star_max {
-                    positive("t_star_max", *t)?;
-                }
-                let (cas, z0s) = (ca.values("ca")?, z0.values("z0")?);
-                check_count(cas.len() * z0s.len())?;
-                for (k, &c) in cas.iter().enumerate() {
-                    positive(&format!("ca[{k}]"), c)?;
-                }
-                let mut jobs = Vec::with_capacity(cas.len() * z0s.len());
-                for (i, &ca) in cas.iter().enumerate() {
-                    for (k, &z0) in z0s.iter().enumerate() {
-                        let spec = JobSpec::Lift {
-                            lz: *lz,
-                            ca,
-                            z0,
-                            fidelity: *fidelity,
-                            t_star_max: *t_star_max,
-                            orientation: *orientation,
-                        };
-                        // The scene's own checks, with the field's path in the sweep.
-                        if let Err(hemoflux_core::scene::lift::LiftError::Input { field, reason }) =
-                            lift_run(&spec).map(|r| r.validate()).unwrap_or(Ok(()))
-                        {
-                            let path = match field {
-                                "z0" | "z_stop" => format!("z0[{k}]"),
-                                "ca" => format!("ca[{i}]"),
-                                other => other.to_string(),
-                            };
-                            return Err(FieldError::new(path, reason));
-                        }
-                        jobs.push(spec);
-                    }
-                }
-                Ok(jobs)
-            }
-            SweepRequest::Collision(CollisionSweep {
-                pair,
-                lz,
-                ca,
-                z0,
-                dy,
-                dz,
-                dx,
-                dx_end,
-                sphere_diameter_um,
-                fidelity,
-                orientation,
-                phases,
-                settle_time,
-                ..
-            }) => {
-                positive("lz", *lz)?;
-                // No continuation is the job without one: 0 keeps the identity of before.
-                let settle_time = settle_time.filter(|t| *t != 0.0);
-                let max = hemoflux_core::scene::collision::MAX_PHASES;
-                if !(1..=max).contains(phases) {
-                    return Err(FieldError::new(
-                        "phases",
-                        format!("must lie in [1, {max}], got {phases}"),
-                    ));
-                }
-                // Platelets have no release orientation: one pp job whatever the sweep says.
-                let orientation = match pair {
-                    Pair::Pp => Orientation::default(),
-                    _ => *orientation,
-                };
-                if !(dx.is_finite() && dx.abs() <= 0.5 * BOX_LX) {
-                    return Err(FieldError::new(
-                        "dx",
-                        format!(
-                            "must be a finite number within ±{} (half the box), got {dx}",
-                            0.5 * BOX_LX
-                        ),
-                    ));
-                }
-                match (pair, sphere_diameter_um) {
-                    (Pair::Cs | Pair::Sc, Some(d)) => {
-                        let (r_min, r_max) = hemoflux_core::scene::collision::SPHERE_RADIUS_RANGE;
-                        let a = hemoflux_core::theory::input::defaults::A_UM;
-                        if !(d.is_finite() && (2.0 * r_min * a..=2.0 * r_max * a).contains(d)) {
-                            return Err(FieldError::new(
-                                "sphere_diameter_um",
-                                format!(
-                                    "must lie in [{:.3}, {:.3}] µm (the spheres the cell–sphere scene resolves), got {d}",
-                                    2.0 * r_min * a,
-                                    2.0 * r_max * a
-                                ),
-                            ));
-                        }
-                    }
-                    (Pair::Cs | Pair::Sc, None) => {
-                        return Err(FieldError::new(
-                            "sphere_diameter_um",
-                            "required with pairs cs and sc",
-                        ))
-                    }
-                    (_, Some(_)) => {
-                        return Err(FieldError::new(
-                            "sphere_diameter_um",
-                            "only with pairs cs and sc",
-                        ))
-                    }
-                    (_, None) => {}
-                }
-                let (cas, z0s, dys, dzs) = (
-                    ca.values("ca")?,
-                    z0.values("z0")?,
-                    dy.values("dy")?,
-                    dz.values("dz")?,
-                );
-                check_count(cas.len() * z0s.len() * dys.len() * dzs.len())?;
-                for (k, &c) in cas.iter().enumerate() {
-                    positive(&format!("ca[{k}]"), c)?;
-                }
-                let (near_center, near_wall) = half_extents(*pair, *sphere_diameter_um);
-                for (k, &z) in z0s.iter().enumerate() {
-                    if z < near_center[2] || z > lz - near_center[2] {
-                        return Err(FieldError::new(
-                            format!("z0[{k}]"),
-                            format!("{z} puts the near-center body inside a wall"),
-                        ));
-                    }
-                    for (j, &d) in dzs.iter().enumerate() {
-                        let zw = z - d;
-                        if zw < near_wall[2] || zw > lz - near_wall[2] {
-                            return Err(FieldError::new(
-                                format!("dz[{j}]"),
-                                format!("z0 − dz = {zw:.3} puts the near-wall body inside a wall (z0[{k}] = {z})"),
-                            ));
-                        }
-                    }
-                }
-                for (j, &d) in dzs.iter().enumerate() {
-                    for (i, &y) in dys.iter().enumerate() {
-                        // The bodies' bounding boxes intersect: they would start inside each other.
-                        let apart = [dx.abs(), y.abs(), d.abs()];
-                        if (0..3).all(|c| apart[c] < near_center[c] + near_wall[c]) {
-                            return Err(FieldError::new(
-                                format!("dz[{j}]"),
-                                format!("dx = {dx}, dy[{i}] = {y}, dz = {d}: the bodies start overlapping"),
-                            ));
-                        }
-                    }
-                }
-                // The job at one point of the grid.
-                let job = |ca: f64, z0: f64, dy: f64, dz: f64, phase: u32| JobSpec::Collision {
-                    pair: *pair,
+        }
+        Ok(w.iter()
+            .flat_map(|&work| {
+                s.iter().map(move |&seed| JobSpec::Probe {
+                    work,
+                    seed,
+                    crash: *crash,
+                })
+            })
+            .collect())
+    }
+}
+
+impl LiftSweep {
+    fn expand(&self) -> Result<Vec<JobSpec>, FieldError> {
+        let LiftSweep {
+            lz,
+            ca,
+            z0,
+            fidelity,
+            t_star_max,
+            orientation,
+            ..
+        } = self;
+        positive("lz", *lz)?;
+        if let Some(t) = t_star_max {
+            positive("t_star_max", *t)?;
+        }
+        let (cas, z0s) = (ca.values("ca")?, z0.values("z0")?);
+        check_count(cas.len() * z0s.len())?;
+        for (k, &c) in cas.iter().enumerate() {
+            positive(&format!("ca[{k}]"), c)?;
+        }
+        let mut jobs = Vec::with_capacity(cas.len() * z0s.len());
+        for (i, &ca) in cas.iter().enumerate() {
+            for (k, &z0) in z0s.iter().enumerate() {
+                let spec = JobSpec::Lift {
                     lz: *lz,
                     ca,
                     z0,
-                    dy,
-                    dz,
-                    dx: *dx,
-                    dx_end: *dx_end,
-                    sphere_diameter_um: *sphere_diameter_um,
                     fidelity: *fidelity,
-                    orientation,
-                    phase,
-                    settle_time,
+                    t_star_max: *t_star_max,
+                    orientation: *orientation,
                 };
+                // The scene's own checks, with the field's path in the sweep.
+                if let Err(hemoflux_core::scene::lift::LiftError::Input { field, reason }) =
+                    lift_run(&spec).map(|r| r.validate()).unwrap_or(Ok(()))
                 {
-                    // The scene's own rules, which are separable: Ca alone, δy alone, (z0, δz)
-                    // together.
-                    let probe = |i: usize, k: usize, y: usize, j: usize, phase: u32| {
-                        let spec = job(cas[i], z0s[k], dys[y], dzs[j], phase);
-                        let Some(Err(hemoflux_core::scene::collision::CollisionError::Input {
-                            field,
-                            reason,
-                        })) = collision_run(&spec).map(|r| r.validate())
-                        else {
-                            return Ok(());
-                        };
-                        let path = match field {
-                            "ca" => format!("ca[{i}]"),
-                            "z0" => format!("z0[{k}]"),
-                            "dy" => format!("dy[{y}]"),
-                            "dz" => format!("dz[{j}]"),
-                            "sphere_radius" => "sphere_diameter_um".to_string(),
-                            "phase" => "phases".to_string(),
-                            other => other.to_string(),
-                        };
-                        Err(FieldError::new(path, reason))
+                    let path = match field {
+                        "z0" | "z_stop" => format!("z0[{k}]"),
+                        "ca" => format!("ca[{i}]"),
+                        other => other.to_string(),
                     };
-                    let combos = (0..cas.len())
-                        .map(|i| (i, 0, 0, 0))
-                        .chain((0..dys.len()).map(|y| (0, 0, y, 0)))
-                        .chain(
-                            (0..z0s.len()).flat_map(|k| (0..dzs.len()).map(move |j| (0, k, 0, j))),
-                        );
-                    for (i, k, y, j) in combos {
-                        probe(i, k, y, j, 0)?;
-                    }
-                    // A phase's release depends on δx and the pair alone.
-                    for phase in 1..*phases {
-                        probe(0, 0, 0, 0, phase)?;
-                    }
+                    return Err(FieldError::new(path, reason));
                 }
-                check_count(cas.len() * z0s.len() * dys.len() * dzs.len() * *phases as usize)?;
-                let mut jobs = Vec::with_capacity(
-                    cas.len() * z0s.len() * dys.len() * dzs.len() * *phases as usize,
-                );
-                for &ca in &cas {
-                    for &z0 in &z0s {
-                        for &dy in &dys {
-                            for &dz in &dzs {
-                                for phase in 0..*phases {
-                                    jobs.push(job(ca, z0, dy, dz, phase));
-                                }
-                            }
+                jobs.push(spec);
+            }
+        }
+        Ok(jobs)
+    }
+}
+
+impl CollisionSweep {
+    fn expand(&self) -> Result<Vec<JobSpec>, FieldError> {
+        let CollisionSweep {
+            pair,
+            lz,
+            ca,
+            z0,
+            dy,
+            dz,
+            dx,
+            dx_end,
+            sphere_diameter_um,
+            fidelity,
+            orientation,
+            phases,
+            settle_time,
+            ..
+        } = self;
+        positive("lz", *lz)?;
+        // No continuation is the job without one: 0 keeps the identity of before.
+        let settle_time = settle_time.filter(|t| *t != 0.0);
+        let max = hemoflux_core::scene::collision::MAX_PHASES;
+        if !(1..=max).contains(phases) {
+            return Err(FieldError::new(
+                "phases",
+                format!("must lie in [1, {max}], got {phases}"),
+            ));
+        }
+        // Platelets have no release orientation: one pp job whatever the sweep says.
+        let orientation = match pair {
+            Pair::Pp => Orientation::default(),
+            _ => *orientation,
+        };
+        if !(dx.is_finite() && dx.abs() <= 0.5 * BOX_LX) {
+            return Err(FieldError::new(
+                "dx",
+                format!(
+                    "must be a finite number within ±{} (half the box), got {dx}",
+                    0.5 * BOX_LX
+                ),
+            ));
+        }
+        check_sphere(*pair, *sphere_diameter_um)?;
+        let (cas, z0s, dys, dzs) = (
+            ca.values("ca")?,
+            z0.values("z0")?,
+            dy.values("dy")?,
+            dz.values("dz")?,
+        );
+        check_count(cas.len() * z0s.len() * dys.len() * dzs.len())?;
+        for (k, &c) in cas.iter().enumerate() {
+            positive(&format!("ca[{k}]"), c)?;
+        }
+        check_starts(*pair, *lz, *dx, *sphere_diameter_um, &z0s, &dys, &dzs)?;
+        // The job at one point of the grid.
+        let job = |ca: f64, z0: f64, dy: f64, dz: f64, phase: u32| JobSpec::Collision {
+            pair: *pair,
+            lz: *lz,
+            ca,
+            z0,
+            dy,
+            dz,
+            dx: *dx,
+            dx_end: *dx_end,
+            sphere_diameter_um: *sphere_diameter_um,
+            fidelity: *fidelity,
+            orientation,
+            phase,
+            settle_time,
+        };
+        check_scene_rules(&job, [&cas, &z0s, &dys, &dzs], *phases)?;
+        check_count(cas.len() * z0s.len() * dys.len() * dzs.len() * *phases as usize)?;
+        let mut jobs =
+            Vec::with_capacity(cas.len() * z0s.len() * dys.len() * dzs.len() * *phases as usize);
+        for &ca in &cas {
+            for &z0 in &z0s {
+                for &dy in &dys {
+                    for &dz in &dzs {
+                        for phase in 0..*phases {
+                            jobs.push(job(ca, z0, dy, dz, phase));
                         }
                     }
                 }
-                Ok(jobs)
+            }
+        }
+        Ok(jobs)
+    }
+}
+
+/// A sphere diameter where the pair has a sphere, in the range the cell–sphere scene resolves, and
+/// none elsewhere.
+fn check_sphere(pair: Pair, sphere_diameter_um: Option<f64>) -> Result<(), FieldError> {
+    match (pair, sphere_diameter_um) {
+        (Pair::Cs | Pair::Sc, Some(d)) => {
+            let (r_min, r_max) = hemoflux_core::scene::collision::SPHERE_RADIUS_RANGE;
+            let a = hemoflux_core::theory::input::defaults::A_UM;
+            if !(d.is_finite() && (2.0 * r_min * a..=2.0 * r_max * a).contains(&d)) {
+                return Err(FieldError::new(
+                    "sphere_diameter_um",
+                    format!(
+                        "must lie in [{:.3}, {:.3}] µm (the spheres the cell–sphere scene resolves), got {d}",
+                        2.0 * r_min * a,
+                        2.0 * r_max * a
+                    ),
+                ));
+            }
+        }
+        (Pair::Cs | Pair::Sc, None) => {
+            return Err(FieldError::new(
+                "sphere_diameter_um",
+                "required with pairs cs and sc",
+            ))
+        }
+        (_, Some(_)) => {
+            return Err(FieldError::new(
+                "sphere_diameter_um",
+                "only with pairs cs and sc",
+            ))
+        }
+        (_, None) => {}
+    }
+    Ok(())
+}
+
+/// Every start inside the channel and no two bodies starting inside each other (their bounding
+/// boxes, at the start offsets `dx`, each δy and δz).
+fn check_starts(
+    pair: Pair,
+    lz: f64,
+    dx: f64,
+    sphere_diameter_um: Option<f64>,
+    z0s: &[f64],
+    dys: &[f64],
+    dzs: &[f64],
+) -> Result<(), FieldError> {
+    let (near_center, near_wall) = half_extents(pair, sphere_diameter_um);
+    for (k, &z) in z0s.iter().enumerate() {
+        if z < near_center[2] || z > lz - near_center[2] {
+            return Err(FieldError::new(
+                format!("z0[{k}]"),
+                format!("{z} puts the near-center body inside a wall"),
+            ));
+        }
+        for (j, &d) in dzs.iter().enumerate() {
+            let zw = z - d;
+            if zw < near_wall[2] || zw > lz - near_wall[2] {
+                return Err(FieldError::new(
+                    format!("dz[{j}]"),
+                    format!(
+                        "z0 − dz = {zw:.3} puts the near-wall body inside a wall (z0[{k}] = {z})"
+                    ),
+                ));
             }
         }
     }
+    for (j, &d) in dzs.iter().enumerate() {
+        for (i, &y) in dys.iter().enumerate() {
+            // The bodies' bounding boxes intersect: they would start inside each other.
+            let apart = [dx.abs(), y.abs(), d.abs()];
+            if (0..3).all(|c| apart[c] < near_center[c] + near_wall[c]) {
+                return Err(FieldError::new(
+                    format!("dz[{j}]"),
+                    format!("dx = {dx}, dy[{i}] = {y}, dz = {d}: the bodies start overlapping"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The collision scene's own rules for the grid's jobs (`job` of ca, z0, δy, δz and phase over the
+/// `axes` ca, z0, δy, δz), with the field's path in the sweep. The rules are separable: Ca alone, δy
+/// alone, (z0, δz) together, and a phase's release depends on δx and the pair alone, so one job per
+/// value (pair of values) is checked, not the whole grid.
+fn check_scene_rules(
+    job: &dyn Fn(f64, f64, f64, f64, u32) -> JobSpec,
+    axes: [&[f64]; 4],
+    phases: u32,
+) -> Result<(), FieldError> {
+    let [cas, z0s, dys, dzs] = axes;
+    // The scene's own rules, which are separable: Ca alone, δy alone, (z0, δz)
+    // together.
+    let probe = |i: usize, k: usize, y: usize, j: usize, phase: u32| {
+        let spec = job(cas[i], z0s[k], dys[y], dzs[j], phase);
+        let Some(Err(hemoflux_core::scene::collision::CollisionError::Input { field, reason })) =
+            collision_run(&spec).map(|r| r.validate())
+        else {
+            return Ok(());
+        };
+        let path = match field {
+            "ca" => format!("ca[{i}]"),
+            "z0" => format!("z0[{k}]"),
+            "dy" => format!("dy[{y}]"),
+            "dz" => format!("dz[{j}]"),
+            "sphere_radius" => "sphere_diameter_um".to_string(),
+            "phase" => "phases".to_string(),
+            other => other.to_string(),
+        };
+        Err(FieldError::new(path, reason))
+    };
+    let combos = (0..cas.len())
+        .map(|i| (i, 0, 0, 0))
+        .chain((0..dys.len()).map(|y| (0, 0, y, 0)))
+        .chain((0..z0s.len()).flat_map(|k| (0..dzs.len()).map(move |j| (0, k, 0, j))));
+    for (i, k, y, j) in combos {
+        probe(i, k, y, j, 0)?;
+    }
+    // A phase's release depends on δx and the pair alone.
+    for phase in 1..phases {
+        probe(0, 0, 0, 0, phase)?;
+    }
+    Ok(())
 }
 
 /// The scene of a lift job (`None` for other kinds).

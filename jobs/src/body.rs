@@ -11,7 +11,7 @@ use std::fmt;
 use serde::de::{self, DeserializeSeed, MapAccess, SeqAccess, Visitor};
 use serde_json::{Map, Value};
 
-use crate::error::FieldError;
+use crate::field::FieldError;
 
 /// A `Value` built by a visitor that refuses a key an object already has.
 struct Strict;
