@@ -8,11 +8,33 @@
 use std::time::Instant;
 
 use hemoflux_core::geometry::shapes::sphere;
-use hemoflux_core::geometry::vec3::{add, dot, Vec3};
+use hemoflux_core::geometry::vec3::{add, dot, scale, sub, Vec3};
 use hemoflux_core::stokes::kernels::{stokeslet_apply, stresslet_apply};
 use nalgebra::Vector3;
 
-/// Σ_j S(x_i − x_j)·f_j and Σ_j (q_j T(x_i − x_j) n_j), with the crate's types.
+/// Σ_j S(x_i − x_j)·f_j + Σ_j (f_j T(x_i − x_j) n_j) with the crate's kernels
+/// (`stokes::kernels`, called across the crate boundary).
+fn sums_kernels(x: &[Vec3], f: &[Vec3], n: &[Vec3]) -> Vec<Vec3> {
+    x.iter()
+        .enumerate()
+        .map(|(i, xi)| {
+            let mut u = [0.0; 3];
+            for (j, xj) in x.iter().enumerate() {
+                if i != j {
+                    let r = sub(*xi, *xj);
+                    u = add(
+                        u,
+                        add(stokeslet_apply(r, f[j]), stresslet_apply(r, f[j], n[j])),
+                    );
+                }
+            }
+            u
+        })
+        .collect()
+}
+
+/// The same sums with `[f64; 3]` and the free functions of `geometry::vec3`, written inline as the
+/// crate's own loops are (the same expressions as [`sums_nalgebra`]).
 fn sums_arrays(x: &[Vec3], f: &[Vec3], n: &[Vec3]) -> Vec<Vec3> {
     x.iter()
         .enumerate()
@@ -20,11 +42,15 @@ fn sums_arrays(x: &[Vec3], f: &[Vec3], n: &[Vec3]) -> Vec<Vec3> {
             let mut u = [0.0; 3];
             for (j, xj) in x.iter().enumerate() {
                 if i != j {
-                    let r = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-                    u = add(
-                        u,
-                        add(stokeslet_apply(r, f[j]), stresslet_apply(r, f[j], n[j])),
+                    let r = sub(*xi, *xj);
+                    let r2 = dot(r, r);
+                    let inv_r = 1.0 / r2.sqrt();
+                    let stokeslet = add(scale(inv_r, f[j]), scale(dot(r, f[j]) * inv_r / r2, r));
+                    let stresslet = scale(
+                        -6.0 * dot(r, f[j]) * dot(r, n[j]) / (r2 * r2 * r2.sqrt()),
+                        r,
                     );
+                    u = add(u, add(stokeslet, stresslet));
                 }
             }
             u
@@ -54,13 +80,26 @@ fn sums_nalgebra(x: &[Vector3<f64>], f: &[Vector3<f64>], n: &[Vector3<f64>]) -> 
         .collect()
 }
 
-fn best_of<T>(repeats: usize, mut run: impl FnMut() -> T) -> (f64, T) {
-    let mut best = f64::INFINITY;
-    let mut out = run();
+/// The best time of each of three runs over `repeats` rounds, the three taking turns within a round
+/// (this machine's speed drifts by tens of percent between minutes), and each run's last result.
+fn best_of_three<A, B, C>(
+    repeats: usize,
+    mut a: impl FnMut() -> A,
+    mut b: impl FnMut() -> B,
+    mut c: impl FnMut() -> C,
+) -> ([f64; 3], (A, B, C)) {
+    let mut best = [f64::INFINITY; 3];
+    let mut out = (a(), b(), c());
     for _ in 0..repeats {
         let t0 = Instant::now();
-        out = run();
-        best = best.min(t0.elapsed().as_secs_f64());
+        out.0 = a();
+        best[0] = best[0].min(t0.elapsed().as_secs_f64());
+        let t0 = Instant::now();
+        out.1 = b();
+        best[1] = best[1].min(t0.elapsed().as_secs_f64());
+        let t0 = Instant::now();
+        out.2 = c();
+        best[2] = best[2].min(t0.elapsed().as_secs_f64());
     }
     (best, out)
 }
@@ -77,19 +116,20 @@ fn main() {
         .collect();
     let n: Vec<Vec3> = x
         .iter()
-        .map(|p| {
-            let l = dot(*p, *p).sqrt();
-            [p[0] / l, p[1] / l, p[2] / l]
-        })
+        .map(|p| scale(1.0 / dot(*p, *p).sqrt(), *p))
         .collect();
     let to_na = |v: &[Vec3]| -> Vec<Vector3<f64>> {
         v.iter().map(|p| Vector3::new(p[0], p[1], p[2])).collect()
     };
-    let (xn, fnn, nn) = (to_na(&x), to_na(&f), to_na(&n));
-    let repeats = 5;
-    let (t_arrays, u_arrays) = best_of(repeats, || sums_arrays(&x, &f, &n));
-    let (t_na, u_na) = best_of(repeats, || sums_nalgebra(&xn, &fnn, &nn));
-    let scale = u_arrays
+    let (xn, fn_, nn) = (to_na(&x), to_na(&f), to_na(&n));
+    let repeats = 9;
+    let (t, (u_kernels, u_arrays, u_na)) = best_of_three(
+        repeats,
+        || sums_kernels(&x, &f, &n),
+        || sums_arrays(&x, &f, &n),
+        || sums_nalgebra(&xn, &fn_, &nn),
+    );
+    let scale_u = u_arrays
         .iter()
         .map(|u| dot(*u, *u).sqrt())
         .fold(0.0, f64::max);
@@ -97,31 +137,44 @@ fn main() {
         .iter()
         .zip(&u_na)
         .map(|(a, b)| {
-            let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+            let d = sub(*a, [b[0], b[1], b[2]]);
             dot(d, d).sqrt()
         })
         .fold(0.0, f64::max)
-        / scale;
-    let bitwise = u_arrays
+        / scale_u;
+    let same_na = u_arrays
         .iter()
         .zip(&u_na)
         .filter(|(a, b)| a[0] == b[0] && a[1] == b[1] && a[2] == b[2])
         .count();
+    let same_kernels = u_kernels
+        .iter()
+        .zip(&u_arrays)
+        .filter(|(a, b)| a == b)
+        .count();
     let pairs = (x.len() * (x.len() - 1)) as f64;
-    println!("{} vertices, {} pairs, best of {repeats}", x.len(), pairs);
     println!(
-        "[f64; 3] + free functions: {:.4} s ({:.2} ns a pair)",
-        t_arrays,
-        1e9 * t_arrays / pairs
+        "{} vertices, {pairs} pairs, best of {repeats} taking turns",
+        x.len()
+    );
+    for (name, seconds) in [
+        ("crate kernels (calls)", t[0]),
+        ("[f64; 3], inline", t[1]),
+        ("nalgebra Vector3<f64>", t[2]),
+    ] {
+        println!(
+            "{name:24} {seconds:.4} s ({:.2} ns a pair)",
+            1e9 * seconds / pairs
+        );
+    }
+    println!(
+        "nalgebra / [f64; 3]: time {:.3}, largest relative difference {diff:.2e}, {same_na} of {} targets bitwise equal",
+        t[2] / t[1],
+        x.len()
     );
     println!(
-        "nalgebra Vector3<f64>:     {:.4} s ({:.2} ns a pair)",
-        t_na,
-        1e9 * t_na / pairs
-    );
-    println!(
-        "ratio {:.3}; largest relative difference {diff:.2e}; {bitwise} of {} targets bitwise equal",
-        t_na / t_arrays,
+        "kernel calls / inline: time {:.3}, {same_kernels} of {} targets bitwise equal",
+        t[0] / t[1],
         x.len()
     );
 }
