@@ -193,6 +193,27 @@ fn run_locally(work: f64, seed: f64) -> Value {
 }
 
 #[test]
+fn the_demo_without_its_worker_beside_it_is_refused_and_writes_nothing() {
+    let dir = scratch("demo-without-worker");
+    let alone = dir.join("hemoflux");
+    std::fs::copy(hemoflux_bin(), &alone).unwrap();
+    let out = dir.join("demo");
+    let run = Command::new(&alone)
+        .arg("demo")
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("hemoflux-worker not found") && stderr.contains("cargo build --release"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "the demo created {}", out.display());
+}
+
+#[test]
 fn two_workers_complete_a_sweep_with_the_results_of_local_runs() {
     let dir = scratch("two-workers");
     let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);

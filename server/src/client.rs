@@ -722,10 +722,10 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
     if workers == 0 || workers > 64 {
         return Err(fail(2, "workers: must be 1 to 64"));
     }
+    let worker = worker_beside_this_program()?;
     std::fs::create_dir_all(out).map_err(|e| fail(1, format!("{}: {e}", out.display())))?;
     let db = out.join("hemoflux.sqlite");
     let cache = out.join("cache");
-    let worker = worker_beside_this_program()?;
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let threads = (cores / workers).max(1);
     // The coordinator's warnings and errors (a study that cannot be checked) beside the progress.
