@@ -8,6 +8,19 @@ pub struct FieldError {
     pub field: String,
     /// What is wrong with it.
     pub reason: String,
+    /// What the refusal means to a caller that plans many jobs.
+    pub kind: RefusalKind,
+}
+
+/// What a refusal means to a caller that plans many jobs (a study's grid).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RefusalKind {
+    /// The value is wrong whatever else the request holds.
+    #[default]
+    Invalid,
+    /// The scene does not run this start of a collision: a body in or too near a wall, or bodies
+    /// that barely pass. A study leaves such a start out of its grid.
+    StartNotRun,
 }
 
 impl FieldError {
@@ -16,6 +29,15 @@ impl FieldError {
         FieldError {
             field: field.into(),
             reason: reason.into(),
+            kind: RefusalKind::Invalid,
+        }
+    }
+
+    /// A collision start the scene does not run ([`RefusalKind::StartNotRun`]).
+    pub fn start_not_run(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        FieldError {
+            kind: RefusalKind::StartNotRun,
+            ..FieldError::new(field, reason)
         }
     }
 

@@ -651,7 +651,7 @@ fn check_starts(
     let (near_center, near_wall) = half_extents(pair, sphere_diameter_um);
     for (k, &z) in z0s.iter().enumerate() {
         if z < near_center[2] || z > lz - near_center[2] {
-            return Err(FieldError::new(
+            return Err(FieldError::start_not_run(
                 format!("z0[{k}]"),
                 format!("{z} puts the near-center body inside a wall"),
             ));
@@ -659,7 +659,7 @@ fn check_starts(
         for (j, &d) in dzs.iter().enumerate() {
             let zw = z - d;
             if zw < near_wall[2] || zw > lz - near_wall[2] {
-                return Err(FieldError::new(
+                return Err(FieldError::start_not_run(
                     format!("dz[{j}]"),
                     format!(
                         "z0 − dz = {zw:.3} puts the near-wall body inside a wall (z0[{k}] = {z})"
@@ -711,7 +711,12 @@ fn check_scene_rules(
             "phase" => "phases".to_string(),
             other => other.to_string(),
         };
-        Err(FieldError::new(path, reason))
+        // A refusal of z0 or δz: the scene does not run that start.
+        if path.starts_with("z0") || path.starts_with("dz") {
+            Err(FieldError::start_not_run(path, reason))
+        } else {
+            Err(FieldError::new(path, reason))
+        }
     };
     let combos = (0..cas.len())
         .map(|i| (i, 0, 0, 0))
@@ -961,6 +966,7 @@ pub fn execute(spec: &JobSpec) -> Result<Value, JobFailure> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::field::RefusalKind;
 
     /// A draft collision sweep at L_z = 12, Ca = 1, δz = 2 over the `starts` given (z0 and δy as
     /// JSON members), with `extra` members appended.
@@ -970,6 +976,33 @@ mod tests {
                 .as_bytes(),
         )
         .unwrap()
+    }
+
+    /// A start the scene does not run (a body in the wall, too near it, a pass that barely passes)
+    /// is refused as such, so a study can leave it out; bodies starting inside each other are an
+    /// invalid request whatever the start.
+    #[test]
+    fn refusals_say_whether_the_scene_does_not_run_the_start() {
+        let kind =
+            |starts: &str, extra: &str| collision_sweep("cc", starts, extra).expand().unwrap_err();
+        let in_wall = kind(r#""z0": [2.5], "dy": [0]"#, "");
+        assert_eq!(in_wall.kind, RefusalKind::StartNotRun, "{in_wall}");
+        assert!(in_wall.field.starts_with("dz"), "{in_wall}");
+        let refused = |body: &str| {
+            SweepRequest::from_json(body.as_bytes())
+                .unwrap()
+                .expand()
+                .unwrap_err()
+        };
+        let overlapping = refused(
+            r#"{"kind": "collision", "pair": "cc", "lz": 12, "ca": [1], "z0": [4.5], "dy": [0], "dz": [0.3], "dx": 0.5, "fidelity": "draft"}"#,
+        );
+        assert_eq!(overlapping.kind, RefusalKind::Invalid, "{overlapping}");
+        assert!(overlapping.reason.contains("overlapping"), "{overlapping}");
+        let bad_ca = refused(
+            r#"{"kind": "collision", "pair": "cc", "lz": 12, "ca": [-1], "z0": [4.5], "dy": [0], "dz": [2], "fidelity": "draft"}"#,
+        );
+        assert_eq!(bad_ca.kind, RefusalKind::Invalid, "{bad_ca}");
     }
 
     #[test]

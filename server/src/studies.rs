@@ -26,7 +26,7 @@ use hemoflux_core::theory::{PreparedTheory, TheoryInput};
 
 use crate::profile_output;
 use crate::store::{ResultRow, Store, StudyEnd, SweepCounts};
-use hemoflux_jobs::field::FieldError;
+use hemoflux_jobs::field::{FieldError, RefusalKind};
 use hemoflux_jobs::spec::{
     Axis, CollisionSweep, Fidelity, JobSpec, LiftSweep, Orientation, Pair, SweepRequest,
 };
@@ -419,10 +419,7 @@ impl StudyRequest {
                     }
                     // A body in or too near a wall, or bodies that barely pass: this pair
                     // does not run the start (module documentation).
-                    Err(e)
-                        if (e.field.starts_with("dz") || e.field.starts_with("z0"))
-                            && !e.reason.contains("overlapping") =>
-                    {
+                    Err(e) if e.kind == RefusalKind::StartNotRun => {
                         first_refusal.get_or_insert(e);
                     }
                     Err(e) => return Err(grid_field(e, k, j)),
