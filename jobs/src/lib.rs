@@ -1,7 +1,8 @@
 //! hemoflux-jobs: the job model that the coordinator and the worker share, and nothing else of
 //! either: job specs, sweep requests and their expansion, a job's identity, its execution in this
 //! process ([`spec::execute`], the one code path of `hemoflux run` and the worker), the output check,
-//! and the worker protocol's types (a lease, a result's provenance, the limits on names).
+//! the worker protocol's types (a lease, a result's provenance, the limits on names), and the one
+//! log format of every hemoflux process.
 //!
 //! No SQL and no HTTP: the worker's build links neither a database nor a server
 //! (ARCHITECTURE.md "Crates").

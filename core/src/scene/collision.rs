@@ -678,8 +678,9 @@ impl CollisionRun {
         Ok(())
     }
 
-    /// The start offsets δy, δz, δx and δx_end, and the phase's start offset.
-    fn check_offsets(&self) -> Result<(), CollisionError> {
+    /// The start offsets δy, δz, δx and δx_end, and the phase's start offset; the release they
+    /// give.
+    fn check_offsets(&self) -> Result<Release, CollisionError> {
         let [lx, ly] = DEFAULT_LATERAL;
         let end = self.end();
         if !(0.0..=0.5 * ly).contains(&self.dy) {
@@ -726,7 +727,7 @@ impl CollisionRun {
                 ),
             ));
         }
-        Ok(())
+        Ok(release)
     }
 
     /// L_z and both bodies' start heights, by the lift scene's rules for a cell.
@@ -804,10 +805,9 @@ impl CollisionRun {
     /// The two bodies' rest meshes (near-center, near-wall), after every input is checked.
     fn validated_rests(&self) -> Result<[TriMesh; 2], CollisionError> {
         self.check_numbers()?;
-        self.check_offsets()?;
+        let release = self.check_offsets()?;
         self.check_heights()?;
         self.check_passing()?;
-        let release = self.release();
         let kinds = self.pair.kinds();
         let shape = |k: Kind| match k {
             Kind::Rbc => rest_shape(Shape::Rbc, self.tier.level)
