@@ -5,7 +5,8 @@ usage: tools/bench-scenes.py OLD_HEMOFLUX NEW_HEMOFLUX [--out DIR] [--only NAME 
 
 Runs each case with both binaries, alternating, on this machine and prints a Markdown table: steps,
 seconds, milliseconds per step (the report's own seconds over its steps; the lone references a
-collision subtracts are timed apart), the ratio old/new, and the peak resident memory of each run
+collision subtracts are timed apart), the ratio old/new, the whole case's seconds (the run's and
+its references') and their ratio old/new, and the peak resident memory of each run
 (from /usr/bin/time). The JSON reports are kept under --out for the accuracy comparison.
 """
 import json
@@ -63,8 +64,8 @@ def main():
         else:
             raise SystemExit(f"unknown argument {flag}")
     out.mkdir(parents=True, exist_ok=True)
-    print("| case | steps old / new | ms per step old | ms per step new | old / new | references s old / new | peak RSS MiB old / new |")
-    print("|---|---|---|---|---|---|---|")
+    print("| case | steps old / new | ms per step old | ms per step new | old / new | references s old / new | whole s old / new | whole old / new | peak RSS MiB old / new |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, args in CASES:
         if only and not any(o in name for o in only):
             continue
@@ -74,8 +75,10 @@ def main():
         (ro, _, mo), (rn, _, mn) = rows["old"], rows["new"]
         ms = [1e3 * r["seconds"] / r["steps"] for r in (ro, rn)]
         refs = " / ".join(f"{r.get('lift_seconds', 0.0):.1f}" for r in (ro, rn)) if "lift_seconds" in ro else "—"
+        whole = [r["seconds"] + r.get("lift_seconds", 0.0) for r in (ro, rn)]
         print(
-            f"| {name} | {ro['steps']} / {rn['steps']} | {ms[0]:.1f} | {ms[1]:.1f} | {ms[0] / ms[1]:.2f} | {refs} | {mo / 1024:.0f} / {mn / 1024:.0f} |",
+            f"| {name} | {ro['steps']} / {rn['steps']} | {ms[0]:.1f} | {ms[1]:.1f} | {ms[0] / ms[1]:.2f} | {refs} "
+            f"| {whole[0]:.1f} / {whole[1]:.1f} | {whole[0] / whole[1]:.2f} | {mo / 1024:.0f} / {mn / 1024:.0f} |",
             flush=True,
         )
 

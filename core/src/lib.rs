@@ -41,7 +41,7 @@ use std::num::NonZeroUsize;
 /// short lift moves, naming this constant. Results and cached lone trajectories of another version
 /// are stale: another job identity, recomputed, refused on import (docs/data.md "Solver versions").
 pub const SOLVER_VERSION: &str =
-    concat!("hemoflux-core ", env!("CARGO_PKG_VERSION"), " numerics 2");
+    concat!("hemoflux-core ", env!("CARGO_PKG_VERSION"), " numerics 3");
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The thread count set by [`set_threads`]; 0 means every available core.
@@ -65,16 +65,18 @@ mod numerics_revision_tests {
     use crate::scene::{lift::LiftRun, Fidelity};
 
     /// A change detector, not a validation: the height after one time unit of the draft lift from
-    /// z0 = 2 (20 steps through the channel, the membrane, the particle-mesh sums, the near rules
+    /// z0 = 2 (19 steps through the channel, the membrane, the particle-mesh sums, the near rules
     /// and the wall) as this revision of the numerics computes it, to 1e-7 a. Round-off moves it by
     /// less: one exponential of the Ewald kernels rounded another way moved it by 1.9e-9 a, through
-    /// the iterative solves; revision 1 put the height at t = 1.05 2.2e-5 a higher. When a change
+    /// the iterative solves; revision 1 put the height at t = 1.05 2.2e-5 a higher than revision 2,
+    /// and revision 2 the height at t = 1 4.5e-4 a higher than revision 3 (its steps of 0.05 from
+    /// the start, against 0.0125 growing to 0.1). When a change
     /// moves it by more, raise the revision in [`crate::SOLVER_VERSION`], say what changed in
     /// docs/data.md "Solver versions", and record the new height here.
     #[test]
     fn a_short_lift_is_where_this_numerics_revision_puts_it() {
-        const REVISION: &str = "numerics 2";
-        const Z_AFTER_ONE_TIME_UNIT: f64 = 2.001669828400821;
+        const REVISION: &str = "numerics 3";
+        const Z_AFTER_ONE_TIME_UNIT: f64 = 2.001220589264211;
         let mut run = LiftRun::new(12.0, 1.0, 2.0, Fidelity::Draft);
         run.t_max = Some(1.0);
         let report = run.run(&WallCache::new()).expect("the draft lift runs");

@@ -31,6 +31,12 @@ pub const MAX_STEP_HALVINGS: f64 = 64.0;
 /// grows by a quarter, back up to the tier's.
 pub const GROW_BELOW: f64 = 0.2;
 
+/// A run of cells starts at the largest step over this factor and grows from there by the quarter
+/// of [`GROW_BELOW`]: a cell released at its rest shape changes shape fastest in its first time
+/// unit, and at the draft tier's largest step (0.1) taken from the start its rise over that unit
+/// comes out a tenth of the converged one (docs/lift.md "Tiers").
+pub const FIRST_STEP_DIVISOR: f64 = 8.0;
+
 /// The largest relative change of a cell's area a scene accepts, ±0.5 % (the bound the cell and
 /// lift scenes are specified with; the seed's area modulus Ks = 100 µγ̇a was chosen to keep each
 /// element within 1 %). A step that leaves a cell outside it stops the run with a typed error: a
@@ -93,12 +99,13 @@ pub(crate) struct StepControl {
 }
 
 impl StepControl {
-    /// At rest at t = 0 with steps up to `dt_max`.
-    pub fn new(dt_max: f64) -> Self {
+    /// At rest at t = 0 with steps up to `dt_max`, the first of them `first` (at most `dt_max`).
+    pub fn new(dt_max: f64, first: f64) -> Self {
+        let first = first.min(dt_max);
         StepControl {
             dt_max,
-            dt: dt_max,
-            min_dt: dt_max,
+            dt: first,
+            min_dt: first,
             rejected: 0,
             steps: 0,
             t: 0.0,
@@ -186,7 +193,7 @@ impl CellsInChannel {
             h_min,
             v0: rest.volume(),
             a0: rest.area(),
-            control: StepControl::new(dt_max),
+            control: StepControl::new(dt_max, dt_max / FIRST_STEP_DIVISOR),
         })
     }
 

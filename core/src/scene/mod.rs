@@ -20,11 +20,11 @@ use crate::bim::cell::{BendingMethod, Integrator, DEFAULT_CFL, ROS2_MOBILITY};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Fidelity {
-    /// Icosphere level 2 (162 vertices), wall spacing a/2, tolerance 1e-3, step 0.05/γ̇c.
+    /// Icosphere level 2 (162 vertices), wall spacing a/2, tolerance 1e-3, steps up to 0.1/γ̇c.
     Draft,
-    /// Level 3 (642 vertices), wall spacing a/4, tolerance 1e-4, step 0.025/γ̇c.
+    /// Level 3 (642 vertices), wall spacing a/4, tolerance 1e-4, steps up to 0.05/γ̇c.
     Standard,
-    /// Level 4 (2562 vertices), wall spacing a/8, tolerance 1e-5, step 0.0125/γ̇c.
+    /// Level 4 (2562 vertices), wall spacing a/8, tolerance 1e-5, steps up to 0.0125/γ̇c.
     Fine,
 }
 
@@ -65,7 +65,7 @@ impl Fidelity {
                 wall_spacing: 0.5,
                 tolerance: 1e-3,
                 cfl: DEFAULT_CFL,
-                dt: 0.05,
+                dt: 0.1,
                 bending: BendingMethod::Cotangent,
             },
             Fidelity::Standard => Tier {
@@ -73,7 +73,7 @@ impl Fidelity {
                 wall_spacing: 0.25,
                 tolerance: 1e-4,
                 cfl: DEFAULT_CFL,
-                dt: 0.025,
+                dt: 0.05,
                 bending: BendingMethod::Cotangent,
             },
             Fidelity::Fine => Tier {

@@ -208,7 +208,7 @@ impl RigidInChannel {
             repulsion,
             guess: None,
             h_min,
-            control: StepControl::new(dt_max),
+            control: StepControl::new(dt_max, dt_max),
             solves: 0,
             iterations: 0,
         })
