@@ -6,7 +6,7 @@
 //! estimate exceeds [`STEP_TOLERANCE`] of the shortest rest edge, or that the integrator reports
 //! unstable or unsolved, is retried at half the step, down to the tier's step over
 //! [`MAX_STEP_HALVINGS`]; after a step well inside the tolerance the step grows by a quarter, back
-//! up to the tier's.
+//! up to the tier's. A run starts at the tier's step over [`FIRST_STEP_DIVISOR`].
 
 use std::sync::Arc;
 
@@ -31,10 +31,11 @@ pub const MAX_STEP_HALVINGS: f64 = 64.0;
 /// grows by a quarter, back up to the tier's.
 pub const GROW_BELOW: f64 = 0.2;
 
-/// A run of cells starts at the largest step over this factor and grows from there by the quarter
-/// of [`GROW_BELOW`]: a cell released at its rest shape changes shape fastest in its first time
-/// unit, and at the draft tier's largest step (0.1) taken from the start its rise over that unit
-/// comes out a tenth of the converged one (docs/lift.md "Tiers").
+/// A run of cells starts at the largest step over this factor and grows from there as after any
+/// quiet step (by a quarter, below [`GROW_BELOW`] of the tolerance): a cell released at its rest
+/// shape changes shape fastest in its first time unit, and at the draft tier's largest step (0.1)
+/// taken from the start its rise over that unit comes out a tenth of the converged one (docs/lift.md
+/// "The step").
 pub const FIRST_STEP_DIVISOR: f64 = 8.0;
 
 /// The largest relative change of a cell's area a scene accepts, ±0.5 % (the bound the cell and
