@@ -203,7 +203,7 @@ fn hard_cases_converge_or_fail_typed() {
             eprintln!("Ht = 0.4, D̄ = 0: {e}");
             assert!(matches!(
                 e,
-                TheoryError::ExceedsPacking { .. } | TheoryError::Diverged { .. }
+                TheoryError::ExceedsPacking { .. } | TheoryError::Unreached { .. }
             ));
         }
     }

@@ -59,6 +59,25 @@ pub enum TheoryError {
         /// The likely cause and what to change.
         cause: String,
     },
+    /// Newton found no profile at D̄ = `d_bar` from the uniform start (`direct`), and the
+    /// continuation in D̄ from `start` down stopped before reaching it: it solved down to `reached`
+    /// (infinite where not even `start` solved) and failed at `tried` with `stop` — a profile over
+    /// packing there says that the branch of profiles leaves packing before D̄ falls to `d_bar`.
+    #[error("no profile at D̄ = {d_bar}: from the uniform start, {direct}; continued in D̄ from {start}, the profiles solve down to D̄ = {reached:.4e} and not at D̄ = {tried:.4e}: {stop}")]
+    Unreached {
+        /// The D̄ asked for.
+        d_bar: f64,
+        /// Where the continuation started.
+        start: f64,
+        /// The smallest D̄ it solved (infinite where none).
+        reached: f64,
+        /// The D̄ at which it stopped.
+        tried: f64,
+        /// Why the uniform start failed.
+        direct: Box<TheoryError>,
+        /// Why the continuation stopped.
+        stop: Box<TheoryError>,
+    },
     /// `--fit-d-bar`: no multibody diffusivity in the searched range gives the target cell-free
     /// layer; `reason` says which end of the range misses it and by how much.
     #[error("fit_d_bar: no D̄ in [0, {d_max}] gives a cell-free layer of {target:.4} a: {reason}")]

@@ -634,7 +634,15 @@ impl PreparedTheory {
     }
 
     /// Solves for the RBC profile at hematocrit `ht` with multibody diffusivity `d_bar`, from a uniform
-    /// start.
+    /// start. Where Newton fails from there, the solve is continued in D̄ instead: from
+    /// max(1, 10 D̄), where the uniform start is nearly the solution, down to `d_bar`, each profile
+    /// starting the next and the reduction factor relaxed whenever Newton fails (as
+    /// [`Self::solve_trace`] does for the trace's diffusivity).
+    ///
+    /// # Errors
+    /// An invalid `ht` or `d_bar`; a profile over packing or negative; where neither the uniform start
+    /// nor the continuation reaches `d_bar`, [`TheoryError::Unreached`] naming the smallest D̄ the
+    /// continuation solved and why it stopped there.
     pub fn solve_rbc(&self, ht: f64, d_bar: f64) -> Result<RbcSolution, TheoryError> {
         validate_ht(ht)?;
         if !(d_bar.is_finite() && d_bar >= 0.0) {
@@ -643,6 +651,70 @@ impl PreparedTheory {
                 format!("must be ≥ 0, got {d_bar}"),
             ));
         }
+        let direct = match self.rbc_from(ht, d_bar, None) {
+            Err(e @ (TheoryError::Diverged { .. } | TheoryError::Stalled { .. })) => e,
+            done => return done,
+        };
+        self.rbc_continued(ht, d_bar, direct)
+    }
+
+    /// [`Self::solve_rbc`]'s continuation in D̄ after the uniform start failed with `direct`.
+    fn rbc_continued(
+        &self,
+        ht: f64,
+        target: f64,
+        direct: TheoryError,
+    ) -> Result<RbcSolution, TheoryError> {
+        let start = next_diffusivity(f64::INFINITY, 0.1, target);
+        let mut last: Option<RbcSolution> = None;
+        let mut history = Vec::new();
+        let mut factor = 0.1f64;
+        loop {
+            let d_done = last.as_ref().map_or(f64::INFINITY, |s| s.d_bar);
+            let d_try = next_diffusivity(d_done, factor, target);
+            let from = last.as_ref().map(|s| s.phi.as_slice());
+            match self.rbc_from(ht, d_try, from) {
+                Ok(solution) => {
+                    history.extend(solution.history.iter().copied());
+                    if d_try <= target {
+                        for (k, step) in history.iter_mut().enumerate() {
+                            step.iteration = k + 1;
+                        }
+                        return Ok(RbcSolution {
+                            history,
+                            ..solution
+                        });
+                    }
+                    last = Some(solution);
+                    factor = (factor * factor).max(0.01);
+                }
+                Err(stop) => {
+                    factor = factor.sqrt();
+                    // A smaller reduction may still solve, or narrow where the branch stops.
+                    let retry = !matches!(stop, TheoryError::InvalidInput { .. });
+                    if last.is_none() || !retry || factor > 0.98 {
+                        return Err(TheoryError::Unreached {
+                            d_bar: target,
+                            start,
+                            reached: d_done,
+                            tried: d_try,
+                            direct: Box::new(direct),
+                            stop: Box::new(stop),
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    /// Newton for the RBC profile at `ht` and `d_bar` from `start` (the profile at every node; the
+    /// uniform profile of mean `ht` where `None`), then the packing and sign checks.
+    fn rbc_from(
+        &self,
+        ht: f64,
+        d_bar: f64,
+        start: Option<&[f64]>,
+    ) -> Result<RbcSolution, TheoryError> {
         let nn = self.mesh.nodes();
         // With a lift that is not integrable at the wall, φ_0 = 0 and the wall element has no equation.
         let k0 = usize::from(self.lift[0].blocked());
@@ -706,9 +778,14 @@ impl PreparedTheory {
                 jacobian,
             }
         };
-        let weights = self.mesh.hat_integrals();
-        let uniform = ht * half / weights[k0..].iter().sum::<f64>();
-        let out = newton::solve(vec![uniform; n_unknown], &self.input.newton, system)?;
+        let x0 = match start {
+            Some(phi) => phi[k0..].to_vec(),
+            None => {
+                let weights = self.mesh.hat_integrals();
+                vec![ht * half / weights[k0..].iter().sum::<f64>(); n_unknown]
+            }
+        };
+        let out = newton::solve(x0, &self.input.newton, system)?;
         let phi = full(&out.x);
         check_packing(&self.mesh, &phi)?;
         check_positive(&self.mesh, &phi, self.collision_symbol_warning())?;
@@ -934,4 +1011,77 @@ fn check_packing(mesh: &Mesh, phi: &[f64]) -> Result<(), TheoryError> {
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The theory input of the default-grid study at L_z = 12, Ca = 1, draft, numerics revision 3
+    /// (data/studies/lz12-ca1-draft-default): tables whose D̄ = 0 problem Newton cannot solve from the
+    /// uniform start at some hematocrits.
+    fn default_study() -> PreparedTheory {
+        let text = include_str!("../../tests/data/lz12-ca1-draft-default-numerics3.json");
+        PreparedTheory::new(&TheoryInput::from_json(text).unwrap()).unwrap()
+    }
+
+    /// At Ht 13 %, D̄ = 0 Newton fails from the uniform start; the continuation in D̄ reaches a root
+    /// (Newton started on it stays on it) with the hematocrit asked for.
+    #[test]
+    fn continuation_in_d_bar_solves_where_the_uniform_start_fails() {
+        let p = default_study();
+        let direct = p.rbc_from(0.13, 0.0, None).unwrap_err();
+        assert!(matches!(direct, TheoryError::Diverged { .. }), "{direct}");
+        let s = p.solve_rbc(0.13, 0.0).unwrap();
+        assert_eq!(s.d_bar, 0.0);
+        assert!(s.residual <= p.input.newton.tolerance, "{}", s.residual);
+        assert!(s
+            .phi
+            .iter()
+            .all(|v| v.is_finite() && *v <= defaults::MAX_PACKING));
+        let again = p.rbc_from(0.13, 0.0, Some(&s.phi)).unwrap();
+        let moved = again
+            .phi
+            .iter()
+            .zip(&s.phi)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(moved <= 1e-8, "{moved}");
+        // The iterations of every stage are counted, in order.
+        assert!(s.history.len() > 1);
+        assert!(s
+            .history
+            .iter()
+            .enumerate()
+            .all(|(k, h)| h.iteration == k + 1));
+    }
+
+    /// At Ht 20 %, D̄ = 0 the branch of profiles leaves packing before D̄ reaches zero: the error names
+    /// the smallest D̄ solved, which does solve within packing, and the first one that did not, next
+    /// to it.
+    #[test]
+    fn a_branch_that_leaves_packing_is_reported_with_where_it_ends() {
+        let p = default_study();
+        let e = p.solve_rbc(0.2, 0.0).unwrap_err();
+        let TheoryError::Unreached {
+            d_bar,
+            reached,
+            tried,
+            ref stop,
+            ..
+        } = e
+        else {
+            panic!("expected Unreached, got {e}");
+        };
+        assert_eq!(d_bar, 0.0);
+        assert!(matches!(**stop, TheoryError::ExceedsPacking { .. }), "{e}");
+        assert!(
+            reached.is_finite() && tried < reached && tried > 0.95 * reached,
+            "{e}"
+        );
+        let edge = p.solve_rbc(0.2, reached).unwrap();
+        let top = edge.phi.iter().copied().fold(0.0, f64::max);
+        assert!(top <= defaults::MAX_PACKING && top > 0.5, "{top}");
+        assert!(e.to_string().contains("continued in D̄"), "{e}");
+    }
 }
