@@ -904,7 +904,9 @@ async fn study_end(url: &str, study: i64, secs: f64) -> Value {
 /// (kill -9) and restarted on the same file; the profiles are solved exactly once (and not again after
 /// another restart); its profile is served as JSON, CSV and SVG; the same study submitted again runs
 /// nothing and is solved from the stored results alone, to the same profile. The numbers are not a
-/// prediction (a lift run to t* = 6 and one quick collision): they exercise the service.
+/// prediction (a lift run to t* = 8 and one quick collision): they exercise the service. At numerics
+/// revision 3 a draft lift to t* = 6 fits α = −0.36 (the fit's ridge over so short a rise), which the
+/// theory refuses; to t* = 8 it fits (0.078, 1.10).
 #[test]
 fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
     let dir = scratch("study");
@@ -913,7 +915,7 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
     let (mut c, url) = coordinator(&db, port, &["--lease-seconds", "2"]);
     let study = json!({
         "lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1, 0.2], "d_bar": 0.05,
-        "grid": {"lift_z0": [2], "t_star_max": 6, "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4}
+        "grid": {"lift_z0": [2], "t_star_max": 8, "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4}
     });
     rt().block_on(async {
         let with = |k: &str, v: Value| {
