@@ -665,45 +665,24 @@ impl PreparedTheory {
         target: f64,
         direct: TheoryError,
     ) -> Result<RbcSolution, TheoryError> {
-        let start = next_diffusivity(f64::INFINITY, 0.1, target);
-        let mut last: Option<RbcSolution> = None;
-        let mut history = Vec::new();
-        let mut factor = 0.1f64;
-        loop {
-            let d_done = last.as_ref().map_or(f64::INFINITY, |s| s.d_bar);
-            let d_try = next_diffusivity(d_done, factor, target);
-            let from = last.as_ref().map(|s| s.phi.as_slice());
-            match self.rbc_from(ht, d_try, from) {
-                Ok(solution) => {
-                    history.extend(solution.history.iter().copied());
-                    if d_try <= target {
-                        for (k, step) in history.iter_mut().enumerate() {
-                            step.iteration = k + 1;
-                        }
-                        return Ok(RbcSolution {
-                            history,
-                            ..solution
-                        });
-                    }
-                    last = Some(solution);
-                    factor = (factor * factor).max(0.01);
-                }
-                Err(stop) => {
-                    factor = factor.sqrt();
-                    // A smaller reduction may still solve, or narrow where the branch stops.
-                    let retry = !matches!(stop, TheoryError::InvalidInput { .. });
-                    if last.is_none() || !retry || factor > 0.98 {
-                        return Err(TheoryError::Unreached {
-                            d_bar: target,
-                            start,
-                            reached: d_done,
-                            tried: d_try,
-                            direct: Box::new(direct),
-                            stop: Box::new(stop),
-                        });
-                    }
-                }
-            }
+        let solved = continued(
+            target,
+            |d, last: Option<&RbcSolution>| self.rbc_from(ht, d, last.map(|s| s.phi.as_slice())),
+            |s| &s.history,
+        );
+        match solved {
+            Ok((solution, history)) => Ok(RbcSolution {
+                history,
+                ..solution
+            }),
+            Err(stop) => Err(TheoryError::Unreached {
+                d_bar: target,
+                start: next_diffusivity(f64::INFINITY, 0.1, target),
+                reached: stop.reached,
+                tried: stop.tried,
+                direct: Box::new(direct),
+                stop: Box::new(stop.error),
+            }),
         }
     }
 
@@ -876,39 +855,18 @@ impl PreparedTheory {
         // Continuation in the diffusivity, from a large one at which the uniform start is nearly the
         // solution down to the species' own (zero for platelets): each solution starts the next, and
         // the reduction factor is relaxed whenever Newton fails.
-        let target = t.d_brownian;
-        let mut w = vec![scale * half / (half - t.mesh.z0); nn];
-        let mut history = Vec::new();
-        let mut d_done = f64::INFINITY;
-        let mut factor = 0.1f64;
-        let out = loop {
-            let d_try = next_diffusivity(d_done, factor, target);
-            match newton::solve(w.clone(), &self.input.newton, system_at(d_try)) {
-                Ok(out) => {
-                    history.extend(out.history.iter().copied());
-                    w.clone_from(&out.x);
-                    d_done = d_try;
-                    if d_done <= target {
-                        break out;
-                    }
-                    factor = (factor * factor).max(0.01);
-                }
-                Err(e) => {
-                    if d_done.is_infinite() {
-                        return Err(e);
-                    }
-                    factor = factor.sqrt();
-                    if factor > 0.98 {
-                        return Err(e);
-                    }
-                }
-            }
-        };
+        let start = vec![scale * half / (half - t.mesh.z0); nn];
+        let (out, history) = continued(
+            t.d_brownian,
+            |d, last: Option<&newton::NewtonResult>| {
+                let w = last.map_or_else(|| start.clone(), |l| l.x.clone());
+                newton::solve(w, &self.input.newton, system_at(d))
+            },
+            |out| &out.history,
+        )
+        .map_err(|stop| stop.error)?;
         let phi: Vec<f64> = out.x.clone();
         check_positive(&t.mesh, &phi, self.collision_symbol_warning())?;
-        for (k, step) in history.iter_mut().enumerate() {
-            step.iteration = k + 1;
-        }
         Ok(TraceSolution {
             z: t.mesh.positions(),
             phi,
@@ -953,6 +911,58 @@ fn upwinded_operator(
         }
     }
     linear
+}
+
+/// Where a continuation in a diffusivity gave up: the smallest diffusivity it solved (infinite where
+/// not even the first), the one that failed, and why.
+struct ContinuationStop {
+    reached: f64,
+    tried: f64,
+    error: TheoryError,
+}
+
+/// A continuation in a diffusivity, from max(1, 10 `target`) down to `target`: `solve(d, last)`
+/// solves at d starting from the last solution (`None` at the first), `steps` gives a solution's
+/// Newton steps. The reduction factor, 0.1 at first, is squared after each success (to at least
+/// 0.01) and square-rooted after each failure; the continuation gives up when the first stage fails
+/// or the factor exceeds 0.98. Returns the solution at `target` with the Newton steps of every stage,
+/// numbered in order.
+fn continued<S>(
+    target: f64,
+    mut solve: impl FnMut(f64, Option<&S>) -> Result<S, TheoryError>,
+    steps: impl Fn(&S) -> &[NewtonStep],
+) -> Result<(S, Vec<NewtonStep>), ContinuationStop> {
+    let mut last: Option<S> = None;
+    let mut d_done = f64::INFINITY;
+    let mut history: Vec<NewtonStep> = Vec::new();
+    let mut factor = 0.1f64;
+    loop {
+        let d_try = next_diffusivity(d_done, factor, target);
+        match solve(d_try, last.as_ref()) {
+            Ok(solution) => {
+                history.extend(steps(&solution).iter().copied());
+                d_done = d_try;
+                if d_done <= target {
+                    for (k, step) in history.iter_mut().enumerate() {
+                        step.iteration = k + 1;
+                    }
+                    return Ok((solution, history));
+                }
+                last = Some(solution);
+                factor = (factor * factor).max(0.01);
+            }
+            Err(error) => {
+                factor = factor.sqrt();
+                if last.is_none() || factor > 0.98 {
+                    return Err(ContinuationStop {
+                        reached: d_done,
+                        tried: d_try,
+                        error,
+                    });
+                }
+            }
+        }
+    }
 }
 
 /// The next diffusivity of the continuation toward `target`: from max(1, 10 target) at the start
