@@ -1572,9 +1572,19 @@ fn a_kept_report_outlives_its_worker_and_the_coordinator_outage() {
         let mut first = worker(&url, "first", &["--spool-dir", spool_arg]);
         wait_for(&url, id, 30.0, |v| v["counts"]["leased"] == 1).await;
         c.kill9();
+        // The reports the worker counts as kept: `.json` files, not the hidden temporary a report
+        // is written to before it is renamed into place (a worker killed between the two leaves
+        // only the temporary, which is no report).
         let kept = |spool: &Path| -> Vec<PathBuf> {
             std::fs::read_dir(spool)
-                .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+                .map(|d| {
+                    d.filter_map(|e| e.ok().map(|e| e.path()))
+                        .filter(|p| {
+                            let name = p.file_name().unwrap().to_string_lossy();
+                            name.ends_with(".json") && !name.starts_with('.')
+                        })
+                        .collect()
+                })
                 .unwrap_or_default()
         };
         let deadline = Instant::now() + Duration::from_secs(60);
