@@ -228,6 +228,62 @@ fn a_quick_draft_cell_cell_collision_passes_and_reports_both_displacements() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A pass that has not separated to δx_end by its time limit is an outcome, not a failure (coarse:
+/// level 1, wall spacing 1, the plumbing, not the numbers): stopped before the bodies cross, Δ = 0
+/// by rule; stopped after they cross, Δ is each body's displacement at the stop by the protocol's
+/// definition (its height against its lone reference then) and the late change is its change since
+/// the first sample at or past the crossing. A time limit that is not a positive number is refused.
+#[test]
+fn a_pass_stopped_by_its_time_limit_is_the_outcome_not_passed() {
+    let base = "run collision --pair cc --lz 12 --ca 1 --z0 4 --dy 0 --dz 2.5 --dx 4 --dx-end 4 --fidelity draft --level 1 --wall-spacing 1 --json";
+    // δu₀ = u(4) − u(1.5) = 1.354: s = −4 + 1.354 t before the bodies interact.
+    for (limit, crossed) in [(1.0, false), (4.5, true)] {
+        let o = run(&format!("{base} --time-limit {limit}"));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}: {}", v[k]));
+        let outcome = &v["outcome"];
+        eprintln!(
+            "limit {limit}: {outcome}, Δ {:.4} / {:.4}, late {}",
+            f("delta_near_center"),
+            f("delta_near_wall"),
+            v["delta_change_late"]
+        );
+        assert_eq!(outcome["kind"], "not_passed", "{outcome}");
+        let (time, s) = (
+            outcome["time"].as_f64().unwrap(),
+            outcome["separation"].as_f64().unwrap(),
+        );
+        assert!(time >= limit && time < limit + 0.5, "stopped at {time}");
+        assert_eq!(outcome["target"], 4.0);
+        assert_eq!(s >= 0.0, crossed, "separation {s}");
+        let traj = v["trajectory"].as_array().unwrap();
+        let at = |p: &serde_json::Value, k: &str| p[k].as_f64().unwrap();
+        let last = traj.last().unwrap();
+        assert!((at(last, "t") - time).abs() < 1e-9 && (at(last, "separation") - s).abs() < 1e-9);
+        let late = v["delta_change_late"].as_array().unwrap();
+        for (k, key) in ["delta_near_center", "delta_near_wall"].iter().enumerate() {
+            let late = late[k].as_f64().unwrap();
+            if crossed {
+                assert_eq!(v[key], last[key], "{key}: the stop's Δ");
+                let first = traj.iter().find(|p| at(p, "separation") >= 0.0).unwrap();
+                assert!(
+                    (late - (at(last, key) - at(first, key))).abs() < 1e-12,
+                    "{key}: {late}"
+                );
+            } else {
+                assert_eq!((f(key), late), (0.0, 0.0), "{key}: zero by rule");
+            }
+        }
+    }
+    for bad in ["0", "-3", "inf"] {
+        let o = run(&format!("{base} --time-limit={bad}"));
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("time_limit"), "{bad}: {err}");
+    }
+}
+
 /// A cell pair followed past δx_end, each cell alone (coarse: level 1, wall spacing 1; the
 /// plumbing, docs/collision.md "Continuing a pass" has the draft numbers): the run goes on past
 /// the separation's end on quarter-unit samples, stops early only when settled, and reports as Δ

@@ -256,6 +256,11 @@ pub(crate) struct CollisionArgs {
     /// The window over which a continued pass judges its late change, in 1/γ̇c.
     #[arg(long, default_value_t = hemoflux_core::scene::collision::DEFAULT_SETTLE_WINDOW)]
     settle_window: f64,
+    /// The time by which the bodies must have separated to dx_end, in 1/γ̇c; a pass not done by
+    /// then ends with the outcome not_passed (default: 4 times the undisturbed passing time
+    /// (dx + dx_end)/δu₀; docs/collision.md, "Outcomes of a pass").
+    #[arg(long)]
+    time_limit: Option<f64>,
     /// Directory keeping the single-cell lift trajectories subtracted, for the next run to reuse.
     #[arg(long)]
     cache_dir: Option<std::path::PathBuf>,
@@ -281,6 +286,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         phase: a.phase,
         settle_time: a.settle_time,
         settle_window: a.settle_window,
+        time_limit: a.time_limit,
         tier,
         ..CollisionRun::new(pair, a.lz, a.ca, a.z0, a.dy, a.dz, fidelity)
     };
@@ -331,6 +337,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         "dx": run.dx, "dx_end": end, "orientation": run.orientation, "fidelity": a.tier.fidelity,
         "sphere_diameter_um": a.sphere_diameter_um, "phase": run.phase, "release": report.release,
         "settle_time": run.settle_time, "settle_window": run.settle_window,
+        "time_limit": run.time_limit,
     });
     if write_outputs(out, header, rows, &report, inputs, json)? {
         return Ok(());
@@ -355,6 +362,14 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         ),
         PassOutcome::Receding { time, separation, largest } => println!(
             "outcome receding: the bodies never meet (at t = {time:.1} the separation is {separation:.3} after {largest:.3}); Δ = 0 by rule"
+        ),
+        PassOutcome::NotPassed { time, separation, target } => println!(
+            "outcome not_passed: at t = {time:.1} the separation is {separation:.3} of {target:.3}; {}",
+            if separation >= 0.0 {
+                "they had crossed: Δ at the stop, its change since the crossing as the late change"
+            } else {
+                "they had not crossed: Δ = 0 by rule"
+            }
         ),
         PassOutcome::BeyondCutoff => {}
     }

@@ -68,7 +68,7 @@ pub const DEFAULT_DX: f64 = 8.0;
 pub const DEFAULT_DX_END: f64 = 14.0;
 
 /// A run that has not passed after this many times the undisturbed passing time (δx + δx_end)/δu₀ stops
-/// with [`CollisionError::NotPassed`].
+/// with [`PassOutcome::NotPassed`] (unless [`CollisionRun::time_limit`] says otherwise).
 pub const PASSING_TIME_FACTOR: f64 = 4.0;
 
 /// The contact repulsion's strength ε unless told otherwise, in µγ̇c ([`Repulsion`]).
@@ -277,6 +277,9 @@ pub struct CollisionRun {
     /// The shortest averaging time of a continued pass, in 1/γ̇c (default
     /// [`DEFAULT_SETTLE_WINDOW`]).
     pub settle_window: f64,
+    /// The time by which the bodies must have separated to δx_end, in 1/γ̇c; `None` (the default):
+    /// [`PASSING_TIME_FACTOR`] times the undisturbed passing time (δx + δx_end)/δu₀.
+    pub time_limit: Option<f64>,
 }
 
 impl CollisionRun {
@@ -310,6 +313,7 @@ impl CollisionRun {
             phase: 0,
             settle_time: 0.0,
             settle_window: DEFAULT_SETTLE_WINDOW,
+            time_limit: None,
         }
     }
 
@@ -415,16 +419,6 @@ pub enum CollisionError {
         /// The vertex.
         vertex: usize,
     },
-    /// The bodies had not passed by the time limit.
-    #[error("collision: the bodies had not passed by t = {time:.1} (separation {separation:.3} of {target:.3} along the flow)")]
-    NotPassed {
-        /// The time limit.
-        time: f64,
-        /// s = x_c − x_w reached.
-        separation: f64,
-        /// The separation that ends a run.
-        target: f64,
-    },
     /// A reference lift run failed.
     #[error("collision: reference lift from z0 = {z0}: {source}")]
     Lift {
@@ -467,6 +461,20 @@ pub enum PassOutcome {
         separation: f64,
         /// The largest s before.
         largest: f64,
+    },
+    /// The bodies had not separated to δx_end by the time limit ([`PASSING_TIME_FACTOR`]): beside
+    /// the centerline the flow barely moves one past the other, and both lift toward where it is
+    /// flattest. Δ by rule: where they had crossed (s ≥ 0), each body's Δ at the stop by the
+    /// protocol's definition, with its change since the crossing as `delta_change_late`; where they
+    /// had not (s < 0), 0, as for a receding pair: no encounter has happened that the table could
+    /// count (docs/collision.md "Outcomes of a pass").
+    NotPassed {
+        /// The time limit, reached.
+        time: f64,
+        /// s = x_c − x_w then.
+        separation: f64,
+        /// The separation that ends a run, δx_end.
+        target: f64,
     },
 }
 
@@ -651,6 +659,9 @@ impl CollisionRun {
                     self.settle_window
                 ),
             ));
+        }
+        if self.time_limit.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+            return Err(Self::bad("time_limit", "must be a positive number (1/γ̇c)"));
         }
         if self.settle_time > 0.0 && self.settle_time < self.settle_window {
             return Err(Self::bad(
@@ -922,10 +933,10 @@ impl CollisionRun {
         let mut pass = Pass::new(&rests, meshes, bx);
         let mut cells = self.dynamics(&wall, &rests, &pass.meshes)?;
         let (start_interaction, start_lift) = cells.start_interaction(&pass.meshes)?;
-        let (half_way, receding) = self.follow_pass(&mut pass, &mut cells, release.dx, progress)?;
+        let (half_way, stopped) = self.follow_pass(&mut pass, &mut cells, release.dx, progress)?;
         let mut control = *cells.control();
         let separated = control.t;
-        let window_change = if receding.is_none() && self.settle_time > 0.0 {
+        let window_change = if stopped.is_none() && self.settle_time > 0.0 {
             self.continue_alone(&mut pass, &wall, &rests, &lone, &mut control, progress)?
         } else {
             None
@@ -948,7 +959,22 @@ impl CollisionRun {
             s.delta_near_center = Some(d[0]);
             s.delta_near_wall = Some(d[1]);
         }
-        let (delta, delta_change_late, outcome) = match receding {
+        let (delta, delta_change_late, outcome) = match stopped {
+            Some(outcome @ PassOutcome::NotPassed { separation, .. }) if separation >= 0.0 => {
+                // Crossed but not separated: Δ at the stop, its change since the crossing.
+                let delta = deltas(&last, zc, zw);
+                let crossing = trajectory
+                    .iter()
+                    .find(|s| s.separation >= 0.0)
+                    .map_or(delta, |s| {
+                        [s.delta_near_center, s.delta_near_wall].map(|d| d.unwrap_or(0.0))
+                    });
+                (
+                    delta,
+                    [delta[0] - crossing[0], delta[1] - crossing[1]],
+                    outcome,
+                )
+            }
             Some(outcome) => ([0.0; 2], [0.0; 2], outcome),
             None => {
                 let (delta, late) = match (window_change, half_way) {
@@ -1046,11 +1072,10 @@ impl CollisionRun {
 
     /// Steps the pair until the bodies are δx_end apart, sampling as it goes; returns the first
     /// sample at half that separation, and the outcome if the bodies turned back instead of passing
-    /// (they had started `dx` apart).
+    /// (they had started `dx` apart) or had not passed by the time limit.
     ///
     /// # Errors
-    /// A failed step, bodies that overlap, or a pass not done within [`PASSING_TIME_FACTOR`] times
-    /// its passing time.
+    /// A failed step, or bodies that overlap.
     fn follow_pass(
         &self,
         pass: &mut Pass,
@@ -1059,7 +1084,9 @@ impl CollisionRun {
         progress: &dyn Fn(&CollisionSample),
     ) -> Result<(Option<CollisionSample>, Option<PassOutcome>), CollisionError> {
         let end = self.end();
-        let t_limit = PASSING_TIME_FACTOR * (dx + end) / self.passing_velocity();
+        let t_limit = self
+            .time_limit
+            .unwrap_or(PASSING_TIME_FACTOR * (dx + end) / self.passing_velocity());
         let mut next_sample = 0.0;
         let mut half_way: Option<CollisionSample> = None;
         let mut largest = f64::NEG_INFINITY;
@@ -1098,11 +1125,16 @@ impl CollisionRun {
                 return Ok((half_way, Some(receding)));
             }
             if cells.control().t >= t_limit {
-                return Err(CollisionError::NotPassed {
-                    time: cells.control().t,
+                if pass.trajectory.last().is_none_or(|s| s.t < now.t) {
+                    now.gap = pass.gap();
+                    pass.trajectory.push(now);
+                }
+                let not_passed = PassOutcome::NotPassed {
+                    time: now.t,
                     separation: now.separation,
                     target: end,
-                });
+                };
+                return Ok((half_way, Some(not_passed)));
             }
             cells.advance(&mut pass.meshes)?;
             let t = cells.control().t;
@@ -1725,6 +1757,20 @@ mod tests {
                     ..run(3.0, 0.0, 0.5)
                 },
                 "settle_window",
+            ),
+            (
+                CollisionRun {
+                    time_limit: Some(0.0),
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "time_limit",
+            ),
+            (
+                CollisionRun {
+                    time_limit: Some(f64::INFINITY),
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "time_limit",
             ),
         ];
         for (r, field) in cases {
