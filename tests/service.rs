@@ -880,6 +880,105 @@ fn cancel_and_retry_move_a_sweeps_jobs() {
     });
 }
 
+/// Sweeps and studies are listed a page at a time (`GET /v1/sweeps`, `GET /v1/studies`, `hemoflux
+/// list`): in submission order, each entry once across the pages, `next` the following page's
+/// offset and null at the end, each entry's jobs per state; a bad page is refused naming the field.
+#[test]
+fn sweeps_and_studies_are_listed_a_page_at_a_time() {
+    let dir = scratch("list");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let empty = get(&url, "/v1/sweeps").await;
+        assert_eq!(
+            (&empty["total"], &empty["next"], &empty["sweeps"]),
+            (&json!(0), &Value::Null, &json!([])),
+            "{empty}"
+        );
+        for k in 1..=25 {
+            let seeds: Vec<i64> = (1..=k % 4 + 1).collect();
+            let (status, _) = post(
+                &url,
+                "/v1/sweeps",
+                &json!({"kind": "probe", "work": [1], "seed": seeds}),
+            )
+            .await;
+            assert_eq!(status, 201);
+        }
+        let study = json!({
+            "lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1],
+            "grid": {"lift_z0": [2], "t_star_max": 8, "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4}
+        });
+        let (status, created) = post(&url, "/v1/studies", &study).await;
+        assert_eq!(status, 201, "{created}");
+        let mut seen = Vec::new();
+        let mut offset = Some(0);
+        while let Some(o) = offset {
+            let page = get(&url, &format!("/v1/sweeps?offset={o}&limit=10")).await;
+            assert_eq!(page["total"], 27, "25 sweeps and the study's two");
+            assert_eq!((&page["offset"], &page["limit"]), (&json!(o), &json!(10)));
+            for s in page["sweeps"].as_array().unwrap() {
+                let counts = &s["counts"];
+                let sum: i64 = ["queued", "leased", "done", "failed", "cancelled"]
+                    .iter()
+                    .map(|k| counts[*k].as_i64().unwrap())
+                    .sum();
+                assert_eq!(s["total"], sum, "{s}");
+                seen.push((s["id"].as_i64().unwrap(), s["kind"].clone(), sum));
+            }
+            offset = page["next"].as_i64();
+        }
+        let ids: Vec<i64> = seen.iter().map(|s| s.0).collect();
+        assert_eq!(ids, (1..=27).collect::<Vec<_>>(), "each once, in order");
+        for (id, kind, jobs) in &seen[..25] {
+            assert_eq!((kind, *jobs), (&json!("probe"), id % 4 + 1), "sweep {id}");
+        }
+        assert_eq!((&seen[25].1, &seen[26].1), (&json!("lift"), &json!("collision")));
+        let studies = get(&url, "/v1/studies").await;
+        assert_eq!(studies["total"], 1, "{studies}");
+        let listed = &studies["studies"][0];
+        assert_eq!(listed["id"], created["id"]);
+        assert_eq!(listed["state"], "running");
+        assert_eq!((&listed["total"], &listed["counts"]["queued"]), (&json!(2), &json!(2)));
+        assert_eq!(listed["request"]["lz"], 12.0);
+        for (query, field) in [
+            ("limit=0", "limit"),
+            ("limit=1001", "limit"),
+            ("limit=ten", "limit"),
+            ("offset=-1", "offset"),
+            ("format=csv", "format"),
+        ] {
+            for what in ["sweeps", "studies"] {
+                let r = reqwest::get(format!("{url}/v1/{what}?{query}")).await.unwrap();
+                assert_eq!(r.status().as_u16(), 422, "{what}?{query}");
+                let v: Value = r.json().await.unwrap();
+                assert_eq!(v["field"], field, "{what}?{query}: {v}");
+            }
+        }
+    });
+    let table = cli(
+        &[
+            "list", "sweeps", "--offset", "20", "--limit", "10", "--server", &url,
+        ],
+        0,
+    );
+    let lines: Vec<&str> = table.lines().collect();
+    assert!(lines[0].starts_with("id  kind"), "{table}");
+    assert_eq!(lines.len(), 1 + 7 + 1, "{table}");
+    assert!(lines[1].starts_with("21 "), "{table}");
+    assert_eq!(lines[8], "7 of 27 sweeps from offset 20", "{table}");
+    let first = cli(&["list", "sweeps", "--limit", "10", "--server", &url], 0);
+    assert!(
+        first.ends_with("10 of 27 sweeps from offset 0; the next page: --offset 10\n"),
+        "{first}"
+    );
+    let studies = cli(&["list", "studies", "--json", "--server", &url], 0);
+    let v: Value = serde_json::from_str(&studies).unwrap();
+    assert_eq!(v["studies"][0]["state"], "running");
+    let refused = cli(&["list", "sweeps", "--limit", "0", "--server", &url], 2);
+    assert!(refused.contains("limit"), "{refused}");
+    cli(&["list", "jobs", "--server", &url], 2);
+}
+
 /// Polls a study until it has ended (any state but `running`) or the deadline passes.
 async fn study_end(url: &str, study: i64, secs: f64) -> Value {
     let deadline = Instant::now() + Duration::from_secs_f64(secs);

@@ -268,6 +268,8 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
     Router::new()
         .route("/metrics", get(metrics))
         .route("/v1/openapi.json", get(openapi))
+        .route("/v1/sweeps", get(list_sweeps))
+        .route("/v1/studies", get(list_studies))
         .route("/v1/sweeps/{id}", get(sweep_status))
         .route("/v1/sweeps/{id}/results", get(sweep_results))
         .route("/v1/tables/{pair}", get(cached_table))
@@ -540,6 +542,96 @@ async fn study_status(
         "failed": profile.and_then(|p| p.get("failed")),
         "left_out": profile.and_then(|p| p.get("left_out")),
     })))
+}
+
+/// The most sweeps or studies one page of a listing holds, and how many it holds unless told.
+pub const LIST_LIMIT: i64 = 1000;
+/// See [`LIST_LIMIT`].
+pub const LIST_DEFAULT: i64 = 100;
+
+/// The page a listing asks for: `offset` ≥ 0 (default 0), `limit` from 1 to [`LIST_LIMIT`]
+/// (default [`LIST_DEFAULT`]), each named when it is not such an integer.
+fn list_page(q: &ResultsQuery) -> Result<(i64, i64), ApiError> {
+    if let Some(f) = &q.format {
+        return Err(ApiError::BadRequest(FieldError::new(
+            "format",
+            format!("a listing is JSON only, got {f:?}"),
+        )));
+    }
+    let (offset, limit) = q.page()?;
+    let limit = limit.unwrap_or(LIST_DEFAULT);
+    if limit > LIST_LIMIT {
+        return Err(ApiError::BadRequest(FieldError::new(
+            "limit",
+            format!("at most {LIST_LIMIT} a page, got {limit}"),
+        )));
+    }
+    Ok((offset, limit))
+}
+
+/// A listing's envelope: the page's position and where the next one starts (`null` at the end).
+fn listing(key: &str, total: i64, offset: i64, limit: i64, items: Vec<Value>) -> Value {
+    let end = offset + items.len() as i64;
+    json!({
+        "total": total,
+        "offset": offset,
+        "limit": limit,
+        "next": (end < total).then_some(end),
+        key: items,
+    })
+}
+
+/// `GET /v1/sweeps`: every sweep in submission order, a page at a time, with its jobs per state.
+async fn list_sweeps(
+    State(s): State<AppState>,
+    Query(q): Query<ResultsQuery>,
+) -> Result<Json<Value>, ApiError> {
+    let (offset, limit) = list_page(&q)?;
+    s.store.expire_leases_unless_busy().await?;
+    let (total, page) = s.store.sweeps_page(offset, limit).await?;
+    let items = page
+        .into_iter()
+        .map(|l| {
+            let remaining = l.counts.queued + l.counts.leased;
+            json!({
+                "id": l.id,
+                "kind": l.request.get("kind"),
+                "created_ms": l.created_ms,
+                "cancelled": l.cancelled,
+                "total": l.counts.total(),
+                "counts": l.counts,
+                "complete": remaining == 0,
+                "request": l.request,
+            })
+        })
+        .collect();
+    Ok(Json(listing("sweeps", total, offset, limit, items)))
+}
+
+/// `GET /v1/studies`: every study in submission order, a page at a time, with its state and its
+/// jobs per state.
+async fn list_studies(
+    State(s): State<AppState>,
+    Query(q): Query<ResultsQuery>,
+) -> Result<Json<Value>, ApiError> {
+    let (offset, limit) = list_page(&q)?;
+    s.store.expire_leases_unless_busy().await?;
+    let (total, page) = s.store.studies_page(offset, limit).await?;
+    let mut items = Vec::with_capacity(page.len());
+    for row in page {
+        let (counts, _) = studies::study_counts(&s.store, row.id).await?;
+        items.push(json!({
+            "id": row.id,
+            "state": row.state,
+            "created_ms": row.created_ms,
+            "ended_ms": row.ended_ms,
+            "total": counts.total(),
+            "counts": counts,
+            "error": row.error,
+            "request": row.request,
+        }));
+    }
+    Ok(Json(listing("studies", total, offset, limit, items)))
 }
 
 /// The study's solved profile, or 409 while it has none.

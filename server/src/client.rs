@@ -371,6 +371,126 @@ pub fn status(id: i64, watch: bool, server: &ServerArgs) -> Result<(), Failure> 
     })
 }
 
+/// `hemoflux list studies|sweeps`: one page of `GET /v1/studies` or `GET /v1/sweeps`, as a table
+/// (one line per entry, the next page's offset below it) or as the JSON answer.
+pub fn list(
+    what: &str,
+    offset: i64,
+    limit: i64,
+    json: bool,
+    server: &ServerArgs,
+) -> Result<(), Failure> {
+    runtime()?.block_on(async {
+        let v = get_json(server, &format!("/v1/{what}?offset={offset}&limit={limit}")).await?;
+        if json {
+            println!("{v}");
+            return Ok(());
+        }
+        print!("{}", list_table(what, &v));
+        Ok(())
+    })
+}
+
+/// The table `hemoflux list` prints for a listing `v` of `what` (studies or sweeps).
+pub fn list_table(what: &str, v: &Value) -> String {
+    let text = |x: &Value| match x {
+        Value::Null => "-".to_string(),
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    };
+    let n = |c: &Value, k: &str| c[k].as_i64().unwrap_or(0);
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    let items = v[what].as_array().cloned().unwrap_or_default();
+    if what == "studies" {
+        rows.push(
+            [
+                "id", "state", "lz", "ca", "fidelity", "ht", "jobs", "done", "running", "queued",
+                "failed", "error",
+            ]
+            .map(String::from)
+            .to_vec(),
+        );
+        for s in &items {
+            let (r, c) = (&s["request"], &s["counts"]);
+            rows.push(vec![
+                text(&s["id"]),
+                text(&s["state"]),
+                text(&r["lz"]),
+                text(&r["ca"]),
+                text(&r["fidelity"]),
+                text(&r["ht"]),
+                text(&s["total"]),
+                n(c, "done").to_string(),
+                n(c, "leased").to_string(),
+                n(c, "queued").to_string(),
+                n(c, "failed").to_string(),
+                text(&s["error"]).chars().take(60).collect(),
+            ]);
+        }
+    } else {
+        rows.push(
+            [
+                "id",
+                "kind",
+                "state",
+                "jobs",
+                "done",
+                "running",
+                "queued",
+                "failed",
+                "cancelled",
+            ]
+            .map(String::from)
+            .to_vec(),
+        );
+        for s in &items {
+            let c = &s["counts"];
+            let state = if s["cancelled"] == true {
+                "cancelled"
+            } else if s["complete"] == true {
+                "complete"
+            } else {
+                "running"
+            };
+            rows.push(vec![
+                text(&s["id"]),
+                text(&s["kind"]),
+                state.to_string(),
+                text(&s["total"]),
+                n(c, "done").to_string(),
+                n(c, "leased").to_string(),
+                n(c, "queued").to_string(),
+                n(c, "failed").to_string(),
+                n(c, "cancelled").to_string(),
+            ]);
+        }
+    }
+    let widths: Vec<usize> = (0..rows[0].len())
+        .map(|k| rows.iter().map(|r| r[k].chars().count()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
+    for r in &rows {
+        let line: Vec<String> = r
+            .iter()
+            .zip(&widths)
+            .map(|(cell, w)| format!("{cell:<w$}"))
+            .collect();
+        out.push_str(line.join("  ").trim_end());
+        out.push('\n');
+    }
+    let shown = items.len();
+    out.push_str(&format!(
+        "{shown} of {} {what} from offset {}{}\n",
+        text(&v["total"]),
+        text(&v["offset"]),
+        match v["next"].as_i64() {
+            Some(next) => format!("; the next page: --offset {next}"),
+            None => String::new(),
+        }
+    ));
+    out
+}
+
 /// `hemoflux results ID --format csv|json`.
 pub fn results(id: i64, format: &str, server: &ServerArgs) -> Result<(), Failure> {
     if format != "csv" && format != "json" {

@@ -119,6 +119,23 @@ enum Command {
         #[command(flatten)]
         server: client::ServerArgs,
     },
+    /// The coordinator's studies or sweeps, a page at a time, as a table (or the JSON answer).
+    List {
+        /// What to list: studies or sweeps.
+        #[arg(value_parser = ["studies", "sweeps"])]
+        what: String,
+        /// Position of the first entry.
+        #[arg(long, default_value_t = 0)]
+        offset: i64,
+        /// Most entries.
+        #[arg(long, default_value_t = 100)]
+        limit: i64,
+        /// Print the coordinator's JSON answer instead of the table.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        server: client::ServerArgs,
+    },
     /// Progress of a sweep.
     Status {
         /// Sweep id.
@@ -535,6 +552,13 @@ fn main() -> ExitCode {
             server,
         } => client::study(&file, watch, out.as_deref(), &server),
         Command::Status { id, watch, server } => client::status(id, watch, &server),
+        Command::List {
+            what,
+            offset,
+            limit,
+            json,
+            server,
+        } => client::list(&what, offset, limit, json, &server),
         Command::Results { id, format, server } => client::results(id, &format, &server),
         Command::Export { db, study, out } => client::export(&db, study, &out),
         Command::Import { dir, db } => client::import(&dir, &db),

@@ -152,6 +152,21 @@ impl SweepCounts {
     }
 }
 
+/// A sweep as listed by [`Store::sweeps_page`].
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepListing {
+    /// Sweep id.
+    pub id: i64,
+    /// The request as submitted.
+    pub request: serde_json::Value,
+    /// Submission time, ms since the epoch.
+    pub created_ms: i64,
+    /// Whether it was cancelled.
+    pub cancelled: bool,
+    /// Its jobs per state.
+    pub counts: SweepCounts,
+}
+
 /// A result row of a sweep.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ResultRow {
@@ -819,6 +834,98 @@ impl Store {
         .fetch_all(&self.read)
         .await?;
         Ok(SweepCounts::from_rows(rows))
+    }
+
+    /// One page of the sweeps in submission order, from position `offset`, at most `limit`: the
+    /// number of sweeps in all, and each one's id, request, submission time, whether it was
+    /// cancelled and its jobs per state (counted for the whole page in one query).
+    pub async fn sweeps_page(
+        &self,
+        offset: i64,
+        limit: i64,
+    ) -> anyhow::Result<(i64, Vec<SweepListing>)> {
+        let total: i64 = sqlx::query("SELECT COUNT(*) FROM sweeps")
+            .fetch_one(&self.read)
+            .await?
+            .get(0);
+        let rows = sqlx::query(
+            "SELECT id, request, created_ms, cancelled FROM sweeps ORDER BY id LIMIT ? OFFSET ?",
+        )
+        .bind(limit)
+        .bind(offset)
+        .fetch_all(&self.read)
+        .await?;
+        let mut page = Vec::with_capacity(rows.len());
+        for r in rows {
+            page.push(SweepListing {
+                id: r.get(0),
+                request: serde_json::from_str(&r.get::<String, _>(1))?,
+                created_ms: r.get(2),
+                cancelled: r.get::<i64, _>(3) != 0,
+                counts: SweepCounts::default(),
+            });
+        }
+        if let (Some(first), Some(last)) = (page.first().map(|l| l.id), page.last().map(|l| l.id)) {
+            let counts = sqlx::query(
+                "SELECT s.sweep_id, j.state, COUNT(*) FROM sweep_jobs s JOIN jobs j ON j.id = s.job_id
+                 WHERE s.sweep_id BETWEEN ? AND ? GROUP BY s.sweep_id, j.state",
+            )
+            .bind(first)
+            .bind(last)
+            .fetch_all(&self.read)
+            .await?;
+            for r in counts {
+                let (id, state, n): (i64, String, i64) = (r.get(0), r.get(1), r.get(2));
+                if let Some(l) = page.iter_mut().find(|l| l.id == id) {
+                    let c = &mut l.counts;
+                    *match state.as_str() {
+                        "queued" => &mut c.queued,
+                        "leased" => &mut c.leased,
+                        "done" => &mut c.done,
+                        "failed" => &mut c.failed,
+                        _ => &mut c.cancelled,
+                    } = n;
+                }
+            }
+        }
+        Ok((total, page))
+    }
+
+    /// One page of the studies in submission order, from position `offset`, at most `limit`: the
+    /// number of studies in all, and each one's row without its assembled input and profile.
+    pub async fn studies_page(
+        &self,
+        offset: i64,
+        limit: i64,
+    ) -> anyhow::Result<(i64, Vec<StudyRow>)> {
+        let total: i64 = sqlx::query("SELECT COUNT(*) FROM studies")
+            .fetch_one(&self.read)
+            .await?
+            .get(0);
+        let rows = sqlx::query(
+            "SELECT id, request, state, error, solves, created_ms, ended_ms FROM studies ORDER BY id LIMIT ? OFFSET ?",
+        )
+        .bind(limit)
+        .bind(offset)
+        .fetch_all(&self.read)
+        .await?;
+        let page = rows
+            .into_iter()
+            .map(|r| {
+                Ok(StudyRow {
+                    id: r.get(0),
+                    request: serde_json::from_str(&r.get::<String, _>(1))?,
+                    state: r.get(2),
+                    input: None,
+                    profile: None,
+                    error: r.get(3),
+                    solves: r.get(4),
+                    created_ms: r.get(5),
+                    ended_ms: r.get(6),
+                })
+            })
+            .collect::<anyhow::Result<_>>()?;
+        Ok((total, page))
     }
 
     /// Mean CPU seconds of the sweep's finished jobs (for an ETA), if any finished.
