@@ -979,6 +979,93 @@ fn sweeps_and_studies_are_listed_a_page_at_a_time() {
     cli(&["list", "jobs", "--server", &url], 2);
 }
 
+/// A study with no worker says so; `hemoflux cancel` and `hemoflux retry` move a study's and a
+/// sweep's jobs through the live coordinator; `GET /v1/workers` (and `hemoflux list workers`) shows
+/// a worker busy with its job, then idle.
+#[test]
+fn workers_are_listed_and_cancel_and_retry_work_from_the_command_line() {
+    let dir = scratch("workers");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    let study = json!({
+        "lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1],
+        "grid": {"lift_z0": [2], "t_star_max": 8, "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4}
+    });
+    let id = rt().block_on(async {
+        let (status, created) = post(&url, "/v1/studies", &study).await;
+        assert_eq!(status, 201, "{created}");
+        let id = created["id"].as_i64().unwrap();
+        let v = get(&url, &format!("/v1/studies/{id}")).await;
+        assert_eq!(v["live_workers"], 0, "{v}");
+        assert!(
+            v["hint"].as_str().unwrap_or_default().contains("no worker"),
+            "{v}"
+        );
+        id
+    });
+    let sid = id.to_string();
+    let cancelled: Value =
+        serde_json::from_str(&cli(&["cancel", "study", &sid, "--server", &url], 0)).unwrap();
+    assert_eq!(cancelled["cancelled_jobs"], 2, "{cancelled}");
+    let ended = rt().block_on(study_end(&url, id, 30.0));
+    assert_eq!(ended["state"], "cancelled", "{ended}");
+    let again = cli(&["cancel", "study", &sid, "--server", &url], 2);
+    assert!(again.contains("only a running study"), "{again}");
+    let retried: Value =
+        serde_json::from_str(&cli(&["retry", "study", &sid, "--server", &url], 0)).unwrap();
+    assert_eq!(retried["requeued_jobs"], 2, "{retried}");
+    cli(&["cancel", "study", &sid, "--server", &url], 0);
+    let missing = cli(&["retry", "sweep", "99", "--server", &url], 2);
+    assert!(missing.contains("sweep 99"), "{missing}");
+    rt().block_on(async {
+        let (_, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [1000], "seed": [1]}),
+        )
+        .await;
+        let sweep = created["id"].as_i64().unwrap();
+        let _w = worker(&url, "w1", &["--max-idle", "30"]);
+        wait_for(&url, sweep, 30.0, |v| v["counts"]["leased"] == 1).await;
+        let listed = get(&url, "/v1/workers").await;
+        assert_eq!(listed["busy"], 1, "{listed}");
+        let w = &listed["workers"][0];
+        assert_eq!(
+            (&w["name"], &w["state"]),
+            (&json!("w1"), &json!("busy")),
+            "{listed}"
+        );
+        assert!(
+            w["job"].is_string() && w["lease_expires_ms"].is_i64(),
+            "{listed}"
+        );
+        let table = cli(&["list", "workers", "--server", &url], 0);
+        assert!(
+            table
+                .lines()
+                .any(|l| l.starts_with("w1 ") && l.contains(" busy ")),
+            "{table}"
+        );
+        assert!(table.ends_with("1 busy, 0 idle, 0 silent\n"), "{table}");
+        wait_for(&url, sweep, 60.0, |v| v["complete"] == true).await;
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let listed = get(&url, "/v1/workers").await;
+            if listed["idle"] == 1 {
+                assert_eq!(listed["workers"][0]["job"], Value::Null, "{listed}");
+                break;
+            }
+            assert!(Instant::now() < deadline, "not idle: {listed}");
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        let c: Value = serde_json::from_str(&cli(
+            &["cancel", "sweep", &sweep.to_string(), "--server", &url],
+            0,
+        ))
+        .unwrap();
+        assert_eq!(c["cancelled_jobs"], 0, "done jobs are not cancelled: {c}");
+    });
+}
+
 /// Polls a study until it has ended (any state but `running`) or the deadline passes.
 async fn study_end(url: &str, study: i64, secs: f64) -> Value {
     let deadline = Instant::now() + Duration::from_secs_f64(secs);

@@ -209,6 +209,89 @@ pub struct AppState {
     pub lease_ms: i64,
     /// Timeouts and the connection limit.
     pub limits: Limits,
+    /// The workers that asked for work since the coordinator started.
+    pub workers: WorkerRegistry,
+}
+
+/// A worker that asks for no work for this long, and holds no lease, is not counted live, ms: an
+/// idle worker asks every 200 ms, and one that cannot reach the coordinator backs off to 5 s.
+pub const WORKER_SILENT_MS: i64 = 15_000;
+
+/// The workers heard from since the coordinator started, by name: each one's host and when it last
+/// asked for work. Kept in memory: a restarted coordinator knows a worker again at its next
+/// request, and a worker busy with a job is seen through its lease in the store meanwhile.
+#[derive(Debug, Clone, Default)]
+pub struct WorkerRegistry(Arc<std::sync::Mutex<std::collections::BTreeMap<String, (String, i64)>>>);
+
+impl WorkerRegistry {
+    /// Notes that `worker` on `host` asked for work at `now_ms`.
+    fn seen(&self, worker: &str, host: &str, now_ms: i64) {
+        if let Ok(mut m) = self.0.lock() {
+            m.insert(worker.to_string(), (host.to_string(), now_ms));
+        }
+    }
+
+    /// (worker, host, last request ms) for every worker heard from.
+    fn all(&self) -> Vec<(String, String, i64)> {
+        self.0.lock().map_or_else(
+            |_| Vec::new(),
+            |m| {
+                m.iter()
+                    .map(|(w, (h, t))| (w.clone(), h.clone(), *t))
+                    .collect()
+            },
+        )
+    }
+}
+
+/// Every worker the coordinator knows of: those that asked for work since it started and those
+/// holding a lease in the store, each `busy` (an unexpired lease), `idle` (asked within
+/// [`WORKER_SILENT_MS`]) or `silent`, by name.
+async fn workers_now(s: &AppState) -> anyhow::Result<Vec<Value>> {
+    let now = hemoflux_jobs::protocol::now_ms();
+    let mut by_name: std::collections::BTreeMap<String, Value> = std::collections::BTreeMap::new();
+    for (worker, host, last) in s.workers.all() {
+        by_name.insert(
+            worker.clone(),
+            json!({"name": worker, "host": host, "last_request_ms": last, "job": null, "lease_expires_ms": null}),
+        );
+    }
+    for lease in s.store.leases().await? {
+        let entry = by_name.entry(lease.worker.clone()).or_insert_with(
+            || json!({"name": lease.worker, "host": lease.host, "last_request_ms": null}),
+        );
+        entry["job"] = json!(lease.job_id);
+        entry["lease_expires_ms"] = json!(lease.expires_ms);
+    }
+    Ok(by_name
+        .into_values()
+        .map(|mut w| {
+            let busy = w["lease_expires_ms"].as_i64().is_some_and(|t| t > now);
+            let idle = w["last_request_ms"]
+                .as_i64()
+                .is_some_and(|t| now - t <= WORKER_SILENT_MS);
+            w["state"] = json!(if busy {
+                "busy"
+            } else if idle {
+                "idle"
+            } else {
+                "silent"
+            });
+            w
+        })
+        .collect())
+}
+
+/// `GET /v1/workers`: [`workers_now`], with the counts of each state.
+async fn list_workers(State(s): State<AppState>) -> Result<Json<Value>, ApiError> {
+    let workers = workers_now(&s).await?;
+    let count = |state: &str| workers.iter().filter(|w| w["state"] == state).count();
+    Ok(Json(json!({
+        "busy": count("busy"),
+        "idle": count("idle"),
+        "silent": count("silent"),
+        "workers": workers,
+    })))
 }
 
 /// Parses a JSON body through the one body parser ([`hemoflux_jobs::body::object`]: no repeated keys), then
@@ -252,6 +335,7 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/sweeps", post(submit_sweep))
         .route("/v1/studies", post(submit_study))
         .route("/v1/studies/{id}/retry", post(retry_study))
+        .route("/v1/studies/{id}/cancel", post(cancel_study))
         .route("/v1/sweeps/{id}/cancel", post(cancel_sweep))
         .route("/v1/sweeps/{id}/retry", post(retry_sweep))
         .route("/v1/results/{job_id}/remove", post(remove_result))
@@ -270,6 +354,7 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/openapi.json", get(openapi))
         .route("/v1/sweeps", get(list_sweeps))
         .route("/v1/studies", get(list_studies))
+        .route("/v1/workers", get(list_workers))
         .route("/v1/sweeps/{id}", get(sweep_status))
         .route("/v1/sweeps/{id}/results", get(sweep_results))
         .route("/v1/tables/{pair}", get(cached_table))
@@ -494,6 +579,27 @@ async fn existing_study(s: &AppState, raw: &str) -> Result<StudyRow, ApiError> {
         .ok_or_else(|| ApiError::NotFound(format!("study {id}")))
 }
 
+/// Cancels a running study: the queued jobs of each of its sweeps that no other live sweep needs
+/// ([`crate::store::Store::cancel_sweep`]); the study ends `cancelled` once its running jobs are in.
+async fn cancel_study(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let row = existing_study(&s, &id).await?;
+    if row.state != "running" {
+        return Err(ApiError::Conflict(format!(
+            "study {} is {}: only a running study is cancelled",
+            row.id, row.state
+        )));
+    }
+    let mut cancelled = 0;
+    for (_, sweep) in s.store.study_sweeps(row.id).await? {
+        cancelled += s.store.cancel_sweep(sweep).await?;
+    }
+    spawn_advance(&s.store);
+    Ok(Json(json!({ "id": row.id, "cancelled_jobs": cancelled })))
+}
+
 async fn retry_study(
     State(s): State<AppState>,
     Path(id): Path<String>,
@@ -527,9 +633,19 @@ async fn study_status(
         }
     }
     let profile = row.profile.as_ref();
+    let workers = workers_now(&s).await?;
+    let live = workers.iter().filter(|w| w["state"] != "silent").count();
+    let hint = (row.state == "running" && live == 0 && counts.queued > 0).then(|| {
+        format!(
+            "no worker has asked for work in the last {} s and none holds a lease: start one with `hemoflux-worker --server URL`",
+            WORKER_SILENT_MS / 1000
+        )
+    });
     Ok(Json(json!({
         "id": row.id,
         "state": row.state,
+        "live_workers": live,
+        "hint": hint,
         "request": row.request,
         "total": counts.total(),
         "counts": counts,
@@ -930,6 +1046,8 @@ async fn lease(State(s): State<AppState>, body: Bytes) -> Result<Response, ApiEr
     let req: LeaseRequest = parse(&body)?;
     check_name("worker", &req.worker)?;
     check_name("host", &req.host)?;
+    s.workers
+        .seen(&req.worker, &req.host, hemoflux_jobs::protocol::now_ms());
     match s.store.lease(&req.worker, &req.host, s.lease_ms).await? {
         Some(lease) => Ok(Json(lease).into_response()),
         None => Ok(StatusCode::NO_CONTENT.into_response()),

@@ -295,6 +295,7 @@ pub fn serve(
             token: token.map(Arc::from),
             lease_ms: (lease_seconds * 1e3).round() as i64,
             limits,
+            workers: Default::default(),
         };
         hemoflux_server::serve(listener, state)
             .await
@@ -371,6 +372,17 @@ pub fn status(id: i64, watch: bool, server: &ServerArgs) -> Result<(), Failure> 
     })
 }
 
+/// `hemoflux cancel|retry sweep|study ID`: `POST /v1/{sweeps|studies}/ID/{action}`, its answer
+/// printed (the jobs it cancelled or queued again).
+pub fn act(what: &str, id: i64, action: &str, server: &ServerArgs) -> Result<(), Failure> {
+    let plural = if what == "study" { "studies" } else { "sweeps" };
+    runtime()?.block_on(async {
+        let v = post_json(server, &format!("/v1/{plural}/{id}/{action}"), "{}").await?;
+        println!("{v}");
+        Ok(())
+    })
+}
+
 /// `hemoflux list studies|sweeps`: one page of `GET /v1/studies` or `GET /v1/sweeps`, as a table
 /// (one line per entry, the next page's offset below it) or as the JSON answer.
 pub fn list(
@@ -381,7 +393,12 @@ pub fn list(
     server: &ServerArgs,
 ) -> Result<(), Failure> {
     runtime()?.block_on(async {
-        let v = get_json(server, &format!("/v1/{what}?offset={offset}&limit={limit}")).await?;
+        let path = if what == "workers" {
+            "/v1/workers".to_string()
+        } else {
+            format!("/v1/{what}?offset={offset}&limit={limit}")
+        };
+        let v = get_json(server, &path).await?;
         if json {
             println!("{v}");
             return Ok(());
@@ -401,7 +418,27 @@ pub fn list_table(what: &str, v: &Value) -> String {
     let n = |c: &Value, k: &str| c[k].as_i64().unwrap_or(0);
     let mut rows: Vec<Vec<String>> = Vec::new();
     let items = v[what].as_array().cloned().unwrap_or_default();
-    if what == "studies" {
+    if what == "workers" {
+        let now = hemoflux_jobs::protocol::now_ms();
+        rows.push(
+            ["name", "host", "state", "job", "last request"]
+                .map(String::from)
+                .to_vec(),
+        );
+        for w in &items {
+            rows.push(vec![
+                text(&w["name"]),
+                text(&w["host"]),
+                text(&w["state"]),
+                w["job"]
+                    .as_str()
+                    .map_or("-".into(), |j| j.chars().take(12).collect()),
+                w["last_request_ms"].as_i64().map_or("-".into(), |t| {
+                    format!("{:.1} s ago", (now - t).max(0) as f64 / 1e3)
+                }),
+            ]);
+        }
+    } else if what == "studies" {
         rows.push(
             [
                 "id", "state", "lz", "ca", "fidelity", "ht", "jobs", "done", "running", "queued",
@@ -479,6 +516,15 @@ pub fn list_table(what: &str, v: &Value) -> String {
         out.push('\n');
     }
     let shown = items.len();
+    if what == "workers" {
+        out.push_str(&format!(
+            "{} busy, {} idle, {} silent\n",
+            text(&v["busy"]),
+            text(&v["idle"]),
+            text(&v["silent"])
+        ));
+        return out;
+    }
     out.push_str(&format!(
         "{shown} of {} {what} from offset {}{}\n",
         text(&v["total"]),
@@ -556,7 +602,13 @@ pub fn bench_protocol(
         store.submit(&request, &specs).await.map_err(|e| fail(1, e))?;
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.map_err(|e| fail(1, e))?;
         let url = format!("http://{}", listener.local_addr().map_err(|e| fail(1, e))?);
-        let state = AppState { store, token: None, lease_ms: 30_000, limits };
+        let state = AppState {
+            store,
+            token: None,
+            lease_ms: 30_000,
+            limits,
+            workers: Default::default(),
+        };
         tokio::spawn(hemoflux_server::serve(listener, state));
         let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let looping = reader.then(|| {
@@ -866,6 +918,7 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
             token: Some(Arc::from(token.as_str())),
             lease_ms: 30_000,
             limits: Default::default(),
+            workers: Default::default(),
         };
         tokio::spawn(hemoflux_server::serve(listener, state));
         let server = ServerArgs {

@@ -119,10 +119,11 @@ enum Command {
         #[command(flatten)]
         server: client::ServerArgs,
     },
-    /// The coordinator's studies or sweeps, a page at a time, as a table (or the JSON answer).
+    /// The coordinator's studies or sweeps (a page at a time) or workers, as a table (or the JSON
+    /// answer).
     List {
-        /// What to list: studies or sweeps.
-        #[arg(value_parser = ["studies", "sweeps"])]
+        /// What to list: studies, sweeps or workers.
+        #[arg(value_parser = ["studies", "sweeps", "workers"])]
         what: String,
         /// Position of the first entry.
         #[arg(long, default_value_t = 0)]
@@ -133,6 +134,26 @@ enum Command {
         /// Print the coordinator's JSON answer instead of the table.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        server: client::ServerArgs,
+    },
+    /// Cancel a sweep's or a running study's queued jobs (those no other live sweep needs).
+    Cancel {
+        /// What to cancel: sweep or study.
+        #[arg(value_parser = ["sweep", "study"])]
+        what: String,
+        /// Its id.
+        id: i64,
+        #[command(flatten)]
+        server: client::ServerArgs,
+    },
+    /// Queue a sweep's, or a failed or cancelled study's, failed and cancelled jobs again.
+    Retry {
+        /// What to retry: sweep or study.
+        #[arg(value_parser = ["sweep", "study"])]
+        what: String,
+        /// Its id.
+        id: i64,
         #[command(flatten)]
         server: client::ServerArgs,
     },
@@ -552,6 +573,8 @@ fn main() -> ExitCode {
             server,
         } => client::study(&file, watch, out.as_deref(), &server),
         Command::Status { id, watch, server } => client::status(id, watch, &server),
+        Command::Cancel { what, id, server } => client::act(&what, id, "cancel", &server),
+        Command::Retry { what, id, server } => client::act(&what, id, "retry", &server),
         Command::List {
             what,
             offset,

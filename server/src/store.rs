@@ -152,6 +152,19 @@ impl SweepCounts {
     }
 }
 
+/// A lease held, as [`Store::leases`] lists it.
+#[derive(Debug, Clone)]
+pub struct HeldLease {
+    /// The job.
+    pub job_id: String,
+    /// The worker holding it.
+    pub worker: String,
+    /// Its host.
+    pub host: String,
+    /// When the lease expires unless renewed, ms since the epoch.
+    pub expires_ms: i64,
+}
+
 /// A sweep as listed by [`Store::sweeps_page`].
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepListing {
@@ -834,6 +847,24 @@ impl Store {
         .fetch_all(&self.read)
         .await?;
         Ok(SweepCounts::from_rows(rows))
+    }
+
+    /// Every lease held now: the job, its worker and host, and when the lease expires.
+    pub async fn leases(&self) -> anyhow::Result<Vec<HeldLease>> {
+        let rows = sqlx::query(
+            "SELECT id, lease_worker, lease_host, lease_expires_ms FROM jobs WHERE state = 'leased' ORDER BY lease_worker",
+        )
+        .fetch_all(&self.read)
+        .await?;
+        Ok(rows
+            .into_iter()
+            .map(|r| HeldLease {
+                job_id: r.get(0),
+                worker: r.get::<Option<String>, _>(1).unwrap_or_default(),
+                host: r.get::<Option<String>, _>(2).unwrap_or_default(),
+                expires_ms: r.get::<Option<i64>, _>(3).unwrap_or(0),
+            })
+            .collect())
     }
 
     /// One page of the sweeps in submission order, from position `offset`, at most `limit`: the
