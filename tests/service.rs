@@ -979,6 +979,78 @@ fn sweeps_and_studies_are_listed_a_page_at_a_time() {
     cli(&["list", "jobs", "--server", &url], 2);
 }
 
+/// A thousand jobs listed a page at a time (`GET /v1/jobs`, `hemoflux list jobs`): every job once
+/// across the pages in creation order, filtered by state, each with a readable label; a bad state is
+/// refused naming it.
+#[test]
+fn a_thousand_jobs_are_listed_a_page_at_a_time() {
+    let dir = scratch("jobs");
+    let (_c, url) = coordinator(&dir.join("db.sqlite"), 0, &[]);
+    rt().block_on(async {
+        let (status, created) = post(
+            &url,
+            "/v1/sweeps",
+            &json!({"kind": "probe", "work": [1], "seed": {"from": 1, "to": 1000, "step": 1}}),
+        )
+        .await;
+        assert_eq!((status, &created["jobs"]), (201, &json!(1000)), "{created}");
+        let whole = get(&url, "/v1/jobs?limit=1000").await;
+        assert_eq!(
+            (&whole["total"], &whole["next"]),
+            (&json!(1000), &Value::Null)
+        );
+        let mut ids = Vec::new();
+        let mut offset = Some(0);
+        let mut pages = 0;
+        while let Some(o) = offset {
+            let page = get(&url, &format!("/v1/jobs?state=queued&offset={o}&limit=300")).await;
+            assert_eq!(page["total"], 1000, "{o}");
+            for j in page["jobs"].as_array().unwrap() {
+                assert_eq!(j["state"], "queued");
+                let seed = j["spec"]["seed"].as_f64().unwrap();
+                assert_eq!(j["label"], format!("probe work=1.0 seed={seed:?}"), "{j}");
+                ids.push(j["id"].as_str().unwrap().to_string());
+            }
+            offset = page["next"].as_i64();
+            pages += 1;
+        }
+        assert_eq!(pages, 4);
+        let listed: Vec<String> = whole["jobs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|j| j["id"].as_str().unwrap().to_string())
+            .collect();
+        assert_eq!(ids, listed, "the pages hold the whole list, in order");
+        let mut distinct = ids.clone();
+        distinct.sort();
+        distinct.dedup();
+        assert_eq!(distinct.len(), 1000);
+        let done = get(&url, "/v1/jobs?state=done").await;
+        assert_eq!((&done["total"], &done["jobs"]), (&json!(0), &json!([])));
+        let r = reqwest::get(format!("{url}/v1/jobs?state=running"))
+            .await
+            .unwrap();
+        assert_eq!(r.status().as_u16(), 422);
+        assert_eq!(r.json::<Value>().await.unwrap()["field"], "state");
+    });
+    let table = cli(
+        &[
+            "list", "jobs", "--state", "queued", "--offset", "998", "--server", &url,
+        ],
+        0,
+    );
+    let lines: Vec<&str> = table.lines().collect();
+    assert_eq!(lines.len(), 1 + 2 + 1, "{table}");
+    assert!(
+        lines[1].contains(" queued ") && lines[1].contains("probe work=1.0 seed="),
+        "{table}"
+    );
+    assert_eq!(lines[3], "2 of 1000 jobs from offset 998");
+    let refused = cli(&["list", "sweeps", "--state", "done", "--server", &url], 2);
+    assert!(refused.contains("state"), "{refused}");
+}
+
 /// A study with no worker says so; `hemoflux cancel` and `hemoflux retry` move a study's and a
 /// sweep's jobs through the live coordinator; `GET /v1/workers` (and `hemoflux list workers`) shows
 /// a worker busy with its job, then idle.
@@ -1008,6 +1080,8 @@ fn workers_are_listed_and_cancel_and_retry_work_from_the_command_line() {
     assert_eq!(cancelled["cancelled_jobs"], 2, "{cancelled}");
     let ended = rt().block_on(study_end(&url, id, 30.0));
     assert_eq!(ended["state"], "cancelled", "{ended}");
+    let watched = cli(&["watch", &sid, "--server", &url], 1);
+    assert!(watched.contains("is cancelled"), "{watched}");
     let again = cli(&["cancel", "study", &sid, "--server", &url], 2);
     assert!(again.contains("only a running study"), "{again}");
     let retried: Value =
@@ -1197,6 +1271,17 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
         };
         assert!(text("csv").await.starts_with("ht,z_a,phi_c\n"));
         assert!(text("svg").await.starts_with("<svg"));
+        // `hemoflux watch` on the ended study writes what `hemoflux study --out` writes.
+        let watched = dir.join("watched");
+        let said = cli(
+            &["watch", &id.to_string(), "--out", watched.to_str().unwrap(), "--server", &url],
+            0,
+        );
+        assert!(said.contains("wrote"), "{said}");
+        assert_eq!(
+            std::fs::read_to_string(watched.join("profile.csv")).unwrap(),
+            text("csv").await
+        );
         let input = get(&url, &format!("/v1/studies/{id}/input")).await;
         assert_eq!(input["lift"]["kind"], "power_law", "{input}");
         // The stored collisions as a table: here exactly the study's.

@@ -355,6 +355,7 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/sweeps", get(list_sweeps))
         .route("/v1/studies", get(list_studies))
         .route("/v1/workers", get(list_workers))
+        .route("/v1/jobs", get(list_jobs))
         .route("/v1/sweeps/{id}", get(sweep_status))
         .route("/v1/sweeps/{id}/results", get(sweep_results))
         .route("/v1/tables/{pair}", get(cached_table))
@@ -722,6 +723,71 @@ async fn list_sweeps(
         })
         .collect();
     Ok(Json(listing("sweeps", total, offset, limit, items)))
+}
+
+#[derive(Debug, Deserialize)]
+struct JobsQuery {
+    state: Option<String>,
+    offset: Option<String>,
+    limit: Option<String>,
+}
+
+/// `GET /v1/jobs[?state=…]`: the jobs in creation order, a page at a time, each with a readable
+/// label of its spec.
+async fn list_jobs(
+    State(s): State<AppState>,
+    Query(q): Query<JobsQuery>,
+) -> Result<Json<Value>, ApiError> {
+    const STATES: [&str; 5] = ["queued", "leased", "done", "failed", "cancelled"];
+    if let Some(state) = q.state.as_deref().filter(|st| !STATES.contains(st)) {
+        return Err(ApiError::BadRequest(FieldError::new(
+            "state",
+            format!("expected one of {}, got {state:?}", STATES.join(", ")),
+        )));
+    }
+    let (offset, limit) = list_page(&ResultsQuery {
+        format: None,
+        offset: q.offset,
+        limit: q.limit,
+    })?;
+    s.store.expire_leases_unless_busy().await?;
+    let (total, page) = s.store.jobs_page(q.state.as_deref(), offset, limit).await?;
+    let items = page
+        .into_iter()
+        .map(|j| {
+            let label = job_label(&j.spec);
+            let mut v = json!(j);
+            v["label"] = json!(label);
+            v
+        })
+        .collect();
+    Ok(Json(listing("jobs", total, offset, limit, items)))
+}
+
+/// A job's spec in a few words: its kind, then the numbers that tell one point of a sweep from
+/// another (pair, heights, separations, capillary number, tier, phase; a probe's work and seed).
+pub fn job_label(spec: &Value) -> String {
+    let mut words = vec![spec["kind"].as_str().unwrap_or("?").to_string()];
+    for key in [
+        "pair",
+        "lz",
+        "ca",
+        "z0",
+        "dy",
+        "dz",
+        "t_star_max",
+        "phase",
+        "fidelity",
+        "work",
+        "seed",
+    ] {
+        match &spec[key] {
+            Value::Null => {}
+            Value::String(v) if key == "pair" || key == "fidelity" => words.push(v.clone()),
+            v => words.push(format!("{key}={v}")),
+        }
+    }
+    words.join(" ")
 }
 
 /// `GET /v1/studies`: every study in submission order, a page at a time, with its state and its

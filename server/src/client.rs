@@ -387,16 +387,20 @@ pub fn act(what: &str, id: i64, action: &str, server: &ServerArgs) -> Result<(),
 /// (one line per entry, the next page's offset below it) or as the JSON answer.
 pub fn list(
     what: &str,
+    state: Option<&str>,
     offset: i64,
     limit: i64,
     json: bool,
     server: &ServerArgs,
 ) -> Result<(), Failure> {
     runtime()?.block_on(async {
-        let path = if what == "workers" {
-            "/v1/workers".to_string()
-        } else {
-            format!("/v1/{what}?offset={offset}&limit={limit}")
+        if state.is_some() && what != "jobs" {
+            return Err(fail(2, "state: only jobs are listed by state"));
+        }
+        let path = match (what, state) {
+            ("workers", _) => "/v1/workers".to_string(),
+            ("jobs", Some(st)) => format!("/v1/jobs?state={st}&offset={offset}&limit={limit}"),
+            _ => format!("/v1/{what}?offset={offset}&limit={limit}"),
         };
         let v = get_json(server, &path).await?;
         if json {
@@ -436,6 +440,22 @@ pub fn list_table(what: &str, v: &Value) -> String {
                 w["last_request_ms"].as_i64().map_or("-".into(), |t| {
                     format!("{:.1} s ago", (now - t).max(0) as f64 / 1e3)
                 }),
+            ]);
+        }
+    } else if what == "jobs" {
+        rows.push(
+            ["id", "state", "attempts", "worker", "job", "error"]
+                .map(String::from)
+                .to_vec(),
+        );
+        for j in &items {
+            rows.push(vec![
+                j["id"].as_str().unwrap_or("?").chars().take(12).collect(),
+                text(&j["state"]),
+                text(&j["attempts"]),
+                text(&j["worker"]),
+                text(&j["label"]),
+                text(&j["error"]).chars().take(60).collect(),
             ]);
         }
     } else if what == "studies" {
@@ -734,7 +754,12 @@ async fn watch_study(
             .as_f64()
             .map(|s| format!(", about {s:.0} s of work left"))
             .unwrap_or_default();
-        let message = format!("{state}: {} running{eta}", n("leased"));
+        let idle = if v["hint"].is_string() {
+            " (no live worker)"
+        } else {
+            ""
+        };
+        let message = format!("{state}: {} running{eta}{idle}", n("leased"));
         // Without a terminal the bar is hidden: a line whenever the counts change instead.
         if bar.is_hidden() && last != Some((bar.position(), n("leased"))) {
             eprintln!(
@@ -844,6 +869,34 @@ pub fn study(
         if !(watch || out.is_some()) {
             return Ok(());
         }
+        let end = watch_study(server, id, None).await?;
+        if end["state"] != "done" {
+            return Err(fail(
+                1,
+                format!(
+                    "study {id} is {}: {}",
+                    end["state"].as_str().unwrap_or("?"),
+                    end["error"].as_str().unwrap_or("")
+                ),
+            ));
+        }
+        match out {
+            Some(dir) => {
+                let summary = write_study(server, id, dir).await?;
+                print_summaries(&summary);
+                println!("wrote {}", dir.display());
+            }
+            None => println!("{end}"),
+        }
+        Ok(())
+    })
+}
+
+/// `hemoflux watch ID [--out DIR]`: follows a submitted study until it ends (a progress bar, or a
+/// line per change without a terminal), then prints its status, or with `--out` writes its files
+/// as `hemoflux study --out` does. Exit 1 when it ends other than done.
+pub fn watch(id: i64, out: Option<&Path>, server: &ServerArgs) -> Result<(), Failure> {
+    runtime()?.block_on(async {
         let end = watch_study(server, id, None).await?;
         if end["state"] != "done" {
             return Err(fail(

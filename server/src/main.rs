@@ -119,12 +119,15 @@ enum Command {
         #[command(flatten)]
         server: client::ServerArgs,
     },
-    /// The coordinator's studies or sweeps (a page at a time) or workers, as a table (or the JSON
-    /// answer).
+    /// The coordinator's studies, sweeps or jobs (a page at a time) or workers, as a table (or the
+    /// JSON answer).
     List {
-        /// What to list: studies, sweeps or workers.
-        #[arg(value_parser = ["studies", "sweeps", "workers"])]
+        /// What to list: studies, sweeps, jobs or workers.
+        #[arg(value_parser = ["studies", "sweeps", "jobs", "workers"])]
         what: String,
+        /// Jobs only in this state: queued, leased, done, failed or cancelled.
+        #[arg(long)]
+        state: Option<String>,
         /// Position of the first entry.
         #[arg(long, default_value_t = 0)]
         offset: i64,
@@ -154,6 +157,16 @@ enum Command {
         what: String,
         /// Its id.
         id: i64,
+        #[command(flatten)]
+        server: client::ServerArgs,
+    },
+    /// Follow a submitted study until it ends, then print its status (or write its files).
+    Watch {
+        /// Study id.
+        id: i64,
+        /// Directory for profile.csv, profile.svg, summary.json and theory-input.json once done.
+        #[arg(long)]
+        out: Option<PathBuf>,
         #[command(flatten)]
         server: client::ServerArgs,
     },
@@ -573,15 +586,17 @@ fn main() -> ExitCode {
             server,
         } => client::study(&file, watch, out.as_deref(), &server),
         Command::Status { id, watch, server } => client::status(id, watch, &server),
+        Command::Watch { id, out, server } => client::watch(id, out.as_deref(), &server),
         Command::Cancel { what, id, server } => client::act(&what, id, "cancel", &server),
         Command::Retry { what, id, server } => client::act(&what, id, "retry", &server),
         Command::List {
             what,
+            state,
             offset,
             limit,
             json,
             server,
-        } => client::list(&what, offset, limit, json, &server),
+        } => client::list(&what, state.as_deref(), offset, limit, json, &server),
         Command::Results { id, format, server } => client::results(id, &format, &server),
         Command::Export { db, study, out } => client::export(&db, study, &out),
         Command::Import { dir, db } => client::import(&dir, &db),

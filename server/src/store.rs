@@ -152,6 +152,31 @@ impl SweepCounts {
     }
 }
 
+/// A job as listed by [`Store::jobs_page`].
+#[derive(Debug, Clone, Serialize)]
+pub struct JobListing {
+    /// Job id (the hash of its canonical spec and the solver version).
+    pub id: String,
+    /// Its kind.
+    pub kind: String,
+    /// queued, leased, done, failed or cancelled.
+    pub state: String,
+    /// Its spec.
+    pub spec: serde_json::Value,
+    /// Leases handed out.
+    pub attempts: i64,
+    /// Leases that expired.
+    pub crashes: i64,
+    /// The worker holding its lease, or the last that held one.
+    pub worker: Option<String>,
+    /// When it was created, ms since the epoch.
+    pub created_ms: i64,
+    /// When its state last changed.
+    pub updated_ms: i64,
+    /// For a failed job, the message of its last attempt.
+    pub error: Option<String>,
+}
+
 /// A lease held, as [`Store::leases`] lists it.
 #[derive(Debug, Clone)]
 pub struct HeldLease {
@@ -865,6 +890,56 @@ impl Store {
                 expires_ms: r.get::<Option<i64>, _>(3).unwrap_or(0),
             })
             .collect())
+    }
+
+    /// One page of the jobs in creation order (`state` only those in it), from position `offset`,
+    /// at most `limit`: the number of such jobs in all, and each one's row, its spec as stored and,
+    /// for a failed job, the message of its last attempt.
+    pub async fn jobs_page(
+        &self,
+        state: Option<&str>,
+        offset: i64,
+        limit: i64,
+    ) -> anyhow::Result<(i64, Vec<JobListing>)> {
+        let total: i64 = sqlx::query("SELECT COUNT(*) FROM jobs WHERE ?1 IS NULL OR state = ?1")
+            .bind(state)
+            .fetch_one(&self.read)
+            .await?
+            .get(0);
+        let rows = sqlx::query(
+            "SELECT j.id, j.kind, j.state, j.spec, j.attempts, j.crashes,
+                    COALESCE(j.lease_worker,
+                      (SELECT a.worker FROM attempts a WHERE a.job_id = j.id ORDER BY a.attempt DESC LIMIT 1)),
+                    j.created_ms, j.updated_ms,
+                    CASE WHEN j.state = 'failed' THEN
+                      (SELECT a.message FROM attempts a WHERE a.job_id = j.id ORDER BY a.attempt DESC LIMIT 1)
+                    END
+             FROM jobs j WHERE ?1 IS NULL OR j.state = ?1
+             ORDER BY j.created_ms, j.id LIMIT ?2 OFFSET ?3",
+        )
+        .bind(state)
+        .bind(limit)
+        .bind(offset)
+        .fetch_all(&self.read)
+        .await?;
+        let page = rows
+            .into_iter()
+            .map(|r| {
+                Ok(JobListing {
+                    id: r.get(0),
+                    kind: r.get(1),
+                    state: r.get(2),
+                    spec: serde_json::from_str(&r.get::<String, _>(3))?,
+                    attempts: r.get(4),
+                    crashes: r.get(5),
+                    worker: r.get(6),
+                    created_ms: r.get(7),
+                    updated_ms: r.get(8),
+                    error: r.get(9),
+                })
+            })
+            .collect::<anyhow::Result<_>>()?;
+        Ok((total, page))
     }
 
     /// One page of the sweeps in submission order, from position `offset`, at most `limit`: the

@@ -124,6 +124,11 @@ impl Client {
     }
 }
 
+/// How long the worker keeps an idle connection to the coordinator for its next request: under the
+/// coordinator's header timeout (`Limits::header_timeout`, 10 s by default), which closes a
+/// keep-alive connection that long without a request.
+pub const IDLE_CONNECTION: Duration = Duration::from_secs(5);
+
 /// How long a worker keeps offering a finished result to an unreachable coordinator: an hour.
 pub const REPORT_PATIENCE: Duration = Duration::from_secs(3600);
 
@@ -186,7 +191,13 @@ pub fn main(cli: WorkerArgs) -> anyhow::Result<()> {
 
 async fn run(cli: WorkerArgs, host: String, name: String) -> anyhow::Result<()> {
     let client = Arc::new(Client {
-        http: reqwest::Client::new(),
+        // A pooled connection is dropped after IDLE_CONNECTION, before the coordinator's own
+        // timeout for a request's headers (10 s) closes it: a heartbeat every 10 s (a third of the
+        // default 30 s lease) would otherwise race that close and fail now and then.
+        http: reqwest::Client::builder()
+            .pool_idle_timeout(IDLE_CONNECTION)
+            .build()
+            .context("the HTTP client")?,
         base: cli.server.trim_end_matches('/').to_string(),
         token: cli.token.clone(),
     });
