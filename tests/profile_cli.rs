@@ -91,6 +91,18 @@ fn profile_writes_csv_and_summary_and_prints_json() {
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["cfl_thickness_a"], v["cfl_thickness_a"]);
+    // The curves drawn, as a study's profile.svg: one path per hematocrit, the title naming the input.
+    let svg = std::fs::read_to_string(out.join("profile.svg")).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+        "{svg}"
+    );
+    assert!(svg.contains("theory-poiseuille.json"), "{svg}");
+    assert_eq!(
+        svg.matches("<polyline").count(),
+        1,
+        "one hematocrit, one curve"
+    );
 }
 
 /// `hemoflux profile INPUT --ht 0.1,0.2,0.3 --json` into `dir`, which must succeed: its summaries.

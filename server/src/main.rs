@@ -710,7 +710,14 @@ fn run_profile(
             .collect();
         summaries = Value::Array(entries);
     }
-    profile_output::write_atomically(out, &prepared, &predictions, &summaries)
+    let title = format!(
+        "hemoflux profile {}: L_z = {} a, D̄ = {}",
+        path.file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+        prepared.input().lz,
+        prepared.input().d_bar
+    );
+    profile_output::write_atomically(out, &prepared, &predictions, &summaries, &title)
         .map_err(|e| io_failure(out, e))?;
     print_profiles(&predictions, &summaries, out, json);
     if failures.is_empty() {

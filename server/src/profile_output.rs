@@ -280,16 +280,22 @@ fn escape(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
-/// Writes `profile.csv` and `summary.json` into `dir` through temporary files and renames, so that a
-/// failure leaves no partial file.
+/// Writes `profile.csv`, `profile.svg` (the curves drawn under `title`, as a study's) and
+/// `summary.json` into `dir` through temporary files and renames, so that a failure leaves no
+/// partial file.
 pub fn write_atomically(
     dir: &Path,
     prepared: &PreparedTheory,
     predictions: &[Prediction],
     summaries: &Value,
+    title: &str,
 ) -> io::Result<()> {
     let files = [
         ("profile.csv", profile_csv(prepared, predictions)),
+        (
+            "profile.svg",
+            curves_svg(&curves(prepared, predictions), title),
+        ),
         (
             "summary.json",
             serde_json::to_string_pretty(summaries).expect("summary serializes") + "\n",
