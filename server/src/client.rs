@@ -869,27 +869,33 @@ pub fn study(
         if !(watch || out.is_some()) {
             return Ok(());
         }
-        let end = watch_study(server, id, None).await?;
-        if end["state"] != "done" {
-            return Err(fail(
-                1,
-                format!(
-                    "study {id} is {}: {}",
-                    end["state"].as_str().unwrap_or("?"),
-                    end["error"].as_str().unwrap_or("")
-                ),
-            ));
-        }
-        match out {
-            Some(dir) => {
-                let summary = write_study(server, id, dir).await?;
-                print_summaries(&summary);
-                println!("wrote {}", dir.display());
-            }
-            None => println!("{end}"),
-        }
-        Ok(())
+        follow_study(server, id, out).await
     })
+}
+
+/// Follows study `id` until it ends; then prints its status, or with `out` writes its files there
+/// and prints its summaries. A study that ended other than done is an error naming its state.
+async fn follow_study(server: &ServerArgs, id: i64, out: Option<&Path>) -> Result<(), Failure> {
+    let end = watch_study(server, id, None).await?;
+    if end["state"] != "done" {
+        return Err(fail(
+            1,
+            format!(
+                "study {id} is {}: {}",
+                end["state"].as_str().unwrap_or("?"),
+                end["error"].as_str().unwrap_or("")
+            ),
+        ));
+    }
+    match out {
+        Some(dir) => {
+            let summary = write_study(server, id, dir).await?;
+            print_summaries(&summary);
+            println!("wrote {}", dir.display());
+        }
+        None => println!("{end}"),
+    }
+    Ok(())
 }
 
 /// `hemoflux watch ID [--out DIR]`: follows a submitted study until it ends (a progress bar, or a
@@ -897,26 +903,7 @@ pub fn study(
 /// as `hemoflux study --out` does. Exit 1 when it ends other than done.
 pub fn watch(id: i64, out: Option<&Path>, server: &ServerArgs) -> Result<(), Failure> {
     runtime()?.block_on(async {
-        let end = watch_study(server, id, None).await?;
-        if end["state"] != "done" {
-            return Err(fail(
-                1,
-                format!(
-                    "study {id} is {}: {}",
-                    end["state"].as_str().unwrap_or("?"),
-                    end["error"].as_str().unwrap_or("")
-                ),
-            ));
-        }
-        match out {
-            Some(dir) => {
-                let summary = write_study(server, id, dir).await?;
-                print_summaries(&summary);
-                println!("wrote {}", dir.display());
-            }
-            None => println!("{end}"),
-        }
-        Ok(())
+        follow_study(server, id, out).await
     })
 }
 
