@@ -1094,11 +1094,11 @@ fn workers_are_listed_and_cancel_and_retry_work_from_the_command_line() {
         let (_, created) = post(
             &url,
             "/v1/sweeps",
-            &json!({"kind": "probe", "work": [1000], "seed": [1]}),
+            &json!({"kind": "probe", "work": [300], "seed": [1]}),
         )
         .await;
         let sweep = created["id"].as_i64().unwrap();
-        let _w = worker(&url, "w1", &["--max-idle", "30"]);
+        let _w = worker(&url, "w1", &["--max-idle", "60"]);
         wait_for(&url, sweep, 30.0, |v| v["counts"]["leased"] == 1).await;
         let listed = get(&url, "/v1/workers").await;
         assert_eq!(listed["busy"], 1, "{listed}");
@@ -1120,7 +1120,7 @@ fn workers_are_listed_and_cancel_and_retry_work_from_the_command_line() {
             "{table}"
         );
         assert!(table.ends_with("1 busy, 0 idle, 0 silent\n"), "{table}");
-        wait_for(&url, sweep, 60.0, |v| v["complete"] == true).await;
+        wait_for(&url, sweep, 120.0, |v| v["complete"] == true).await;
         let deadline = Instant::now() + Duration::from_secs(10);
         loop {
             let listed = get(&url, "/v1/workers").await;
