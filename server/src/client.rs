@@ -902,9 +902,7 @@ async fn follow_study(server: &ServerArgs, id: i64, out: Option<&Path>) -> Resul
 /// line per change without a terminal), then prints its status, or with `--out` writes its files
 /// as `hemoflux study --out` does. Exit 1 when it ends other than done.
 pub fn watch(id: i64, out: Option<&Path>, server: &ServerArgs) -> Result<(), Failure> {
-    runtime()?.block_on(async {
-        follow_study(server, id, out).await
-    })
+    runtime()?.block_on(async { follow_study(server, id, out).await })
 }
 
 /// The demo's study (docs/api.md "The demo").
