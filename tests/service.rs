@@ -976,7 +976,7 @@ fn sweeps_and_studies_are_listed_a_page_at_a_time() {
     assert_eq!(v["studies"][0]["state"], "running");
     let refused = cli(&["list", "sweeps", "--limit", "0", "--server", &url], 2);
     assert!(refused.contains("limit"), "{refused}");
-    cli(&["list", "jobs", "--server", &url], 2);
+    cli(&["list", "tables", "--server", &url], 2);
 }
 
 /// A thousand jobs listed a page at a time (`GET /v1/jobs`, `hemoflux list jobs`): every job once
