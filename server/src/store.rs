@@ -134,16 +134,20 @@ impl SweepCounts {
     fn from_rows(rows: Vec<sqlx::sqlite::SqliteRow>) -> Self {
         let mut c = SweepCounts::default();
         for r in rows {
-            let n: i64 = r.get(1);
-            match r.get::<String, _>(0).as_str() {
-                "queued" => c.queued = n,
-                "leased" => c.leased = n,
-                "done" => c.done = n,
-                "failed" => c.failed = n,
-                _ => c.cancelled = n,
-            }
+            c.set(&r.get::<String, _>(0), r.get(1));
         }
         c
+    }
+
+    /// Sets the count of jobs in `state`.
+    fn set(&mut self, state: &str, n: i64) {
+        *match state {
+            "queued" => &mut self.queued,
+            "leased" => &mut self.leased,
+            "done" => &mut self.done,
+            "failed" => &mut self.failed,
+            _ => &mut self.cancelled,
+        } = n;
     }
 
     /// All jobs.
@@ -983,14 +987,7 @@ impl Store {
             for r in counts {
                 let (id, state, n): (i64, String, i64) = (r.get(0), r.get(1), r.get(2));
                 if let Some(l) = page.iter_mut().find(|l| l.id == id) {
-                    let c = &mut l.counts;
-                    *match state.as_str() {
-                        "queued" => &mut c.queued,
-                        "leased" => &mut c.leased,
-                        "done" => &mut c.done,
-                        "failed" => &mut c.failed,
-                        _ => &mut c.cancelled,
-                    } = n;
+                    l.counts.set(&state, n);
                 }
             }
         }
