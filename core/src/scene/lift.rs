@@ -522,6 +522,10 @@ pub struct LiftFit {
     /// the residuals in ξ, α, z_start): near 1 when the samples fix only a ridge ξ ≈ c z^α, so
     /// that windows of the same run give pairs far apart along it (docs/lift.md).
     pub xi_alpha_correlation: f64,
+    /// The formal covariance of (ξ, α): s² (JᵀJ)⁻¹ restricted to them, s² = Σr²/(n − 3). It takes the
+    /// residuals as independent noise, which the centroid's wobble is not: windows of one run spread
+    /// 5–20 times wider ([`window_covariance`]).
+    pub covariance: [[f64; 2]; 2],
 }
 
 /// z(t*) of dz/dt* = ξ z^{−α} from z_start at t*_0: (z_start^{α+1} + (α+1) ξ (t* − t*_0))^{1/(α+1)}.
@@ -618,14 +622,79 @@ pub fn fit_lift(points: &[(f64, f64)]) -> Option<LiftFit> {
     let column = |k: usize| solve3(jtj, std::array::from_fn(|a| f64::from(u8::from(a == k))));
     let (c0, c1) = (column(0)?, column(1)?);
     let xi_alpha_correlation = c0[1] / (c0[0] * c1[1]).sqrt();
-    (p.iter().all(|x| x.is_finite()) && rms.is_finite() && xi_alpha_correlation.is_finite())
-        .then_some(LiftFit {
-            xi: p[0],
-            alpha: p[1],
-            z_start: p[2],
-            rms,
-            xi_alpha_correlation,
-        })
+    let s2 = c / (points.len() as f64 - 3.0);
+    let covariance = [[s2 * c0[0], s2 * c0[1]], [s2 * c1[0], s2 * c1[1]]];
+    (p.iter().all(|x| x.is_finite())
+        && rms.is_finite()
+        && xi_alpha_correlation.is_finite()
+        && covariance.iter().flatten().all(|x| x.is_finite()))
+    .then_some(LiftFit {
+        xi: p[0],
+        alpha: p[1],
+        z_start: p[2],
+        rms,
+        xi_alpha_correlation,
+        covariance,
+    })
+}
+
+/// Where a window of the fit starts and ends, as fractions of the samples' t* span:
+/// starts at 0 and 1/4, ends at 1/2, 5/8, 3/4, 7/8 and 1 (ten windows).
+const WINDOW_STARTS: [f64; 2] = [0.0, 0.25];
+const WINDOW_ENDS: [f64; 5] = [0.5, 0.625, 0.75, 0.875, 1.0];
+
+/// How far the fit of one trajectory moves with the window it is fitted over.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowSpread {
+    /// (ξ, α) of each window that gave a fit.
+    pub fits: Vec<(f64, f64)>,
+    /// Their sample covariance plus the whole fit's formal one ([`LiftFit::covariance`]): the
+    /// uncertainty of (ξ, α) a prediction should carry.
+    pub covariance: [[f64; 2]; 2],
+}
+
+/// [`fit_lift`] over windows of the samples ([`WINDOW_STARTS`] × [`WINDOW_ENDS`] of their t* span):
+/// the pairs lie along the fit's ridge ξ ≈ c z^α (docs/lift.md), and their covariance measures how
+/// far along it one trajectory leaves the pair. `None` when the whole samples give no fit or fewer
+/// than three windows do.
+pub fn window_covariance(points: &[(f64, f64)]) -> Option<WindowSpread> {
+    let whole = fit_lift(points)?;
+    let (t0, t1) = (points.first()?.0, points.last()?.0);
+    let span = t1 - t0;
+    let mut fits = Vec::new();
+    for &a in &WINDOW_STARTS {
+        for &b in &WINDOW_ENDS {
+            let (lo, hi) = (t0 + a * span, t0 + b * span);
+            let window: Vec<(f64, f64)> = points
+                .iter()
+                .copied()
+                .filter(|&(t, _)| t >= lo - 1e-12 * span && t <= hi + 1e-12 * span)
+                .collect();
+            if let Some(f) = fit_lift(&window) {
+                fits.push((f.xi, f.alpha));
+            }
+        }
+    }
+    if fits.len() < 3 {
+        return None;
+    }
+    let n = fits.len() as f64;
+    let (mx, ma) = (
+        fits.iter().map(|f| f.0).sum::<f64>() / n,
+        fits.iter().map(|f| f.1).sum::<f64>() / n,
+    );
+    let moment = |f: &dyn Fn(&(f64, f64)) -> f64| fits.iter().map(f).sum::<f64>() / (n - 1.0);
+    let cxx = moment(&|f| (f.0 - mx).powi(2));
+    let caa = moment(&|f| (f.1 - ma).powi(2));
+    let cxa = moment(&|f| (f.0 - mx) * (f.1 - ma));
+    let c = whole.covariance;
+    Some(WindowSpread {
+        covariance: [
+            [cxx + c[0][0], cxa + 0.5 * (c[0][1] + c[1][0])],
+            [cxa + 0.5 * (c[0][1] + c[1][0]), caa + c[1][1]],
+        ],
+        fits,
+    })
 }
 
 /// Solves the 3 × 3 system m x = b by Cramer's rule; `None` if singular.
@@ -682,6 +751,40 @@ mod tests {
         );
         assert!((fit.xi / xi - 1.0).abs() < 0.05 && (fit.alpha - alpha).abs() < 0.05);
         assert!(fit_lift(&exact[..3]).is_none());
+    }
+
+    /// On the model's own trajectory every window gives the same pair and the covariance is the
+    /// formal one, near zero; with the wobble on top the windows spread along the ridge (correlation
+    /// near 1) and the window covariance exceeds the formal one.
+    #[test]
+    fn windows_of_a_wobbling_trajectory_spread_along_the_ridge() {
+        let (xi, alpha, z0) = (0.087, 1.6, 1.8);
+        let exact: Vec<(f64, f64)> = (0..400)
+            .map(|k| {
+                let t = 2.0 + 0.5 * k as f64;
+                (t, lift_trajectory(xi, alpha, z0, t - 2.0))
+            })
+            .collect();
+        let w = window_covariance(&exact).unwrap();
+        assert_eq!(w.fits.len(), 10);
+        assert!(w.covariance[0][0].sqrt() < 1e-6 * xi && w.covariance[1][1].sqrt() < 1e-5);
+        let wobbly: Vec<(f64, f64)> = exact
+            .iter()
+            .map(|&(t, z)| (t, z + 0.01 * (0.7 * t).sin()))
+            .collect();
+        let formal = fit_lift(&wobbly).unwrap().covariance;
+        let w = window_covariance(&wobbly).unwrap();
+        let c = w.covariance;
+        let rho = c[0][1] / (c[0][0] * c[1][1]).sqrt();
+        eprintln!(
+            "wobble: σ_ξ {:.2e} (formal {:.2e}), σ_α {:.2e} (formal {:.2e}), correlation {rho:.4}",
+            c[0][0].sqrt(),
+            formal[0][0].sqrt(),
+            c[1][1].sqrt(),
+            formal[1][1].sqrt()
+        );
+        assert!(c[0][0] > formal[0][0] && c[1][1] > formal[1][1]);
+        assert!(rho > 0.9, "correlation {rho}");
     }
 
     /// Inputs are checked before anything runs, naming the field.

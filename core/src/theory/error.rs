@@ -92,6 +92,19 @@ pub enum TheoryError {
 }
 
 impl TheoryError {
+    /// The failure's kind in a few words, for counting failures by cause.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            TheoryError::InvalidInput { .. } => "invalid input",
+            TheoryError::Diverged { .. } => "Newton diverged",
+            TheoryError::Stalled { .. } => "Newton stalled at round-off",
+            TheoryError::ExceedsPacking { .. } => "exceeds packing",
+            TheoryError::NegativeConcentration { .. } => "negative concentration",
+            TheoryError::Unreached { .. } => "no profile at this D̄",
+            TheoryError::FitUnreachable { .. } => "D̄ fit unreachable",
+        }
+    }
+
     /// Shorthand for [`TheoryError::InvalidInput`].
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
         TheoryError::InvalidInput {

@@ -8,6 +8,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 
 use super::error::TheoryError;
 use super::table::{validate_axis, DeltaTable};
+use super::uncertainty::InputUncertainty;
 
 /// Every default of the theory input, in one place.
 pub mod defaults {
@@ -310,6 +311,10 @@ pub struct TheoryInput {
     /// Newton's stopping rule.
     #[serde(default)]
     pub newton: NewtonOptions,
+    /// What the lift law and the tables are uncertain by, for `hemoflux profile --uncertainty`
+    /// ([`super::uncertainty`]). A plain solve does not read it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<InputUncertainty>,
 }
 
 fn default_element_size() -> f64 {
@@ -467,6 +472,9 @@ impl TheoryInput {
         positive("newton.tolerance", self.newton.tolerance)?;
         if self.newton.max_iterations == 0 {
             return Err(TheoryError::invalid("newton.max_iterations", "must be ≥ 1"));
+        }
+        if let Some(u) = &self.uncertainty {
+            u.validate(self)?;
         }
         Ok(())
     }

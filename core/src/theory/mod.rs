@@ -6,7 +6,8 @@
 //! Owns: the input types and their validation ([`input`], [`table`]), the pointwise channel fields
 //! ([`channel`]), the collisional flux and its Galerkin tensors ([`collision`]) and the check that a
 //! table makes it diffusive ([`symbol`]), the P1 discretization and
-//! Newton solve ([`mesh`], [`solver`], [`newton`]) and the summary quantities ([`summary`]). It must not
+//! Newton solve ([`mesh`], [`solver`], [`newton`]) and the summary quantities ([`summary`]) and their intervals under the inputs' stated
+//! uncertainties ([`uncertainty`]). It must not
 //! touch the boundary-integral code: its inputs arrive as data.
 //!
 //! Where each equation lives: seed eq. (1)–(2) and (4)–(7) in [`solver`]; eq. (3a)–(3c) in
@@ -24,6 +25,7 @@ pub mod summary;
 pub mod symbol;
 pub mod synthetic;
 pub mod table;
+pub mod uncertainty;
 
 pub use error::TheoryError;
 pub use input::{FlowKind, Kappa, LiftLaw, TheoryInput, Trace};

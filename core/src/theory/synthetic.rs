@@ -89,6 +89,7 @@ pub fn input(lz: f64, flow: FlowKind, trace: Option<Trace>) -> TheoryInput {
         trace,
         physics: Physics::default(),
         newton: NewtonOptions::default(),
+        uncertainty: None,
     };
     if let Some(t) = &input.trace {
         let zc = input.trace_min_center(t);
