@@ -426,3 +426,146 @@ fn the_demo_tables_give_profiles_without_grid_scale_structure() {
         );
     }
 }
+
+/// The poiseuille example with an `uncertainty` section: the lift's (ln ξ, α) along a ridge and
+/// every cc entry uncertain by 10 % of itself (at least 0.002 a).
+fn uncertain_example() -> Value {
+    let mut v: Value =
+        serde_json::from_str(&std::fs::read_to_string(example("theory-poiseuille.json")).unwrap())
+            .unwrap();
+    v["element_size"] = 0.125.into();
+    v["integration_step"] = 0.1.into();
+    let sigma = |t: &Value| -> Value {
+        let planes: Vec<Value> = t
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| {
+                p.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|r| {
+                        r.as_array()
+                            .unwrap()
+                            .iter()
+                            .map(|x| Value::from((0.1 * x.as_f64().unwrap()).max(0.002)))
+                            .collect::<Vec<_>>()
+                            .into()
+                    })
+                    .collect::<Vec<Value>>()
+                    .into()
+            })
+            .collect();
+        planes.into()
+    };
+    let cc = v["tables"]["cc"].clone();
+    v["uncertainty"] = serde_json::json!({
+        "lift_covariance": [[0.01, 0.0099], [0.0099, 0.01]],
+        "tables": { "cc": {
+            "near_center": sigma(&cc["near_center"]),
+            "near_wall": sigma(&cc["near_wall"]),
+        }},
+    });
+    v
+}
+
+/// `--uncertainty N`: the summary carries each quantity's median and 90 % interval around the
+/// plain solve's number, the draws' count and the seed; the CSV the band's columns, ordered
+/// low ≤ median ≤ high; the SVG the band; and the same seed gives the same numbers.
+#[test]
+fn uncertainty_gives_intervals_and_a_band_deterministically() {
+    let dir = scratch("uncertainty");
+    let path = dir.join("input.json");
+    std::fs::write(&path, uncertain_example().to_string()).unwrap();
+    let solve = |name: &str| {
+        let out = dir.join(name);
+        let o = run(&[
+            "profile",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--uncertainty",
+            "16",
+            "--seed",
+            "4",
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (serde_json::from_slice::<Value>(&o.stdout).unwrap(), out)
+    };
+    let (v, out) = solve("first");
+    let u = &v["uncertainty"];
+    assert_eq!(
+        (u["draws"].as_u64(), u["seed"].as_u64()),
+        (Some(16), Some(4))
+    );
+    let failed: u64 = u["failed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["count"].as_u64().unwrap())
+        .sum();
+    assert_eq!(u["solved"].as_u64().unwrap() + failed, 16);
+    let l = &u["quantities"]["cfl_thickness_a"];
+    let (lo, hi) = (l["low"].as_f64().unwrap(), l["high"].as_f64().unwrap());
+    assert!(lo < hi, "{l}");
+    assert!(
+        lo - 0.5 < v["cfl_thickness_a"].as_f64().unwrap()
+            && v["cfl_thickness_a"].as_f64().unwrap() < hi + 0.5
+    );
+    let um = &u["quantities"]["cfl_thickness_um"];
+    assert!((um["median"].as_f64().unwrap() / l["median"].as_f64().unwrap() - 2.82).abs() < 1e-9);
+    let csv = std::fs::read_to_string(out.join("profile.csv")).unwrap();
+    assert!(csv.starts_with("ht,z_a,phi_c,phi_c_low,phi_c_median,phi_c_high\n"));
+    for row in csv.lines().skip(1) {
+        let c: Vec<f64> = row.split(',').map(|x| x.parse().unwrap()).collect();
+        assert!(c[3] <= c[4] && c[4] <= c[5], "{row}");
+    }
+    let svg = std::fs::read_to_string(out.join("profile.svg")).unwrap();
+    assert!(svg.contains("<polygon") && svg.contains("90 % of draws"));
+    let (again, _) = solve("second");
+    assert_eq!(again["uncertainty"]["quantities"], u["quantities"]);
+}
+
+/// Bad requests for draws are refused naming the field, before anything is written.
+#[test]
+fn bad_uncertainty_requests_are_refused_naming_the_field() {
+    let good = uncertain_example();
+    assert_refused(
+        "draws-zero",
+        &good,
+        &["--uncertainty", "0"],
+        "--uncertainty",
+    );
+    assert_refused(
+        "draws-huge",
+        &good,
+        &["--uncertainty", "10001"],
+        "--uncertainty",
+    );
+    assert_refused(
+        "draws-with-fit",
+        &good,
+        &["--uncertainty", "4", "--fit-d-bar", "2"],
+        "--uncertainty",
+    );
+    let mut plain = good.clone();
+    plain.as_object_mut().unwrap().remove("uncertainty");
+    assert_refused("no-section", &plain, &["--uncertainty", "4"], "uncertainty");
+    let mut negative = good.clone();
+    negative["uncertainty"]["tables"]["cc"]["near_wall"][0][0][0] = (-0.1).into();
+    assert_refused(
+        "negative-sigma",
+        &negative,
+        &["--uncertainty", "4"],
+        "uncertainty.tables.cc.near_wall[0][0][0]",
+    );
+    let mut indefinite = good;
+    indefinite["uncertainty"]["lift_covariance"] = serde_json::json!([[0.01, 0.02], [0.02, 0.01]]);
+    assert_refused(
+        "indefinite",
+        &indefinite,
+        &["--uncertainty", "4"],
+        "uncertainty.lift_covariance",
+    );
+}

@@ -153,6 +153,7 @@ fn write_lifts_svg(
     let mut lines: Vec<Series> = runs
         .iter()
         .map(|r| Series {
+            band: None,
             label: r.label(),
             points: r.samples.iter().map(|&(t, z)| (t, z - r.z0())).collect(),
             dashed: false,
@@ -161,6 +162,7 @@ fn write_lifts_svg(
     if let Some((xi, alpha)) = law {
         let z0 = runs[0].z0();
         lines.push(Series {
+            band: None,
             label: format!("ξ/z^α, ξ = {xi}, α = {alpha}, from z0 = {z0:.2}"),
             points: (0..=200)
                 .map(|k| {

@@ -11,6 +11,7 @@ use serde_json::Value;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
+use hemoflux_core::theory::uncertainty::{self, HtUncertainty, Interval, UncertaintyRequest};
 use hemoflux_core::theory::{
     input::validate_ht, Prediction, PreparedTheory, TheoryError, TheoryInput,
 };
@@ -51,6 +52,14 @@ enum Command {
         /// Print the summary to stdout as JSON (an array when several hematocrits are solved).
         #[arg(long)]
         json: bool,
+        /// Draw this many input sets from the input's `uncertainty` section, solve each, and report
+        /// every summary quantity's median and 90 % interval and the profile's band (1 to 10 000;
+        /// docs/theory.md "Error bars").
+        #[arg(long, value_name = "N")]
+        uncertainty: Option<usize>,
+        /// Seed of the draws (the same seed gives the same draws).
+        #[arg(long, default_value_t = 1, requires = "uncertainty")]
+        seed: u64,
     },
     /// Run the sweep coordinator on a SQLite file.
     Serve {
@@ -554,7 +563,16 @@ fn main() -> ExitCode {
             ht,
             fit_d_bar,
             json,
-        } => run_profile(&input, &out, ht, fit_d_bar, json),
+            uncertainty,
+            seed,
+        } => run_profile(
+            &input,
+            &out,
+            ht,
+            fit_d_bar,
+            json,
+            uncertainty.map(|draws| UncertaintyRequest { draws, seed }),
+        ),
         Command::Serve {
             db,
             bind,
@@ -635,6 +653,7 @@ fn run_profile(
     ht: Option<Vec<f64>>,
     fit_d_bar: Option<f64>,
     json: bool,
+    uncertainty: Option<UncertaintyRequest>,
 ) -> Result<(), Failure> {
     let text = std::fs::read_to_string(path).map_err(|e| Failure {
         code: 2,
@@ -662,6 +681,9 @@ fn run_profile(
             )
             .into());
         }
+    }
+    if let Some(request) = &uncertainty {
+        check_uncertainty(&input, request, fit_d_bar)?;
     }
     let start = Instant::now();
     let prepared = PreparedTheory::new(&input)?;
@@ -694,6 +716,10 @@ fn run_profile(
         return Err(Failure { code, message });
     }
     let mut summaries = profile_output::summaries_json(&predictions, assembly_seconds);
+    let bands = match &uncertainty {
+        Some(request) => sample_uncertainty(&input, &predictions, request, &mut summaries)?,
+        None => Vec::new(),
+    };
     if !failures.is_empty() {
         // One entry per hematocrit asked for, in order: its summary, or its error.
         let mut solved = match summaries {
@@ -717,9 +743,12 @@ fn run_profile(
         prepared.input().lz,
         prepared.input().d_bar
     );
-    profile_output::write_atomically(out, &prepared, &predictions, &summaries, &title)
+    profile_output::write_atomically(out, &prepared, &predictions, &bands, &summaries, &title)
         .map_err(|e| io_failure(out, e))?;
     print_profiles(&predictions, &summaries, out, json);
+    if !json {
+        print_intervals(&bands);
+    }
     if failures.is_empty() {
         return Ok(());
     }
@@ -738,6 +767,99 @@ fn run_profile(
 
 /// What `hemoflux profile` prints: the summaries as JSON (and the warnings on stderr beside them),
 /// or a line per hematocrit.
+/// Refuses an uncertainty request before anything is solved: too few or too many draws, an input
+/// without an `uncertainty` section, or a D̄ fit (whose D̄ would differ draw by draw).
+fn check_uncertainty(
+    input: &TheoryInput,
+    request: &UncertaintyRequest,
+    fit_d_bar: Option<f64>,
+) -> Result<(), Failure> {
+    request.validate("--uncertainty")?;
+    if input.uncertainty.is_none() {
+        return Err(TheoryError::invalid(
+            "uncertainty",
+            "--uncertainty needs the input's `uncertainty` section (docs/theory-input.md)",
+        )
+        .into());
+    }
+    if fit_d_bar.is_some() {
+        return Err(TheoryError::invalid(
+            "--uncertainty",
+            "not with --fit-d-bar: the draws are solved at the input's D̄",
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// Solves the draws at the hematocrits that solved and puts each one's report into its summary
+/// (`uncertainty`, with the seed).
+fn sample_uncertainty(
+    input: &TheoryInput,
+    predictions: &[Prediction],
+    request: &UncertaintyRequest,
+    summaries: &mut Value,
+) -> Result<Vec<HtUncertainty>, Failure> {
+    let hts: Vec<f64> = predictions.iter().map(|p| p.summary.ht).collect();
+    let start = Instant::now();
+    let reports = uncertainty::propagate(input, &hts, input.d_bar, request)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let items: Vec<&mut Value> = match summaries {
+        Value::Array(items) => items.iter_mut().collect(),
+        one => vec![one],
+    };
+    for (item, r) in items.into_iter().zip(&reports) {
+        let mut v = serde_json::to_value(r).expect("a report serializes");
+        if let Some(o) = v.as_object_mut() {
+            // The band is in profile.csv; the summary keeps the numbers a reader quotes.
+            o.remove("band");
+            o.remove("trace_band");
+            o.insert("seed".into(), Value::from(request.seed));
+            o.insert("seconds".into(), Value::from(seconds));
+        }
+        item["uncertainty"] = v;
+    }
+    Ok(reports)
+}
+
+fn print_intervals(reports: &[HtUncertainty]) {
+    for r in reports {
+        let failed: Vec<String> = r
+            .failed
+            .iter()
+            .map(|f| format!("{} × {}", f.count, f.cause))
+            .collect();
+        let failed = if failed.is_empty() {
+            String::new()
+        } else {
+            format!(" (failed: {})", failed.join(", "))
+        };
+        println!(
+            "Ht {:.3}: {} of {} draws solved{failed}",
+            r.ht, r.solved, r.draws
+        );
+        let Some(q) = &r.quantities else { continue };
+        let show = |name: &str, iv: &Interval, unit: &str| {
+            println!(
+                "         {name}: median {:.4}{unit}, 90 % interval [{:.4}, {:.4}]{unit}",
+                iv.median, iv.low, iv.high
+            );
+        };
+        show("cell-free layer", &q.cfl_thickness_a, " a");
+        show("cell-free layer", &q.cfl_thickness_um, " µm");
+        show("centerline φ", &q.centerline_phi, "");
+        if let Some(iv) = &q.trace_peak_z_a {
+            show("trace peak at", iv, " a");
+        }
+        if let Some(iv) = &q.trace_peak_relative {
+            show("trace peak", iv, " × mean");
+        }
+        if let Some(iv) = &q.trace_wall_ratio {
+            show("near-wall (200 nm) trace", iv, " × mean");
+        }
+    }
+}
+
 fn print_profiles(predictions: &[Prediction], summaries: &Value, out: &Path, json: bool) {
     if json {
         println!("{summaries}");

@@ -5,6 +5,7 @@ use std::fs;
 use std::io;
 use std::path::Path;
 
+use hemoflux_core::theory::uncertainty::{Band, HtUncertainty};
 use hemoflux_core::theory::{Prediction, PreparedTheory};
 use serde_json::Value;
 
@@ -38,29 +39,86 @@ pub struct Curve {
     /// The trace species' concentration relative to its channel mean, when there is one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trace: Option<Vec<f64>>,
+    /// φ_c's band under the input's uncertainties, at the same heights (`profile --uncertainty`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub band: Option<CurveBand>,
+    /// The trace's band, relative to its channel mean.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trace_band: Option<CurveBand>,
+}
+
+/// A band over the full channel: the 5 %, 50 % and 95 % quantiles at each height of its curve.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CurveBand {
+    /// 5 % quantile.
+    pub low: Vec<f64>,
+    /// Median.
+    pub median: Vec<f64>,
+    /// 95 % quantile.
+    pub high: Vec<f64>,
+}
+
+impl CurveBand {
+    /// The band at the heights `z` (a), linear between the band's nodes (the P1 profile's own
+    /// interpolation), mirrored about the centerline `lz / 2` as the curve is.
+    fn at(band: &Band, z: &[f64], lz: f64) -> Self {
+        let eval = |v: &[f64], x: f64| {
+            let x = x.min(lz - x);
+            let n = band.z.len();
+            let k = band.z.partition_point(|&b| b < x).clamp(1, n.max(2) - 1);
+            if n < 2 || x <= band.z[0] {
+                return v[0];
+            }
+            if x >= band.z[n - 1] {
+                return v[n - 1];
+            }
+            let t = (x - band.z[k - 1]) / (band.z[k] - band.z[k - 1]);
+            v[k - 1] + t * (v[k] - v[k - 1])
+        };
+        let of = |v: &[f64]| z.iter().map(|&x| eval(v, x)).collect();
+        CurveBand {
+            low: of(&band.low),
+            median: of(&band.median),
+            high: of(&band.high),
+        }
+    }
 }
 
 /// The profiles of the predictions over the full channel: the lower half's nodes, then their mirror
 /// images without repeating the centerline.
 pub fn curves(prepared: &PreparedTheory, predictions: &[Prediction]) -> Vec<Curve> {
+    curves_with_bands(prepared, predictions, &[])
+}
+
+/// [`curves`] with each hematocrit's bands from `bands` (matched by hematocrit; none where absent).
+pub fn curves_with_bands(
+    prepared: &PreparedTheory,
+    predictions: &[Prediction],
+    bands: &[HtUncertainty],
+) -> Vec<Curve> {
     let lz = prepared.input().lz;
     predictions
         .iter()
         .map(|p| {
+            let u = bands.iter().find(|u| u.ht == p.summary.ht);
             let z = &p.rbc.z;
             let n = z.len();
             let rows: Vec<(f64, usize)> = (0..n)
                 .map(|k| (z[k], k))
                 .chain((0..n.saturating_sub(1)).rev().map(|k| (lz - z[k], k)))
                 .collect();
+            let z_a: Vec<f64> = rows.iter().map(|r| r.0).collect();
+            let band_of = |b: Option<&Band>| b.map(|b| CurveBand::at(b, &z_a, lz));
             Curve {
                 ht: p.summary.ht,
-                z_a: rows.iter().map(|r| r.0).collect(),
                 phi_c: rows.iter().map(|r| p.rbc.phi[r.1]).collect(),
                 trace: p
                     .trace
                     .as_ref()
                     .map(|t| rows.iter().map(|r| t.relative_at(r.0)).collect()),
+                band: band_of(u.and_then(|u| u.band.as_ref())),
+                trace_band: band_of(u.and_then(|u| u.trace_band.as_ref())),
+                z_a,
             }
         })
         .collect()
@@ -72,14 +130,33 @@ pub fn profile_csv(prepared: &PreparedTheory, predictions: &[Prediction]) -> Str
     curves_csv(&curves(prepared, predictions))
 }
 
-/// [`profile_csv`] of curves.
+/// [`profile_csv`] of curves; with bands, each band's `_low,_median,_high` columns after its curve's
+/// (`phi_c_low,phi_c_median,phi_c_high` and `trace_low,…`).
 pub fn curves_csv(curves: &[Curve]) -> String {
     let has_trace = curves.iter().any(|c| c.trace.is_some());
-    let mut out = String::from(if has_trace {
-        "ht,z_a,phi_c,trace\n"
-    } else {
-        "ht,z_a,phi_c\n"
-    });
+    let has_band = curves.iter().any(|c| c.band.is_some());
+    let has_trace_band = curves.iter().any(|c| c.trace_band.is_some());
+    let mut out = String::from("ht,z_a,phi_c");
+    if has_band {
+        out.push_str(",phi_c_low,phi_c_median,phi_c_high");
+    }
+    if has_trace {
+        out.push_str(",trace");
+    }
+    if has_trace_band {
+        out.push_str(",trace_low,trace_median,trace_high");
+    }
+    out.push('\n');
+    let band_cells = |out: &mut String, b: Option<&CurveBand>, k: usize| match b {
+        Some(b) => {
+            let _ = write!(
+                out,
+                ",{:.8e},{:.8e},{:.8e}",
+                b.low[k], b.median[k], b.high[k]
+            );
+        }
+        None => out.push_str(",,,"),
+    };
     for c in curves {
         // As many rows as every column has (they are equal for curves built here).
         let rows = c
@@ -89,8 +166,14 @@ pub fn curves_csv(curves: &[Curve]) -> String {
             .min(c.trace.as_ref().map_or(usize::MAX, Vec::len));
         for k in 0..rows {
             let _ = write!(out, "{},{:.6},{:.8e}", c.ht, c.z_a[k], c.phi_c[k]);
+            if has_band {
+                band_cells(&mut out, c.band.as_ref(), k);
+            }
             if let Some(t) = &c.trace {
                 let _ = write!(out, ",{:.8e}", t[k]);
+            }
+            if has_trace_band {
+                band_cells(&mut out, c.trace_band.as_ref(), k);
             }
             out.push('\n');
         }
@@ -102,15 +185,22 @@ pub fn curves_csv(curves: &[Curve]) -> String {
 /// species' relative concentration when there is one.
 pub fn curves_svg(curves: &[Curve], title: &str) -> String {
     let has_trace = curves.iter().any(|c| c.trace.is_some());
-    let line = |c: &Curve, v: &[f64]| Series {
-        label: format!("Ht {}", c.ht),
+    let line = |c: &Curve, v: &[f64], band: Option<&CurveBand>| Series {
+        label: match band {
+            Some(_) => format!("Ht {} (band: 90 % of draws)", c.ht),
+            None => format!("Ht {}", c.ht),
+        },
         points: c.z_a.iter().copied().zip(v.iter().copied()).collect(),
         dashed: false,
+        band: band.map(|b| b.low.iter().copied().zip(b.high.iter().copied()).collect()),
     };
     let mut panels = vec![Panel {
         x_label: "z (a = 2.82 µm)".into(),
         y_label: "RBC volume fraction φ".into(),
-        lines: curves.iter().map(|c| line(c, &c.phi_c)).collect(),
+        lines: curves
+            .iter()
+            .map(|c| line(c, &c.phi_c, c.band.as_ref()))
+            .collect(),
     }];
     if has_trace {
         panels.push(Panel {
@@ -118,7 +208,7 @@ pub fn curves_svg(curves: &[Curve], title: &str) -> String {
             y_label: "trace concentration / mean".into(),
             lines: curves
                 .iter()
-                .filter_map(|c| c.trace.as_ref().map(|t| line(c, t)))
+                .filter_map(|c| c.trace.as_ref().map(|t| line(c, t, c.trace_band.as_ref())))
                 .collect(),
         });
     }
@@ -134,6 +224,8 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// Drawn dashed (a reference rather than a result).
     pub dashed: bool,
+    /// A band about the line, (low, high) at each point's x, drawn shaded in the line's colour.
+    pub band: Option<Vec<(f64, f64)>>,
 }
 
 /// One panel of a plot: axes from 0 to the data's largest x and a round ceiling of its largest y.
@@ -173,7 +265,15 @@ pub fn panels_svg(title: &str, panels: &[Panel]) -> String {
         let finite = || {
             p.lines
                 .iter()
-                .flat_map(|l| l.points.iter().copied())
+                .flat_map(|l| {
+                    let highs = l
+                        .band
+                        .iter()
+                        .flatten()
+                        .zip(&l.points)
+                        .map(|(b, p)| (p.0, b.1));
+                    l.points.iter().copied().chain(highs)
+                })
                 .filter(|(x, y)| x.is_finite() && y.is_finite())
         };
         let x_max = finite().map(|(x, _)| x).fold(0.0, f64::max).max(1e-12);
@@ -225,6 +325,24 @@ pub fn panels_svg(title: &str, panels: &[Panel]) -> String {
         );
         for (k, line) in p.lines.iter().enumerate() {
             let color = COLORS[k % COLORS.len()];
+            if let Some(band) = &line.band {
+                // The low edge forward, the high edge back: one closed shape.
+                let edge = |pick: fn(&(f64, f64)) -> f64| {
+                    line.points
+                        .iter()
+                        .zip(band)
+                        .filter(|(p, b)| p.0.is_finite() && b.0.is_finite() && b.1.is_finite())
+                        .map(|(p, b)| format!("{:.2},{:.2}", x_of(p.0), y_of(pick(b))))
+                        .collect::<Vec<_>>()
+                };
+                let mut outline = edge(|b| b.0);
+                outline.extend(edge(|b| b.1).into_iter().rev());
+                let _ = writeln!(
+                    out,
+                    "<polygon fill=\"{color}\" fill-opacity=\"0.2\" stroke=\"none\" points=\"{}\"/>",
+                    outline.join(" ")
+                );
+            }
             let points: Vec<String> = line
                 .points
                 .iter()
@@ -280,22 +398,22 @@ fn escape(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
-/// Writes `profile.csv`, `profile.svg` (the curves drawn under `title`, as a study's) and
+/// Writes `profile.csv`, `profile.svg` (the curves drawn under `title`, as a study's, with the bands
+/// of `bands` where there are any) and
 /// `summary.json` into `dir` through temporary files and renames, so that a failure leaves no
 /// partial file.
 pub fn write_atomically(
     dir: &Path,
     prepared: &PreparedTheory,
     predictions: &[Prediction],
+    bands: &[HtUncertainty],
     summaries: &Value,
     title: &str,
 ) -> io::Result<()> {
+    let curves = curves_with_bands(prepared, predictions, bands);
     let files = [
-        ("profile.csv", profile_csv(prepared, predictions)),
-        (
-            "profile.svg",
-            curves_svg(&curves(prepared, predictions), title),
-        ),
+        ("profile.csv", curves_csv(&curves)),
+        ("profile.svg", curves_svg(&curves, title)),
         (
             "summary.json",
             serde_json::to_string_pretty(summaries).expect("summary serializes") + "\n",

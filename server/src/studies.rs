@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use hemoflux_core::scene::table::{regrid, PairOutcome};
+use hemoflux_core::theory::uncertainty::EntrySigmas;
 use hemoflux_core::theory::{PreparedTheory, TheoryInput};
 
 use crate::profile_output;
@@ -191,8 +192,55 @@ pub fn cached_table(
     rows: &[ResultRow],
     near_wall_rows: Option<&[ResultRow]>,
 ) -> Result<hemoflux_core::theory::table::DeltaTable, String> {
-    let center = outcomes(rows)?;
-    let wall = near_wall_rows.map(outcomes).transpose()?;
+    regridded(lz, rows, near_wall_rows, |e| e.delta)
+}
+
+/// The standard deviations of [`cached_table`]'s entries on its axes, regridded by the same rule:
+/// of each entry, √(standard error² + late change²) for each body — the release phases' scatter
+/// about their mean and the mean's change over the second half of the separation, taken as one
+/// standard deviation of how far the entry is from settled.
+///
+/// # Errors
+/// As [`cached_table`].
+pub fn cached_sigmas(
+    lz: f64,
+    rows: &[ResultRow],
+    near_wall_rows: Option<&[ResultRow]>,
+) -> Result<EntrySigmas, String> {
+    let t = regridded(lz, rows, near_wall_rows, |e| {
+        [0, 1].map(|k| e.standard_error[k].hypot(e.late_change[k]))
+    })?;
+    Ok(EntrySigmas {
+        near_center: t.near_center,
+        near_wall: t.near_wall,
+    })
+}
+
+/// The table of `value` of each entry ([`entries`]), regridded onto the axes of the results.
+fn regridded(
+    lz: f64,
+    rows: &[ResultRow],
+    near_wall_rows: Option<&[ResultRow]>,
+    value: impl Fn(&Entry) -> [f64; 2],
+) -> Result<hemoflux_core::theory::table::DeltaTable, String> {
+    let outcomes_of = |rows: &[ResultRow]| -> Result<Vec<PairOutcome>, String> {
+        Ok(entries(rows)?
+            .into_iter()
+            .map(|e| {
+                let v = value(&e);
+                PairOutcome {
+                    dy: e.dy,
+                    dz: e.dz,
+                    z_final_near_center: e.z_final[0],
+                    z_final_near_wall: e.z_final[1],
+                    delta_near_center: v[0],
+                    delta_near_wall: v[1],
+                }
+            })
+            .collect())
+    };
+    let center = outcomes_of(rows)?;
+    let wall = near_wall_rows.map(outcomes_of).transpose()?;
     if center.is_empty() || wall.as_ref().is_some_and(Vec::is_empty) {
         return Err("no results".into());
     }
@@ -502,6 +550,25 @@ pub struct LiftLaw {
     pub alpha: f64,
     /// The release height of the run it comes from.
     pub z0: f64,
+    /// The covariance of (ln ξ, α) over fit windows of that run's trajectory
+    /// ([`hemoflux_core::scene::lift::window_covariance`]); `None` when the result holds too few
+    /// samples for it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub covariance: Option<[[f64; 2]; 2]>,
+}
+
+/// The window covariance of a lift result's trajectory: its samples (t*, z) after the release
+/// transient, as the run's own fit takes them.
+fn lift_covariance(output: &Value) -> Option<[[f64; 2]; 2]> {
+    use hemoflux_core::scene::lift::{window_covariance, FIT_SKIP_T_STAR};
+    let points: Vec<(f64, f64)> = output
+        .get("trajectory")?
+        .as_array()?
+        .iter()
+        .filter_map(|s| Some((s.get("t_star")?.as_f64()?, s.get("z")?.as_f64()?)))
+        .filter(|&(t, _)| t >= FIT_SKIP_T_STAR)
+        .collect();
+    window_covariance(&points).map(|w| w.covariance)
 }
 
 fn number(v: &Value, key: &str, what: &str) -> Result<f64, String> {
@@ -510,6 +577,9 @@ fn number(v: &Value, key: &str, what: &str) -> Result<f64, String> {
         .filter(|x| x.is_finite())
         .ok_or_else(|| format!("{what}: no finite `{key}`"))
 }
+
+/// What a study's `uncertainty` section states, in its own words.
+pub const UNCERTAINTY_SOURCE: &str = "lift_covariance: the spread of (ln ξ, α) over the fit windows of the lift run whose α > 0 (of ten) plus the whole fit's formal covariance; tables: each entry's √(standard error over its release phases² + late change²), regridded as the entries are; the tier error is not included";
 
 /// The lift law from the lift sweep's results.
 ///
@@ -527,7 +597,12 @@ pub fn lift_law(rows: &[ResultRow]) -> Result<LiftLaw, String> {
         };
         let z0 = number(&r.spec, "z0", &format!("lift job {}", r.job_id))?;
         if xi.is_finite() && alpha.is_finite() && best.is_none_or(|b| z0 < b.z0) {
-            best = Some(LiftLaw { xi, alpha, z0 });
+            best = Some(LiftLaw {
+                xi,
+                alpha,
+                z0,
+                covariance: lift_covariance(out),
+            });
         }
     }
     best.ok_or_else(|| "lift: no lift run produced a fit of seed eq. 12".to_string())
@@ -640,25 +715,6 @@ pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
         .collect())
 }
 
-/// The outcomes of a collision sweep's results, one per entry ([`entries`]: the mean over its
-/// release phases).
-///
-/// # Errors
-/// A result without the numbers the table needs.
-pub fn outcomes(rows: &[ResultRow]) -> Result<Vec<PairOutcome>, String> {
-    Ok(entries(rows)?
-        .into_iter()
-        .map(|e| PairOutcome {
-            dy: e.dy,
-            dz: e.dz,
-            z_final_near_center: e.z_final[0],
-            z_final_near_wall: e.z_final[1],
-            delta_near_center: e.delta[0],
-            delta_near_wall: e.delta[1],
-        })
-        .collect())
-}
-
 /// The theory input of a study from its results, by role (module documentation).
 ///
 /// # Errors
@@ -680,8 +736,19 @@ pub fn assemble(
             cached_table(request.lz, &of(role), None).map_err(|e| format!("{role}: {e}"))?
         ))
     };
+    let sigmas = |center: &str, wall: Option<&str>| -> Result<Value, String> {
+        let wall_rows = wall.map(of);
+        Ok(json!(cached_sigmas(
+            request.lz,
+            &of(center),
+            wall_rows.as_deref()
+        )
+        .map_err(|e| format!("{center}: {e}"))?))
+    };
     let mut tables = serde_json::Map::new();
+    let mut table_sigmas = serde_json::Map::new();
     tables.insert("cc".into(), table("cc")?);
+    table_sigmas.insert("cc".into(), sigmas("cc", None)?);
     // The trace's table: its displacement near the center from one sweep, near the wall from the
     // reverse one.
     let combined = |center: &str, wall: &str| -> Result<Value, String> {
@@ -697,10 +764,13 @@ pub fn assemble(
         Some(TraceSpecies::Platelet) => {
             tables.insert("cp".into(), combined("cp", "pc")?);
             tables.insert("pp".into(), table("pp")?);
+            table_sigmas.insert("cp".into(), sigmas("cp", Some("pc"))?);
+            table_sigmas.insert("pp".into(), sigmas("pp", None)?);
             trace = json!({ "species": "platelet" });
         }
         Some(TraceSpecies::Sphere { diameter_um }) => {
             tables.insert("cp".into(), combined("cs", "sc")?);
+            table_sigmas.insert("cp".into(), sigmas("cs", Some("sc"))?);
             trace = json!({ "species": "sphere", "diameter_um": diameter_um });
         }
         None => {}
@@ -719,6 +789,14 @@ pub fn assemble(
     if !trace.is_null() {
         input["trace"] = trace;
     }
+    let mut uncertainty = json!({
+        "tables": table_sigmas,
+        "source": UNCERTAINTY_SOURCE,
+    });
+    if let Some(c) = lift.covariance {
+        uncertainty["lift_covariance"] = json!(c);
+    }
+    input["uncertainty"] = uncertainty;
     Ok((input, lift))
 }
 

@@ -524,7 +524,8 @@ pub struct LiftFit {
     pub xi_alpha_correlation: f64,
     /// The formal covariance of (ξ, α): s² (JᵀJ)⁻¹ restricted to them, s² = Σr²/(n − 3). It takes the
     /// residuals as independent noise, which the centroid's wobble is not: windows of one run spread
-    /// 5–20 times wider ([`window_covariance`]).
+    /// wider ([`window_covariance`]; 5 times on the wobbling test trajectory, far more on a draft
+    /// lift, docs/theory.md "Error bars").
     pub covariance: [[f64; 2]; 2],
 }
 
@@ -646,22 +647,26 @@ const WINDOW_ENDS: [f64; 5] = [0.5, 0.625, 0.75, 0.875, 1.0];
 /// How far the fit of one trajectory moves with the window it is fitted over.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WindowSpread {
-    /// (ξ, α) of each window that gave a fit.
+    /// (ξ, α) of each window whose fit has α > 0 (the law's range in the theory).
     pub fits: Vec<(f64, f64)>,
-    /// Their sample covariance plus the whole fit's formal one ([`LiftFit::covariance`]): the
-    /// uncertainty of (ξ, α) a prediction should carry.
+    /// Windows whose fit has α ≤ 0 (left out of the covariance) or gave none.
+    pub left_out: usize,
+    /// The sample covariance of (ln ξ, α) over `fits` plus the whole fit's formal one
+    /// ([`LiftFit::covariance`], carried to ln ξ): the uncertainty of the law a prediction should
+    /// carry, in the coordinates where the fit's ridge ξ ≈ c z^α is a straight line.
     pub covariance: [[f64; 2]; 2],
 }
 
 /// [`fit_lift`] over windows of the samples ([`WINDOW_STARTS`] × [`WINDOW_ENDS`] of their t* span):
 /// the pairs lie along the fit's ridge ξ ≈ c z^α (docs/lift.md), and their covariance measures how
 /// far along it one trajectory leaves the pair. `None` when the whole samples give no fit or fewer
-/// than three windows do.
+/// than three windows give one with α > 0.
 pub fn window_covariance(points: &[(f64, f64)]) -> Option<WindowSpread> {
     let whole = fit_lift(points)?;
     let (t0, t1) = (points.first()?.0, points.last()?.0);
     let span = t1 - t0;
     let mut fits = Vec::new();
+    let mut left_out = 0;
     for &a in &WINDOW_STARTS {
         for &b in &WINDOW_ENDS {
             let (lo, hi) = (t0 + a * span, t0 + b * span);
@@ -670,8 +675,9 @@ pub fn window_covariance(points: &[(f64, f64)]) -> Option<WindowSpread> {
                 .copied()
                 .filter(|&(t, _)| t >= lo - 1e-12 * span && t <= hi + 1e-12 * span)
                 .collect();
-            if let Some(f) = fit_lift(&window) {
-                fits.push((f.xi, f.alpha));
+            match fit_lift(&window) {
+                Some(f) if f.alpha > 0.0 => fits.push((f.xi, f.alpha)),
+                _ => left_out += 1,
             }
         }
     }
@@ -679,21 +685,25 @@ pub fn window_covariance(points: &[(f64, f64)]) -> Option<WindowSpread> {
         return None;
     }
     let n = fits.len() as f64;
+    let logs: Vec<(f64, f64)> = fits.iter().map(|f| (f.0.ln(), f.1)).collect();
     let (mx, ma) = (
-        fits.iter().map(|f| f.0).sum::<f64>() / n,
-        fits.iter().map(|f| f.1).sum::<f64>() / n,
+        logs.iter().map(|f| f.0).sum::<f64>() / n,
+        logs.iter().map(|f| f.1).sum::<f64>() / n,
     );
-    let moment = |f: &dyn Fn(&(f64, f64)) -> f64| fits.iter().map(f).sum::<f64>() / (n - 1.0);
+    let moment = |f: &dyn Fn(&(f64, f64)) -> f64| logs.iter().map(f).sum::<f64>() / (n - 1.0);
     let cxx = moment(&|f| (f.0 - mx).powi(2));
     let caa = moment(&|f| (f.1 - ma).powi(2));
     let cxa = moment(&|f| (f.0 - mx) * (f.1 - ma));
-    let c = whole.covariance;
+    // The formal covariance carried to ln ξ: d ln ξ = dξ / ξ.
+    let (c, xi) = (whole.covariance, whole.xi);
+    let cross = 0.5 * (c[0][1] + c[1][0]) / xi;
     Some(WindowSpread {
         covariance: [
-            [cxx + c[0][0], cxa + 0.5 * (c[0][1] + c[1][0])],
-            [cxa + 0.5 * (c[0][1] + c[1][0]), caa + c[1][1]],
+            [cxx + c[0][0] / (xi * xi), cxa + cross],
+            [cxa + cross, caa + c[1][1]],
         ],
         fits,
+        left_out,
     })
 }
 
@@ -766,24 +776,25 @@ mod tests {
             })
             .collect();
         let w = window_covariance(&exact).unwrap();
-        assert_eq!(w.fits.len(), 10);
-        assert!(w.covariance[0][0].sqrt() < 1e-6 * xi && w.covariance[1][1].sqrt() < 1e-5);
+        assert_eq!((w.fits.len(), w.left_out), (10, 0));
+        assert!(w.covariance[0][0].sqrt() < 1e-6 && w.covariance[1][1].sqrt() < 1e-5);
         let wobbly: Vec<(f64, f64)> = exact
             .iter()
             .map(|&(t, z)| (t, z + 0.01 * (0.7 * t).sin()))
             .collect();
-        let formal = fit_lift(&wobbly).unwrap().covariance;
+        let whole = fit_lift(&wobbly).unwrap();
+        let formal = whole.covariance;
         let w = window_covariance(&wobbly).unwrap();
         let c = w.covariance;
         let rho = c[0][1] / (c[0][0] * c[1][1]).sqrt();
         eprintln!(
-            "wobble: σ_ξ {:.2e} (formal {:.2e}), σ_α {:.2e} (formal {:.2e}), correlation {rho:.4}",
+            "wobble: σ_ln ξ {:.2e} (formal {:.2e}), σ_α {:.2e} (formal {:.2e}), correlation {rho:.4}",
             c[0][0].sqrt(),
-            formal[0][0].sqrt(),
+            formal[0][0].sqrt() / whole.xi,
             c[1][1].sqrt(),
             formal[1][1].sqrt()
         );
-        assert!(c[0][0] > formal[0][0] && c[1][1] > formal[1][1]);
+        assert!(c[0][0] > formal[0][0] / (whole.xi * whole.xi) && c[1][1] > formal[1][1]);
         assert!(rho > 0.9, "correlation {rho}");
     }
 

@@ -3,10 +3,12 @@
 //! band of the profile φ(z) (docs/theory.md "Error bars").
 //!
 //! **The stated uncertainties** (`uncertainty` in the input, [`InputUncertainty`]):
-//! - the lift law's (ξ, α) as a bivariate normal with the stated covariance, drawn through its
-//!   Cholesky factor, so that a ridge ξ ≈ c z^α (correlation 0.997–0.999, docs/lift.md) is sampled
-//!   along the ridge and not across it; a draw with ξ < 0 or α ≤ 0 is outside the law's range and
-//!   counted as failed;
+//! - the lift law's (ln ξ, α) as a bivariate normal with the stated covariance, drawn through its
+//!   Cholesky factor. A trajectory fixes a ridge ξ ≈ c z^α (docs/lift.md), a straight line
+//!   ln ξ = ln c + α ln z in these coordinates, so the normal follows the ridge where in (ξ, α) it
+//!   could not: fits of one run over different windows reach ξ from 0.03 to 0.38 with the lift
+//!   velocity at the trajectory's middle within 15 %. ξ stays positive; a draw with α ≤ 0 is
+//!   outside the law's range and counted as failed;
 //! - each table entry as a normal of the stated standard deviation about its value, independent
 //!   between entries (or, with `along_z: "correlated"`, one draw per (δy, δz) column and body shared
 //!   by every z of the column), reflected at zero since an entry is a magnitude |Δ|.
@@ -75,7 +77,7 @@ pub struct TableSigmas {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InputUncertainty {
-    /// Covariance of (ξ, α) of a power-law lift, `[[var ξ, cov], [cov, var α]]`.
+    /// Covariance of (ln ξ, α) of a power-law lift, `[[var ln ξ, cov], [cov, var α]]`.
     #[serde(default)]
     pub lift_covariance: Option<[[f64; 2]; 2]>,
     /// Standard deviations of the tables' entries.
@@ -135,11 +137,20 @@ impl InputUncertainty {
     pub fn validate(&self, input: &TheoryInput) -> Result<(), TheoryError> {
         if let Some(c) = self.lift_covariance {
             let field = "uncertainty.lift_covariance";
-            if !matches!(input.lift, LiftLaw::PowerLaw { .. }) {
-                return Err(TheoryError::invalid(
-                    field,
-                    "applies to a power-law lift only (lift.kind = \"power_law\")",
-                ));
+            match input.lift {
+                LiftLaw::PowerLaw { xi, .. } if xi > 0.0 => {}
+                LiftLaw::PowerLaw { .. } => {
+                    return Err(TheoryError::invalid(
+                        field,
+                        "is of (ln ξ, α) and needs lift.xi > 0",
+                    ))
+                }
+                LiftLaw::Tabulated { .. } => {
+                    return Err(TheoryError::invalid(
+                        field,
+                        "applies to a power-law lift only (lift.kind = \"power_law\")",
+                    ))
+                }
             }
             if !c.iter().flatten().all(|x| x.is_finite()) {
                 return Err(TheoryError::invalid(field, "must hold finite numbers"));
@@ -282,9 +293,9 @@ pub fn draw(input: &TheoryInput, seed: u64, k: u64) -> Result<TheoryInput, Strin
         let l11 = c[0][0].max(0.0).sqrt();
         let l21 = if l11 > 0.0 { c[1][0] / l11 } else { 0.0 };
         let l22 = (c[1][1] - l21 * l21).max(0.0).sqrt();
-        *xi += l11 * z1;
+        *xi *= (l11 * z1).exp();
         *alpha += l21 * z1 + l22 * z2;
-        if !(*xi >= 0.0 && *alpha > 0.0) {
+        if !(xi.is_finite() && *alpha > 0.0) {
             return Err(format!(
                 "lift law outside its range (ξ = {xi:.4e}, α = {alpha:.4e})"
             ));
@@ -578,12 +589,12 @@ mod tests {
         assert_eq!(quantile(&[2.5], 0.05), 2.5);
     }
 
-    /// Draws of the lift law have the stated covariance (a ridge of correlation 0.998 stays a ridge),
-    /// and each draw is the same whatever else is drawn.
+    /// Draws of the lift law have the stated covariance in (ln ξ, α) (a ridge of correlation 0.998
+    /// stays a ridge), and each draw is the same whatever else is drawn.
     #[test]
     fn lift_draws_follow_the_covariance_and_are_reproducible() {
         let mut input = synthetic::input(12.0, FlowKind::Poiseuille, None);
-        let (sx, sa, rho) = (0.01, 0.1, 0.998);
+        let (sx, sa, rho) = (0.3, 0.1, 0.998);
         input.uncertainty = Some(InputUncertainty {
             lift_covariance: Some([[sx * sx, rho * sx * sa], [rho * sx * sa, sa * sa]]),
             ..InputUncertainty::default()
@@ -592,7 +603,7 @@ mod tests {
         let n = 4000;
         let pairs: Vec<(f64, f64)> = (0..n)
             .map(|k| match draw(&input, 11, k).unwrap().lift {
-                LiftLaw::PowerLaw { xi, alpha } => (xi, alpha),
+                LiftLaw::PowerLaw { xi, alpha } => (xi.ln(), alpha),
                 LiftLaw::Tabulated { .. } => unreachable!(),
             })
             .collect();
@@ -660,12 +671,12 @@ mod tests {
         let mut input = synthetic::input(12.0, FlowKind::Poiseuille, None);
         input.element_size = 0.125;
         input.integration_step = 0.1;
-        let LiftLaw::PowerLaw { xi, .. } = input.lift else {
+        let LiftLaw::PowerLaw { alpha, .. } = input.lift else {
             unreachable!()
         };
-        // σ_ξ = ξ: about one draw in six has ξ < 0.
+        // σ_α = α: about one draw in six has α ≤ 0.
         input.uncertainty = Some(InputUncertainty {
-            lift_covariance: Some([[xi * xi, 0.0], [0.0, 1e-4]]),
+            lift_covariance: Some([[1e-4, 0.0], [0.0, alpha * alpha]]),
             ..InputUncertainty::default()
         });
         let request = UncertaintyRequest { draws: 24, seed: 3 };
