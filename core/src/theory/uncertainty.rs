@@ -7,7 +7,7 @@
 //!   Cholesky factor. A trajectory fixes a ridge ξ ≈ c z^α (docs/lift.md), a straight line
 //!   ln ξ = ln c + α ln z in these coordinates, so the normal follows the ridge where in (ξ, α) it
 //!   could not: fits of one run over different windows reach ξ from 0.03 to 0.38 with the lift
-//!   velocity at the trajectory's middle within 15 %. ξ stays positive; a draw with α ≤ 0 is
+//!   velocity at the trajectory's middle within ±10 %. ξ stays positive; a draw with α ≤ 0 is
 //!   outside the law's range and counted as failed;
 //! - each table entry as a normal of the stated standard deviation about its value, independent
 //!   between entries (or, with `along_z: "correlated"`, one draw per (δy, δz) column and body shared

@@ -100,7 +100,7 @@ def main():
         ds = largest_difference(own_sigma[body], study["uncertainty"]["tables"]["cc"][body])
         assert dt < 1e-12 and ds < 1e-12, (body, dt, ds)
     a_entries, b_entries = grid + series("draft"), grid + series("standard")
-    cases = [(0.1, 0.006), (0.2, 0.014), (0.3, 0.02), (0.1, 0.014), (0.2, 0.014), (0.3, 0.014)]
+    cases = [(0.1, 0.006), (0.2, 0.014), (0.3, 0.02), (0.1, 0.014), (0.3, 0.014)]
     rows = []
     for ht, d_bar in cases:
         a = json.loads(json.dumps(study))
@@ -128,6 +128,20 @@ def main():
               f"{sb['cfl_thickness_a']:.4f} a; draft median {q['median']:.4f}, 90 % [{q['low']:.4f}, "
               f"{q['high']:.4f}] ({sa['uncertainty']['solved']} of {draws} solved): "
               f"{'inside' if inside else 'OUTSIDE'}", flush=True)
+    # Which stated uncertainty makes the interval: at Ht 20 %, D̄ = 0.014, each one alone.
+    base = json.load(open(os.path.join(out, "A-ht0.2-dbar0.014.json")))
+    for name, keep in [("lift only", "lift_covariance"), ("tables only", "tables")]:
+        one = json.loads(json.dumps(base))
+        one["uncertainty"] = {keep: base["uncertainty"][keep]}
+        path = os.path.join(out, f"A-{keep}.json")
+        json.dump(one, open(path, "w"))
+        s = json.loads(subprocess.run(
+            [hemoflux, "profile", path, "--out", os.path.join(out, f"A-{keep}"), "--json",
+             "--uncertainty", draws, "--seed", "1"],
+            check=True, capture_output=True, text=True).stdout)
+        q = s["uncertainty"]["quantities"]["cfl_thickness_a"]
+        print(f"Ht 0.2 D̄ 0.014, {name}: median {q['median']:.4f}, 90 % [{q['low']:.4f}, "
+              f"{q['high']:.4f}] ({s['uncertainty']['solved']} of {draws} solved)", flush=True)
     covered = sum(r[5] for r in rows)
     print(f"covered: {covered} of {len(rows)}")
     json.dump([dict(ht=r[0], d_bar=r[1], l_draft=r[2], l_standard=r[3], interval=r[4], inside=r[5],
