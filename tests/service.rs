@@ -633,6 +633,10 @@ fn bad_requests_are_refused_naming_the_field_and_change_nothing() {
             ("study grid phases over 64", studies, study(json!({"grid": {"phases": 65}})), 422, "grid.phases"),
             ("negative hematocrit", studies, study(json!({"ht": [-0.1]})), 422, "ht[0]"),
             ("no hematocrit", studies, study(json!({"ht": []})), 422, "ht"),
+            ("no draws", studies, study(json!({"uncertainty": {"draws": 0}})), 422, "uncertainty.draws"),
+            ("too many draws", studies, study(json!({"uncertainty": {"draws": 10001}})), 422, "uncertainty.draws"),
+            ("negative draws", studies, study(json!({"uncertainty": {"draws": -5}})), 422, "uncertainty.draws"),
+            ("unknown uncertainty field", studies, study(json!({"uncertainty": {"draws": 5, "target": 1}})), 422, "uncertainty.target"),
             ("study channel negative", studies, study(json!({"lz": -1})), 422, "lz"),
             ("study Ca zero", studies, study(json!({"ca": 0})), 422, "ca"),
             ("unknown species", studies, study(json!({"trace": {"species": "leukocyte"}})), 422, "trace.species"),
@@ -2274,5 +2278,81 @@ fn results_come_whole_or_a_page_at_a_time() {
             let v: Value = r.json().await.unwrap();
             assert_eq!(v["field"], field, "{query}: {v}");
         }
+    });
+}
+
+/// A study with error bars on the shipped settled grid (data/results/lz12-ca1-draft-settled.jsonl,
+/// imported): answered from the store with no worker, its summaries carry each hematocrit's
+/// intervals (the draws counted, solved and failed adding up), its CSV the band's
+/// columns and its SVG the band.
+#[test]
+fn a_study_with_error_bars_is_answered_from_shipped_results() {
+    let dir = scratch("study-error-bars");
+    let db = dir.join("s.sqlite");
+    let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/results");
+    let ship = dir.join("ship");
+    std::fs::create_dir_all(&ship).unwrap();
+    std::fs::copy(
+        results.join("lz12-ca1-draft-settled.jsonl"),
+        ship.join("settled.jsonl"),
+    )
+    .unwrap();
+    cli(
+        &[
+            "import",
+            ship.to_str().unwrap(),
+            "--db",
+            db.to_str().unwrap(),
+        ],
+        0,
+    );
+    let (_c, url) = coordinator(&db, 0, &[]);
+    let study = json!({
+        "lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1, 0.2], "d_bar": 0.014,
+        "grid": {"settle_time": 110, "z0": [2, 3, 4, 5, 5.5]},
+        "uncertainty": {"draws": 12, "seed": 7},
+    });
+    rt().block_on(async {
+        let (status, created) = post(&url, "/v1/studies", &study).await;
+        assert_eq!(status, 201, "{created}");
+        assert_eq!(created["new_jobs"], 0, "{created}");
+        let id = created["id"].as_i64().unwrap();
+        let end = study_end(&url, id, 120.0).await;
+        assert_eq!(end["state"], "done", "{end}");
+        let profile = get(&url, &format!("/v1/studies/{id}/profile")).await;
+        for s in profile["summaries"].as_array().unwrap() {
+            let u = &s["uncertainty"];
+            let failed: u64 = u["failed"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|f| f["count"].as_u64().unwrap())
+                .sum();
+            assert_eq!(u["draws"], 12, "{u}");
+            assert_eq!(u["solved"].as_u64().unwrap() + failed, 12, "{u}");
+            let l = &u["quantities"]["cfl_thickness_a"];
+            assert!(
+                l["low"].as_f64().unwrap() <= l["high"].as_f64().unwrap(),
+                "{l}"
+            );
+        }
+        let csv = reqwest::get(format!("{url}/v1/studies/{id}/profile?format=csv"))
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap();
+        assert!(
+            csv.starts_with("ht,z_a,phi_c,phi_c_low,phi_c_median,phi_c_high\n"),
+            "{}",
+            &csv[..80]
+        );
+        let svg = reqwest::get(format!("{url}/v1/studies/{id}/profile?format=svg"))
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap();
+        assert!(svg.contains("<polygon"));
     });
 }

@@ -22,8 +22,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use hemoflux_core::scene::table::{regrid, PairOutcome};
-use hemoflux_core::theory::uncertainty::EntrySigmas;
-use hemoflux_core::theory::{PreparedTheory, TheoryInput};
+use hemoflux_core::theory::uncertainty::{self, EntrySigmas, UncertaintyRequest};
+use hemoflux_core::theory::{PreparedTheory, TheoryError, TheoryInput};
 
 use crate::profile_output;
 use crate::store::{ResultRow, Store, StudyEnd, SweepCounts};
@@ -114,6 +114,25 @@ pub struct StudyRequest {
     /// Higher runs first. Default 0.
     #[serde(default)]
     pub priority: i64,
+    /// Error bars on the profiles: draws of the assembled input's stated uncertainties
+    /// (docs/theory.md "Error bars"). Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<StudyUncertainty>,
+}
+
+/// A study's `uncertainty`: how many draws, from which seed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyUncertainty {
+    /// Draws, 1 to [`hemoflux_core::theory::uncertainty::MAX_DRAWS`].
+    pub draws: usize,
+    /// The generator's seed. Default 1.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_seed() -> u64 {
+    1
 }
 
 /// The grid a study runs on.
@@ -362,6 +381,17 @@ impl StudyRequest {
                 "d_bar",
                 format!("must be a finite number ≥ 0, got {}", self.d_bar),
             ));
+        }
+        if let Some(u) = &self.uncertainty {
+            let request = UncertaintyRequest {
+                draws: u.draws,
+                seed: u.seed,
+            };
+            if let Err(TheoryError::InvalidInput { field, reason }) =
+                request.validate("uncertainty.draws")
+            {
+                return Err(FieldError::new(field, reason));
+            }
         }
         if self.ht.is_empty() {
             return Err(FieldError::new("ht", "must not be empty"));
@@ -805,7 +835,7 @@ pub fn assemble(
 ///
 /// # Errors
 /// The input is refused, or no hematocrit solves (each one's typed cause as text).
-pub fn solve(input: &Value, hts: &[f64]) -> Result<Value, String> {
+pub fn solve(input: &Value, hts: &[f64], draws: Option<StudyUncertainty>) -> Result<Value, String> {
     let start = std::time::Instant::now();
     let theory = TheoryInput::from_json(&input.to_string()).map_err(|e| e.to_string())?;
     theory.validate().map_err(|e| e.to_string())?;
@@ -828,14 +858,39 @@ pub fn solve(input: &Value, hts: &[f64]) -> Result<Value, String> {
             .collect::<Vec<_>>()
             .join("; "));
     }
-    let summaries: Vec<Value> = predictions
+    let mut summaries: Vec<Value> = predictions
         .iter()
         .map(|p| serde_json::to_value(&p.summary).expect("summaries serialize"))
         .collect();
+    let bands = match draws {
+        None => Vec::new(),
+        Some(u) => {
+            let request = UncertaintyRequest {
+                draws: u.draws,
+                seed: u.seed,
+            };
+            let solved: Vec<f64> = predictions.iter().map(|p| p.summary.ht).collect();
+            let started = std::time::Instant::now();
+            let reports = uncertainty::propagate(&theory, &solved, theory.d_bar, &request)
+                .map_err(|e| format!("uncertainty: {e}"))?;
+            let seconds = started.elapsed().as_secs_f64();
+            for (s, r) in summaries.iter_mut().zip(&reports) {
+                s["uncertainty"] = json!({
+                    "draws": r.draws,
+                    "solved": r.solved,
+                    "failed": r.failed,
+                    "quantities": r.quantities,
+                    "seed": u.seed,
+                    "seconds": seconds,
+                });
+            }
+            reports
+        }
+    };
     Ok(json!({
         "summaries": summaries,
         "failed": failed,
-        "curves": profile_output::curves(&prepared, &predictions),
+        "curves": profile_output::curves_with_bands(&prepared, &predictions, &bands),
         "assembly_seconds": assembly_seconds,
         "seconds": start.elapsed().as_secs_f64(),
     }))
@@ -972,8 +1027,8 @@ async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
         Ok(v) => v,
         Err(error) => return Ok(Some(StudyEnd::Failed { input: None, error })),
     };
-    let (hts, for_solve) = (request.ht.clone(), input.clone());
-    let end = match tokio::task::spawn_blocking(move || solve(&for_solve, &hts)).await {
+    let (hts, for_solve, draws) = (request.ht.clone(), input.clone(), request.uncertainty);
+    let end = match tokio::task::spawn_blocking(move || solve(&for_solve, &hts, draws)).await {
         Ok(Ok(mut profile)) => {
             profile["lift"] = json!(lift);
             profile["left_out"] = json!(left_out);
@@ -1014,6 +1069,7 @@ mod tests {
             grid: GridRequest::default(),
             d_bar: 0.0,
             priority: 0,
+            uncertainty: None,
         }
     }
 
@@ -1156,6 +1212,12 @@ mod tests {
         assert_eq!(with(&|r| r.ca = f64::NAN), "ca");
         assert_eq!(with(&|r| r.ht = vec![]), "ht");
         assert_eq!(with(&|r| r.d_bar = -0.1), "d_bar");
+        for draws in [0, uncertainty::MAX_DRAWS + 1] {
+            assert_eq!(
+                with(&|r| r.uncertainty = Some(StudyUncertainty { draws, seed: 1 })),
+                "uncertainty.draws"
+            );
+        }
         assert_eq!(with(&|r| r.ht = vec![0.1, 1.5]), "ht[1]");
         assert_eq!(
             with(&|r| r.trace = Some(TraceSpecies::Sphere { diameter_um: -1.0 })),
@@ -1470,7 +1532,7 @@ mod tests {
             .unwrap(),
         )
         .unwrap();
-        let out = solve(&input, &[0.2, 0.45, 0.3]).unwrap();
+        let out = solve(&input, &[0.2, 0.45, 0.3], None).unwrap();
         let hts: Vec<f64> = out["summaries"]
             .as_array()
             .unwrap()
@@ -1489,7 +1551,7 @@ mod tests {
                 .contains("exceeds the maximum packing"),
             "{failed:?}"
         );
-        let none = solve(&input, &[0.45, 0.5]).unwrap_err();
+        let none = solve(&input, &[0.45, 0.5], None).unwrap_err();
         assert!(
             none.starts_with("Ht 0.45: ") && none.contains("; Ht 0.5: "),
             "{none}"
