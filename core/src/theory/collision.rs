@@ -195,6 +195,19 @@ impl CollisionTensor {
         partner_volume: f64,
         tests: TestSpace,
     ) -> Self {
+        Self::assemble_elements(kernel, mesh_s, mesh_q, partner_volume, tests, |_| true)
+    }
+
+    /// [`Self::assemble`] over the crossing species' elements `e` with `keep(e)` only: the rows
+    /// those elements' test functions own, exactly as the whole assembly computes them.
+    pub fn assemble_elements(
+        kernel: &PairKernel<'_>,
+        mesh_s: &Mesh,
+        mesh_q: &Mesh,
+        partner_volume: f64,
+        tests: TestSpace,
+        keep: impl Fn(usize) -> bool,
+    ) -> Self {
         let (ns, nq) = (mesh_s.nodes(), mesh_q.nodes());
         let rows = match tests {
             TestSpace::Hats => ns,
@@ -204,7 +217,7 @@ impl CollisionTensor {
         // and cleared after each element.
         let mut acc = vec![0.0f64; 2 * ns * nq];
         let mut entries: Vec<(u32, u32, u32, f64)> = Vec::new();
-        for e in 0..mesh_s.n {
+        for e in (0..mesh_s.n).filter(|&e| keep(e)) {
             let (mut j_lo, mut j_hi, mut m_lo, mut m_hi) = (usize::MAX, 0usize, usize::MAX, 0usize);
             for (zq, wq) in mesh_s.element_rule(e, OUTER_GAUSS, false) {
                 let t = (zq - mesh_s.node(e)) / mesh_s.size(e);
@@ -263,6 +276,23 @@ impl CollisionTensor {
         CollisionTensor {
             rows,
             entries: merged,
+        }
+    }
+
+    /// This tensor with the rows `replace(i)` taken from `other` instead (an element-test tensor whose
+    /// elements were re-assembled with [`Self::assemble_elements`]).
+    pub fn with_rows(&self, other: &CollisionTensor, replace: impl Fn(usize) -> bool) -> Self {
+        let mut entries: Vec<(u32, u32, u32, f64)> = self
+            .entries
+            .iter()
+            .filter(|en| !replace(en.0 as usize))
+            .chain(other.entries.iter().filter(|en| replace(en.0 as usize)))
+            .copied()
+            .collect();
+        entries.sort_unstable_by_key(|&(i, j, m, _)| (i, j, m));
+        CollisionTensor {
+            rows: self.rows,
+            entries,
         }
     }
 

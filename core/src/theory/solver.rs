@@ -33,7 +33,7 @@ use super::input::{defaults, validate_ht, LiftLaw, TheoryInput, Trace};
 use super::mesh::{gauss4, gauss_unit, wall_graded_rule, Mesh};
 use super::newton::{self, Evaluation, NewtonStep};
 use super::symbol;
-use super::table::Interpolator;
+use super::table::{Interpolator, Role};
 use crate::linalg::Dense;
 
 /// The trace mesh's first element is this many times smaller than the element size: a trace species
@@ -111,6 +111,8 @@ pub struct PreparedTheory {
     lift: Vec<LiftElement>,
     /// ∫_e F dz of the cell–cell collision flux, per element.
     cc: CollisionTensor,
+    /// The cc table's symbol planes (their moments give each element's `c`).
+    cc_planes: Vec<symbol::Plane>,
     trace: Option<TraceSetup>,
     /// What the input's tables do that a user should know (the collision symbol check).
     warnings: Vec<String>,
@@ -495,8 +497,98 @@ impl PreparedTheory {
             mesh,
             lift,
             cc,
+            cc_planes,
             trace,
         })
+    }
+
+    /// This theory with the cc table's entry `[iz][iy][idz]` of `role` set to `value`, re-assembling
+    /// only what that entry reaches: the collision rows of the elements that read the table within
+    /// one z-spacing of the entry's plane (at z or, for a pair across the centerline, at L_z − z),
+    /// that plane's symbol moment and every element's `c` from it. The same numbers as preparing
+    /// the changed input afresh (tested), at a fraction of the cost; for sensitivities.
+    pub fn with_cc_entry(&self, role: Role, iz: usize, iy: usize, idz: usize, value: f64) -> Self {
+        let mut input = self.input.clone();
+        let values = match role {
+            Role::NearCenter => &mut input.tables.cc.near_center,
+            Role::NearWall => &mut input.tables.cc.near_wall,
+        };
+        values[iz][iy][idz] = value;
+        let table = Interpolator::new(&input.tables.cc, input.cutoff);
+        let zs = &input.tables.cc.z;
+        // The heights whose lookups read plane iz: between its neighbours (beyond the ends held).
+        let lo = if iz == 0 {
+            f64::NEG_INFINITY
+        } else {
+            zs[iz - 1]
+        };
+        let hi = zs.get(iz + 1).copied().unwrap_or(f64::INFINITY);
+        let lz = self.channel.lz;
+        let mesh = &self.mesh;
+        let touched = |e: usize| {
+            let (a, b) = (mesh.node(e), mesh.node(e + 1));
+            (a < hi && b > lo) || (lz - b < hi && lz - a > lo)
+        };
+        let kernel = PairKernel {
+            channel: &self.channel,
+            table: &table,
+            step: input.integration_step,
+        };
+        let rows = CollisionTensor::assemble_elements(
+            &kernel,
+            mesh,
+            mesh,
+            CELL_VOLUME,
+            TestSpace::Elements,
+            touched,
+        );
+        let cc = self.cc.with_rows(&rows, touched);
+        let mut cc_planes = self.cc_planes.clone();
+        cc_planes[iz] = symbol::planes(&table, &[zs[iz]], input.integration_step)[0];
+        let lift = self
+            .lift
+            .iter()
+            .enumerate()
+            .map(|(e, cell)| LiftElement {
+                c: symbol::moment_at(&cc_planes, mesh.node(e) + 0.5 * mesh.size(e)) / CELL_VOLUME,
+                ..*cell
+            })
+            .collect();
+        PreparedTheory {
+            input,
+            channel: self.channel.clone(),
+            mesh: self.mesh.clone(),
+            lift,
+            cc,
+            cc_planes,
+            trace: self.trace.clone(),
+            warnings: self.warnings.clone(),
+        }
+    }
+
+    /// This theory with the lift law `lift`: the elements' lift integrals again, the tables' pieces
+    /// kept. For sensitivities.
+    pub fn with_lift(&self, lift: LiftLaw) -> Self {
+        let mut input = self.input.clone();
+        input.lift = lift;
+        let channel = Channel::new(&input);
+        let wall_singular = matches!(input.lift, LiftLaw::PowerLaw { alpha, .. } if alpha >= 1.0);
+        let lift = self
+            .lift
+            .iter()
+            .enumerate()
+            .map(|(e, cell)| LiftElement::new(&channel, &self.mesh, e, wall_singular, cell.c))
+            .collect();
+        PreparedTheory {
+            input,
+            channel,
+            mesh: self.mesh.clone(),
+            lift,
+            cc: self.cc.clone(),
+            cc_planes: self.cc_planes.clone(),
+            trace: self.trace.clone(),
+            warnings: self.warnings.clone(),
+        }
     }
 
     /// Warnings about the input found while preparing it: a table whose collision operator is not
@@ -686,14 +778,14 @@ impl PreparedTheory {
         }
     }
 
-    /// Newton for the RBC profile at `ht` and `d_bar` from `start` (the profile at every node; the
-    /// uniform profile of mean `ht` where `None`), then the packing and sign checks.
-    fn rbc_from(
+    /// The RBC system at `ht` and `d_bar` (module documentation): the first unknown node `k0` (1
+    /// where the lift is not integrable at the wall and φ_0 = 0) and the evaluation of the element
+    /// fluxes and the mean-fraction row at the unknowns x = φ[k0..], with its Jacobian on request.
+    pub(crate) fn rbc_system(
         &self,
         ht: f64,
         d_bar: f64,
-        start: Option<&[f64]>,
-    ) -> Result<RbcSolution, TheoryError> {
+    ) -> (usize, impl Fn(&[f64], bool) -> Evaluation + '_) {
         let nn = self.mesh.nodes();
         // With a lift that is not integrable at the wall, φ_0 = 0 and the wall element has no equation.
         let k0 = usize::from(self.lift[0].blocked());
@@ -706,7 +798,7 @@ impl PreparedTheory {
             0.0
         };
         // The mean of the profile, (1/L) Σ_e ∫_e φ, and its gradient over the nodes.
-        let mean_of = |phi: &[f64], grad: Option<&mut Vec<f64>>| -> f64 {
+        let mean_of = move |phi: &[f64], grad: Option<&mut Vec<f64>>| -> f64 {
             let mut total = wall_mass * phi[1];
             let mut g = vec![0.0; nn];
             g[1] = wall_mass;
@@ -721,12 +813,12 @@ impl PreparedTheory {
             }
             total / half
         };
-        let full = |x: &[f64]| {
+        let full = move |x: &[f64]| {
             let mut phi = vec![0.0; k0];
             phi.extend_from_slice(x);
             phi
         };
-        let system = |x: &[f64], want_jac: bool| {
+        let system = move |x: &[f64], want_jac: bool| {
             let phi = full(x);
             let (r_full, mag, j_full) = self.rbc_flux(&phi, d_bar, want_jac);
             let flux_scale = mag
@@ -757,6 +849,21 @@ impl PreparedTheory {
                 jacobian,
             }
         };
+        (k0, system)
+    }
+
+    /// Newton for the RBC profile at `ht` and `d_bar` from `start` (the profile at every node; the
+    /// uniform profile of mean `ht` where `None`), then the packing and sign checks.
+    fn rbc_from(
+        &self,
+        ht: f64,
+        d_bar: f64,
+        start: Option<&[f64]>,
+    ) -> Result<RbcSolution, TheoryError> {
+        let (k0, system) = self.rbc_system(ht, d_bar);
+        let nn = self.mesh.nodes();
+        let n_unknown = nn - k0;
+        let half = self.mesh.center;
         let x0 = match start {
             Some(phi) => phi[k0..].to_vec(),
             None => {
@@ -765,7 +872,8 @@ impl PreparedTheory {
             }
         };
         let out = newton::solve(x0, &self.input.newton, system)?;
-        let phi = full(&out.x);
+        let mut phi = vec![0.0; k0];
+        phi.extend_from_slice(&out.x);
         check_packing(&self.mesh, &phi)?;
         check_positive(&self.mesh, &phi, self.collision_symbol_warning())?;
         Ok(RbcSolution {
