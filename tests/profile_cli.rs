@@ -569,3 +569,54 @@ fn bad_uncertainty_requests_are_refused_naming_the_field() {
         "uncertainty.lift_covariance",
     );
 }
+
+/// `--sensitivity`: sensitivity.json beside the profile, ξ and α first and then every cc entry,
+/// each with its share of l's variance under the stated uncertainties; not with `--fit-d-bar`.
+#[test]
+fn sensitivity_writes_the_derivatives_and_their_shares() {
+    let dir = scratch("sensitivity");
+    let path = dir.join("input.json");
+    let input = uncertain_example();
+    std::fs::write(&path, input.to_string()).unwrap();
+    let out = dir.join("out");
+    let o = run(&[
+        "profile",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--sensitivity",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("linearized σ_l"));
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sensitivity.json")).unwrap())
+            .unwrap();
+    let s = &v[0];
+    let cc = &input["tables"]["cc"];
+    let size = |t: &Value| {
+        let t = t.as_array().unwrap();
+        t.len() * t[0].as_array().unwrap().len() * t[0][0].as_array().unwrap().len()
+    };
+    let params = s["parameters"].as_array().unwrap();
+    assert_eq!(params.len(), 2 + 2 * size(&cc["near_center"]));
+    assert_eq!(
+        (
+            params[0]["parameter"].as_str(),
+            params[1]["parameter"].as_str()
+        ),
+        (Some("lift.xi"), Some("lift.alpha"))
+    );
+    assert_eq!(params[2]["parameter"], "tables.cc.near_center[0][0][0]");
+    let shares: f64 = params[2..]
+        .iter()
+        .map(|p| p["share"][0].as_f64().unwrap())
+        .sum::<f64>()
+        + s["lift_share"][0].as_f64().unwrap();
+    assert!((shares - 1.0).abs() < 1e-9, "{shares}");
+    assert_refused(
+        "sensitivity-with-fit",
+        &input,
+        &["--sensitivity", "--fit-d-bar", "2"],
+        "--sensitivity",
+    );
+}

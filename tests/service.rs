@@ -2354,5 +2354,23 @@ fn a_study_with_error_bars_is_answered_from_shipped_results() {
             .await
             .unwrap();
         assert!(svg.contains("<polygon"));
+        // The sensitivities: ξ, α and every entry of the 11 × 3 × 6 table of each body, with the
+        // shares of the stated uncertainties summing to one with the lift law's; kept once computed.
+        let sens = get(&url, &format!("/v1/studies/{id}/sensitivity")).await;
+        let all = sens["sensitivities"].as_array().unwrap();
+        assert_eq!(all.len(), 2, "{sens}");
+        for s in all {
+            let params = s["parameters"].as_array().unwrap();
+            assert_eq!(params.len(), 2 + 2 * 11 * 3 * 6);
+            assert_eq!(params[0]["parameter"], "lift.xi");
+            let shares: f64 = params[2..]
+                .iter()
+                .map(|p| p["share"][0].as_f64().unwrap())
+                .sum::<f64>()
+                + s["lift_share"][0].as_f64().unwrap();
+            assert!((shares - 1.0).abs() < 1e-9, "{shares}");
+        }
+        let again = get(&url, &format!("/v1/studies/{id}/sensitivity")).await;
+        assert_eq!(again, sens);
     });
 }

@@ -211,7 +211,14 @@ pub struct AppState {
     pub limits: Limits,
     /// The workers that asked for work since the coordinator started.
     pub workers: WorkerRegistry,
+    /// Each done study's sensitivities once computed (`GET /v1/studies/{id}/sensitivity`); the lock
+    /// is held while one is computed, so they are computed one at a time.
+    pub sensitivities: SensitivityCache,
 }
+
+/// Sensitivities by study id, kept for the coordinator's run (a study's input never changes once
+/// it is solved).
+pub type SensitivityCache = Arc<tokio::sync::Mutex<std::collections::HashMap<i64, Value>>>;
 
 /// A worker that asks for no work for this long, and holds no lease, is not counted live, ms: an
 /// idle worker asks every 200 ms, and one that cannot reach the coordinator backs off to 5 s.
@@ -362,6 +369,7 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/studies/{id}", get(study_status))
         .route("/v1/studies/{id}/profile", get(study_profile))
         .route("/v1/studies/{id}/input", get(study_input))
+        .route("/v1/studies/{id}/sensitivity", get(study_sensitivity))
         .route_layer(middleware::from_fn_with_state(budget, read_budget))
         .route("/healthz", get(|| async { "ok\n" }))
         .merge(protected)
@@ -890,6 +898,46 @@ async fn study_input(
             row.id, row.state
         ))
     })
+}
+
+/// `GET /v1/studies/{id}/sensitivity`: the derivatives of l and φ_center with respect to the lift
+/// law and every cc entry at each solved hematocrit (`hemoflux profile --sensitivity`), computed
+/// from the study's input on first request (about 40 s for the default grid on two cores), then
+/// kept.
+async fn study_sensitivity(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let row = existing_study(&s, &id).await?;
+    let profile = solved(&row)?;
+    let mut cache = s.sensitivities.lock().await;
+    if let Some(v) = cache.get(&row.id) {
+        return Ok(Json(v.clone()));
+    }
+    let input = row
+        .input
+        .clone()
+        .ok_or_else(|| ApiError::Conflict(format!("study {} has no assembled input", row.id)))?;
+    let hts: Vec<f64> = profile["summaries"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v["ht"].as_f64()).collect())
+        .unwrap_or_default();
+    let computed = tokio::task::spawn_blocking(move || -> Result<Value, String> {
+        let start = std::time::Instant::now();
+        let theory = hemoflux_core::theory::TheoryInput::from_json(&input.to_string())
+            .map_err(|e| e.to_string())?;
+        let prepared =
+            hemoflux_core::theory::PreparedTheory::new(&theory).map_err(|e| e.to_string())?;
+        let all = hemoflux_core::theory::sensitivity::sensitivities(&prepared, &hts, theory.d_bar)
+            .map_err(|e| e.to_string())?;
+        Ok(json!({ "sensitivities": all, "seconds": start.elapsed().as_secs_f64() }))
+    })
+    .await
+    .map_err(anyhow::Error::from)?;
+    let mut v = computed.map_err(|e| ApiError::Conflict(format!("study {}: {e}", row.id)))?;
+    v["id"] = json!(row.id);
+    cache.insert(row.id, v.clone());
+    Ok(Json(v))
 }
 
 #[derive(Debug, Deserialize)]

@@ -296,6 +296,7 @@ pub fn serve(
             lease_ms: (lease_seconds * 1e3).round() as i64,
             limits,
             workers: Default::default(),
+            sensitivities: Default::default(),
         };
         hemoflux_server::serve(listener, state)
             .await
@@ -628,6 +629,7 @@ pub fn bench_protocol(
             lease_ms: 30_000,
             limits,
             workers: Default::default(),
+            sensitivities: Default::default(),
         };
         tokio::spawn(hemoflux_server::serve(listener, state));
         let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -957,6 +959,7 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
             lease_ms: 30_000,
             limits: Default::default(),
             workers: Default::default(),
+            sensitivities: Default::default(),
         };
         tokio::spawn(hemoflux_server::serve(listener, state));
         let server = ServerArgs {

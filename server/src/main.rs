@@ -11,6 +11,7 @@ use serde_json::Value;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
+use hemoflux_core::theory::sensitivity::{sensitivities, HtSensitivity, ParameterSensitivity};
 use hemoflux_core::theory::uncertainty::{self, HtUncertainty, Interval, UncertaintyRequest};
 use hemoflux_core::theory::{
     input::validate_ht, Prediction, PreparedTheory, TheoryError, TheoryInput,
@@ -60,6 +61,11 @@ enum Command {
         /// Seed of the draws (the same seed gives the same draws).
         #[arg(long, default_value_t = 1, requires = "uncertainty")]
         seed: u64,
+        /// Also write sensitivity.json: ∂l/∂p and ∂φ_center/∂p for ξ, α and every cc entry, by the
+        /// adjoint, with each one's share of the variance where the input states uncertainties;
+        /// print the ten largest (docs/theory.md "Sensitivity").
+        #[arg(long)]
+        sensitivity: bool,
     },
     /// Run the sweep coordinator on a SQLite file.
     Serve {
@@ -565,6 +571,7 @@ fn main() -> ExitCode {
             json,
             uncertainty,
             seed,
+            sensitivity,
         } => run_profile(
             &input,
             &out,
@@ -572,6 +579,7 @@ fn main() -> ExitCode {
             fit_d_bar,
             json,
             uncertainty.map(|draws| UncertaintyRequest { draws, seed }),
+            sensitivity,
         ),
         Command::Serve {
             db,
@@ -654,6 +662,7 @@ fn run_profile(
     fit_d_bar: Option<f64>,
     json: bool,
     uncertainty: Option<UncertaintyRequest>,
+    sensitivity: bool,
 ) -> Result<(), Failure> {
     let text = std::fs::read_to_string(path).map_err(|e| Failure {
         code: 2,
@@ -684,6 +693,13 @@ fn run_profile(
     }
     if let Some(request) = &uncertainty {
         check_uncertainty(&input, request, fit_d_bar)?;
+    }
+    if sensitivity && fit_d_bar.is_some() {
+        return Err(TheoryError::invalid(
+            "--sensitivity",
+            "not with --fit-d-bar: the derivatives are taken at the input's D̄",
+        )
+        .into());
     }
     let start = Instant::now();
     let prepared = PreparedTheory::new(&input)?;
@@ -743,11 +759,32 @@ fn run_profile(
         prepared.input().lz,
         prepared.input().d_bar
     );
-    profile_output::write_atomically(out, &prepared, &predictions, &bands, &summaries, &title)
-        .map_err(|e| io_failure(out, e))?;
+    let solved: Vec<f64> = predictions.iter().map(|p| p.summary.ht).collect();
+    let derivatives = if sensitivity {
+        sensitivities(&prepared, &solved, input.d_bar)?
+    } else {
+        Vec::new()
+    };
+    let extra: Vec<(&str, String)> = if sensitivity {
+        let text = serde_json::to_string_pretty(&derivatives).expect("sensitivities serialize");
+        vec![("sensitivity.json", text + "\n")]
+    } else {
+        Vec::new()
+    };
+    profile_output::write_atomically(
+        out,
+        &prepared,
+        &predictions,
+        &bands,
+        &summaries,
+        &title,
+        &extra,
+    )
+    .map_err(|e| io_failure(out, e))?;
     print_profiles(&predictions, &summaries, out, json);
     if !json {
         print_intervals(&bands);
+        print_sensitivities(&derivatives);
     }
     if failures.is_empty() {
         return Ok(());
@@ -820,6 +857,41 @@ fn sample_uncertainty(
         item["uncertainty"] = v;
     }
     Ok(reports)
+}
+
+/// The ten parameters with the largest share of l's variance (or, without stated uncertainties,
+/// the largest |∂l/∂p|), per hematocrit.
+fn print_sensitivities(all: &[HtSensitivity]) {
+    for s in all {
+        // With stated uncertainties, the entries by their share (the lift law's is joint, above);
+        // without, every parameter by its derivative.
+        let mut order: Vec<&ParameterSensitivity> = s
+            .parameters
+            .iter()
+            .filter(|p| s.lift_share.is_none() || p.share.is_some())
+            .collect();
+        let key = |p: &ParameterSensitivity| match p.share {
+            Some(share) => share[0],
+            None => p.derivative[0].abs(),
+        };
+        order.sort_by(|a, b| key(b).total_cmp(&key(a)));
+        let sd = s.linear_sd.map_or(String::new(), |sd| {
+            format!(", linearized σ_l {:.4} a", sd[0])
+        });
+        let lift = s.lift_share.map_or(String::new(), |l| {
+            format!(", the lift law's share {:.1} %", 100.0 * l[0])
+        });
+        println!("Ht {:.3}: l {:.4} a{sd}{lift}", s.ht, s.quantities[0]);
+        for p in order.iter().take(10) {
+            let share = p.share.map_or(String::new(), |sh| {
+                format!(", share {:.1} %", 100.0 * sh[0])
+            });
+            println!(
+                "         ∂l/∂{} = {:+.4e} (value {:.4}{share})",
+                p.parameter, p.derivative[0], p.value
+            );
+        }
+    }
 }
 
 fn print_intervals(reports: &[HtUncertainty]) {

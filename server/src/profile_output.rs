@@ -399,7 +399,7 @@ fn escape(s: &str) -> String {
 }
 
 /// Writes `profile.csv`, `profile.svg` (the curves drawn under `title`, as a study's, with the bands
-/// of `bands` where there are any) and
+/// of `bands` where there are any), `summary.json` and the `extra` files
 /// `summary.json` into `dir` through temporary files and renames, so that a failure leaves no
 /// partial file.
 pub fn write_atomically(
@@ -409,9 +409,10 @@ pub fn write_atomically(
     bands: &[HtUncertainty],
     summaries: &Value,
     title: &str,
+    extra: &[(&str, String)],
 ) -> io::Result<()> {
     let curves = curves_with_bands(prepared, predictions, bands);
-    let files = [
+    let mut files = vec![
         ("profile.csv", curves_csv(&curves)),
         ("profile.svg", curves_svg(&curves, title)),
         (
@@ -419,6 +420,7 @@ pub fn write_atomically(
             serde_json::to_string_pretty(summaries).expect("summary serializes") + "\n",
         ),
     ];
+    files.extend(extra.iter().cloned());
     write_files_atomically(dir, &files)
 }
 
