@@ -620,3 +620,67 @@ fn sensitivity_writes_the_derivatives_and_their_shares() {
         "--sensitivity",
     );
 }
+
+fn settled_input() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../data/studies/lz12-ca1-draft-settled/uncertainty/input-dbar0.014.json")
+}
+
+/// `hemoflux design` on the settled default grid's input at D̄ = 0.014: the Ht it names gives the
+/// target when solved; a target beyond the range's reach is refused naming `target` and the range,
+/// and the cell-free layer's jump at low Ht (the first peak moving to the centerline) is named as a
+/// jump, not taken for a root.
+#[test]
+fn design_finds_the_hematocrit_of_a_target_layer_or_says_what_is_reachable() {
+    let o = run(&[
+        "design",
+        settled_input().to_str().unwrap(),
+        "--quantity",
+        "cfl_thickness_um",
+        "--target",
+        "8.3",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let ht = a["root"]["ht"].as_f64().unwrap();
+    assert!(0.05 < ht && ht < 0.45, "{a}");
+    let dir = scratch("design");
+    let s = run(&[
+        "profile",
+        settled_input().to_str().unwrap(),
+        "--ht",
+        &ht.to_string(),
+        "--out",
+        dir.join("at-root").to_str().unwrap(),
+        "--json",
+    ]);
+    let v: Value = serde_json::from_slice(&s.stdout).unwrap();
+    assert!(
+        (v["cfl_thickness_um"].as_f64().unwrap() - 8.3).abs() < 8.3e-3,
+        "{v}"
+    );
+    for (target, words) in [("12", "jumps"), ("3", "reaches")] {
+        let o = run(&[
+            "design",
+            settled_input().to_str().unwrap(),
+            "--quantity",
+            "cfl_thickness_um",
+            "--target",
+            target,
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("target") && err.contains(words), "{err}");
+    }
+    let o = run(&[
+        "design",
+        settled_input().to_str().unwrap(),
+        "--quantity",
+        "thickness",
+        "--target",
+        "8",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("quantity"));
+}

@@ -2372,5 +2372,38 @@ fn a_study_with_error_bars_is_answered_from_shipped_results() {
         }
         let again = get(&url, &format!("/v1/studies/{id}/sensitivity")).await;
         assert_eq!(again, sens);
+        // A design query on the study's input: the Ht of an 8.3 µm layer, and refusals naming
+        // the field (a layer the range does not reach, no such quantity, too many draws).
+        let (status, d) = post(
+            &url,
+            "/v1/design",
+            &json!({"study": id, "quantity": "cfl_thickness_um", "target": 8.3}),
+        )
+        .await;
+        assert_eq!(status, 200, "{d}");
+        let ht = d["design"]["root"]["ht"].as_f64().unwrap();
+        assert!(0.05 < ht && ht < 0.45, "{d}");
+        for (body, field) in [
+            (
+                json!({"study": id, "quantity": "cfl_thickness_um", "target": 3}),
+                "target",
+            ),
+            (
+                json!({"study": id, "quantity": "thickness", "target": 8}),
+                "quantity",
+            ),
+            (
+                json!({"study": id, "quantity": "cfl_thickness_um", "target": 8.3,
+                       "uncertainty": {"draws": 0}}),
+                "uncertainty.draws",
+            ),
+            (
+                json!({"study": id, "quantity": "cfl_thickness_um"}),
+                "target",
+            ),
+        ] {
+            let (status, v) = post(&url, "/v1/design", &body).await;
+            assert_eq!((status, v["field"].as_str()), (422, Some(field)), "{v}");
+        }
     });
 }

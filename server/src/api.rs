@@ -343,6 +343,7 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/studies", post(submit_study))
         .route("/v1/studies/{id}/retry", post(retry_study))
         .route("/v1/studies/{id}/cancel", post(cancel_study))
+        .route("/v1/design", post(design_query))
         .route("/v1/sweeps/{id}/cancel", post(cancel_sweep))
         .route("/v1/sweeps/{id}/retry", post(retry_sweep))
         .route("/v1/results/{job_id}/remove", post(remove_result))
@@ -938,6 +939,64 @@ async fn study_sensitivity(
     v["id"] = json!(row.id);
     cache.insert(row.id, v.clone());
     Ok(Json(v))
+}
+
+/// `POST /v1/design`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DesignBody {
+    /// The done study whose input is asked.
+    study: i64,
+    quantity: String,
+    target: f64,
+    #[serde(default = "default_ht_range")]
+    ht_range: [f64; 2],
+    #[serde(default)]
+    uncertainty: Option<crate::studies::StudyUncertainty>,
+}
+
+fn default_ht_range() -> [f64; 2] {
+    [0.05, 0.45]
+}
+
+/// `POST /v1/design`: which hematocrit gives the target on a done study's input (`hemoflux
+/// design`); refused naming the field, nothing stored.
+async fn design_query(State(s): State<AppState>, body: Bytes) -> Result<Json<Value>, ApiError> {
+    let v: Value = hemoflux_jobs::body::object(&body)?;
+    let q: DesignBody = serde_path_to_error::deserialize(v).map_err(FieldError::from_path_error)?;
+    let row = existing_study(&s, &q.study.to_string()).await?;
+    let input = row.input.clone().ok_or_else(|| {
+        ApiError::Conflict(format!(
+            "study {} has no assembled input: it is {}",
+            row.id, row.state
+        ))
+    })?;
+    let answer = tokio::task::spawn_blocking(move || {
+        use hemoflux_core::theory::design::{design, DesignRequest};
+        let theory = hemoflux_core::theory::TheoryInput::from_json(&input.to_string())?;
+        let request = DesignRequest {
+            quantity: q.quantity,
+            target: q.target,
+            ht_range: (q.ht_range[0], q.ht_range[1]),
+            d_bar: theory.d_bar,
+        };
+        let draws = q
+            .uncertainty
+            .map(|u| hemoflux_core::theory::uncertainty::UncertaintyRequest {
+                draws: u.draws,
+                seed: u.seed,
+            });
+        design(&theory, &request, draws.as_ref())
+    })
+    .await
+    .map_err(anyhow::Error::from)?;
+    match answer {
+        Ok(a) => Ok(Json(json!({ "study": row.id, "design": a }))),
+        Err(hemoflux_core::theory::TheoryError::InvalidInput { field, reason }) => {
+            Err(ApiError::BadRequest(FieldError::new(field, reason)))
+        }
+        Err(e) => Err(ApiError::Conflict(format!("study {}: {e}", row.id))),
+    }
 }
 
 #[derive(Debug, Deserialize)]

@@ -11,6 +11,7 @@ use serde_json::Value;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
+use hemoflux_core::theory::design::{self, DesignRequest};
 use hemoflux_core::theory::sensitivity::{sensitivities, HtSensitivity, ParameterSensitivity};
 use hemoflux_core::theory::uncertainty::{self, HtUncertainty, Interval, UncertaintyRequest};
 use hemoflux_core::theory::{
@@ -66,6 +67,31 @@ enum Command {
         /// print the ten largest (docs/theory.md "Sensitivity").
         #[arg(long)]
         sensitivity: bool,
+    },
+    /// Which hematocrit gives a target cell-free layer, centerline fraction or trace wall ratio, by
+    /// root-finding on the theory (docs/theory.md "Design queries").
+    Design {
+        /// Theory input (JSON; see docs/theory-input.md).
+        input: PathBuf,
+        /// cfl_thickness_a, cfl_thickness_um, centerline_phi, trace_peak_z_a,
+        /// trace_peak_relative or trace_wall_ratio.
+        #[arg(long)]
+        quantity: String,
+        /// The value wanted.
+        #[arg(long, allow_negative_numbers = true)]
+        target: f64,
+        /// The hematocrits searched, low and high.
+        #[arg(long, value_delimiter = ',', default_values_t = [0.05, 0.45])]
+        ht_range: Vec<f64>,
+        /// Draws of the input's stated uncertainties for the answer's 90 % interval (1 to 10 000).
+        #[arg(long, value_name = "N")]
+        uncertainty: Option<usize>,
+        /// Seed of the draws.
+        #[arg(long, default_value_t = 1, requires = "uncertainty")]
+        seed: u64,
+        /// Print the answer as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Run the sweep coordinator on a SQLite file.
     Serve {
@@ -581,6 +607,22 @@ fn main() -> ExitCode {
             uncertainty.map(|draws| UncertaintyRequest { draws, seed }),
             sensitivity,
         ),
+        Command::Design {
+            input,
+            quantity,
+            target,
+            ht_range,
+            uncertainty,
+            seed,
+            json,
+        } => run_design(
+            &input,
+            quantity,
+            target,
+            &ht_range,
+            uncertainty.map(|draws| UncertaintyRequest { draws, seed }),
+            json,
+        ),
         Command::Serve {
             db,
             bind,
@@ -804,6 +846,60 @@ fn run_profile(
 
 /// What `hemoflux profile` prints: the summaries as JSON (and the warnings on stderr beside them),
 /// or a line per hematocrit.
+fn run_design(
+    path: &Path,
+    quantity: String,
+    target: f64,
+    ht_range: &[f64],
+    draws: Option<UncertaintyRequest>,
+    json: bool,
+) -> Result<(), Failure> {
+    let text = std::fs::read_to_string(path).map_err(|e| io_failure(path, e))?;
+    let input = TheoryInput::from_json(&text)?;
+    let &[lo, hi] = ht_range else {
+        return Err(TheoryError::invalid("ht_range", "expected two hematocrits, LOW,HIGH").into());
+    };
+    let request = DesignRequest {
+        quantity,
+        target,
+        ht_range: (lo, hi),
+        d_bar: input.d_bar,
+    };
+    let answer = design::design(&input, &request, draws.as_ref())?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(&answer).expect("the answer serializes")
+        );
+        return Ok(());
+    }
+    println!(
+        "{} = {} at Ht {:.4} (there {:.4}; D̄ {})",
+        answer.quantity, answer.target, answer.root.ht, answer.root.value, request.d_bar
+    );
+    if let (Some(iv), Some((n, reached))) = (answer.interval, answer.draws) {
+        println!(
+            "         Ht median {:.4}, 90 % interval [{:.4}, {:.4}] ({reached} of {n} draws reach the target)",
+            iv.median, iv.low, iv.high
+        );
+    }
+    if !answer.other_crossings.is_empty() {
+        let others: Vec<String> = answer
+            .other_crossings
+            .iter()
+            .map(|h| format!("{h:.3}"))
+            .collect();
+        println!(
+            "         the target is crossed again near Ht {}",
+            others.join(", ")
+        );
+    }
+    for (h, e) in &answer.unsolved {
+        println!("         Ht {h:.4} of the scan did not solve: {e}");
+    }
+    Ok(())
+}
+
 /// Refuses an uncertainty request before anything is solved: too few or too many draws, an input
 /// without an `uncertainty` section, or a D̄ fit (whose D̄ would differ draw by draw).
 fn check_uncertainty(

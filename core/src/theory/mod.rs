@@ -7,7 +7,8 @@
 //! ([`channel`]), the collisional flux and its Galerkin tensors ([`collision`]) and the check that a
 //! table makes it diffusive ([`symbol`]), the P1 discretization and
 //! Newton solve ([`mesh`], [`solver`], [`newton`]) and the summary quantities ([`summary`]) and their intervals under the inputs' stated
-//! uncertainties ([`uncertainty`]) and derivatives with respect to every input ([`sensitivity`]). It must not
+//! uncertainties ([`uncertainty`]) and derivatives with respect to every input ([`sensitivity`]),
+//! and the hematocrit that gives a target quantity ([`design`]). It must not
 //! touch the boundary-integral code: its inputs arrive as data.
 //!
 //! Where each equation lives: seed eq. (1)–(2) and (4)–(7) in [`solver`]; eq. (3a)–(3c) in
@@ -15,6 +16,7 @@
 
 pub mod channel;
 pub mod collision;
+pub mod design;
 pub mod error;
 pub mod input;
 
