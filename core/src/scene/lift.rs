@@ -731,17 +731,24 @@ fn solve3(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
 mod tests {
     use super::*;
 
-    /// The fit recovers ξ and α from a trajectory of the model itself, sampled as a run samples it,
-    /// with a small oscillation on top (the tank-treading wobble of the centroid).
-    #[test]
-    fn fit_recovers_the_lift_law() {
+    /// The model's own trajectory from z = 1.8 at ξ = 0.087, α = 1.6, sampled every half t* from
+    /// t* = 2 as a run samples it: (ξ, α, the samples).
+    fn model_trajectory() -> (f64, f64, Vec<(f64, f64)>) {
         let (xi, alpha, z0) = (0.087, 1.6, 1.8);
-        let exact: Vec<(f64, f64)> = (0..400)
+        let samples = (0..400)
             .map(|k| {
                 let t = 2.0 + 0.5 * k as f64;
                 (t, lift_trajectory(xi, alpha, z0, t - 2.0))
             })
             .collect();
+        (xi, alpha, samples)
+    }
+
+    /// The fit recovers ξ and α from a trajectory of the model itself, sampled as a run samples it,
+    /// with a small oscillation on top (the tank-treading wobble of the centroid).
+    #[test]
+    fn fit_recovers_the_lift_law() {
+        let (xi, alpha, exact) = model_trajectory();
         let fit = fit_lift(&exact).unwrap();
         eprintln!(
             "exact: ξ {:.6} α {:.6} rms {:.2e}, ξ–α correlation {:.4}",
@@ -768,13 +775,7 @@ mod tests {
     /// near 1) and the window covariance exceeds the formal one.
     #[test]
     fn windows_of_a_wobbling_trajectory_spread_along_the_ridge() {
-        let (xi, alpha, z0) = (0.087, 1.6, 1.8);
-        let exact: Vec<(f64, f64)> = (0..400)
-            .map(|k| {
-                let t = 2.0 + 0.5 * k as f64;
-                (t, lift_trajectory(xi, alpha, z0, t - 2.0))
-            })
-            .collect();
+        let (_, _, exact) = model_trajectory();
         let w = window_covariance(&exact).unwrap();
         assert_eq!((w.fits.len(), w.left_out), (10, 0));
         assert!(w.covariance[0][0].sqrt() < 1e-6 && w.covariance[1][1].sqrt() < 1e-5);

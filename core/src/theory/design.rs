@@ -311,14 +311,10 @@ pub fn design(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::theory::input::FlowKind;
     use crate::theory::synthetic;
 
     fn input() -> TheoryInput {
-        let mut input = synthetic::input(12.0, FlowKind::Poiseuille, None);
-        input.element_size = 0.125;
-        input.integration_step = 0.1;
-        input
+        synthetic::coarse()
     }
 
     fn request(quantity: &str, target: f64) -> DesignRequest {

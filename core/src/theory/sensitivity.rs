@@ -360,14 +360,11 @@ fn with_shares(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::theory::input::FlowKind;
     use crate::theory::synthetic;
     use crate::theory::TheoryInput;
 
     fn input() -> TheoryInput {
-        let mut input = synthetic::input(12.0, FlowKind::Poiseuille, None);
-        input.element_size = 0.125;
-        input.integration_step = 0.1;
+        let mut input = synthetic::coarse();
         input.newton.tolerance = 1e-12;
         input
     }

@@ -101,6 +101,15 @@ pub fn input(lz: f64, flow: FlowKind, trace: Option<Trace>) -> TheoryInput {
     input
 }
 
+/// [`input`] at L_z = 12 in Poiseuille flow without a trace, on a coarse mesh (elements of a/8,
+/// quadrature step 0.1 a): the fast input of tests that solve it many times.
+pub fn coarse() -> TheoryInput {
+    let mut input = input(12.0, FlowKind::Poiseuille, None);
+    input.element_size = 0.125;
+    input.integration_step = 0.1;
+    input
+}
+
 /// The default platelet trace species.
 pub fn platelet() -> Trace {
     Trace::Platelet {

@@ -626,9 +626,7 @@ mod tests {
     /// onto the plain solve's numbers.
     #[test]
     fn zero_uncertainty_reproduces_the_plain_solve() {
-        let mut input = synthetic::input(12.0, FlowKind::Poiseuille, None);
-        input.element_size = 0.125;
-        input.integration_step = 0.1;
+        let mut input = synthetic::coarse();
         let t = &input.tables.cc;
         let zeros = |v: &Vec<Vec<Vec<f64>>>| {
             v.iter()
@@ -668,9 +666,7 @@ mod tests {
     /// bit for bit on one thread and on two.
     #[test]
     fn failed_draws_are_counted_and_threads_do_not_change_the_report() {
-        let mut input = synthetic::input(12.0, FlowKind::Poiseuille, None);
-        input.element_size = 0.125;
-        input.integration_step = 0.1;
+        let mut input = synthetic::coarse();
         let LiftLaw::PowerLaw { alpha, .. } = input.lift else {
             unreachable!()
         };
