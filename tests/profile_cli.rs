@@ -684,3 +684,48 @@ fn design_finds_the_hematocrit_of_a_target_layer_or_says_what_is_reachable() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("quantity"));
 }
+
+/// `hemoflux plot table`: one SVG per table of a theory input, a cell per entry with its value in
+/// its tooltip; a table the theory would refuse is refused naming the field, nothing written.
+#[test]
+fn plot_table_draws_each_table_and_refuses_a_bad_one() {
+    let dir = scratch("plot-table");
+    let out = dir.join("out");
+    let o = run(&[
+        "plot",
+        "table",
+        example("theory-platelets.json").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let input: Value =
+        serde_json::from_str(&std::fs::read_to_string(example("theory-platelets.json")).unwrap())
+            .unwrap();
+    for name in ["cc", "cp", "pp"] {
+        let svg = std::fs::read_to_string(out.join(format!("table-{name}.svg"))).unwrap();
+        let t = &input["tables"][name];
+        let n = |k: &str| t[k].as_array().unwrap().len();
+        // One tooltip per entry of each body.
+        assert_eq!(
+            svg.matches("<title>").count(),
+            2 * n("z") * n("dy") * n("dz"),
+            "{name}"
+        );
+    }
+    let mut bad = input.clone();
+    bad["tables"]["pp"]["near_wall"][0][0][0] = (-1.0).into();
+    let path = dir.join("bad.json");
+    std::fs::write(&path, bad.to_string()).unwrap();
+    let out = dir.join("bad-out");
+    let o = run(&[
+        "plot",
+        "table",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("tables.pp.near_wall[0][0][0]"));
+    assert!(!out.exists());
+}

@@ -268,6 +268,11 @@ enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// Plots of the project's data (docs/api.md "Tables").
+    Plot {
+        #[command(subcommand)]
+        what: PlotCommand,
+    },
     /// Run one job in this process and print its output as JSON (the worker's code path).
     Run {
         #[command(subcommand)]
@@ -411,6 +416,20 @@ enum ValidateCommand {
         /// Print the table as JSON.
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum PlotCommand {
+    /// Heat maps of Δ tables: from a theory input (each of tables.cc, cp, pp), an answer of
+    /// `GET /v1/tables/{pair}` or a bare table, table-NAME.svg into DIR, one row of panels per δy,
+    /// each body's |Δ| over z and δz.
+    Table {
+        /// The JSON file.
+        input: PathBuf,
+        /// Directory for the SVGs (created if missing).
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -680,6 +699,9 @@ fn main() -> ExitCode {
                 },
         } => client::bench_protocol(cycles, connections, reader, read_rate_mb),
         Command::Run { job } => run_command(job),
+        Command::Plot {
+            what: PlotCommand::Table { input, out },
+        } => plot_tables(&input, &out),
         Command::CompareLifts {
             dirs,
             every,
@@ -846,6 +868,58 @@ fn run_profile(
 
 /// What `hemoflux profile` prints: the summaries as JSON (and the warnings on stderr beside them),
 /// or a line per hematocrit.
+/// `hemoflux plot table`: the tables of the file, each checked as the theory checks it, drawn.
+fn plot_tables(path: &Path, out: &Path) -> Result<(), Failure> {
+    use hemoflux_core::theory::DeltaTable;
+    let text = std::fs::read_to_string(path).map_err(|e| io_failure(path, e))?;
+    let bad = |reason: String| Failure {
+        code: 2,
+        message: format!("{}: {reason}", path.display()),
+    };
+    let v: Value = serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+    let mut tables: Vec<(String, Value)> = Vec::new();
+    if let Some(t) = v.get("tables").and_then(Value::as_object) {
+        for (name, table) in t {
+            tables.push((format!("tables.{name}"), table.clone()));
+        }
+    } else if let Some(t) = v.get("table") {
+        let pair = v.get("pair").and_then(Value::as_str).unwrap_or("table");
+        tables.push((pair.to_string(), t.clone()));
+    } else {
+        tables.push(("table".to_string(), v.clone()));
+    }
+    let mut files = Vec::new();
+    for (name, t) in tables {
+        let table: DeltaTable =
+            serde_json::from_value(t).map_err(|e| bad(format!("{name}: not a Δ table: {e}")))?;
+        table.validate(&name)?;
+        let short = name.trim_start_matches("tables.").to_string();
+        let title = format!(
+            "{short}: |Δ| of {} (largest {:.4} a)",
+            path.file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+            table.max_delta()
+        );
+        println!(
+            "{short}: z {} to {} a ({} planes), δy {:?}, δz {:?}, largest |Δ| {:.4} a",
+            table.z[0],
+            table.z[table.z.len() - 1],
+            table.z.len(),
+            table.dy,
+            table.dz,
+            table.max_delta()
+        );
+        files.push((
+            format!("table-{short}.svg"),
+            profile_output::table_svg(&title, &table),
+        ));
+    }
+    let named: Vec<(&str, String)> = files.iter().map(|(n, b)| (n.as_str(), b.clone())).collect();
+    profile_output::write_files_atomically(out, &named).map_err(|e| io_failure(out, e))?;
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
 fn run_design(
     path: &Path,
     quantity: String,

@@ -438,3 +438,161 @@ pub fn write_files_atomically(dir: &Path, files: &[(&str, String)]) -> io::Resul
         .collect();
     hemoflux_core::atomic::write_files(&entries)
 }
+
+/// A colour of a perceptually ordered dark-blue → green → yellow ramp at `t` ∈ [0, 1] (five stops,
+/// linear between them, close to matplotlib's viridis).
+fn ramp(t: f64) -> String {
+    const STOPS: [(f64, [f64; 3]); 5] = [
+        (0.0, [68.0, 1.0, 84.0]),
+        (0.25, [59.0, 82.0, 139.0]),
+        (0.5, [33.0, 145.0, 140.0]),
+        (0.75, [94.0, 201.0, 98.0]),
+        (1.0, [253.0, 231.0, 37.0]),
+    ];
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let k = STOPS.iter().position(|s| s.0 >= t).unwrap_or(4).max(1);
+    let (a, b) = (STOPS[k - 1], STOPS[k]);
+    let f = (t - a.0) / (b.0 - a.0);
+    let c: Vec<String> = (0..3)
+        .map(|i| format!("{:02x}", (a.1[i] + f * (b.1[i] - a.1[i])).round() as u8))
+        .collect();
+    format!("#{}", c.concat())
+}
+
+/// A Δ table drawn as heat maps (`hemoflux plot table`): one row of panels per δy, the near-center
+/// body's |Δ| on the left and the near-wall body's on the right, each over z (across) and δz (up),
+/// one cell per entry centred on its node, on one colour scale from 0 to the table's largest |Δ|
+/// with its bar beside the panels.
+pub fn table_svg(title: &str, table: &hemoflux_core::theory::DeltaTable) -> String {
+    const PANEL_W: f64 = 260.0;
+    const PANEL_H: f64 = 150.0;
+    const LEFT: f64 = 60.0;
+    const TOP: f64 = 50.0;
+    const GAP_X: f64 = 40.0;
+    const GAP_Y: f64 = 50.0;
+    let rows = table.dy.len();
+    let width = LEFT + 2.0 * PANEL_W + GAP_X + 110.0;
+    let height = TOP + rows as f64 * (PANEL_H + GAP_Y) + 10.0;
+    let max = table.max_delta().max(f64::MIN_POSITIVE);
+    // Cell edges: midway between nodes, the outer ones as far out as the inner half-spacing.
+    let edges = |axis: &[f64]| -> Vec<f64> {
+        let n = axis.len();
+        if n == 1 {
+            return vec![axis[0] - 0.25, axis[0] + 0.25];
+        }
+        let mut e = vec![axis[0] - 0.5 * (axis[1] - axis[0])];
+        e.extend(axis.windows(2).map(|w| 0.5 * (w[0] + w[1])));
+        e.push(axis[n - 1] + 0.5 * (axis[n - 1] - axis[n - 2]));
+        e
+    };
+    let (ze, de) = (edges(&table.z), edges(&table.dz));
+    let mut out = String::new();
+    let _ = write!(
+        out,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\" viewBox=\"0 0 {width} {height}\" font-family=\"sans-serif\" font-size=\"11\" shape-rendering=\"crispEdges\">\n\
+         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
+         <text x=\"{}\" y=\"20\" text-anchor=\"middle\" font-size=\"14\">{}</text>\n",
+        width / 2.0,
+        escape(title)
+    );
+    for (iy, &dy) in table.dy.iter().enumerate() {
+        let y0 = TOP + iy as f64 * (PANEL_H + GAP_Y);
+        for (col, (body, values)) in [
+            ("near-center body", &table.near_center),
+            ("near-wall body", &table.near_wall),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let x0 = LEFT + col as f64 * (PANEL_W + GAP_X);
+            let x_of = |z: f64| x0 + PANEL_W * (z - ze[0]) / (ze[ze.len() - 1] - ze[0]);
+            let y_of = |d: f64| y0 + PANEL_H * (1.0 - (d - de[0]) / (de[de.len() - 1] - de[0]));
+            for iz in 0..table.z.len() {
+                for id in 0..table.dz.len() {
+                    let v = values[iz][iy][id];
+                    let _ = writeln!(
+                        out,
+                        "<rect x=\"{:.2}\" y=\"{:.2}\" width=\"{:.2}\" height=\"{:.2}\" fill=\"{}\"><title>z {} a, δz {} a: |Δ| {v:.4} a</title></rect>",
+                        x_of(ze[iz]),
+                        y_of(de[id + 1]),
+                        x_of(ze[iz + 1]) - x_of(ze[iz]),
+                        y_of(de[id]) - y_of(de[id + 1]),
+                        ramp(v / max),
+                        table.z[iz],
+                        table.dz[id]
+                    );
+                }
+            }
+            let _ = writeln!(
+                out,
+                "<rect x=\"{x0}\" y=\"{y0}\" width=\"{PANEL_W}\" height=\"{PANEL_H}\" fill=\"none\" stroke=\"black\"/>\n\
+                 <text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{body}, δy = {dy} a</text>",
+                x0 + 0.5 * PANEL_W,
+                y0 - 6.0
+            );
+            for &z in table.z.iter().step_by(2) {
+                let _ = writeln!(
+                    out,
+                    "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>",
+                    x_of(z),
+                    y0 + PANEL_H + 14.0,
+                    tick_label(z)
+                );
+            }
+            for &d in &table.dz {
+                let _ = writeln!(
+                    out,
+                    "<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>",
+                    x0 - 4.0,
+                    y_of(d) + 4.0,
+                    tick_label(d)
+                );
+            }
+            let _ = writeln!(
+                out,
+                "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">z, distance of the displaced body from its wall (a)</text>",
+                x0 + 0.5 * PANEL_W,
+                y0 + PANEL_H + 28.0
+            );
+        }
+        let _ = writeln!(
+            out,
+            "<text x=\"14\" y=\"{0}\" text-anchor=\"middle\" transform=\"rotate(-90 14 {0})\">δz (a)</text>",
+            y0 + 0.5 * PANEL_H
+        );
+    }
+    // The colour bar.
+    let bx = LEFT + 2.0 * PANEL_W + GAP_X + 20.0;
+    let bh = (height - TOP - 40.0).min(300.0);
+    for k in 0..50 {
+        let t = k as f64 / 50.0;
+        let _ = writeln!(
+            out,
+            "<rect x=\"{bx}\" y=\"{:.2}\" width=\"18\" height=\"{:.2}\" fill=\"{}\"/>",
+            TOP + bh * (1.0 - t - 0.02),
+            bh * 0.02 + 0.5,
+            ramp(t + 0.01)
+        );
+    }
+    for k in 0..=4 {
+        let v = max * k as f64 / 4.0;
+        let _ = writeln!(
+            out,
+            "<text x=\"{}\" y=\"{:.1}\">{:.3}</text>",
+            bx + 24.0,
+            TOP + bh * (1.0 - k as f64 / 4.0) + 4.0,
+            v
+        );
+    }
+    let _ = writeln!(
+        out,
+        "<text x=\"{bx}\" y=\"{}\">|Δ| (a)</text>",
+        TOP + bh + 18.0
+    );
+    out.push_str("</svg>\n");
+    out
+}
