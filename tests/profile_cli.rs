@@ -70,7 +70,7 @@ fn profile_writes_csv_and_summary_and_prints_json() {
     assert!(v["residual"].as_f64().unwrap() <= 1e-10);
     let csv = std::fs::read_to_string(out.join("profile.csv")).unwrap();
     let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some("ht,z_a,phi_c"));
+    assert_eq!(lines.next(), Some("ht,z_a,z_um,phi_c"));
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
         .collect();
@@ -78,13 +78,15 @@ fn profile_writes_csv_and_summary_and_prints_json() {
     assert_eq!(rows.len(), 193);
     assert_eq!(rows[0][1], 0.0);
     assert!((rows[192][1] - 12.0).abs() < 1e-9);
-    assert!((rows[10][2] - rows[182][2]).abs() < 1e-15);
+    assert!((rows[10][3] - rows[182][3]).abs() < 1e-15);
+    // Heights in µm beside those in a.
+    assert!(rows.iter().all(|r| (r[2] - 2.82 * r[1]).abs() < 1e-5));
     // The channel mean of φ is the hematocrit. The solver holds the mean of its exponentially fitted
     // profile to Ht (docs/theory.md); the trapezoid rule over the nodes written here differs from it
     // by O(h²) where the profile bends within an element: 7e-4 relative on this input at a/16.
     let mean: f64 = rows
         .windows(2)
-        .map(|w| 0.5 * (w[0][2] + w[1][2]) * (w[1][1] - w[0][1]))
+        .map(|w| 0.5 * (w[0][3] + w[1][3]) * (w[1][1] - w[0][1]))
         .sum::<f64>()
         / 12.0;
     assert!((mean - 0.2).abs() < 1e-3 * 0.2, "mean {mean}");
@@ -159,7 +161,7 @@ fn trace_species_report_their_peak_and_wall_enrichment() {
             "{v}"
         );
         let header = std::fs::read_to_string(dir.join("profile.csv")).unwrap();
-        assert!(header.starts_with("ht,z_a,phi_c,trace\n"));
+        assert!(header.starts_with("ht,z_a,z_um,phi_c,trace\n"));
     }
 }
 
@@ -377,7 +379,7 @@ fn a_planted_link_in_the_output_directory_is_not_followed() {
     assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");
     assert!(std::fs::read_to_string(out.join("profile.csv"))
         .unwrap()
-        .starts_with("ht,z_a,phi_c\n"));
+        .starts_with("ht,z_a,z_um,phi_c\n"));
 }
 
 /// The demo's own tables (data/demo): at the study's element size the profiles carry no grid-scale
@@ -412,7 +414,7 @@ fn the_demo_tables_give_profiles_without_grid_scale_structure() {
             .skip(1)
             .map(|l| l.split(',').collect::<Vec<_>>())
             .filter(|c| c[0] == ht)
-            .map(|c| c[2].parse().unwrap())
+            .map(|c| c[3].parse().unwrap())
             .collect();
         let max = phi.iter().copied().fold(0.0, f64::max);
         let worst = phi
@@ -516,10 +518,11 @@ fn uncertainty_gives_intervals_and_a_band_deterministically() {
     let um = &u["quantities"]["cfl_thickness_um"];
     assert!((um["median"].as_f64().unwrap() / l["median"].as_f64().unwrap() - 2.82).abs() < 1e-9);
     let csv = std::fs::read_to_string(out.join("profile.csv")).unwrap();
-    assert!(csv.starts_with("ht,z_a,phi_c,phi_c_low,phi_c_median,phi_c_high\n"));
+    assert!(csv.starts_with("ht,z_a,z_um,phi_c,phi_c_low,phi_c_median,phi_c_high\n"));
     for row in csv.lines().skip(1) {
         let c: Vec<f64> = row.split(',').map(|x| x.parse().unwrap()).collect();
-        assert!(c[3] <= c[4] && c[4] <= c[5], "{row}");
+        assert!(c[4] <= c[5] && c[5] <= c[6], "{row}");
+        assert!((c[2] - 2.82 * c[1]).abs() < 1e-5, "{row}");
     }
     let svg = std::fs::read_to_string(out.join("profile.svg")).unwrap();
     assert!(svg.contains("<polygon") && svg.contains("90 % of draws"));

@@ -1273,7 +1273,7 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
                     .unwrap()
             }
         };
-        assert!(text("csv").await.starts_with("ht,z_a,phi_c\n"));
+        assert!(text("csv").await.starts_with("ht,z_a,z_um,phi_c\n"));
         assert!(text("svg").await.starts_with("<svg"));
         // `hemoflux watch` on the ended study writes what `hemoflux study --out` writes.
         let watched = dir.join("watched");
@@ -2343,7 +2343,7 @@ fn a_study_with_error_bars_is_answered_from_shipped_results() {
             .await
             .unwrap();
         assert!(
-            csv.starts_with("ht,z_a,phi_c,phi_c_low,phi_c_median,phi_c_high\n"),
+            csv.starts_with("ht,z_a,z_um,phi_c,phi_c_low,phi_c_median,phi_c_high\n"),
             "{}",
             &csv[..80]
         );

@@ -34,6 +34,9 @@ pub struct Curve {
     pub ht: f64,
     /// Node heights over the full channel, in a (the lower half and its mirror image).
     pub z_a: Vec<f64>,
+    /// The length unit a in µm (the input's `physics.a_um`), for the heights in µm.
+    #[serde(default = "default_a_um")]
+    pub a_um: f64,
     /// RBC center-of-mass volume fraction.
     pub phi_c: Vec<f64>,
     /// The trace species' concentration relative to its channel mean, when there is one.
@@ -45,6 +48,10 @@ pub struct Curve {
     /// The trace's band, relative to its channel mean.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trace_band: Option<CurveBand>,
+}
+
+fn default_a_um() -> f64 {
+    hemoflux_core::theory::input::defaults::A_UM
 }
 
 /// A band over the full channel: the 5 %, 50 % and 95 % quantiles at each height of its curve.
@@ -111,6 +118,7 @@ pub fn curves_with_bands(
             let band_of = |b: Option<&Band>| b.map(|b| CurveBand::at(b, &z_a, lz));
             Curve {
                 ht: p.summary.ht,
+                a_um: prepared.input().physics.a_um,
                 phi_c: rows.iter().map(|r| p.rbc.phi[r.1]).collect(),
                 trace: p
                     .trace
@@ -124,7 +132,7 @@ pub fn curves_with_bands(
         .collect()
 }
 
-/// The profiles over the full channel, one row per node and hematocrit: `ht,z_a,phi_c[,trace]`, the
+/// The profiles over the full channel, one row per node and hematocrit: `ht,z_a,z_um,phi_c[,trace]`, the
 /// trace column being its concentration relative to the channel mean.
 pub fn profile_csv(prepared: &PreparedTheory, predictions: &[Prediction]) -> String {
     curves_csv(&curves(prepared, predictions))
@@ -136,7 +144,7 @@ pub fn curves_csv(curves: &[Curve]) -> String {
     let has_trace = curves.iter().any(|c| c.trace.is_some());
     let has_band = curves.iter().any(|c| c.band.is_some());
     let has_trace_band = curves.iter().any(|c| c.trace_band.is_some());
-    let mut out = String::from("ht,z_a,phi_c");
+    let mut out = String::from("ht,z_a,z_um,phi_c");
     if has_band {
         out.push_str(",phi_c_low,phi_c_median,phi_c_high");
     }
@@ -165,7 +173,14 @@ pub fn curves_csv(curves: &[Curve]) -> String {
             .min(c.phi_c.len())
             .min(c.trace.as_ref().map_or(usize::MAX, Vec::len));
         for k in 0..rows {
-            let _ = write!(out, "{},{:.6},{:.8e}", c.ht, c.z_a[k], c.phi_c[k]);
+            let _ = write!(
+                out,
+                "{},{:.6},{:.6},{:.8e}",
+                c.ht,
+                c.z_a[k],
+                c.z_a[k] * c.a_um,
+                c.phi_c[k]
+            );
             if has_band {
                 band_cells(&mut out, c.band.as_ref(), k);
             }
