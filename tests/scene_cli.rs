@@ -55,6 +55,12 @@ fn a_short_draft_lift_rises_and_writes_its_trajectory() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["steps"], v["steps"]);
     assert!(summary.get("trajectory").is_none());
+    // lift.svg draws the trajectory (one point per sample) under the run's title.
+    let svg = std::fs::read_to_string(dir.join("lift.svg")).unwrap();
+    assert!(
+        svg.contains("hemoflux run lift") && svg.contains("<polyline"),
+        "{svg}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

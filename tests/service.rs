@@ -1286,6 +1286,9 @@ fn a_study_is_solved_exactly_once_across_a_coordinator_restart() {
             std::fs::read_to_string(watched.join("profile.csv")).unwrap(),
             text("csv").await
         );
+        // The study's lift run drawn beside its profiles.
+        let lift = std::fs::read_to_string(watched.join("lift.svg")).unwrap();
+        assert!(lift.contains("the lift run") && lift.contains("seed eq. 12"), "{lift}");
         let input = get(&url, &format!("/v1/studies/{id}/input")).await;
         assert_eq!(input["lift"]["kind"], "power_law", "{input}");
         // The stored collisions as a table: here exactly the study's.

@@ -803,17 +803,71 @@ async fn write_study(server: &ServerArgs, id: i64, out: &Path) -> Result<Value, 
         "left_out": profile["left_out"],
     });
     let pretty = |v: &Value| serde_json::to_string_pretty(v).unwrap_or_default() + "\n";
-    hemoflux_server::profile_output::write_files_atomically(
-        out,
-        &[
-            ("profile.csv", csv),
-            ("profile.svg", svg),
-            ("summary.json", pretty(&summary)),
-            ("theory-input.json", pretty(&input)),
-        ],
-    )
-    .map_err(|e| fail(1, format!("{}: {e}", out.display())))?;
+    let mut files = vec![
+        ("profile.csv", csv),
+        ("profile.svg", svg),
+        ("summary.json", pretty(&summary)),
+        ("theory-input.json", pretty(&input)),
+    ];
+    if let Some(svg) = study_lift_svg(server, id, &profile["lift"]).await? {
+        files.push(("lift.svg", svg));
+    }
+    hemoflux_server::profile_output::write_files_atomically(out, &files)
+        .map_err(|e| fail(1, format!("{}: {e}", out.display())))?;
     Ok(summary)
+}
+
+/// The study's lift run drawn (`profile_output::lift_svg`) from its lift sweep's result released
+/// at the law's z0, with the law the study used; `None` when the result holds no trajectory.
+async fn study_lift_svg(
+    server: &ServerArgs,
+    id: i64,
+    law: &Value,
+) -> Result<Option<String>, Failure> {
+    let status = get_json(server, &format!("/v1/studies/{id}")).await?;
+    let Some(sweep) = status["sweeps"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .find(|s| s["role"] == "lift")
+        .and_then(|s| s["sweep"].as_i64())
+    else {
+        return Ok(None);
+    };
+    let results = get_json(server, &format!("/v1/sweeps/{sweep}/results")).await?;
+    let z0 = law["z0"].as_f64();
+    let Some(run) = results["results"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .find(|r| r["spec"]["z0"].as_f64() == z0)
+    else {
+        return Ok(None);
+    };
+    let samples: Vec<(f64, f64)> = run["output"]["trajectory"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|s| Some((s["t_star"].as_f64()?, s["z"].as_f64()?)))
+        .collect();
+    if samples.is_empty() {
+        return Ok(None);
+    }
+    let spec = &run["spec"];
+    let title = format!(
+        "hemoflux study {id}: the lift run, L_z = {} a, Ca = {}, z0 = {} a, {} tier",
+        spec["lz"],
+        spec["ca"],
+        spec["z0"],
+        spec["fidelity"].as_str().unwrap_or("?")
+    );
+    let fitted = law["xi"].as_f64().zip(law["alpha"].as_f64());
+    Ok(Some(hemoflux_server::profile_output::lift_svg(
+        &title,
+        &samples,
+        fitted,
+        hemoflux_core::scene::lift::FIT_SKIP_T_STAR,
+    )))
 }
 
 fn print_summaries(summary: &Value) {
@@ -1013,7 +1067,7 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
         let summary = write_study(&server, id, out).await?;
         print_summaries(&summary);
         println!(
-            "wrote {0}/profile.csv, profile.svg, summary.json, theory-input.json",
+            "wrote {0}/profile.csv, profile.svg, summary.json, theory-input.json, lift.svg",
             out.display()
         );
         Ok(())

@@ -611,3 +611,40 @@ pub fn table_svg(title: &str, table: &hemoflux_core::theory::DeltaTable) -> Stri
     out.push_str("</svg>\n");
     out
 }
+
+/// A lift run drawn: the centroid's height z against t* and, with the fitted (ξ, α), the law of
+/// seed eq. 12 integrated from the first sample at or after t* = `from` (dashed).
+pub fn lift_svg(title: &str, samples: &[(f64, f64)], law: Option<(f64, f64)>, from: f64) -> String {
+    let mut lines = vec![Series {
+        label: "centroid height".into(),
+        points: samples.to_vec(),
+        dashed: false,
+        band: None,
+    }];
+    if let (Some((xi, alpha)), Some(&(t0, z0))) = (law, samples.iter().find(|s| s.0 >= from)) {
+        let t1 = samples.last().map_or(t0, |s| s.0);
+        let points = (0..=100)
+            .map(|k| {
+                let t = t0 + (t1 - t0) * k as f64 / 100.0;
+                (
+                    t,
+                    hemoflux_core::scene::lift::lift_trajectory(xi, alpha, z0, t - t0),
+                )
+            })
+            .collect();
+        lines.push(Series {
+            label: format!("seed eq. 12, ξ = {xi:.4}, α = {alpha:.3}, from t* = {t0:.1}"),
+            points,
+            dashed: true,
+            band: None,
+        });
+    }
+    panels_svg(
+        title,
+        &[Panel {
+            x_label: "t* = ∫ γ̇0 dt".into(),
+            y_label: "z (a = 2.82 µm)".into(),
+            lines,
+        }],
+    )
+}

@@ -96,8 +96,9 @@ fn scene_failure(input: bool, e: impl std::fmt::Display) -> Failure {
     }
 }
 
-/// With `out`, writes trajectory.csv (`header`, then `rows`) and the report without its trajectory
-/// as summary.json into it, both or neither; with `json`, prints the report and returns true.
+/// With `out`, writes trajectory.csv (`header`, then `rows`), the report without its trajectory
+/// as summary.json and the `extra` file into it, all or none; with `json`, prints the report and
+/// returns true.
 fn write_outputs(
     out: Option<&Path>,
     header: &str,
@@ -105,6 +106,7 @@ fn write_outputs(
     report: &impl serde::Serialize,
     inputs: serde_json::Value,
     json: bool,
+    extra: Option<(&str, String)>,
 ) -> Result<bool, Failure> {
     if let Some(dir) = out {
         let failure = |e: serde_json::Error| Failure {
@@ -122,11 +124,9 @@ fn write_outputs(
             m.insert("inputs".into(), inputs);
         }
         let text = serde_json::to_string_pretty(&summary).map_err(failure)? + "\n";
-        profile_output::write_files_atomically(
-            dir,
-            &[("trajectory.csv", csv), ("summary.json", text)],
-        )
-        .map_err(|e| io_failure(dir, e))?;
+        let mut files = vec![("trajectory.csv", csv), ("summary.json", text)];
+        files.extend(extra);
+        profile_output::write_files_atomically(dir, &files).map_err(|e| io_failure(dir, e))?;
     }
     if json {
         print_pretty_json(report)?;
@@ -180,7 +180,27 @@ pub(crate) fn lift(a: LiftArgs, out: Option<&Path>, json: bool) -> Result<(), Fa
         "lz": run.lz, "ca": run.ca, "z0": run.z0, "orientation": run.orientation,
         "fidelity": a.tier.fidelity, "t_star_max": run.t_star_max,
     });
-    if write_outputs(out, header, rows, &report, inputs, json)? {
+    let samples: Vec<(f64, f64)> = report.trajectory.iter().map(|s| (s.t_star, s.z)).collect();
+    let title = format!(
+        "hemoflux run lift: L_z = {} a, Ca = {}, z0 = {} a, {} tier",
+        run.lz, run.ca, run.z0, a.tier.fidelity
+    );
+    let law = report.xi.zip(report.alpha);
+    let svg = profile_output::lift_svg(
+        &title,
+        &samples,
+        law,
+        hemoflux_core::scene::lift::FIT_SKIP_T_STAR,
+    );
+    if write_outputs(
+        out,
+        header,
+        rows,
+        &report,
+        inputs,
+        json,
+        Some(("lift.svg", svg)),
+    )? {
         return Ok(());
     }
     let show = |v: Option<f64>| v.map_or("none".to_string(), |x| format!("{x:.4}"));
@@ -339,7 +359,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         "settle_time": run.settle_time, "settle_window": run.settle_window,
         "time_limit": run.time_limit,
     });
-    if write_outputs(out, header, rows, &report, inputs, json)? {
+    if write_outputs(out, header, rows, &report, inputs, json, None)? {
         return Ok(());
     }
     println!(
