@@ -1612,6 +1612,15 @@ fn provenance_is_bounded_and_the_results_csv_is_safe() {
         assert!(csv.contains(r#""'=HYPERLINK(""http://evil.example"",""x"")""#), "{csv}");
         assert!(csv.contains(r#","w2","#), "{csv}");
         assert!(!csv.lines().any(|l| l.split(',').any(|f| f.starts_with('='))), "{csv}");
+        // Proper columns: a column per scalar of the specs and of the outputs, no JSON in a cell.
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
+        let (seed, value) = (col("\"spec.seed\""), col("\"output.value\""));
+        let done: Vec<&str> = csv.lines().find(|l| l.contains("\"w2\"")).unwrap().split(',').collect();
+        assert_eq!(done.len(), header.len(), "{csv}");
+        assert_eq!(done[value], "2", "{csv}");
+        assert!(done[seed] == "1" || done[seed] == "2" || done[seed] == "1.0" || done[seed] == "2.0", "{csv}");
+        assert!(!csv.contains('{'), "{csv}");
     });
 }
 

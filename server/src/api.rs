@@ -495,36 +495,108 @@ async fn sweep_results(
         }
         "csv" => {
             let rows = s.store.sweep_results_page(id, offset, limit).await?;
-            let mut out = String::from("job_id,state,spec,output,worker,cpu_seconds,error\n");
-            // Every text field quoted (RFC 4180), and one that a spreadsheet would read as a
-            // formula (starting with = + - @, a tab or a return) prefixed with a quote mark.
-            let quote = |v: &str| {
-                let guard = if v.starts_with(['=', '+', '-', '@', '\t', '\r']) {
-                    "'"
-                } else {
-                    ""
-                };
-                format!("\"{guard}{}\"", v.replace('"', "\"\""))
-            };
-            for r in rows {
-                out.push_str(&format!(
-                    "{},{},{},{},{},{},{}\n",
-                    r.job_id,
-                    r.state,
-                    quote(&r.spec.to_string()),
-                    quote(&r.output.map(|o| o.to_string()).unwrap_or_default()),
-                    quote(r.worker.as_deref().unwrap_or_default()),
-                    r.cpu_seconds.map(|c| c.to_string()).unwrap_or_default(),
-                    quote(r.error.as_deref().unwrap_or_default())
-                ));
-            }
-            Ok(([(header::CONTENT_TYPE, "text/csv")], out).into_response())
+            Ok(([(header::CONTENT_TYPE, "text/csv")], results_csv(&rows)).into_response())
         }
         other => Err(ApiError::BadRequest(FieldError::new(
             "format",
             format!("expected json or csv, got {other}"),
         ))),
     }
+}
+
+/// Every scalar of `v` under its dotted path (`outcome.kind`, `delta_change_late[0]`), objects and
+/// arrays of scalars opened; a trajectory (an array of objects) is left out: a row of numbers per
+/// sample does not fit in a cell.
+fn scalars(prefix: &str, v: &Value, out: &mut Vec<(String, Value)>) {
+    match v {
+        Value::Object(m) => {
+            for (k, x) in m {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                scalars(&key, x, out);
+            }
+        }
+        Value::Array(a) if a.iter().all(|x| !x.is_object() && !x.is_array()) => {
+            for (k, x) in a.iter().enumerate() {
+                out.push((format!("{prefix}[{k}]"), x.clone()));
+            }
+        }
+        Value::Array(_) => {}
+        scalar => out.push((prefix.to_string(), scalar.clone())),
+    }
+}
+
+/// A page of results as CSV: `job_id,state`, a column per scalar of the specs (`spec.…`) and of
+/// the outputs (`output.…`) of the page's rows (the union, sorted; empty where a row has none),
+/// then `worker,cpu_seconds,error`. Every text cell quoted (RFC 4180), and one that a spreadsheet
+/// would read as a formula (starting with = + - @, a tab or a return) prefixed with a quote mark.
+fn results_csv(rows: &[crate::store::ResultRow]) -> String {
+    let quote = |v: &str| {
+        let guard = if v.starts_with(['=', '+', '-', '@', '\t', '\r']) {
+            "'"
+        } else {
+            ""
+        };
+        format!("\"{guard}{}\"", v.replace('"', "\"\""))
+    };
+    let cell = |v: &Value| match v {
+        Value::Null => String::new(),
+        Value::String(t) => quote(t),
+        other => other.to_string(),
+    };
+    let flat: Vec<(Vec<(String, Value)>, Vec<(String, Value)>)> = rows
+        .iter()
+        .map(|r| {
+            let (mut spec, mut output) = (Vec::new(), Vec::new());
+            scalars("", &r.spec, &mut spec);
+            if let Some(o) = &r.output {
+                scalars("", o, &mut output);
+            }
+            (spec, output)
+        })
+        .collect();
+    let columns =
+        |pick: fn(&(Vec<(String, Value)>, Vec<(String, Value)>)) -> &Vec<(String, Value)>| {
+            let mut names: Vec<String> = flat
+                .iter()
+                .flat_map(|f| pick(f).iter().map(|c| c.0.clone()))
+                .collect();
+            names.sort();
+            names.dedup();
+            names
+        };
+    let (spec_cols, output_cols) = (columns(|f| &f.0), columns(|f| &f.1));
+    let mut out = String::from("job_id,state");
+    for c in &spec_cols {
+        out.push_str(&format!(",{}", quote(&format!("spec.{c}"))));
+    }
+    for c in &output_cols {
+        out.push_str(&format!(",{}", quote(&format!("output.{c}"))));
+    }
+    out.push_str(",worker,cpu_seconds,error\n");
+    for (r, (spec, output)) in rows.iter().zip(&flat) {
+        out.push_str(&format!("{},{}", r.job_id, r.state));
+        for (names, values) in [(&spec_cols, spec), (&output_cols, output)] {
+            for c in names {
+                let v = values
+                    .iter()
+                    .find(|x| &x.0 == c)
+                    .map_or(String::new(), |x| cell(&x.1));
+                out.push(',');
+                out.push_str(&v);
+            }
+        }
+        out.push_str(&format!(
+            ",{},{},{}\n",
+            quote(r.worker.as_deref().unwrap_or_default()),
+            r.cpu_seconds.map(|c| c.to_string()).unwrap_or_default(),
+            quote(r.error.as_deref().unwrap_or_default())
+        ));
+    }
+    out
 }
 
 /// Checks the running studies in the background (a job ended); job ends that arrive before a
