@@ -534,6 +534,8 @@ fn scalars(prefix: &str, v: &Value, out: &mut Vec<(String, Value)>) {
 /// then `worker,cpu_seconds,error`. Every text cell quoted (RFC 4180), and one that a spreadsheet
 /// would read as a formula (starting with = + - @, a tab or a return) prefixed with a quote mark.
 fn results_csv(rows: &[crate::store::ResultRow]) -> String {
+    // A row's scalars, (dotted path, value).
+    type Cells = Vec<(String, Value)>;
     let quote = |v: &str| {
         let guard = if v.starts_with(['=', '+', '-', '@', '\t', '\r']) {
             "'"
@@ -547,7 +549,7 @@ fn results_csv(rows: &[crate::store::ResultRow]) -> String {
         Value::String(t) => quote(t),
         other => other.to_string(),
     };
-    let flat: Vec<(Vec<(String, Value)>, Vec<(String, Value)>)> = rows
+    let flat: Vec<(Cells, Cells)> = rows
         .iter()
         .map(|r| {
             let (mut spec, mut output) = (Vec::new(), Vec::new());
@@ -558,16 +560,15 @@ fn results_csv(rows: &[crate::store::ResultRow]) -> String {
             (spec, output)
         })
         .collect();
-    let columns =
-        |pick: fn(&(Vec<(String, Value)>, Vec<(String, Value)>)) -> &Vec<(String, Value)>| {
-            let mut names: Vec<String> = flat
-                .iter()
-                .flat_map(|f| pick(f).iter().map(|c| c.0.clone()))
-                .collect();
-            names.sort();
-            names.dedup();
-            names
-        };
+    let columns = |pick: fn(&(Cells, Cells)) -> &Cells| {
+        let mut names: Vec<String> = flat
+            .iter()
+            .flat_map(|f| pick(f).iter().map(|c| c.0.clone()))
+            .collect();
+        names.sort();
+        names.dedup();
+        names
+    };
     let (spec_cols, output_cols) = (columns(|f| &f.0), columns(|f| &f.1));
     let mut out = String::from("job_id,state");
     for c in &spec_cols {
