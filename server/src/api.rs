@@ -1053,12 +1053,7 @@ async fn design_query(State(s): State<AppState>, body: Bytes) -> Result<Json<Val
             ht_range: (q.ht_range[0], q.ht_range[1]),
             d_bar: theory.d_bar,
         };
-        let draws = q
-            .uncertainty
-            .map(|u| hemoflux_core::theory::uncertainty::UncertaintyRequest {
-                draws: u.draws,
-                seed: u.seed,
-            });
+        let draws = q.uncertainty.map(|u| u.request());
         design(&theory, &request, draws.as_ref())
     })
     .await

@@ -981,14 +981,7 @@ fn check_uncertainty(
     request: &UncertaintyRequest,
     fit_d_bar: Option<f64>,
 ) -> Result<(), Failure> {
-    request.validate("--uncertainty")?;
-    if input.uncertainty.is_none() {
-        return Err(TheoryError::invalid(
-            "uncertainty",
-            "--uncertainty needs the input's `uncertainty` section (docs/theory-input.md)",
-        )
-        .into());
-    }
+    request.check("--uncertainty", input)?;
     if fit_d_bar.is_some() {
         return Err(TheoryError::invalid(
             "--uncertainty",
@@ -1016,15 +1009,7 @@ fn sample_uncertainty(
         one => vec![one],
     };
     for (item, r) in items.into_iter().zip(&reports) {
-        let mut v = serde_json::to_value(r).expect("a report serializes");
-        if let Some(o) = v.as_object_mut() {
-            // The band is in profile.csv; the summary keeps the numbers a reader quotes.
-            o.remove("band");
-            o.remove("trace_band");
-            o.insert("seed".into(), Value::from(request.seed));
-            o.insert("seconds".into(), Value::from(seconds));
-        }
-        item["uncertainty"] = v;
+        item["uncertainty"] = profile_output::uncertainty_summary(r, request.seed, seconds);
     }
     Ok(reports)
 }

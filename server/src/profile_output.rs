@@ -54,6 +54,20 @@ fn default_a_um() -> f64 {
     hemoflux_core::theory::input::defaults::A_UM
 }
 
+/// One hematocrit's `uncertainty` as summaries carry it (`hemoflux profile --uncertainty`, a
+/// study's): the report without its bands (they are in profile.csv), with the seed and the seconds
+/// the draws took.
+pub fn uncertainty_summary(report: &HtUncertainty, seed: u64, seconds: f64) -> Value {
+    let mut v = serde_json::to_value(report).expect("a report serializes");
+    if let Some(o) = v.as_object_mut() {
+        o.remove("band");
+        o.remove("trace_band");
+        o.insert("seed".into(), Value::from(seed));
+        o.insert("seconds".into(), Value::from(seconds));
+    }
+    v
+}
+
 /// A band over the full channel: the 5 %, 50 % and 95 % quantiles at each height of its curve.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CurveBand {
@@ -66,23 +80,12 @@ pub struct CurveBand {
 }
 
 impl CurveBand {
-    /// The band at the heights `z` (a), linear between the band's nodes (the P1 profile's own
-    /// interpolation), mirrored about the centerline `lz / 2` as the curve is.
-    fn at(band: &Band, z: &[f64], lz: f64) -> Self {
-        let eval = |v: &[f64], x: f64| {
-            let x = x.min(lz - x);
-            let n = band.z.len();
-            let k = band.z.partition_point(|&b| b < x).clamp(1, n.max(2) - 1);
-            if n < 2 || x <= band.z[0] {
-                return v[0];
-            }
-            if x >= band.z[n - 1] {
-                return v[n - 1];
-            }
-            let t = (x - band.z[k - 1]) / (band.z[k] - band.z[k - 1]);
-            v[k - 1] + t * (v[k] - v[k - 1])
-        };
-        let of = |v: &[f64]| z.iter().map(|&x| eval(v, x)).collect();
+    /// The band at the heights `z` (a): the P1 interpolant of its nodal values on the band's mesh,
+    /// folded about the centerline as the curve is, zero where no body centre can be (as the
+    /// trace's own curve, [`hemoflux_core::theory::TraceSolution::relative_at`]).
+    fn at(band: &Band, z: &[f64]) -> Self {
+        let mesh = hemoflux_core::theory::mesh::Mesh::from_nodes(band.z.clone());
+        let of = |v: &[f64]| z.iter().map(|&x| mesh.eval(v, x)).collect();
         CurveBand {
             low: of(&band.low),
             median: of(&band.median),
@@ -115,7 +118,7 @@ pub fn curves_with_bands(
                 .chain((0..n.saturating_sub(1)).rev().map(|k| (lz - z[k], k)))
                 .collect();
             let z_a: Vec<f64> = rows.iter().map(|r| r.0).collect();
-            let band_of = |b: Option<&Band>| b.map(|b| CurveBand::at(b, &z_a, lz));
+            let band_of = |b: Option<&Band>| b.map(|b| CurveBand::at(b, &z_a));
             Curve {
                 ht: p.summary.ht,
                 a_um: prepared.input().physics.a_um,

@@ -135,6 +135,16 @@ fn default_seed() -> u64 {
     1
 }
 
+impl StudyUncertainty {
+    /// The theory's request for these draws.
+    pub fn request(&self) -> UncertaintyRequest {
+        UncertaintyRequest {
+            draws: self.draws,
+            seed: self.seed,
+        }
+    }
+}
+
 /// The grid a study runs on.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StudyGrid {
@@ -383,12 +393,8 @@ impl StudyRequest {
             ));
         }
         if let Some(u) = &self.uncertainty {
-            let request = UncertaintyRequest {
-                draws: u.draws,
-                seed: u.seed,
-            };
             if let Err(TheoryError::InvalidInput { field, reason }) =
-                request.validate("uncertainty.draws")
+                u.request().validate("uncertainty.draws")
             {
                 return Err(FieldError::new(field, reason));
             }
@@ -865,24 +871,14 @@ pub fn solve(input: &Value, hts: &[f64], draws: Option<StudyUncertainty>) -> Res
     let bands = match draws {
         None => Vec::new(),
         Some(u) => {
-            let request = UncertaintyRequest {
-                draws: u.draws,
-                seed: u.seed,
-            };
+            let request = u.request();
             let solved: Vec<f64> = predictions.iter().map(|p| p.summary.ht).collect();
             let started = std::time::Instant::now();
             let reports = uncertainty::propagate(&theory, &solved, theory.d_bar, &request)
                 .map_err(|e| format!("uncertainty: {e}"))?;
             let seconds = started.elapsed().as_secs_f64();
             for (s, r) in summaries.iter_mut().zip(&reports) {
-                s["uncertainty"] = json!({
-                    "draws": r.draws,
-                    "solved": r.solved,
-                    "failed": r.failed,
-                    "quantities": r.quantities,
-                    "seed": u.seed,
-                    "seconds": seconds,
-                });
+                s["uncertainty"] = profile_output::uncertainty_summary(r, u.seed, seconds);
             }
             reports
         }

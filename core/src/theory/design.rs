@@ -245,13 +245,7 @@ pub fn design(
     input.validate()?;
     request.validate(input)?;
     if let Some(d) = draws {
-        d.validate("uncertainty.draws")?;
-        if input.uncertainty.is_none() {
-            return Err(TheoryError::invalid(
-                "uncertainty",
-                "draws need the input's `uncertainty` section (docs/theory-input.md)",
-            ));
-        }
+        d.check("uncertainty.draws", input)?;
     }
     let theory = PreparedTheory::new(input)?;
     let found = find(&theory, request);

@@ -251,25 +251,24 @@ pub fn sensitivities(
             }
         }
     }
-    let table: Vec<Result<Vec<[f64; 2]>, TheoryError>> =
-        crate::par::map(entries(theory), |_, e| {
-            let v = entry_value(theory, e);
-            let at = |x: f64| theory.with_cc_entry(e.role, e.iz, e.iy, e.idz, x);
-            let (plus, minus, span) = if v >= ENTRY_STEP {
-                (
-                    at(v + ENTRY_STEP),
-                    Some(at(v - ENTRY_STEP)),
-                    2.0 * ENTRY_STEP,
-                )
-            } else {
-                (at(v + ENTRY_STEP), None, ENTRY_STEP)
-            };
-            adjoints
-                .iter()
-                .map(|a| derivative(a, d_bar, &plus, minus.as_ref(), span))
-                .collect()
-        });
     let list = entries(theory);
+    let table: Vec<Result<Vec<[f64; 2]>, TheoryError>> = crate::par::map(list.clone(), |_, e| {
+        let v = entry_value(theory, e);
+        let at = |x: f64| theory.with_cc_entry(e.role, e.iz, e.iy, e.idz, x);
+        let (plus, minus, span) = if v >= ENTRY_STEP {
+            (
+                at(v + ENTRY_STEP),
+                Some(at(v - ENTRY_STEP)),
+                2.0 * ENTRY_STEP,
+            )
+        } else {
+            (at(v + ENTRY_STEP), None, ENTRY_STEP)
+        };
+        adjoints
+            .iter()
+            .map(|a| derivative(a, d_bar, &plus, minus.as_ref(), span))
+            .collect()
+    });
     for (e, result) in list.iter().zip(table) {
         for (out, d) in per_ht.iter_mut().zip(result?) {
             out.push(ParameterSensitivity {

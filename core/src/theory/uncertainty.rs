@@ -214,6 +214,20 @@ impl UncertaintyRequest {
         }
         Ok(())
     }
+
+    /// [`Self::validate`], and that `input` states uncertainties to draw from.
+    pub fn check(&self, field: &str, input: &TheoryInput) -> Result<(), TheoryError> {
+        self.validate(field)?;
+        if input.uncertainty.is_none() {
+            return Err(TheoryError::invalid(
+                "uncertainty",
+                format!(
+                    "{field} needs the input's `uncertainty` section (docs/theory-input.md \"uncertainty\")"
+                ),
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// SplitMix64 (Steele, Lea & Flood, OOPSLA 2014): a 64-bit generator whose outputs pass BigCrush,
@@ -465,14 +479,8 @@ fn propagate_on(
     d_bar: f64,
     request: &UncertaintyRequest,
 ) -> Result<Vec<HtUncertainty>, TheoryError> {
-    request.validate("draws")?;
+    request.check("draws", input)?;
     input.validate()?;
-    if input.uncertainty.is_none() {
-        return Err(TheoryError::invalid(
-            "uncertainty",
-            "the input states no uncertainty to sample (docs/theory-input.md \"uncertainty\")",
-        ));
-    }
     let seed = request.seed;
     let outcomes: Vec<Vec<Outcome>> =
         crate::par::map_with(threads, (0..request.draws as u64).collect(), |_, k| {
