@@ -281,6 +281,10 @@ pub struct ProbeSweep {
     /// Make every job abort its worker (see [`JobSpec::Probe`]). Default false.
     #[serde(default)]
     pub crash: bool,
+    /// A label for people (shown by `hemoflux list` and the dashboard), at most
+    /// [`MAX_NAME_CHARS`] characters, no control characters. Not part of any job's identity.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
     /// Higher runs first. Default 0.
     #[serde(default)]
     pub priority: i64,
@@ -304,6 +308,10 @@ pub struct LiftSweep {
     /// The cell's orientation at release. Default vorticity.
     #[serde(default)]
     pub orientation: Orientation,
+    /// A label for people (shown by `hemoflux list` and the dashboard), at most
+    /// [`MAX_NAME_CHARS`] characters, no control characters. Not part of any job's identity.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
     /// Higher runs first. Default 0.
     #[serde(default)]
     pub priority: i64,
@@ -348,6 +356,10 @@ pub struct CollisionSweep {
     /// 1000; absent or 0: every run stops at δx_end). Pairs with a platelet or a sphere refuse it.
     #[serde(default)]
     pub settle_time: Option<f64>,
+    /// A label for people (shown by `hemoflux list` and the dashboard), at most
+    /// [`MAX_NAME_CHARS`] characters, no control characters. Not part of any job's identity.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
     /// Higher runs first. Default 0.
     #[serde(default)]
     pub priority: i64,
@@ -387,6 +399,31 @@ fn positive(field: &str, v: f64) -> Result<(), FieldError> {
     }
 }
 
+/// The longest label a sweep or a study may carry, in characters.
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// Checks a sweep's or a study's label: at most [`MAX_NAME_CHARS`] characters, none of them a
+/// control character. Any other text is allowed; whoever shows it escapes it.
+pub fn check_name(field: &str, name: Option<&str>) -> Result<(), FieldError> {
+    let Some(name) = name else {
+        return Ok(());
+    };
+    let chars = name.chars().count();
+    if chars > MAX_NAME_CHARS {
+        return Err(FieldError::new(
+            field,
+            format!("{chars} characters, more than the {MAX_NAME_CHARS} allowed"),
+        ));
+    }
+    if let Some(c) = name.chars().find(|c| c.is_control()) {
+        return Err(FieldError::new(
+            field,
+            format!("holds the control character {:?}", c),
+        ));
+    }
+    Ok(())
+}
+
 fn check_count(n: usize) -> Result<(), FieldError> {
     if n > MAX_SWEEP_JOBS {
         return Err(FieldError::new(
@@ -418,6 +455,15 @@ impl SweepRequest {
         }
     }
 
+    /// The sweep's label, if it has one.
+    pub fn name(&self) -> Option<&str> {
+        match self {
+            SweepRequest::Probe(s) => s.name.as_deref(),
+            SweepRequest::Lift(s) => s.name.as_deref(),
+            SweepRequest::Collision(s) => s.name.as_deref(),
+        }
+    }
+
     /// The sweep's priority.
     pub fn priority(&self) -> i64 {
         match self {
@@ -429,6 +475,7 @@ impl SweepRequest {
 
     /// Validates every field and expands the grid, in axis order.
     pub fn expand(&self) -> Result<Vec<JobSpec>, FieldError> {
+        check_name("name", self.name())?;
         match self {
             SweepRequest::Probe(s) => s.expand(),
             SweepRequest::Lift(s) => s.expand(),

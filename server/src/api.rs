@@ -371,7 +371,11 @@ pub fn router(state: AppState, hosts: Vec<String>) -> Router {
         .route("/v1/studies/{id}/profile", get(study_profile))
         .route("/v1/studies/{id}/input", get(study_input))
         .route("/v1/studies/{id}/sensitivity", get(study_sensitivity))
+        .route("/v1/studies/{id}/figures/{name}", get(study_figure))
         .route_layer(middleware::from_fn_with_state(budget, read_budget))
+        .route("/", get(dashboard_page))
+        .route("/dashboard.js", get(dashboard_script))
+        .route("/dashboard.css", get(dashboard_style))
         .route("/healthz", get(|| async { "ok\n" }))
         .merge(protected)
         .fallback(|| async { ApiError::NotFound("route".into()) })
@@ -709,11 +713,18 @@ async fn study_status(
     let row = existing_study(&s, &id).await?;
     s.store.expire_leases_unless_busy().await?;
     let (counts, sweeps) = studies::study_counts(&s.store, row.id).await?;
-    let mut eta = None;
+    // The remaining jobs at each sweep's mean so far; unknown while a sweep with jobs left has
+    // finished none (its jobs may cost nothing like the others').
+    let mut eta = Some(0.0);
     for sweep in &sweeps {
-        if let Some(mean) = s.store.sweep_mean_seconds(sweep.sweep).await? {
-            *eta.get_or_insert(0.0) += mean * (sweep.counts.queued + sweep.counts.leased) as f64;
+        let left = (sweep.counts.queued + sweep.counts.leased) as f64;
+        if left == 0.0 {
+            continue;
         }
+        eta = match s.store.sweep_mean_seconds(sweep.sweep).await? {
+            Some(mean) => eta.map(|e| e + mean * left),
+            None => None,
+        };
     }
     let profile = row.profile.as_ref();
     let workers = workers_now(&s).await?;
@@ -741,6 +752,159 @@ async fn study_status(
         "failed": profile.and_then(|p| p.get("failed")),
         "left_out": profile.and_then(|p| p.get("left_out")),
     })))
+}
+
+/// What the dashboard's page may load: its own script, style and figures, and its own API; no inline
+/// script or style, no frames, no forms sent elsewhere (docs/api.md "Dashboard").
+const DASHBOARD_POLICY: &str = "default-src 'none'; script-src 'self'; style-src 'self'; \
+    img-src 'self'; connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
+/// A figure opened on its own runs nothing: SVG may carry script, these never do.
+const FIGURE_POLICY: &str = "default-src 'none'; style-src 'unsafe-inline'; frame-ancestors 'self'";
+
+/// One of the dashboard's files, embedded in the binary, with its type and policy.
+fn asset(kind: &'static str, body: &'static str) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, kind),
+            (header::CONTENT_SECURITY_POLICY, DASHBOARD_POLICY),
+            (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+/// `GET /`: the dashboard, a page that reads the API below and draws it (docs/api.md "Dashboard").
+async fn dashboard_page() -> Response {
+    asset(
+        "text/html; charset=utf-8",
+        include_str!("dashboard/index.html"),
+    )
+}
+
+async fn dashboard_script() -> Response {
+    asset(
+        "text/javascript; charset=utf-8",
+        include_str!("dashboard/dashboard.js"),
+    )
+}
+
+async fn dashboard_style() -> Response {
+    asset(
+        "text/css; charset=utf-8",
+        include_str!("dashboard/dashboard.css"),
+    )
+}
+
+fn svg_response(svg: String) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CONTENT_SECURITY_POLICY, FIGURE_POLICY),
+            (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
+        ],
+        svg,
+    )
+        .into_response()
+}
+
+/// `GET /v1/studies/{id}/figures/{name}`: a study's figures as SVG, drawn by the same code as the
+/// command line's files: `profile` (profile.svg), `lift` (the lift run with the study's law,
+/// lift.svg) and `table-PAIR` for each Δ table of its assembled input (`hemoflux plot table`).
+/// 404 names the figures the study has; 409 while it has none of that kind yet.
+async fn study_figure(
+    State(s): State<AppState>,
+    Path((id, name)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
+    let row = existing_study(&s, &id).await?;
+    let r = &row.request;
+    let about = format!(
+        "L_z = {} a, Ca = {}, {} tier",
+        r["lz"],
+        r["ca"],
+        r["fidelity"].as_str().unwrap_or("?")
+    );
+    if name == "profile" {
+        let profile = solved(&row)?;
+        let curves: Vec<crate::profile_output::Curve> =
+            serde_json::from_value(profile["curves"].clone()).map_err(anyhow::Error::from)?;
+        let title = format!("hemoflux study {}: {about}", row.id);
+        return Ok(svg_response(crate::profile_output::curves_svg(
+            &curves, &title,
+        )));
+    }
+    if name == "lift" {
+        let law = &solved(&row)?["lift"];
+        let sweeps = s.store.study_sweeps(row.id).await?;
+        let Some(&(_, sweep)) = sweeps.iter().find(|(role, _)| role == "lift") else {
+            return Err(ApiError::NotFound(format!(
+                "study {}: a lift sweep",
+                row.id
+            )));
+        };
+        let results = s.store.sweep_results(sweep).await?;
+        let z0 = law["z0"].as_f64();
+        let run = results
+            .iter()
+            .find(|r| r.spec["z0"].as_f64() == z0)
+            .and_then(|r| r.output.as_ref().map(|o| (r, o)));
+        let samples: Vec<(f64, f64)> = run
+            .map(|(_, o)| o["trajectory"].as_array().cloned().unwrap_or_default())
+            .unwrap_or_default()
+            .iter()
+            .filter_map(|p| Some((p["t_star"].as_f64()?, p["z"].as_f64()?)))
+            .collect();
+        if samples.is_empty() {
+            return Err(ApiError::Conflict(format!(
+                "study {}: its lift run at z0 = {} holds no trajectory",
+                row.id, law["z0"]
+            )));
+        }
+        let title = format!(
+            "hemoflux study {}: the lift run, {about}, z0 = {} a",
+            row.id, law["z0"]
+        );
+        let fitted = law["xi"].as_f64().zip(law["alpha"].as_f64());
+        return Ok(svg_response(crate::profile_output::lift_svg(
+            &title,
+            &samples,
+            fitted,
+            hemoflux_core::scene::lift::FIT_SKIP_T_STAR,
+        )));
+    }
+    let tables = row.input.as_ref().and_then(|i| i["tables"].as_object());
+    let pairs: Vec<String> = tables
+        .map(|t| t.keys().map(|k| format!("table-{k}")).collect())
+        .unwrap_or_default();
+    let Some(pair) = name.strip_prefix("table-") else {
+        return Err(ApiError::NotFound(format!(
+            "figure {name:?} (a study's figures are profile, lift and table-PAIR)"
+        )));
+    };
+    let Some(tables) = tables else {
+        return Err(ApiError::Conflict(format!(
+            "study {} has no assembled input yet: it is {}",
+            row.id, row.state
+        )));
+    };
+    let Some(table) = tables.get(pair) else {
+        return Err(ApiError::NotFound(format!(
+            "figure {name:?} (study {} has profile, lift, {})",
+            row.id,
+            pairs.join(", ")
+        )));
+    };
+    let table: hemoflux_core::theory::DeltaTable =
+        serde_json::from_value(table.clone()).map_err(anyhow::Error::from)?;
+    let title = format!(
+        "hemoflux study {}: {pair} |Δ|, {about} (largest {:.4} a)",
+        row.id,
+        table.max_delta()
+    );
+    Ok(svg_response(crate::profile_output::table_svg(
+        &title, &table,
+    )))
 }
 
 /// The most sweeps or studies one page of a listing holds, and how many it holds unless told.

@@ -415,6 +415,15 @@ pub fn list(
 
 /// The table `hemoflux list` prints for a listing `v` of `what` (studies or sweeps).
 pub fn list_table(what: &str, v: &Value) -> String {
+    // A label in one cell: its first 40 characters, whitespace as spaces.
+    let label = |x: &Value| match x.as_str() {
+        Some(name) => name
+            .chars()
+            .map(|c| if c.is_whitespace() { ' ' } else { c })
+            .take(40)
+            .collect(),
+        None => "-".to_string(),
+    };
     let text = |x: &Value| match x {
         Value::Null => "-".to_string(),
         Value::String(s) => s.clone(),
@@ -463,7 +472,7 @@ pub fn list_table(what: &str, v: &Value) -> String {
         rows.push(
             [
                 "id", "state", "lz", "ca", "fidelity", "ht", "jobs", "done", "running", "queued",
-                "failed", "error",
+                "failed", "name", "error",
             ]
             .map(String::from)
             .to_vec(),
@@ -482,6 +491,7 @@ pub fn list_table(what: &str, v: &Value) -> String {
                 n(c, "leased").to_string(),
                 n(c, "queued").to_string(),
                 n(c, "failed").to_string(),
+                label(&r["name"]),
                 text(&s["error"]).chars().take(60).collect(),
             ]);
         }
@@ -497,6 +507,7 @@ pub fn list_table(what: &str, v: &Value) -> String {
                 "queued",
                 "failed",
                 "cancelled",
+                "name",
             ]
             .map(String::from)
             .to_vec(),
@@ -520,6 +531,7 @@ pub fn list_table(what: &str, v: &Value) -> String {
                 n(c, "queued").to_string(),
                 n(c, "failed").to_string(),
                 n(c, "cancelled").to_string(),
+                label(&s["request"]["name"]),
             ]);
         }
     }
@@ -809,7 +821,7 @@ async fn write_study(server: &ServerArgs, id: i64, out: &Path) -> Result<Value, 
         ("summary.json", pretty(&summary)),
         ("theory-input.json", pretty(&input)),
     ];
-    if let Some(svg) = study_lift_svg(server, id, &profile["lift"]).await? {
+    if let Some(svg) = study_lift_svg(server, id).await? {
         files.push(("lift.svg", svg));
     }
     hemoflux_server::profile_output::write_files_atomically(out, &files)
@@ -817,57 +829,25 @@ async fn write_study(server: &ServerArgs, id: i64, out: &Path) -> Result<Value, 
     Ok(summary)
 }
 
-/// The study's lift run drawn (`profile_output::lift_svg`) from its lift sweep's result released
-/// at the law's z0, with the law the study used; `None` when the result holds no trajectory.
-async fn study_lift_svg(
-    server: &ServerArgs,
-    id: i64,
-    law: &Value,
-) -> Result<Option<String>, Failure> {
-    let status = get_json(server, &format!("/v1/studies/{id}")).await?;
-    let Some(sweep) = status["sweeps"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .find(|s| s["role"] == "lift")
-        .and_then(|s| s["sweep"].as_i64())
-    else {
-        return Ok(None);
-    };
-    let results = get_json(server, &format!("/v1/sweeps/{sweep}/results")).await?;
-    let z0 = law["z0"].as_f64();
-    let Some(run) = results["results"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .find(|r| r["spec"]["z0"].as_f64() == z0)
-    else {
-        return Ok(None);
-    };
-    let samples: Vec<(f64, f64)> = run["output"]["trajectory"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|s| Some((s["t_star"].as_f64()?, s["z"].as_f64()?)))
-        .collect();
-    if samples.is_empty() {
+/// The study's lift run drawn by the coordinator (`GET /v1/studies/{id}/figures/lift`: the run
+/// released at the law's z0, with the law the study used); `None` when that result holds no
+/// trajectory (409).
+async fn study_lift_svg(server: &ServerArgs, id: i64) -> Result<Option<String>, Failure> {
+    let path = format!("/v1/studies/{id}/figures/lift");
+    let resp = request(server, reqwest::Method::GET, &path)
+        .send()
+        .await
+        .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
+    if resp.status() == reqwest::StatusCode::CONFLICT {
         return Ok(None);
     }
-    let spec = &run["spec"];
-    let title = format!(
-        "hemoflux study {id}: the lift run, L_z = {} a, Ca = {}, z0 = {} a, {} tier",
-        spec["lz"],
-        spec["ca"],
-        spec["z0"],
-        spec["fidelity"].as_str().unwrap_or("?")
-    );
-    let fitted = law["xi"].as_f64().zip(law["alpha"].as_f64());
-    Ok(Some(hemoflux_server::profile_output::lift_svg(
-        &title,
-        &samples,
-        fitted,
-        hemoflux_core::scene::lift::FIT_SKIP_T_STAR,
-    )))
+    if !resp.status().is_success() {
+        return Err(json_or_fail(resp)
+            .await
+            .err()
+            .unwrap_or_else(|| fail(1, path)));
+    }
+    resp.text().await.map(Some).map_err(|e| fail(1, e))
 }
 
 fn print_summaries(summary: &Value) {

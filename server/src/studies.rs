@@ -118,6 +118,10 @@ pub struct StudyRequest {
     /// (docs/theory.md "Error bars"). Default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uncertainty: Option<StudyUncertainty>,
+    /// A label for people, as a sweep's ([`hemoflux_jobs::spec::check_name`]). Not part of the
+    /// study's jobs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
 }
 
 /// A study's `uncertainty`: how many draws, from which seed.
@@ -333,6 +337,7 @@ impl StudyRequest {
             fidelity: self.fidelity,
             t_star_max: grid.t_star_max,
             orientation: grid.orientation,
+            name: None,
             priority: self.priority,
         });
         let lift_jobs = lift.expand().map_err(|e| {
@@ -378,6 +383,7 @@ impl StudyRequest {
 
     /// L_z, Ca, D̄, the hematocrits and the trace sphere's size.
     fn check_scalars(&self) -> Result<(), FieldError> {
+        hemoflux_jobs::spec::check_name("name", self.name.as_deref())?;
         for (field, v) in [("lz", self.lz), ("ca", self.ca)] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(FieldError::new(
@@ -572,6 +578,7 @@ impl StudyRequest {
             orientation: grid.orientation,
             phases: grid.phases,
             settle_time: (pair == Pair::Cc).then_some(grid.settle_time),
+            name: None,
             priority: self.priority,
         }
     }
@@ -1066,6 +1073,7 @@ mod tests {
             d_bar: 0.0,
             priority: 0,
             uncertainty: None,
+            name: None,
         }
     }
 
