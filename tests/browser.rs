@@ -251,6 +251,7 @@ fn hostile_strings_on_the_dashboard_render_as_text() {
         for (name, why) in [
             (json!("a\u{7}bell"), "control character"),
             (json!("x".repeat(201)), "201 characters"),
+            (json!("abc\u{202e}fed"), "invisible character U+202E"),
             (json!(7), "invalid type"),
         ] {
             let body = json!({"kind": "probe", "work": [0.001], "seed": [1], "name": name});
@@ -262,7 +263,8 @@ fn hostile_strings_on_the_dashboard_render_as_text() {
         let none = get(&url, "/v1/sweeps").await;
         assert_eq!(none["total"], 0, "nothing was stored: {none}");
 
-        let sweep = json!({"kind": "probe", "work": [0.001], "seed": [1, 2], "name": hostile});
+        // Leased first (priority 10), so that the failure below is a probe job's.
+        let sweep = json!({"kind": "probe", "work": [0.001], "seed": [1, 2], "name": hostile, "priority": 10});
         let (status, created) = post(&url, "/v1/sweeps", &sweep).await;
         assert_eq!(status, 201, "{created}");
         let study = json!({
@@ -273,15 +275,28 @@ fn hostile_strings_on_the_dashboard_render_as_text() {
         assert_eq!(status, 201, "{created}");
         let listed = get(&url, "/v1/sweeps").await;
         assert_eq!(listed["sweeps"][0]["request"]["name"], hostile);
+        // A worker's failure message, as hostile, on the overview's failed jobs.
+        let (status, lease) = post(&url, "/v1/worker/lease", &json!({"worker": "w", "host": "h"})).await;
+        assert_eq!(status, 200, "{lease}");
+        assert_eq!(lease["spec"]["kind"], "probe", "{lease}");
+        let failure = json!({"job_id": lease["job_id"], "lease_token": lease["lease_token"],
+                             "message": hostile, "retryable": false});
+        let (status, answer) = post(&url, "/v1/worker/fail", &failure).await;
+        assert_eq!(status, 200, "{answer}");
     });
     // As text: the serialized document holds the name escaped, no element it spelled out, and the
     // title the page set.
     let escaped = "&lt;script&gt;document.title=\"owned\"&lt;/script&gt;&lt;img src=x \
                    onerror=\"document.title='owned'\"&gt;&amp;amp;";
-    for page in [format!("{url}/"), format!("{url}/#/studies/1")] {
+    // On the overview: the study's name, the sweep's and the failure message.
+    for (page, times) in [(format!("{url}/"), 3), (format!("{url}/#/studies/1"), 1)] {
         let d = dom(&browser, &dir, &page);
         assert!(view_attr(&d, "data-view").is_some(), "the page drew: {d}");
-        assert!(d.contains(escaped), "{page}: the name shown as text: {d}");
+        assert_eq!(
+            d.matches(escaped).count(),
+            times,
+            "{page}: the names (and the failure message) shown as text: {d}"
+        );
         assert!(
             d.contains("<title>hemoflux</title>"),
             "{page}: no script ran"

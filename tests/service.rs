@@ -48,6 +48,104 @@ fn the_demo_without_its_worker_beside_it_is_refused_and_writes_nothing() {
     assert!(!out.exists(), "the demo created {}", out.display());
 }
 
+/// The README's main command end to end: the demo loads the shipped results and answers the
+/// shipped study from them (with its error bars) beside the live study its workers compute; run
+/// again on the same directory it stores nothing, starts no worker and answers both as before.
+#[test]
+fn the_demo_answers_from_the_shipped_results_beside_its_live_study_and_reuses_both() {
+    let dir = scratch("demo");
+    let out = dir.join("demo");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/results");
+    let demo = || {
+        let run = Command::new(hemoflux_bin())
+            .arg("demo")
+            .arg("--out")
+            .arg(&out)
+            .arg("--shipped")
+            .arg(&shipped)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
+        assert!(
+            run.status.success(),
+            "{stdout}{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        stdout
+    };
+    // Every result line under data/results, read; stored the first time (a result shipped in two
+    // files is stored once) and found already there the second.
+    let lines: usize = std::fs::read_dir(&shipped)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "jsonl"))
+        .map(|p| std::fs::read_to_string(p).unwrap().lines().count())
+        .sum();
+    let loaded = |said: &str| -> (usize, usize) {
+        let line = said
+            .lines()
+            .find(|l| l.starts_with(&format!("shipped results: {lines} read from")))
+            .unwrap_or_else(|| panic!("{lines} shipped results read: {said}"));
+        let (_, counts) = line.split_once(", ").unwrap();
+        let n: Vec<usize> = counts
+            .split(|c: char| !c.is_ascii_digit())
+            .filter_map(|w| w.parse().ok())
+            .collect();
+        (n[0], n[1])
+    };
+    let first = demo();
+    let (stored, present) = loaded(&first);
+    assert!(stored >= 64 && stored + present == lines, "{first}");
+    let shipped_part = first
+        .split("the shipped results (")
+        .nth(1)
+        .unwrap_or_else(|| panic!("the shipped study's answer: {first}"));
+    for ht in ["0.100", "0.200", "0.300"] {
+        assert!(
+            shipped_part.contains(&format!("Ht {ht}: cell-free layer")),
+            "{first}"
+        );
+    }
+    assert_eq!(
+        shipped_part.matches("90 % interval over").count(),
+        3,
+        "{first}"
+    );
+    let files = |d: &Path| {
+        ["profile.csv", "summary.json", "lift.svg"]
+            .map(|f| std::fs::read(d.join(f)).unwrap_or_else(|e| panic!("{}: {e}", d.display())))
+    };
+    let (live, answered) = (files(&out), files(&out.join("shipped")));
+    let summary: Value = serde_json::from_slice(&answered[1]).unwrap();
+    assert_eq!(
+        summary["summaries"].as_array().unwrap().len(),
+        3,
+        "{summary}"
+    );
+    for s in summary["summaries"].as_array().unwrap() {
+        let band = &s["uncertainty"]["quantities"]["cfl_thickness_um"];
+        let [low, median, high] = ["low", "median", "high"].map(|k| band[k].as_f64().unwrap());
+        assert!(
+            0.0 < low && low < median && median < high && s["uncertainty"]["draws"] == 200,
+            "an interval of l from the 200 draws: {s}"
+        );
+    }
+
+    let again = demo();
+    assert_eq!(loaded(&again), (0, lines), "{again}");
+    assert!(again.contains("answered as it was"), "{again}");
+    assert!(
+        !again.contains("jobs, "),
+        "no study submitted again: {again}"
+    );
+    assert_eq!(files(&out), live, "the live study's files as before");
+    assert_eq!(
+        files(&out.join("shipped")),
+        answered,
+        "the shipped study's files as before"
+    );
+}
+
 #[test]
 fn two_workers_complete_a_sweep_with_the_results_of_local_runs() {
     let dir = scratch("two-workers");

@@ -193,21 +193,41 @@ impl Cluster {
         cluster
     }
 
-    /// The array's tasks in state `state` (`squeue -t`; pending, running or completing when
-    /// `None`), as `JOB_TASK` ids.
-    fn tasks(&self, job: &str, state: Option<&str>) -> Vec<String> {
+    /// The array's tasks in state `state` (`squeue -t`; every state squeue lists by default, the
+    /// active ones, when `None`), as `JOB_TASK` ids; `None` when squeue did not answer.
+    fn tasks(&self, job: &str, state: Option<&str>) -> Option<Vec<String>> {
         let mut c = slurm(&self.dir, "squeue");
-        c.args([
-            "-h",
-            "-r",
-            "-j",
-            job,
-            "-t",
-            state.unwrap_or("PD,R,CG"),
-            "-o",
-            "%i",
-        ]);
-        output(c).lines().map(str::to_string).collect()
+        c.args(["-h", "-r", "-j", job, "-o", "%i"]);
+        if let Some(state) = state {
+            c.args(["-t", state]);
+        }
+        let out = c.stderr(Stdio::null()).output().ok()?;
+        out.status.success().then(|| {
+            String::from_utf8_lossy(&out.stdout)
+                .lines()
+                .map(str::to_string)
+                .collect()
+        })
+    }
+
+    /// Kills every process started under this cluster's configuration (its environment names this
+    /// cluster's slurm.conf): what a cancel left behind when the controller no longer answered.
+    fn kill_strays(&self) {
+        let mine = format!("SLURM_CONF={}", self.dir.join("slurm.conf").display());
+        let Ok(procs) = std::fs::read_dir("/proc") else {
+            return;
+        };
+        for entry in procs.flatten() {
+            let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            let Ok(env) = std::fs::read(entry.path().join("environ")) else {
+                continue;
+            };
+            if pid != std::process::id() && env.split(|&b| b == 0).any(|v| v == mine.as_bytes()) {
+                let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+            }
+        }
     }
 }
 
@@ -219,17 +239,17 @@ impl Drop for Cluster {
             .args(["--partition", "test"])
             .status();
         let deadline = Instant::now() + Duration::from_secs(20);
-        while Instant::now() < deadline {
-            let out = slurm(&self.dir, "squeue")
-                .args(["-h", "-t", "PD,R,CG"])
-                .output();
-            if out.is_ok_and(|o| o.stdout.is_empty()) {
-                break;
-            }
+        let mut gone = false;
+        while !gone && Instant::now() < deadline {
+            let out = slurm(&self.dir, "squeue").arg("-h").output();
+            gone = out.is_ok_and(|o| o.status.success() && o.stdout.is_empty());
             std::thread::sleep(Duration::from_millis(200));
         }
         while let Some(p) = self.daemons.pop() {
             drop(p);
+        }
+        if !gone {
+            self.kill_strays();
         }
     }
 }
@@ -273,21 +293,21 @@ fn a_slurm_array_of_workers_finishes_a_sweep_and_a_cancelled_task_loses_nothing(
     }
     let began = Instant::now();
     let dir = scratch("slurm");
-    let cluster = Cluster::start(&dir);
-    let started = began.elapsed();
+    // The coordinator outlives the cluster (dropped after it), so that cancelled workers find it.
     let (_c, url) = coordinator(
         &dir.join("db.sqlite"),
         free_port(),
         &["--token", TOKEN, "--lease-seconds", "3"],
     );
-    // Six probe jobs of about 13 s each on a 2-core machine: longer than Slurm takes from
-    // scancel's SIGTERM to its SIGKILL here (KillWait = 1 s; about 5 s measured).
+    let cluster = Cluster::start(&dir);
+    let started = began.elapsed();
+    // Four probe jobs of about 27 s each on a 2-core machine: five times what Slurm takes here from
+    // scancel's SIGTERM to its SIGKILL (KillWait = 1 s; about 5 s in slurmd's log), so that the
+    // cancelled worker dies inside its job.
     let (status, created) = call(
         "POST",
         &format!("{url}/v1/sweeps"),
-        Some(
-            &json!({"kind": "probe", "work": [1000], "seed": [1, 2, 3, 4, 5, 6], "name": "slurm"}),
-        ),
+        Some(&json!({"kind": "probe", "work": [2000], "seed": [1, 2, 3, 4], "name": "slurm"})),
     );
     assert_eq!(status, 201, "{created}");
     let sweep = created["id"].as_i64().unwrap();
@@ -317,7 +337,7 @@ fn a_slurm_array_of_workers_finishes_a_sweep_and_a_cancelled_task_loses_nothing(
 
     // Both tasks run and both workers hold a job; then the first task is cancelled mid-job.
     until(60, "both tasks running", || {
-        (cluster.tasks(&job, Some("R")).len() == 2).then_some(())
+        (cluster.tasks(&job, Some("R"))?.len() == 2).then_some(())
     });
     // The first worker's job, caught as it starts a new one (so that the cancel lands seconds
     // before that job would end, not after).
@@ -343,7 +363,7 @@ fn a_slurm_array_of_workers_finishes_a_sweep_and_a_cancelled_task_loses_nothing(
     output(scancel);
     until(30, "the cancelled task gone", || {
         cluster
-            .tasks(&job, None)
+            .tasks(&job, None)?
             .iter()
             .all(|t| t != &first)
             .then_some(())
@@ -357,10 +377,10 @@ fn a_slurm_array_of_workers_finishes_a_sweep_and_a_cancelled_task_loses_nothing(
     });
     let finished = began.elapsed();
     let (_, s) = call("GET", &format!("{url}/v1/sweeps/{sweep}"), None);
-    assert_eq!(s["counts"]["done"], 6, "{s}");
+    assert_eq!(s["counts"]["done"], 4, "{s}");
     let (_, results) = call("GET", &format!("{url}/v1/sweeps/{sweep}/results"), None);
     let results = results["results"].as_array().unwrap().clone();
-    assert_eq!(results.len(), 6);
+    assert_eq!(results.len(), 4);
     for r in &results {
         let worker = r["worker"].as_str().unwrap();
         assert!(
@@ -386,13 +406,13 @@ fn a_slurm_array_of_workers_finishes_a_sweep_and_a_cancelled_task_loses_nothing(
         "leased twice: by the cancelled task, then by the other"
     );
     let metrics = rt().block_on(async { metric(&url, "hemoflux_results_total").await });
-    assert_eq!(metrics, 6.0, "no job computed into two results");
+    assert_eq!(metrics, 4.0, "no job computed into two results");
 
     let mut scancel = slurm(&dir, "scancel");
     scancel.arg(&job);
     output(scancel);
     until(30, "the array gone", || {
-        cluster.tasks(&job, None).is_empty().then_some(())
+        cluster.tasks(&job, None)?.is_empty().then_some(())
     });
     eprintln!(
         "slurm: cluster up in {:.1} s, the sweep done {:.1} s after the start",

@@ -403,7 +403,9 @@ fn positive(field: &str, v: f64) -> Result<(), FieldError> {
 pub const MAX_NAME_CHARS: usize = 200;
 
 /// Checks a sweep's or a study's label: at most [`MAX_NAME_CHARS`] characters, none of them a
-/// control character. Any other text is allowed; whoever shows it escapes it.
+/// control character or an invisible one that reorders or hides text (the bidirectional
+/// overrides and isolates, zero-width characters, the byte-order mark). Any other text is allowed;
+/// whoever shows it escapes it.
 pub fn check_name(field: &str, name: Option<&str>) -> Result<(), FieldError> {
     let Some(name) = name else {
         return Ok(());
@@ -419,6 +421,16 @@ pub fn check_name(field: &str, name: Option<&str>) -> Result<(), FieldError> {
         return Err(FieldError::new(
             field,
             format!("holds the control character {:?}", c),
+        ));
+    }
+    let invisible = |c: char| {
+        matches!(c, '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2060}'..='\u{2064}'
+            | '\u{2066}'..='\u{2069}' | '\u{feff}')
+    };
+    if let Some(c) = name.chars().find(|&c| invisible(c)) {
+        return Err(FieldError::new(
+            field,
+            format!("holds the invisible character U+{:04X}", c as u32),
         ));
     }
     Ok(())

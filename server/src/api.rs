@@ -803,6 +803,7 @@ fn svg_response(svg: String) -> Response {
             (header::CONTENT_TYPE, "image/svg+xml"),
             (header::CONTENT_SECURITY_POLICY, FIGURE_POLICY),
             (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
+            (header::CACHE_CONTROL, "no-cache"),
         ],
         svg,
     )
@@ -812,7 +813,8 @@ fn svg_response(svg: String) -> Response {
 /// `GET /v1/studies/{id}/figures/{name}`: a study's figures as SVG, drawn by the same code as the
 /// command line's files: `profile` (profile.svg), `lift` (the lift run with the study's law,
 /// lift.svg) and `table-PAIR` for each Δ table of its assembled input (`hemoflux plot table`).
-/// 404 names the figures the study has; 409 while it has none of that kind yet.
+/// 404 names the figures the study has; 409 while it has no profile (or no input) yet, or when its
+/// lift result holds no trajectory.
 async fn study_figure(
     State(s): State<AppState>,
     Path((id, name)): Path<(String, String)>,
@@ -897,6 +899,9 @@ async fn study_figure(
     };
     let table: hemoflux_core::theory::DeltaTable =
         serde_json::from_value(table.clone()).map_err(anyhow::Error::from)?;
+    table
+        .validate(&format!("tables.{pair}"))
+        .map_err(anyhow::Error::from)?;
     let title = format!(
         "hemoflux study {}: {pair} |Δ|, {about} (largest {:.4} a)",
         row.id,

@@ -831,14 +831,19 @@ async fn write_study(server: &ServerArgs, id: i64, out: &Path) -> Result<Value, 
 
 /// The study's lift run drawn by the coordinator (`GET /v1/studies/{id}/figures/lift`: the run
 /// released at the law's z0, with the law the study used); `None` when that result holds no
-/// trajectory (409).
+/// trajectory (409) or the coordinator draws no figures (404: one older than this command).
 async fn study_lift_svg(server: &ServerArgs, id: i64) -> Result<Option<String>, Failure> {
     let path = format!("/v1/studies/{id}/figures/lift");
     let resp = request(server, reqwest::Method::GET, &path)
         .send()
         .await
         .map_err(|e| fail(1, format!("{}: {e}", server.server)))?;
-    if resp.status() == reqwest::StatusCode::CONFLICT {
+    if [
+        reqwest::StatusCode::CONFLICT,
+        reqwest::StatusCode::NOT_FOUND,
+    ]
+    .contains(&resp.status())
+    {
         return Ok(None);
     }
     if !resp.status().is_success() {
@@ -866,6 +871,24 @@ fn print_summaries(summary: &Value) {
             s["cfl_thickness_um"].as_f64().unwrap_or(f64::NAN),
             s["centerline_phi"].as_f64().unwrap_or(f64::NAN),
         );
+        let u = &s["uncertainty"];
+        if let Some(q) = u["quantities"].as_object() {
+            let band = |k: &str| {
+                let i = &q[k];
+                format!(
+                    "{:.2}–{:.2}",
+                    i["low"].as_f64().unwrap_or(f64::NAN),
+                    i["high"].as_f64().unwrap_or(f64::NAN)
+                )
+            };
+            println!(
+                "         90 % interval over {} of {} draws: l {} µm, centerline φ {}",
+                u["solved"],
+                u["draws"],
+                band("cfl_thickness_um"),
+                band("centerline_phi")
+            );
+        }
         for w in s["warnings"].as_array().into_iter().flatten() {
             println!("         warning: {}", w.as_str().unwrap_or(""));
         }
@@ -944,6 +967,52 @@ pub fn watch(id: i64, out: Option<&Path>, server: &ServerArgs) -> Result<(), Fai
 /// The demo's study (docs/api.md "The demo").
 pub const DEMO_STUDY: &str = include_str!("../../examples/demo-study.json");
 
+/// The study the demo answers from the shipped results: the settled default grid at L_z = 12,
+/// Ca = 1 (data/results/README.md) with the seed's D̄ and error bars (docs/api.md "The demo").
+pub const SHIPPED_STUDY: &str = include_str!("../../examples/shipped-study.json");
+
+/// A study of this coordinator that ended `done` on the same request as `body` (as the coordinator
+/// stores requests: parsed and written again), so that a demo run again reuses it, solve and all.
+async fn done_study(server: &ServerArgs, body: &str) -> Result<Option<i64>, Failure> {
+    let request = crate_request(body)?;
+    let mut offset = 0;
+    loop {
+        let page = get_json(server, &format!("/v1/studies?offset={offset}&limit=1000")).await?;
+        for s in page["studies"].as_array().into_iter().flatten() {
+            if s["state"] == "done" && s["request"] == request {
+                return Ok(s["id"].as_i64());
+            }
+        }
+        match page["next"].as_i64() {
+            Some(next) => offset = next,
+            None => return Ok(None),
+        }
+    }
+}
+
+/// A study request as the coordinator stores it.
+fn crate_request(body: &str) -> Result<Value, Failure> {
+    let request = hemoflux_server::studies::StudyRequest::from_json(body.as_bytes())
+        .map_err(|e| fail(1, format!("the demo's study: {}: {}", e.field, e.reason)))?;
+    serde_json::to_value(request).map_err(|e| fail(1, e))
+}
+
+/// The id of a done study on `body`'s request, or of one submitted now, and whether it was reused.
+async fn demo_study(server: &ServerArgs, body: &'static str) -> Result<(i64, bool), Failure> {
+    if let Some(id) = done_study(server, body).await? {
+        return Ok((id, true));
+    }
+    let created = post_json(server, "/v1/studies", body).await?;
+    let id = created["id"]
+        .as_i64()
+        .ok_or_else(|| fail(1, "no study id"))?;
+    println!(
+        "study {id}: {} jobs, {} already computed (from earlier runs or the shipped results)",
+        created["jobs"], created["cached_jobs"]
+    );
+    Ok((id, false))
+}
+
 /// The `hemoflux-worker` program built beside this one (one `cargo build` makes both), which the
 /// demo starts as its worker processes.
 fn worker_beside_this_program() -> Result<PathBuf, Failure> {
@@ -964,11 +1033,23 @@ fn worker_beside_this_program() -> Result<PathBuf, Failure> {
 
 /// `hemoflux demo [--workers N] [--out DIR]`: a coordinator on `DIR/hemoflux.sqlite`, N worker
 /// processes sharing `DIR/cache`, the demo study with live progress, and its profiles in `DIR`.
-pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
+pub fn demo(workers: usize, out: &Path, shipped: &Path) -> Result<(), Failure> {
     if workers == 0 || workers > 64 {
         return Err(fail(2, "workers: must be 1 to 64"));
     }
     let worker = worker_beside_this_program()?;
+    // Read and verified before anything is made: a stale or broken file stops the demo naming it.
+    let shipped_results = if shipped.is_dir() {
+        let files = hemoflux_server::shipped::read_dir(shipped).map_err(|e| fail(1, e))?;
+        Some(files.into_iter().flat_map(|(_, r)| r).collect::<Vec<_>>())
+    } else {
+        println!(
+            "no shipped results at {} (run the demo from the repository's root, or give --shipped \
+             DIR): only the live study runs",
+            shipped.display()
+        );
+        None
+    };
     std::fs::create_dir_all(out).map_err(|e| fail(1, format!("{}: {e}", out.display())))?;
     let db = out.join("hemoflux.sqlite");
     let cache = out.join("cache");
@@ -980,6 +1061,17 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
         let store = Store::open(&db)
             .await
             .map_err(|e| fail(1, format!("{}: {e:#}", db.display())))?;
+        if let Some(results) = &shipped_results {
+            let (stored, present) = store
+                .import_results(results)
+                .await
+                .map_err(|e| fail(1, e))?;
+            println!(
+                "shipped results: {} read from {}, {stored} stored, {present} already here",
+                results.len(),
+                shipped.display()
+            );
+        }
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
             .map_err(|e| fail(1, e))?;
@@ -1004,16 +1096,18 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
             "coordinator on {url} (database {}); {workers} workers, {threads} thread(s) each",
             db.display()
         );
-        let created = post_json(&server, "/v1/studies", DEMO_STUDY).await?;
-        let id = created["id"]
-            .as_i64()
-            .ok_or_else(|| fail(1, "no study id"))?;
-        println!(
-            "study {id}: {} jobs, {} already computed (from earlier runs on this database)",
-            created["jobs"], created["cached_jobs"]
-        );
+        // The shipped study first: every job of it is in the store, so the coordinator solves it
+        // (its draws too) while the workers run the live one.
+        let shipped_id = match shipped_results {
+            Some(_) => Some(demo_study(&server, SHIPPED_STUDY).await?),
+            None => None,
+        };
+        let (id, reused) = demo_study(&server, DEMO_STUDY).await?;
+        if reused {
+            println!("study {id}: done on an earlier run of this directory, answered as it was");
+        }
         let mut children = Children(Vec::with_capacity(workers));
-        for k in 0..workers {
+        for k in (0..workers).filter(|_| !reused) {
             let log = std::fs::File::create(out.join(format!("worker-{k}.log")))
                 .map_err(|e| fail(1, e))?;
             let child = std::process::Command::new(&worker)
@@ -1045,11 +1139,37 @@ pub fn demo(workers: usize, out: &Path) -> Result<(), Failure> {
             ));
         }
         let summary = write_study(&server, id, out).await?;
+        println!("\nthe live study (docs/api.md \"The demo\": four jobs on a small grid):");
         print_summaries(&summary);
         println!(
             "wrote {0}/profile.csv, profile.svg, summary.json, theory-input.json, lift.svg",
             out.display()
         );
+        if let Some((sid, _)) = shipped_id {
+            let end = watch_study(&server, sid, None).await?;
+            if end["state"] != "done" {
+                return Err(fail(
+                    1,
+                    format!(
+                        "study {sid} (the shipped results) is {}: {}",
+                        end["state"].as_str().unwrap_or("?"),
+                        end["error"].as_str().unwrap_or("")
+                    ),
+                ));
+            }
+            let dir = out.join("shipped");
+            let summary = write_study(&server, sid, &dir).await?;
+            println!(
+                "\nthe shipped results (data/results/README.md: the settled default grid at \
+                 L_z = 12, Ca = 1, draft tier, 64 simulations; D̄ = 0.014, 200 draws of their \
+                 stated uncertainties; docs/theory.md \"Error bars\"):"
+            );
+            print_summaries(&summary);
+            println!(
+                "wrote {0}/profile.csv, profile.svg, summary.json, theory-input.json, lift.svg",
+                dir.display()
+            );
+        }
         Ok(())
     })
 }

@@ -138,6 +138,10 @@ enum Command {
         /// Directory for the database, the caches, the worker logs and the profiles.
         #[arg(long, default_value = "hemoflux-demo")]
         out: PathBuf,
+        /// Shipped results to load and answer the shipped study from (docs/data.md); skipped,
+        /// saying so, when the directory does not exist.
+        #[arg(long, default_value = "data/results")]
+        shipped: PathBuf,
     },
     /// Submit a study (JSON, see docs/api.md): the sweeps of one prediction, solved when they are done.
     Study {
@@ -665,7 +669,11 @@ fn main() -> ExitCode {
             read_rate_mb,
         ),
         Command::Submit { file, server } => client::submit(&file, &server),
-        Command::Demo { workers, out } => client::demo(workers, &out),
+        Command::Demo {
+            workers,
+            out,
+            shipped,
+        } => client::demo(workers, &out, &shipped),
         Command::Study {
             file,
             watch,

@@ -8,9 +8,15 @@
 const POLL_MS = 2000;
 const UM_PER_A = 2.82;
 
+const FETCH_TIMEOUT_MS = 10000;
+
 let generation = 0;
 let timer = null;
-const figureCache = new Map();
+// What the page shows now: the view's data as read, so that an unchanged poll leaves the page
+// (its selection, focus and figures) alone.
+let shown = null;
+// The coordinator's last answer to a cancel or retry, by study.
+const answers = new Map();
 
 // An element with attributes and children; strings become text nodes.
 function el(tag, attrs, ...children) {
@@ -26,7 +32,10 @@ function el(tag, attrs, ...children) {
 }
 
 async function getJson(path) {
-  const r = await fetch(path, { headers: { Accept: "application/json" } });
+  const r = await fetch(path, {
+    headers: { Accept: "application/json" },
+    signal: AbortSignal.timeout(FETCH_TIMEOUT_MS),
+  });
   const body = await r.json().catch(() => null);
   if (!r.ok) {
     const why = body && body.error ? body.error : r.statusText;
@@ -35,12 +44,13 @@ async function getJson(path) {
   return body;
 }
 
-// Every entry of a listing, the last `keep` of them (the newest), in two reads at most.
+// The last `keep` entries of a listing (the newest): one read of one entry for the total, then
+// one of the page.
 async function newest(path, key, keep, query) {
   const q = query ? `${query}&` : "";
-  const first = await getJson(`${path}?${q}limit=${keep}`);
-  if (first.next === null || first.total <= keep) return first[key];
-  const page = await getJson(`${path}?${q}offset=${first.total - keep}&limit=${keep}`);
+  const first = await getJson(`${path}?${q}limit=1`);
+  if (first.total <= 1) return first[key];
+  const page = await getJson(`${path}?${q}offset=${Math.max(0, first.total - keep)}&limit=${keep}`);
   return page[key];
 }
 
@@ -51,7 +61,9 @@ function token() {
 async function post(path) {
   const headers = { "Content-Type": "application/json" };
   if (token()) headers.Authorization = `Bearer ${token()}`;
-  const r = await fetch(path, { method: "POST", headers, body: "{}" });
+  const r = await fetch(path, {
+    method: "POST", headers, body: "{}", signal: AbortSignal.timeout(FETCH_TIMEOUT_MS),
+  });
   const body = await r.json().catch(() => ({}));
   return { ok: r.ok, status: r.status, body };
 }
@@ -65,7 +77,8 @@ function num(v, digits) {
 }
 
 function when(ms) {
-  return typeof ms === "number" ? new Date(ms).toISOString().replace("T", " ").slice(0, 19) : "–";
+  return typeof ms === "number"
+    ? `${new Date(ms).toISOString().replace("T", " ").slice(0, 19)} UTC` : "–";
 }
 
 function duration(s) {
@@ -103,13 +116,17 @@ function studyAbout(r) {
   return `L_z = ${r.lz} a, Ca = ${r.ca}, ${r.fidelity}, Ht ${ht}${trace}`;
 }
 
-async function overview() {
+async function overviewData() {
   const [studies, sweeps, workers, failed] = await Promise.all([
     newest("/v1/studies", "studies", 100),
     newest("/v1/sweeps", "sweeps", 100),
     getJson("/v1/workers"),
     newest("/v1/jobs", "jobs", 20, "state=failed"),
   ]);
+  return { studies, sweeps, workers, failed };
+}
+
+function overview({ studies, sweeps, workers, failed }) {
   const running = studies.filter((s) => s.state === "running").length;
   const view = el("main", { id: "view", "data-view": "overview", "data-studies": studies.length,
     "data-running": running },
@@ -150,7 +167,7 @@ async function overview() {
       el("td", {}, ago(w.last_request_ms)),
       el("td", {}, when(w.lease_expires_ms)))),
     "No worker has connected: start one with `hemoflux-worker --server URL`."),
-  el("h2", {}, "Failed jobs"),
+  el("h2", {}, "Failed jobs (the last 20 created)"),
   table(["job", "what", "attempts", "worker", "message"],
     failed.slice().reverse().map((j) => el("tr", {},
       el("td", { class: "message" }, j.id.slice(0, 12)),
@@ -162,11 +179,10 @@ async function overview() {
   return view;
 }
 
-// An <img> of a study's figure, kept between polls while the study's state is the same.
-function figure(id, name, caption, key) {
-  const src = `/v1/studies/${id}/figures/${name}`;
-  const cached = figureCache.get(src);
-  if (cached && cached.key === key) return cached.node;
+// An <img> of a study's figure; `version` (the study's solves) changes its URL when the study is
+// solved again.
+function figure(id, name, caption, version) {
+  const src = `/v1/studies/${id}/figures/${name}?v=${version}`;
   const img = el("img", { src, alt: caption, "data-figure": name });
   const node = el("figure", {}, img, el("figcaption", {}, caption));
   img.addEventListener("load", () => img.setAttribute("data-loaded", "1"));
@@ -174,7 +190,6 @@ function figure(id, name, caption, key) {
     img.setAttribute("data-loaded", "0");
     node.replaceChildren(el("figcaption", {}, `${caption}: not available`));
   });
-  figureCache.set(src, { key, node });
   return node;
 }
 
@@ -207,32 +222,45 @@ function tablePairs(request) {
   return ["cc"];
 }
 
-async function study(id) {
-  const s = await getJson(`/v1/studies/${id}`);
+async function studyData(id) {
+  return getJson(`/v1/studies/${id}`);
+}
+
+// Sends a cancel or retry, keeps the coordinator's answer for the study's view, and reads again.
+async function act(button, id, verb) {
+  button.disabled = true;
+  let said;
+  try {
+    const a = await post(`/v1/studies/${id}/${verb}`);
+    said = a.ok ? `${verb}: ${JSON.stringify(a.body)}`
+      : a.status === 401 ? `${verb} refused: the coordinator asks for its admin token (field above)`
+        : `${verb} refused (${a.status}): ${a.body.error || ""}`;
+  } catch (e) {
+    said = `${verb} not sent: ${e.message}`;
+  }
+  answers.set(String(id), said);
+  shown = null;
+  schedule(0);
+}
+
+function study(s) {
   const r = s.request;
   const c = s.counts;
-  const key = `${s.state}/${s.solves}`;
   const actions = el("p", { class: "actions" });
-  const answer = el("span", { class: "muted", id: "action-answer" });
-  for (const [verb, allowed] of [["cancel", s.state === "running"], ["retry", s.state === "failed" || s.state === "cancelled"]]) {
+  const ended = s.state === "failed" || s.state === "cancelled";
+  for (const [verb, allowed] of [["cancel", s.state === "running"], ["retry", ended && s.solves === 0]]) {
     if (!allowed) continue;
     const b = el("button", { type: "button", "data-action": verb }, `${verb} study ${s.id}`);
-    b.addEventListener("click", async () => {
-      const a = await post(`/v1/studies/${s.id}/${verb}`);
-      answer.textContent = a.ok ? JSON.stringify(a.body)
-        : a.status === 401 ? "refused: the coordinator asks for its admin token (field above)"
-          : `refused (${a.status}): ${a.body.error || ""}`;
-      schedule(0);
-    });
+    b.addEventListener("click", () => act(b, s.id, verb));
     actions.append(b);
   }
-  actions.append(answer);
+  actions.append(el("span", { class: "muted", id: "action-answer" }, answers.get(String(s.id)) || ""));
   const facts = el("dl", { class: "facts" },
     el("dt", {}, "channel"), el("dd", {}, studyAbout(r)),
     el("dt", {}, "D̄"), el("dd", {}, r.d_bar),
     el("dt", {}, "jobs"), el("dd", {}, `${c.done} done, ${c.leased} running, ${c.queued} queued, ${c.failed} failed, ${c.cancelled} cancelled of ${s.total}`),
     el("dt", {}, "progress"), el("dd", {}, el("progress", { max: Math.max(s.total, 1), value: c.done + c.failed + c.cancelled })),
-    el("dt", {}, "ETA"), el("dd", {}, s.eta_seconds === null ? "–" : duration(s.eta_seconds)),
+    el("dt", {}, "ETA at one worker"), el("dd", {}, s.eta_seconds === null ? "–" : duration(s.eta_seconds)),
     el("dt", {}, "live workers"), el("dd", {}, s.live_workers),
     el("dt", {}, "profile solves"), el("dd", {}, s.solves));
   const sweepRows = (s.sweeps || []).map((w) => el("tr", {},
@@ -261,26 +289,43 @@ async function study(id) {
         el("td", { class: "message" }, f.error))), ""));
     }
     view.append(el("div", { class: "figures" },
-      figure(s.id, "profile", "RBC volume fraction (and trace) across the channel", key),
-      figure(s.id, "lift", "the lift run and the fitted law", key),
-      tablePairs(r).map((p) => figure(s.id, `table-${p}`, `Δ table ${p}`, key))));
+      figure(s.id, "profile", "RBC volume fraction (and trace) across the channel", s.solves),
+      figure(s.id, "lift", "the lift run and the fitted law", s.solves),
+      tablePairs(r).map((p) => figure(s.id, `table-${p}`, `Δ table ${p}`, s.solves))));
   }
   return view;
+}
+
+// An error in place of the view, for a study that does not exist or a coordinator that failed.
+function failure(message) {
+  return el("main", { id: "view", "data-view": "error" },
+    el("p", {}, el("a", { href: "#/" }, "← all studies")),
+    el("p", { class: "error" }, message));
 }
 
 async function render(gen) {
   const hash = location.hash || "#/";
   const m = hash.match(/^#\/studies\/(\d+)$/);
   const status = document.getElementById("status");
+  let data;
   try {
-    const view = m ? await study(m[1]) : await overview();
-    if (gen !== generation) return;
-    document.getElementById("view").replaceWith(view);
-    status.textContent = `updated ${new Date().toLocaleTimeString()}`;
+    data = m ? await studyData(m[1]) : await overviewData();
   } catch (e) {
     if (gen !== generation) return;
     status.textContent = `not updated: ${e.message}`;
+    if (m && /: 404 /.test(e.message)) {
+      shown = null;
+      document.getElementById("view").replaceWith(failure(e.message));
+    }
+    return;
   }
+  if (gen !== generation) return;
+  const key = JSON.stringify([hash, data]);
+  if (key !== shown) {
+    document.getElementById("view").replaceWith(m ? study(data) : overview(data));
+    shown = key;
+  }
+  status.textContent = `updated ${new Date().toLocaleTimeString()}`;
 }
 
 function schedule(ms) {
@@ -296,6 +341,6 @@ document.addEventListener("DOMContentLoaded", () => {
   const t = document.getElementById("token");
   t.value = sessionStorage.getItem("hemoflux-token") || "";
   t.addEventListener("change", () => sessionStorage.setItem("hemoflux-token", t.value.trim()));
-  window.addEventListener("hashchange", () => schedule(0));
+  window.addEventListener("hashchange", () => { shown = null; schedule(0); });
   schedule(0);
 });
