@@ -140,13 +140,31 @@ impl Dense {
 }
 
 /// An LU factorization with partial pivoting, for many right-hand sides: faer's blocked, vectorized
-/// factorization, run on one thread so that its result does not depend on the thread count
-/// (docs/benchmarks.md "Dense LU": 5 to 10 times the rate of an unblocked loop at orders 1926 to
-/// 7686).
+/// factorization of the matrix's own storage, on the numerics' threads (results bitwise the same
+/// on any thread count: the parallel parts split the updates' rows and columns, never a sum; a
+/// test checks it), docs/benchmarks.md "Dense LU".
+///
+/// The rows of a [`Dense`] matrix read column by column are its transpose, so the factorization is
+/// of Aᵀ, in place with no copy: P Aᵀ = L U, and A x = b is solved as Aᵀᵀ x = b by faer's
+/// transposed solve (Uᵀ, then Lᵀ, then Pᵀ). Pivoting on Aᵀ's rows is pivoting on A's columns.
 #[derive(Debug, Clone)]
 pub struct Lu {
     n: usize,
-    lu: faer::linalg::solvers::PartialPivLu<f64>,
+    /// L (strictly below the diagonal, unit diagonal implied) and U (on and above it) of Aᵀ, column
+    /// major.
+    factors: Vec<f64>,
+    /// The row permutation P of Aᵀ, forward and inverse.
+    forward: Vec<usize>,
+    inverse: Vec<usize>,
+}
+
+/// faer's parallelism for `threads` workers.
+fn faer_par(threads: usize) -> faer::Par {
+    if threads <= 1 {
+        faer::Par::Seq
+    } else {
+        faer::Par::rayon(threads)
+    }
 }
 
 impl Dense {
@@ -156,21 +174,46 @@ impl Dense {
     /// If the matrix is not square.
     #[track_caller]
     pub fn lu(self) -> Option<Lu> {
+        self.lu_on(crate::threads().get())
+    }
+
+    /// [`Dense::lu`] on `threads` workers.
+    #[track_caller]
+    pub fn lu_on(self, threads: usize) -> Option<Lu> {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::lu::partial_pivoting::factor;
         let n = self.rows;
         assert_eq!(n, self.cols, "lu: matrix is not square");
         if self.data.iter().any(|v| !v.is_finite()) {
             return None;
         }
-        let a = faer::MatRef::from_row_major_slice(&self.data, n, n);
-        // faer is built without its thread pool: the factorization runs on this thread.
-        let lu = faer::linalg::solvers::PartialPivLu::new(a);
-        let diagonal = lu.U().diagonal();
+        let mut factors = self.data;
+        let mut forward = vec![0usize; n];
+        let mut inverse = vec![0usize; n];
+        let par = faer_par(threads);
+        crate::par::install(threads, || {
+            let at = faer::MatMut::from_column_major_slice_mut(&mut factors, n, n);
+            let scratch = factor::lu_in_place_scratch::<usize, f64>(n, n, par, Default::default());
+            factor::lu_in_place(
+                at,
+                &mut forward,
+                &mut inverse,
+                par,
+                MemStack::new(&mut MemBuffer::new(scratch)),
+                Default::default(),
+            );
+        });
         (0..n)
             .all(|k| {
-                let p = diagonal[k];
+                let p = factors[k * n + k];
                 p != 0.0 && p.is_finite()
             })
-            .then_some(Lu { n, lu })
+            .then_some(Lu {
+                n,
+                factors,
+                forward,
+                inverse,
+            })
     }
 }
 
@@ -181,17 +224,29 @@ impl Lu {
     /// If b has the wrong length.
     #[track_caller]
     pub fn solve(&self, b: &[f64]) -> Vec<f64> {
-        use faer::linalg::solvers::Solve;
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::lu::partial_pivoting::solve;
         let n = self.n;
         assert_eq!(
             b.len(),
             n,
             "Lu::solve: right-hand side has the wrong length"
         );
-        let x = self
-            .lu
-            .solve(faer::MatRef::from_column_major_slice(b, n, 1));
-        (0..n).map(|i| x[(i, 0)]).collect()
+        let factors = faer::MatRef::from_column_major_slice(&self.factors, n, n);
+        // `forward` and `inverse` are the inverse pair the factorization wrote (checked again).
+        let perm = faer::perm::PermRef::new_checked(&self.forward, &self.inverse, n);
+        let mut x = b.to_vec();
+        let rhs = faer::MatMut::from_column_major_slice_mut(&mut x, n, 1);
+        let scratch = solve::solve_transpose_in_place_scratch::<usize, f64>(n, 1, faer::Par::Seq);
+        solve::solve_transpose_in_place(
+            factors,
+            factors,
+            perm,
+            rhs,
+            faer::Par::Seq,
+            MemStack::new(&mut MemBuffer::new(scratch)),
+        );
+        x
     }
 }
 
@@ -255,6 +310,43 @@ mod tests {
         let lu = a.clone().lu().unwrap();
         for (u, v) in lu.solve(&b).iter().zip(x_true) {
             assert!((u - v).abs() < 1e-14);
+        }
+    }
+
+    /// A factorization large enough for faer's blocked, parallel updates gives bitwise the same
+    /// factors and solution on one, two and three threads, and solves to rounding.
+    #[test]
+    fn the_lu_is_bitwise_the_same_on_any_thread_count() {
+        let n = 1100;
+        let mut a = Dense::zeros(n, n);
+        for i in 0..n {
+            for j in 0..n {
+                a[(i, j)] = ((i * 131 + j * 71) % 199) as f64 / 199.0 - 0.5
+                    + if i == j { 2.0 } else { 0.0 };
+            }
+        }
+        let x_true: Vec<f64> = (0..n).map(|j| (j as f64 * 0.37).sin()).collect();
+        let mut b = vec![0.0; n];
+        a.mul_add(&x_true, &mut b);
+        let one = a.clone().lu_on(1).unwrap();
+        let x = one.solve(&b);
+        let err = x
+            .iter()
+            .zip(&x_true)
+            .fold(0.0f64, |m, (u, v)| m.max((u - v).abs()));
+        assert!(err < 1e-10, "error {err:e}");
+        for threads in [2, 3] {
+            let many = a.clone().lu_on(threads).unwrap();
+            assert_eq!(many.forward, one.forward, "{threads} threads: the pivots");
+            assert!(
+                many.factors
+                    .iter()
+                    .zip(&one.factors)
+                    .all(|(p, q)| p.to_bits() == q.to_bits()),
+                "{threads} threads: the factors"
+            );
+            let y = many.solve(&b);
+            assert!(y.iter().zip(&x).all(|(p, q)| p.to_bits() == q.to_bits()));
         }
     }
 }

@@ -58,6 +58,15 @@ pub(crate) fn map_with<I: Send, R: Send>(
     })
 }
 
+/// `work` with the pool of `threads` workers as rayon's current pool (so that the joins inside it,
+/// faer's among them, use those workers), or in this thread for one worker.
+pub(crate) fn install<R: Send>(threads: usize, work: impl FnOnce() -> R + Send) -> R {
+    if threads <= 1 {
+        return work();
+    }
+    pool(threads).install(work)
+}
+
 /// [`map_with`] on [`crate::threads`] workers.
 pub(crate) fn map<I: Send, R: Send>(
     items: Vec<I>,
