@@ -413,128 +413,164 @@ pub fn list(
     })
 }
 
-/// The table `hemoflux list` prints for a listing `v` of `what` (studies or sweeps).
-pub fn list_table(what: &str, v: &Value) -> String {
-    // A label in one cell: its first 40 characters, whitespace as spaces.
-    let label = |x: &Value| match x.as_str() {
+/// A cell of `hemoflux list`'s tables: `-` for null, a string as it is, anything else as JSON.
+fn cell_text(x: &Value) -> String {
+    match x {
+        Value::Null => "-".to_string(),
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// A label in one cell: its first 40 characters, whitespace as spaces.
+fn cell_label(x: &Value) -> String {
+    match x.as_str() {
         Some(name) => name
             .chars()
             .map(|c| if c.is_whitespace() { ' ' } else { c })
             .take(40)
             .collect(),
         None => "-".to_string(),
-    };
-    let text = |x: &Value| match x {
-        Value::Null => "-".to_string(),
-        Value::String(s) => s.clone(),
-        other => other.to_string(),
-    };
-    let n = |c: &Value, k: &str| c[k].as_i64().unwrap_or(0);
-    let mut rows: Vec<Vec<String>> = Vec::new();
-    let items = v[what].as_array().cloned().unwrap_or_default();
-    if what == "workers" {
-        let now = hemoflux_jobs::protocol::now_ms();
-        rows.push(
-            ["name", "host", "state", "job", "last request"]
-                .map(String::from)
-                .to_vec(),
-        );
-        for w in &items {
-            rows.push(vec![
-                text(&w["name"]),
-                text(&w["host"]),
-                text(&w["state"]),
-                w["job"]
-                    .as_str()
-                    .map_or("-".into(), |j| j.chars().take(12).collect()),
-                w["last_request_ms"].as_i64().map_or("-".into(), |t| {
-                    format!("{:.1} s ago", (now - t).max(0) as f64 / 1e3)
-                }),
-            ]);
-        }
-    } else if what == "jobs" {
-        rows.push(
-            ["id", "state", "attempts", "worker", "job", "error"]
-                .map(String::from)
-                .to_vec(),
-        );
-        for j in &items {
-            rows.push(vec![
-                j["id"].as_str().unwrap_or("?").chars().take(12).collect(),
-                text(&j["state"]),
-                text(&j["attempts"]),
-                text(&j["worker"]),
-                text(&j["label"]),
-                text(&j["error"]).chars().take(60).collect(),
-            ]);
-        }
-    } else if what == "studies" {
-        rows.push(
-            [
-                "id", "state", "lz", "ca", "fidelity", "ht", "jobs", "done", "running", "queued",
-                "failed", "name", "error",
-            ]
-            .map(String::from)
-            .to_vec(),
-        );
-        for s in &items {
-            let (r, c) = (&s["request"], &s["counts"]);
-            rows.push(vec![
-                text(&s["id"]),
-                text(&s["state"]),
-                text(&r["lz"]),
-                text(&r["ca"]),
-                text(&r["fidelity"]),
-                text(&r["ht"]),
-                text(&s["total"]),
-                n(c, "done").to_string(),
-                n(c, "leased").to_string(),
-                n(c, "queued").to_string(),
-                n(c, "failed").to_string(),
-                label(&r["name"]),
-                text(&s["error"]).chars().take(60).collect(),
-            ]);
-        }
-    } else {
-        rows.push(
-            [
-                "id",
-                "kind",
-                "state",
-                "jobs",
-                "done",
-                "running",
-                "queued",
-                "failed",
-                "cancelled",
-                "name",
-            ]
-            .map(String::from)
-            .to_vec(),
-        );
-        for s in &items {
-            let c = &s["counts"];
-            let state = if s["cancelled"] == true {
-                "cancelled"
-            } else if s["complete"] == true {
-                "complete"
-            } else {
-                "running"
-            };
-            rows.push(vec![
-                text(&s["id"]),
-                text(&s["kind"]),
-                state.to_string(),
-                text(&s["total"]),
-                n(c, "done").to_string(),
-                n(c, "leased").to_string(),
-                n(c, "queued").to_string(),
-                n(c, "failed").to_string(),
-                n(c, "cancelled").to_string(),
-                label(&s["request"]["name"]),
-            ]);
-        }
     }
+}
+
+/// A count of `counts`, 0 when absent.
+fn count(c: &Value, k: &str) -> i64 {
+    c[k].as_i64().unwrap_or(0)
+}
+
+/// The header and a row per worker of `hemoflux list workers`.
+fn worker_rows(items: &[Value]) -> Vec<Vec<String>> {
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    let now = hemoflux_jobs::protocol::now_ms();
+    rows.push(
+        ["name", "host", "state", "job", "last request"]
+            .map(String::from)
+            .to_vec(),
+    );
+    for w in items {
+        rows.push(vec![
+            cell_text(&w["name"]),
+            cell_text(&w["host"]),
+            cell_text(&w["state"]),
+            w["job"]
+                .as_str()
+                .map_or("-".into(), |j| j.chars().take(12).collect()),
+            w["last_request_ms"].as_i64().map_or("-".into(), |t| {
+                format!("{:.1} s ago", (now - t).max(0) as f64 / 1e3)
+            }),
+        ]);
+    }
+    rows
+}
+
+/// The header and a row per job of `hemoflux list jobs`.
+fn job_rows(items: &[Value]) -> Vec<Vec<String>> {
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    rows.push(
+        ["id", "state", "attempts", "worker", "job", "error"]
+            .map(String::from)
+            .to_vec(),
+    );
+    for j in items {
+        rows.push(vec![
+            j["id"].as_str().unwrap_or("?").chars().take(12).collect(),
+            cell_text(&j["state"]),
+            cell_text(&j["attempts"]),
+            cell_text(&j["worker"]),
+            cell_text(&j["label"]),
+            cell_text(&j["error"]).chars().take(60).collect(),
+        ]);
+    }
+    rows
+}
+
+/// The header and a row per study of `hemoflux list studies`.
+fn study_rows(items: &[Value]) -> Vec<Vec<String>> {
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    rows.push(
+        [
+            "id", "state", "lz", "ca", "fidelity", "ht", "jobs", "done", "running", "queued",
+            "failed", "name", "error",
+        ]
+        .map(String::from)
+        .to_vec(),
+    );
+    for s in items {
+        let (r, c) = (&s["request"], &s["counts"]);
+        rows.push(vec![
+            cell_text(&s["id"]),
+            cell_text(&s["state"]),
+            cell_text(&r["lz"]),
+            cell_text(&r["ca"]),
+            cell_text(&r["fidelity"]),
+            cell_text(&r["ht"]),
+            cell_text(&s["total"]),
+            count(c, "done").to_string(),
+            count(c, "leased").to_string(),
+            count(c, "queued").to_string(),
+            count(c, "failed").to_string(),
+            cell_label(&r["name"]),
+            cell_text(&s["error"]).chars().take(60).collect(),
+        ]);
+    }
+    rows
+}
+
+/// The header and a row per sweep of `hemoflux list sweeps`.
+fn sweep_rows(items: &[Value]) -> Vec<Vec<String>> {
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    rows.push(
+        [
+            "id",
+            "kind",
+            "state",
+            "jobs",
+            "done",
+            "running",
+            "queued",
+            "failed",
+            "cancelled",
+            "name",
+        ]
+        .map(String::from)
+        .to_vec(),
+    );
+    for s in items {
+        let c = &s["counts"];
+        let state = if s["cancelled"] == true {
+            "cancelled"
+        } else if s["complete"] == true {
+            "complete"
+        } else {
+            "running"
+        };
+        rows.push(vec![
+            cell_text(&s["id"]),
+            cell_text(&s["kind"]),
+            state.to_string(),
+            cell_text(&s["total"]),
+            count(c, "done").to_string(),
+            count(c, "leased").to_string(),
+            count(c, "queued").to_string(),
+            count(c, "failed").to_string(),
+            count(c, "cancelled").to_string(),
+            cell_label(&s["request"]["name"]),
+        ]);
+    }
+    rows
+}
+
+/// The table `hemoflux list` prints for a listing `v` of `what` (studies, sweeps, jobs or
+/// workers).
+pub fn list_table(what: &str, v: &Value) -> String {
+    let items = v[what].as_array().cloned().unwrap_or_default();
+    let rows = match what {
+        "workers" => worker_rows(&items),
+        "jobs" => job_rows(&items),
+        "studies" => study_rows(&items),
+        _ => sweep_rows(&items),
+    };
     let widths: Vec<usize> = (0..rows[0].len())
         .map(|k| rows.iter().map(|r| r[k].chars().count()).max().unwrap_or(0))
         .collect();
@@ -552,16 +588,16 @@ pub fn list_table(what: &str, v: &Value) -> String {
     if what == "workers" {
         out.push_str(&format!(
             "{} busy, {} idle, {} silent\n",
-            text(&v["busy"]),
-            text(&v["idle"]),
-            text(&v["silent"])
+            cell_text(&v["busy"]),
+            cell_text(&v["idle"]),
+            cell_text(&v["silent"])
         ));
         return out;
     }
     out.push_str(&format!(
         "{shown} of {} {what} from offset {}{}\n",
-        text(&v["total"]),
-        text(&v["offset"]),
+        cell_text(&v["total"]),
+        cell_text(&v["offset"]),
         match v["next"].as_i64() {
             Some(next) => format!("; the next page: --offset {next}"),
             None => String::new(),
@@ -1031,6 +1067,73 @@ fn worker_beside_this_program() -> Result<PathBuf, Failure> {
     Ok(worker)
 }
 
+/// The demo's `workers` worker processes on `server`, `threads` each, sharing `out`'s lift cache
+/// and report spool, each logging to `out/worker-K.log`; the token goes in their environment.
+fn start_workers(
+    worker: &Path,
+    server: &ServerArgs,
+    workers: usize,
+    threads: usize,
+    out: &Path,
+) -> Result<Children, Failure> {
+    let mut children = Children(Vec::with_capacity(workers));
+    for k in 0..workers {
+        let log =
+            std::fs::File::create(out.join(format!("worker-{k}.log"))).map_err(|e| fail(1, e))?;
+        let child = std::process::Command::new(worker)
+            .args([
+                "--server",
+                &server.server,
+                "--threads",
+                &threads.to_string(),
+            ])
+            .env(
+                "HEMOFLUX_TOKEN",
+                server.token.as_deref().unwrap_or_default(),
+            )
+            .args(["--name", &format!("demo-worker-{k}"), "--max-idle", "5"])
+            .arg("--cache-dir")
+            .arg(out.join("cache"))
+            .arg("--spool-dir")
+            .arg(out.join("spool"))
+            .stdout(log.try_clone().map_err(|e| fail(1, e))?)
+            .stderr(log)
+            .spawn()
+            .map_err(|e| fail(1, format!("starting a worker: {e}")))?;
+        children.0.push(child);
+    }
+    Ok(children)
+}
+
+/// Waits for the demo's shipped study, writes its files into `out/shipped` and prints its
+/// summaries.
+async fn report_shipped(server: &ServerArgs, sid: i64, out: &Path) -> Result<(), Failure> {
+    let end = watch_study(server, sid, None).await?;
+    if end["state"] != "done" {
+        return Err(fail(
+            1,
+            format!(
+                "study {sid} (the shipped results) is {}: {}",
+                end["state"].as_str().unwrap_or("?"),
+                end["error"].as_str().unwrap_or("")
+            ),
+        ));
+    }
+    let dir = out.join("shipped");
+    let summary = write_study(server, sid, &dir).await?;
+    println!(
+        "\nthe shipped results (data/results/README.md: the settled default grid at L_z = 12, \
+         Ca = 1, draft tier, 64 simulations; D̄ = 0.014, 200 draws of their stated uncertainties; \
+         docs/theory.md \"Error bars\"):"
+    );
+    print_summaries(&summary);
+    println!(
+        "wrote {0}/profile.csv, profile.svg, summary.json, theory-input.json, lift.svg",
+        dir.display()
+    );
+    Ok(())
+}
+
 /// `hemoflux demo [--workers N] [--out DIR]`: a coordinator on `DIR/hemoflux.sqlite`, N worker
 /// processes sharing `DIR/cache`, the demo study with live progress, and its profiles in `DIR`.
 pub fn demo(workers: usize, out: &Path, shipped: &Path) -> Result<(), Failure> {
@@ -1052,7 +1155,6 @@ pub fn demo(workers: usize, out: &Path, shipped: &Path) -> Result<(), Failure> {
     };
     std::fs::create_dir_all(out).map_err(|e| fail(1, format!("{}: {e}", out.display())))?;
     let db = out.join("hemoflux.sqlite");
-    let cache = out.join("cache");
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let threads = (cores / workers).max(1);
     // The coordinator's warnings and errors (a study that cannot be checked) beside the progress.
@@ -1106,24 +1208,8 @@ pub fn demo(workers: usize, out: &Path, shipped: &Path) -> Result<(), Failure> {
         if reused {
             println!("study {id}: done on an earlier run of this directory, answered as it was");
         }
-        let mut children = Children(Vec::with_capacity(workers));
-        for k in (0..workers).filter(|_| !reused) {
-            let log = std::fs::File::create(out.join(format!("worker-{k}.log")))
-                .map_err(|e| fail(1, e))?;
-            let child = std::process::Command::new(&worker)
-                .args(["--server", &url, "--threads", &threads.to_string()])
-                .env("HEMOFLUX_TOKEN", &token)
-                .args(["--name", &format!("demo-worker-{k}"), "--max-idle", "5"])
-                .arg("--cache-dir")
-                .arg(&cache)
-                .arg("--spool-dir")
-                .arg(out.join("spool"))
-                .stdout(log.try_clone().map_err(|e| fail(1, e))?)
-                .stderr(log)
-                .spawn()
-                .map_err(|e| fail(1, format!("starting a worker: {e}")))?;
-            children.0.push(child);
-        }
+        let workers = if reused { 0 } else { workers };
+        let mut children = start_workers(&worker, &server, workers, threads, out)?;
         let end = watch_study(&server, id, Some(&mut children)).await;
         drop(children);
         let end = end?;
@@ -1146,29 +1232,7 @@ pub fn demo(workers: usize, out: &Path, shipped: &Path) -> Result<(), Failure> {
             out.display()
         );
         if let Some((sid, _)) = shipped_id {
-            let end = watch_study(&server, sid, None).await?;
-            if end["state"] != "done" {
-                return Err(fail(
-                    1,
-                    format!(
-                        "study {sid} (the shipped results) is {}: {}",
-                        end["state"].as_str().unwrap_or("?"),
-                        end["error"].as_str().unwrap_or("")
-                    ),
-                ));
-            }
-            let dir = out.join("shipped");
-            let summary = write_study(&server, sid, &dir).await?;
-            println!(
-                "\nthe shipped results (data/results/README.md: the settled default grid at \
-                 L_z = 12, Ca = 1, draft tier, 64 simulations; D̄ = 0.014, 200 draws of their \
-                 stated uncertainties; docs/theory.md \"Error bars\"):"
-            );
-            print_summaries(&summary);
-            println!(
-                "wrote {0}/profile.csv, profile.svg, summary.json, theory-input.json, lift.svg",
-                dir.display()
-            );
+            report_shipped(&server, sid, out).await?;
         }
         Ok(())
     })

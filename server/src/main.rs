@@ -727,20 +727,16 @@ fn main() -> ExitCode {
     }
 }
 
-fn run_profile(
-    path: &Path,
-    out: &Path,
+/// `hemoflux profile`'s request checked against its input before anything is solved: the input,
+/// the hematocrits (the input's own when none are given), `--fit-d-bar`, the draws and
+/// `--sensitivity`; the hematocrits to solve.
+fn profile_request(
+    input: &TheoryInput,
     ht: Option<Vec<f64>>,
     fit_d_bar: Option<f64>,
-    json: bool,
-    uncertainty: Option<UncertaintyRequest>,
+    uncertainty: Option<&UncertaintyRequest>,
     sensitivity: bool,
-) -> Result<(), Failure> {
-    let text = std::fs::read_to_string(path).map_err(|e| Failure {
-        code: 2,
-        message: format!("{}: {e}", path.display()),
-    })?;
-    let input = TheoryInput::from_json(&text)?;
+) -> Result<Vec<f64>, Failure> {
     input.validate()?;
     let hts = match ht {
         Some(list) => {
@@ -763,8 +759,8 @@ fn run_profile(
             .into());
         }
     }
-    if let Some(request) = &uncertainty {
-        check_uncertainty(&input, request, fit_d_bar)?;
+    if let Some(request) = uncertainty {
+        check_uncertainty(input, request, fit_d_bar)?;
     }
     if sensitivity && fit_d_bar.is_some() {
         return Err(TheoryError::invalid(
@@ -773,6 +769,42 @@ fn run_profile(
         )
         .into());
     }
+    Ok(hts)
+}
+
+/// The summaries of every hematocrit asked for, in order: each solved one's summary (from
+/// `solved`, in order), each failed one's error.
+fn with_failures(solved: Value, hts: &[f64], failures: &[(f64, Failure)]) -> Value {
+    let mut solved = match solved {
+        Value::Array(items) => items,
+        one => vec![one],
+    }
+    .into_iter();
+    Value::Array(
+        hts.iter()
+            .map(|&h| match failures.iter().find(|(fh, _)| *fh == h) {
+                Some((_, f)) => serde_json::json!({ "ht": h, "error": f.message }),
+                None => solved.next().expect("one summary per solved hematocrit"),
+            })
+            .collect(),
+    )
+}
+
+fn run_profile(
+    path: &Path,
+    out: &Path,
+    ht: Option<Vec<f64>>,
+    fit_d_bar: Option<f64>,
+    json: bool,
+    uncertainty: Option<UncertaintyRequest>,
+    sensitivity: bool,
+) -> Result<(), Failure> {
+    let text = std::fs::read_to_string(path).map_err(|e| Failure {
+        code: 2,
+        message: format!("{}: {e}", path.display()),
+    })?;
+    let input = TheoryInput::from_json(&text)?;
+    let hts = profile_request(&input, ht, fit_d_bar, uncertainty.as_ref(), sensitivity)?;
     let start = Instant::now();
     let prepared = PreparedTheory::new(&input)?;
     let assembly_seconds = start.elapsed().as_secs_f64();
@@ -809,20 +841,7 @@ fn run_profile(
         None => Vec::new(),
     };
     if !failures.is_empty() {
-        // One entry per hematocrit asked for, in order: its summary, or its error.
-        let mut solved = match summaries {
-            Value::Array(items) => items,
-            one => vec![one],
-        }
-        .into_iter();
-        let entries: Vec<Value> = hts
-            .iter()
-            .map(|&h| match failures.iter().find(|(fh, _)| *fh == h) {
-                Some((_, f)) => serde_json::json!({ "ht": h, "error": f.message }),
-                None => solved.next().expect("one summary per solved hematocrit"),
-            })
-            .collect();
-        summaries = Value::Array(entries);
+        summaries = with_failures(summaries, &hts, &failures);
     }
     let title = format!(
         "hemoflux profile {}: L_z = {} a, D̄ = {}",

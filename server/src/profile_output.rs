@@ -257,6 +257,31 @@ pub struct Panel {
     pub lines: Vec<Series>,
 }
 
+/// A series' band as one closed, shaded polygon: the low edge forward, the high edge back, at the
+/// points where the band and its series are finite.
+fn band_polygon(
+    points: &[(f64, f64)],
+    band: &[(f64, f64)],
+    color: &str,
+    x_of: &dyn Fn(f64) -> f64,
+    y_of: &dyn Fn(f64) -> f64,
+) -> String {
+    let edge = |pick: fn(&(f64, f64)) -> f64| {
+        points
+            .iter()
+            .zip(band)
+            .filter(|(p, b)| p.0.is_finite() && b.0.is_finite() && b.1.is_finite())
+            .map(|(p, b)| format!("{:.2},{:.2}", x_of(p.0), y_of(pick(b))))
+            .collect::<Vec<_>>()
+    };
+    let mut outline = edge(|b| b.0);
+    outline.extend(edge(|b| b.1).into_iter().rev());
+    format!(
+        "<polygon fill=\"{color}\" fill-opacity=\"0.2\" stroke=\"none\" points=\"{}\"/>\n",
+        outline.join(" ")
+    )
+}
+
 /// An SVG of panels stacked one under the other, each with its own axes and legend.
 pub fn panels_svg(title: &str, panels: &[Panel]) -> String {
     const W: f64 = 640.0;
@@ -344,22 +369,7 @@ pub fn panels_svg(title: &str, panels: &[Panel]) -> String {
         for (k, line) in p.lines.iter().enumerate() {
             let color = COLORS[k % COLORS.len()];
             if let Some(band) = &line.band {
-                // The low edge forward, the high edge back: one closed shape.
-                let edge = |pick: fn(&(f64, f64)) -> f64| {
-                    line.points
-                        .iter()
-                        .zip(band)
-                        .filter(|(p, b)| p.0.is_finite() && b.0.is_finite() && b.1.is_finite())
-                        .map(|(p, b)| format!("{:.2},{:.2}", x_of(p.0), y_of(pick(b))))
-                        .collect::<Vec<_>>()
-                };
-                let mut outline = edge(|b| b.0);
-                outline.extend(edge(|b| b.1).into_iter().rev());
-                let _ = writeln!(
-                    out,
-                    "<polygon fill=\"{color}\" fill-opacity=\"0.2\" stroke=\"none\" points=\"{}\"/>",
-                    outline.join(" ")
-                );
+                out.push_str(&band_polygon(&line.points, band, color, &x_of, &y_of));
             }
             let points: Vec<String> = line
                 .points
@@ -583,15 +593,25 @@ pub fn table_svg(title: &str, table: &hemoflux_core::theory::DeltaTable) -> Stri
             y0 + 0.5 * PANEL_H
         );
     }
-    // The colour bar.
-    let bx = LEFT + 2.0 * PANEL_W + GAP_X + 20.0;
-    let bh = (height - TOP - 40.0).min(300.0);
+    out.push_str(&colour_bar(
+        LEFT + 2.0 * PANEL_W + GAP_X + 20.0,
+        TOP,
+        (height - TOP - 40.0).min(300.0),
+        max,
+    ));
+    out.push_str("</svg>\n");
+    out
+}
+
+/// The heat maps' colour bar at `bx`, from `top` down `bh`, labelled from 0 to `max` a.
+fn colour_bar(bx: f64, top: f64, bh: f64, max: f64) -> String {
+    let mut out = String::new();
     for k in 0..50 {
         let t = k as f64 / 50.0;
         let _ = writeln!(
             out,
             "<rect x=\"{bx}\" y=\"{:.2}\" width=\"18\" height=\"{:.2}\" fill=\"{}\"/>",
-            TOP + bh * (1.0 - t - 0.02),
+            top + bh * (1.0 - t - 0.02),
             bh * 0.02 + 0.5,
             ramp(t + 0.01)
         );
@@ -602,16 +622,15 @@ pub fn table_svg(title: &str, table: &hemoflux_core::theory::DeltaTable) -> Stri
             out,
             "<text x=\"{}\" y=\"{:.1}\">{:.3}</text>",
             bx + 24.0,
-            TOP + bh * (1.0 - k as f64 / 4.0) + 4.0,
+            top + bh * (1.0 - k as f64 / 4.0) + 4.0,
             v
         );
     }
     let _ = writeln!(
         out,
         "<text x=\"{bx}\" y=\"{}\">|Δ| (a)</text>",
-        TOP + bh + 18.0
+        top + bh + 18.0
     );
-    out.push_str("</svg>\n");
     out
 }
 

@@ -7,8 +7,8 @@
 use serde::{Deserialize, Deserializer, Serialize};
 
 use super::error::TheoryError;
+use super::stated::InputUncertainty;
 use super::table::{validate_axis, DeltaTable};
-use super::uncertainty::InputUncertainty;
 
 /// Every default of the theory input, in one place.
 pub mod defaults {
@@ -474,7 +474,65 @@ impl TheoryInput {
             return Err(TheoryError::invalid("newton.max_iterations", "must be ≥ 1"));
         }
         if let Some(u) = &self.uncertainty {
-            u.validate(self)?;
+            self.validate_uncertainty(u)?;
+        }
+        Ok(())
+    }
+
+    /// The stated uncertainties checked against this input; errors name the field
+    /// (`uncertainty.tables.cc.near_wall[2][0][1]`).
+    fn validate_uncertainty(&self, u: &InputUncertainty) -> Result<(), TheoryError> {
+        if let Some(c) = u.lift_covariance {
+            let field = "uncertainty.lift_covariance";
+            match self.lift {
+                LiftLaw::PowerLaw { xi, .. } if xi > 0.0 => {}
+                LiftLaw::PowerLaw { .. } => {
+                    return Err(TheoryError::invalid(
+                        field,
+                        "is of (ln ξ, α) and needs lift.xi > 0",
+                    ))
+                }
+                LiftLaw::Tabulated { .. } => {
+                    return Err(TheoryError::invalid(
+                        field,
+                        "applies to a power-law lift only (lift.kind = \"power_law\")",
+                    ))
+                }
+            }
+            if !c.iter().flatten().all(|x| x.is_finite()) {
+                return Err(TheoryError::invalid(field, "must hold finite numbers"));
+            }
+            let scale = c[0][0].abs().max(c[1][1].abs()).max(f64::MIN_POSITIVE);
+            if (c[0][1] - c[1][0]).abs() > 1e-12 * scale {
+                return Err(TheoryError::invalid(field, "must be symmetric"));
+            }
+            let det = c[0][0] * c[1][1] - c[0][1] * c[1][0];
+            if c[0][0] < 0.0 || c[1][1] < 0.0 || det < -1e-12 * c[0][0] * c[1][1] {
+                return Err(TheoryError::invalid(
+                    field,
+                    format!(
+                        "must be positive semi-definite (variances {:e}, {:e}, determinant {det:e})",
+                        c[0][0], c[1][1]
+                    ),
+                ));
+            }
+        }
+        for (name, sigmas, table) in [
+            ("cc", &u.tables.cc, Some(&self.tables.cc)),
+            ("cp", &u.tables.cp, self.tables.cp.as_ref()),
+            ("pp", &u.tables.pp, self.tables.pp.as_ref()),
+        ] {
+            let field = format!("uncertainty.tables.{name}");
+            match (sigmas, table) {
+                (None, _) => {}
+                (Some(_), None) => {
+                    return Err(TheoryError::invalid(
+                        field,
+                        format!("the input has no table tables.{name}"),
+                    ))
+                }
+                (Some(s), Some(t)) => super::stated::check_sigmas(&field, s, t)?,
+            }
         }
         Ok(())
     }

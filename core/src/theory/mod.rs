@@ -24,6 +24,7 @@ pub mod mesh;
 pub mod newton;
 pub mod sensitivity;
 pub mod solver;
+pub mod stated;
 pub mod summary;
 pub mod symbol;
 pub mod synthetic;
