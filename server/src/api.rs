@@ -810,6 +810,16 @@ fn svg_response(svg: String) -> Response {
         .into_response()
 }
 
+/// A study's channel and tier in the words of its figures' titles.
+fn study_about(request: &Value) -> String {
+    format!(
+        "L_z = {} a, Ca = {}, {} tier",
+        request["lz"],
+        request["ca"],
+        request["fidelity"].as_str().unwrap_or("?")
+    )
+}
+
 /// `GET /v1/studies/{id}/figures/{name}`: a study's figures as SVG, drawn by the same code as the
 /// command line's files: `profile` (profile.svg), `lift` (the lift run with the study's law,
 /// lift.svg) and `table-PAIR` for each Δ table of its assembled input (`hemoflux plot table`).
@@ -820,13 +830,7 @@ async fn study_figure(
     Path((id, name)): Path<(String, String)>,
 ) -> Result<Response, ApiError> {
     let row = existing_study(&s, &id).await?;
-    let r = &row.request;
-    let about = format!(
-        "L_z = {} a, Ca = {}, {} tier",
-        r["lz"],
-        r["ca"],
-        r["fidelity"].as_str().unwrap_or("?")
-    );
+    let about = study_about(&row.request);
     if name == "profile" {
         let profile = solved(&row)?;
         let curves: Vec<crate::profile_output::Curve> =
@@ -1109,14 +1113,7 @@ async fn study_profile(
         )
             .into_response()),
         "svg" => {
-            let r = &row.request;
-            let title = format!(
-                "hemoflux study {}: L_z = {} a, Ca = {}, {} tier",
-                row.id,
-                r["lz"],
-                r["ca"],
-                r["fidelity"].as_str().unwrap_or("?")
-            );
+            let title = format!("hemoflux study {}: {}", row.id, study_about(&row.request));
             Ok((
                 [(header::CONTENT_TYPE, "image/svg+xml")],
                 crate::profile_output::curves_svg(&curves, &title),

@@ -1010,7 +1010,7 @@ pub const SHIPPED_STUDY: &str = include_str!("../../examples/shipped-study.json"
 /// A study of this coordinator that ended `done` on the same request as `body` (as the coordinator
 /// stores requests: parsed and written again), so that a demo run again reuses it, solve and all.
 async fn done_study(server: &ServerArgs, body: &str) -> Result<Option<i64>, Failure> {
-    let request = crate_request(body)?;
+    let request = stored_request(body)?;
     let mut offset = 0;
     loop {
         let page = get_json(server, &format!("/v1/studies?offset={offset}&limit=1000")).await?;
@@ -1027,7 +1027,7 @@ async fn done_study(server: &ServerArgs, body: &str) -> Result<Option<i64>, Fail
 }
 
 /// A study request as the coordinator stores it.
-fn crate_request(body: &str) -> Result<Value, Failure> {
+fn stored_request(body: &str) -> Result<Value, Failure> {
     let request = hemoflux_server::studies::StudyRequest::from_json(body.as_bytes())
         .map_err(|e| fail(1, format!("the demo's study: {}: {}", e.field, e.reason)))?;
     serde_json::to_value(request).map_err(|e| fail(1, e))
