@@ -1096,6 +1096,109 @@ async fn study_end(url: &str, study: i64, secs: f64) -> Value {
     }
 }
 
+/// An adaptive study with real processes, the coordinator killed (kill -9) while a refinement
+/// round's job runs and restarted on the same file: the study finishes its rounds (two promotions
+/// of the cc entry's release phases, one per round, then its budget is spent), every round is
+/// reported once, no job is leased twice, and the profiles are solved once. Bad targets are
+/// refused naming the field, nothing stored.
+#[test]
+fn an_adaptive_study_survives_a_coordinator_kill_mid_refinement() {
+    let dir = scratch("adaptive");
+    let db = dir.join("db.sqlite");
+    let port = free_port();
+    let (mut c, url) = coordinator(&db, port, &["--lease-seconds", "2"]);
+    let study = json!({
+        "lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1, 0.2], "d_bar": 0.05,
+        "uncertainty": {"draws": 40},
+        "grid": {"lift_z0": [2], "t_star_max": 8, "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4},
+        "target": {"quantity": "cfl_thickness_um", "tolerance": 1e-6, "budget_jobs": 2,
+                   "per_round": 1, "promote": "phases"}
+    });
+    rt().block_on(async {
+        for (key, value, field) in [
+            ("tolerance", json!(0), "target.tolerance"),
+            ("tolerance", json!(-0.1), "target.tolerance"),
+            ("budget_jobs", json!(0), "target.budget_jobs"),
+            ("budget_jobs", json!(1001), "target.budget_jobs"),
+            ("per_round", json!(0), "target.per_round"),
+            ("quantity", json!("platelet_happiness"), "target.quantity"),
+            ("promote", json!("hope"), "target.promote"),
+            ("colour", json!("red"), "target.colour"),
+        ] {
+            let mut bad = study.clone();
+            bad["target"][key] = value;
+            let (status, answer) = post(&url, "/v1/studies", &bad).await;
+            assert_eq!(status, 422, "{field}: {answer}");
+            assert_eq!(answer["field"], field, "{answer}");
+        }
+        let missing = reqwest::get(format!("{url}/v1/studies/1")).await.unwrap();
+        assert_eq!(missing.status().as_u16(), 404, "no study was stored");
+
+        let (status, created) = post(&url, "/v1/studies", &study).await;
+        assert_eq!(status, 201, "{created}");
+        let id = created["id"].as_i64().unwrap();
+        let _w = worker(&url, "w1", &["--max-idle", "120"]);
+        // The grid's two jobs, then round 0's report and its promoted job running.
+        let deadline = Instant::now() + Duration::from_secs(300);
+        loop {
+            let v = get(&url, &format!("/v1/studies/{id}")).await;
+            let rounds = v["adaptive"]["rounds"].as_array().map_or(0, Vec::len);
+            if rounds == 1 && v["counts"]["leased"] == 1 {
+                assert_eq!(v["total"], 3, "{v}");
+                break;
+            }
+            assert_eq!(v["state"], "running", "{v}");
+            assert!(Instant::now() < deadline, "no refinement ran: {v}");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        c.kill9();
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let (_c2, url2) = coordinator(&db, port, &["--lease-seconds", "2"]);
+        assert_eq!(url, url2);
+        let end = study_end(&url, id, 600.0).await;
+        assert_eq!(end["state"], "done", "{end}");
+        assert_eq!(end["solves"], 1, "{end}");
+        let adaptive = &end["adaptive"];
+        assert_eq!(adaptive["stopped"], "budget spent", "{adaptive}");
+        assert_eq!(adaptive["promoted_jobs"], 2, "{adaptive}");
+        let rounds = adaptive["rounds"].as_array().unwrap();
+        let numbers: Vec<i64> = rounds
+            .iter()
+            .map(|r| r["round"].as_i64().unwrap())
+            .collect();
+        assert_eq!(numbers, [0, 1, 2], "{adaptive}");
+        // Each promotion is the cc entry's next phase at the draft tier (a lift has no phases).
+        for (k, round) in rounds[..2].iter().enumerate() {
+            let p = &round["promoted"][0];
+            assert_eq!(p["spec"]["phase"], k + 1, "{round}");
+            assert_eq!(p["spec"]["fidelity"], "draft", "{round}");
+            assert!(round["half_width"].as_f64().unwrap() > 0.0, "{round}");
+        }
+        assert_eq!(end["total"], 4, "{end}");
+        assert_eq!(metric(&url, "hemoflux_results_total").await, 4.0);
+        let jobs = get(&url, "/v1/jobs?limit=100").await;
+        let jobs = jobs["jobs"].as_array().unwrap();
+        assert_eq!(jobs.len(), 4);
+        for j in jobs {
+            assert_eq!(
+                (j["state"].as_str(), j["attempts"].as_i64()),
+                (Some("done"), Some(1)),
+                "{j}"
+            );
+        }
+        // Restarted once more, nothing is solved or run again.
+        drop(_c2);
+        let (_c3, _) = coordinator(&db, port, &["--lease-seconds", "2"]);
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        let again = get(&url, &format!("/v1/studies/{id}")).await;
+        assert_eq!(
+            (again["solves"].as_i64(), again["total"].as_i64()),
+            (Some(1), Some(4))
+        );
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A study end to end with real processes: bad studies are refused naming the field with nothing
 /// stored; a study's real lift and collision jobs run in two workers while the coordinator is killed
 /// (kill -9) and restarted on the same file; the profiles are solved exactly once (and not again after

@@ -727,6 +727,17 @@ async fn study_status(
         };
     }
     let profile = row.profile.as_ref();
+    // An adaptive study's rounds: from its profile once done, the ended rounds while it runs.
+    let adaptive = match (
+        profile.and_then(|p| p.get("adaptive")),
+        row.request.get("target"),
+    ) {
+        (Some(a), _) => Some(a.clone()),
+        (None, Some(t)) if !t.is_null() => {
+            Some(json!({ "target": t, "rounds": s.store.study_rounds(row.id).await? }))
+        }
+        _ => None,
+    };
     let workers = workers_now(&s).await?;
     let live = workers.iter().filter(|w| w["state"] != "silent").count();
     let hint = (row.state == "running" && live == 0 && counts.queued > 0).then(|| {
@@ -751,6 +762,7 @@ async fn study_status(
         "summaries": profile.and_then(|p| p.get("summaries")),
         "failed": profile.and_then(|p| p.get("failed")),
         "left_out": profile.and_then(|p| p.get("left_out")),
+        "adaptive": adaptive,
     })))
 }
 

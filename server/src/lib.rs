@@ -4,6 +4,7 @@
 //!
 //! Owns: HTTP, SQL, the job state machine. Does no numerics beyond calling `hemoflux-core`.
 
+pub mod adaptive;
 pub mod api;
 pub mod error;
 pub mod load;

@@ -43,7 +43,7 @@ fn new_token() -> String {
 /// description (the file name's, as sqlx reads it) and SQL. sqlx checks each applied migration's
 /// checksum against this text, so an edited landed migration stops the store at startup.
 /// `embedded_migrations_are_the_directory` keeps the list equal to the directory.
-const MIGRATIONS: [(i64, &str, &str); 3] = [
+const MIGRATIONS: [(i64, &str, &str); 4] = [
     (
         20261212000001,
         "sweeps",
@@ -58,6 +58,11 @@ const MIGRATIONS: [(i64, &str, &str); 3] = [
         20261224000001,
         "removed results",
         include_str!("../../migrations/20261224000001_removed_results.sql"),
+    ),
+    (
+        20261225000001,
+        "study rounds",
+        include_str!("../../migrations/20261225000001_study_rounds.sql"),
     ),
 ];
 
@@ -572,6 +577,73 @@ impl Store {
         .fetch_all(&self.read)
         .await?;
         Ok(rows.into_iter().map(|r| (r.get(0), r.get(1))).collect())
+    }
+
+    /// The reports of an adaptive study's ended rounds, round 0 first.
+    pub async fn study_rounds(&self, id: i64) -> anyhow::Result<Vec<serde_json::Value>> {
+        let rows = sqlx::query("SELECT report FROM study_rounds WHERE study_id = ? ORDER BY round")
+            .bind(id)
+            .fetch_all(&self.pool)
+            .await?;
+        rows.into_iter()
+            .map(|r| Ok(serde_json::from_str(&r.get::<String, _>(0))?))
+            .collect()
+    }
+
+    /// Ends round `round` of a running adaptive study: its report and the next round's sweeps and
+    /// jobs in one transaction. Nothing changes, and `false` is returned, when the study is no
+    /// longer running, has a job cancelled, or the round was ended already (a second coordinator
+    /// check, or one after a restart that finds it written).
+    pub async fn advance_round(
+        &self,
+        id: i64,
+        round: i64,
+        report: &serde_json::Value,
+        sweeps: &[(&str, SweepRequest, Vec<JobSpec>)],
+    ) -> anyhow::Result<bool> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let live: i64 = sqlx::query(
+            "SELECT COUNT(*) FROM studies s WHERE s.id = ? AND s.state = 'running'
+               AND NOT EXISTS (SELECT 1 FROM study_sweeps ss JOIN sweep_jobs sj ON sj.sweep_id = ss.sweep_id
+                               JOIN jobs j ON j.id = sj.job_id
+                               WHERE ss.study_id = s.id AND j.state = 'cancelled')",
+        )
+        .bind(id)
+        .fetch_one(&mut *tx)
+        .await?
+        .get(0);
+        if live == 0 {
+            return Ok(false);
+        }
+        let inserted = sqlx::query(
+            "INSERT INTO study_rounds (study_id, round, report, created_ms) VALUES (?, ?, ?, ?)
+             ON CONFLICT DO NOTHING",
+        )
+        .bind(id)
+        .bind(round)
+        .bind(report.to_string())
+        .bind(now)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if inserted == 0 {
+            return Ok(false);
+        }
+        for (role, request, jobs) in sweeps {
+            let sweep = self.insert_sweep(&mut tx, request, jobs, now).await?;
+            sqlx::query(
+                "INSERT INTO study_sweeps (study_id, sweep_id, role, round) VALUES (?, ?, ?, ?)",
+            )
+            .bind(id)
+            .bind(sweep.id)
+            .bind(role)
+            .bind(round + 1)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(true)
     }
 
     /// Ids of the studies still running.

@@ -25,6 +25,7 @@ use hemoflux_core::scene::table::{regrid, PairOutcome};
 use hemoflux_core::theory::uncertainty::{self, EntrySigmas, UncertaintyRequest};
 use hemoflux_core::theory::{PreparedTheory, TheoryError, TheoryInput};
 
+use crate::adaptive::{self, StudyTarget};
 use crate::profile_output;
 use crate::store::{ResultRow, Store, StudyEnd, SweepCounts};
 use hemoflux_jobs::field::{FieldError, RefusalKind};
@@ -122,6 +123,11 @@ pub struct StudyRequest {
     /// study's jobs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,
+    /// An adaptive study's target ([`crate::adaptive`]): refine the inputs that matter most until
+    /// the quantity's interval is this narrow or the budget is spent. Default none: the grid is
+    /// run once.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<StudyTarget>,
 }
 
 /// A study's `uncertainty`: how many draws, from which seed.
@@ -250,7 +256,7 @@ pub fn cached_sigmas(
 }
 
 /// The table of `value` of each entry ([`entries`]), regridded onto the axes of the results.
-fn regridded(
+pub(crate) fn regridded(
     lz: f64,
     rows: &[ResultRow],
     near_wall_rows: Option<&[ResultRow]>,
@@ -381,6 +387,16 @@ impl StudyRequest {
         Ok(StudyPlan { grid, sweeps })
     }
 
+    /// The draws of the study's solve: its `uncertainty`, or with a target and none stated
+    /// [`adaptive::DEFAULT_DRAWS`] from seed 1 (a target is an interval's width).
+    pub fn draws(&self) -> Option<StudyUncertainty> {
+        self.uncertainty
+            .or(self.target.as_ref().map(|_| StudyUncertainty {
+                draws: adaptive::DEFAULT_DRAWS,
+                seed: default_seed(),
+            }))
+    }
+
     /// L_z, Ca, D̄, the hematocrits and the trace sphere's size.
     fn check_scalars(&self) -> Result<(), FieldError> {
         hemoflux_jobs::spec::check_name("name", self.name.as_deref())?;
@@ -404,6 +420,9 @@ impl StudyRequest {
             {
                 return Err(FieldError::new(field, reason));
             }
+        }
+        if let Some(t) = &self.target {
+            t.validate()?;
         }
         if self.ht.is_empty() {
             return Err(FieldError::new("ht", "must not be empty"));
@@ -758,6 +777,33 @@ pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
         .collect())
 }
 
+/// The rows of `rows` that a study's assembly takes: of every input (the rows whose specs agree but
+/// for `fidelity` and `phase`), the done rows of the highest tier that ran. A study that runs one
+/// tier keeps every done row; an adaptive study's promoted entry replaces its lower tier's rows.
+pub fn top_tier(rows: Vec<ResultRow>) -> Vec<ResultRow> {
+    let rank = |r: &ResultRow| match r.spec.get("fidelity").and_then(Value::as_str) {
+        Some("fine") => 2,
+        Some("standard") => 1,
+        _ => 0,
+    };
+    let key = |r: &ResultRow| {
+        let mut k = r.spec.clone();
+        if let Some(o) = k.as_object_mut() {
+            o.remove("fidelity");
+            o.remove("phase");
+        }
+        k.to_string()
+    };
+    let mut best: std::collections::HashMap<String, i32> = std::collections::HashMap::new();
+    for r in rows.iter().filter(|r| r.output.is_some()) {
+        let b = best.entry(key(r)).or_insert(rank(r));
+        *b = (*b).max(rank(r));
+    }
+    rows.into_iter()
+        .filter(|r| r.output.is_some() && best.get(&key(r)) == Some(&rank(r)))
+        .collect()
+}
+
 /// The theory input of a study from its results, by role (module documentation).
 ///
 /// # Errors
@@ -767,11 +813,13 @@ pub fn assemble(
     results: &[(String, Vec<ResultRow>)],
 ) -> Result<(Value, LiftLaw), String> {
     let of = |role: &str| -> Vec<ResultRow> {
-        results
-            .iter()
-            .filter(|(r, _)| r == role)
-            .flat_map(|(_, rows)| rows.iter().cloned())
-            .collect()
+        top_tier(
+            results
+                .iter()
+                .filter(|(r, _)| r == role)
+                .flat_map(|(_, rows)| rows.iter().cloned())
+                .collect(),
+        )
     };
     let lift = lift_law(&of("lift"))?;
     let table = |role: &str| -> Result<Value, String> {
@@ -1030,9 +1078,16 @@ async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
         Ok(v) => v,
         Err(error) => return Ok(Some(StudyEnd::Failed { input: None, error })),
     };
-    let (hts, for_solve, draws) = (request.ht.clone(), input.clone(), request.uncertainty);
+    let (hts, for_solve, draws) = (request.ht.clone(), input.clone(), request.draws());
     let end = match tokio::task::spawn_blocking(move || solve(&for_solve, &hts, draws)).await {
         Ok(Ok(mut profile)) => {
+            if let Some(target) = &request.target {
+                let next = adaptive::next(store, id, &request, target, &results, &input, &profile);
+                match next.await? {
+                    adaptive::Next::Continue => return Ok(None),
+                    adaptive::Next::Stop(report) => profile["adaptive"] = report,
+                }
+            }
             profile["lift"] = json!(lift);
             profile["left_out"] = json!(left_out);
             StudyEnd::Done { input, profile }
@@ -1074,6 +1129,7 @@ mod tests {
             priority: 0,
             uncertainty: None,
             name: None,
+            target: None,
         }
     }
 
@@ -1395,6 +1451,171 @@ mod tests {
             .contains("overlap at step 7"));
         assert_eq!(profile["summaries"].as_array().unwrap().len(), 2);
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// With the real store: an adaptive study runs its grid, then rounds of one promotion each (the
+    /// largest contribution's job one tier up) until its budget of two is spent; every round's
+    /// report is stored once, the promoted entries replace their draft rows in the assembly, and
+    /// the study is solved once.
+    #[tokio::test]
+    async fn an_adaptive_study_promotes_round_by_round_until_its_budget_is_spent() {
+        let dir = std::env::temp_dir().join(format!("hemoflux-study-adapt-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let mut r = request(None);
+        r.d_bar = 0.014;
+        r.uncertainty = Some(StudyUncertainty { draws: 40, seed: 3 });
+        r.grid = GridRequest {
+            z0: Some(Axis::List(vec![3.0, 4.5])),
+            dy: Some(Axis::List(vec![0.0])),
+            dz: Some(Axis::List(vec![1.0, 2.0])),
+            ..GridRequest::default()
+        };
+        r.target = Some(
+            serde_json::from_value(json!({
+                "quantity": "cfl_thickness_a", "tolerance": 1e-9, "budget_jobs": 2, "per_round": 1
+            }))
+            .unwrap(),
+        );
+        let plan = r.plan().unwrap();
+        let grid_jobs: usize = plan.sweeps.iter().map(|s| s.2.len()).sum();
+        let (id, _) = store
+            .submit_study(&serde_json::to_value(&r).unwrap(), &plan.sweeps)
+            .await
+            .unwrap();
+        let prov = Provenance {
+            worker: "w".into(),
+            host: "h".into(),
+            started_ms: 0,
+            ended_ms: 1,
+            cpu_seconds: 1.0,
+        };
+        let mut ran = Vec::new();
+        for _ in 0..20 {
+            while let Some(lease) = store.lease("w", "h", 60_000).await.unwrap() {
+                let spec = serde_json::to_value(&lease.spec).unwrap();
+                // A standard pass: the draft Δ moved by a tenth, its late change a tenth as large.
+                let tier = if spec["fidelity"] == "standard" {
+                    0.1
+                } else {
+                    1.0
+                };
+                let output = match spec["kind"].as_str() {
+                    Some("lift") => json!({ "xi": 0.085, "alpha": 1.36 }),
+                    _ => {
+                        let (z0, dz) = (spec["z0"].as_f64().unwrap(), spec["dz"].as_f64().unwrap());
+                        json!({
+                            "z_final_near_center": z0, "z_final_near_wall": z0 - dz,
+                            "delta_near_center": 0.3 / dz * (1.1 - tier / 10.0),
+                            "delta_near_wall": -0.1 / dz,
+                            "delta_change_late": [0.02 * tier * z0, 0.01 * tier],
+                        })
+                    }
+                };
+                ran.push(lease.job_id.clone());
+                store
+                    .complete(&lease.job_id, &lease.lease_token, &output, &prov)
+                    .await
+                    .unwrap();
+            }
+            advance(&store).await.unwrap();
+            if store.study(id).await.unwrap().unwrap().state != "running" {
+                break;
+            }
+        }
+        let row = store.study(id).await.unwrap().unwrap();
+        assert_eq!(
+            (row.state.as_str(), row.solves),
+            ("done", 1),
+            "{:?}",
+            row.error
+        );
+        let mut unique = ran.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(unique.len(), ran.len(), "no job ran twice");
+        assert_eq!(ran.len(), grid_jobs + 2);
+        let adaptive = &row.profile.as_ref().unwrap()["adaptive"];
+        assert_eq!(adaptive["stopped"], "budget spent");
+        assert_eq!(adaptive["promoted_jobs"], 2);
+        let rounds = adaptive["rounds"].as_array().unwrap();
+        assert_eq!(rounds.len(), 3, "{rounds:?}");
+        assert_eq!(store.study_rounds(id).await.unwrap().len(), 2);
+        for (k, round) in rounds.iter().enumerate() {
+            assert_eq!(round["round"], k);
+            assert!(round["half_width"].as_f64().unwrap() > 0.0, "{round}");
+        }
+        // Each promotion's pass is ten times as settled: the interval narrows.
+        let width = |k: usize| rounds[k]["half_width"].as_f64().unwrap();
+        assert!(width(2) < width(1) && width(1) < width(0), "{rounds:?}");
+        // The first promotion is the largest-ranked input, one tier up.
+        let first = &rounds[0]["promoted"][0];
+        assert_eq!(first["input"], rounds[0]["ranked"][0]["input"]);
+        assert_eq!(first["spec"]["fidelity"], "standard");
+        // Its standard result replaced the draft row in the final assembly.
+        let z0 = first["spec"]["z0"].as_f64().unwrap();
+        let dz = first["spec"]["dz"].as_f64().unwrap();
+        let input = row.input.unwrap();
+        let t = &input["tables"]["cc"];
+        let iz = t["z"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .position(|z| z.as_f64() == Some(z0))
+            .unwrap();
+        let idz = t["dz"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .position(|d| d.as_f64() == Some(dz))
+            .unwrap();
+        let promoted = t["near_center"][iz][0][idz].as_f64().unwrap();
+        assert!((promoted - 0.3 / dz * 1.09).abs() < 1e-12, "{promoted}");
+        assert!(
+            !store.advance_round(id, 5, &json!({}), &[]).await.unwrap(),
+            "a done study takes no round"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Of each input the done rows of the highest tier that ran are kept, every phase of it.
+    #[test]
+    fn the_assembly_takes_each_inputs_highest_tier() {
+        let at = |fidelity: &str, phase: u32, dz: f64| {
+            let mut r = collision(3.0, dz, 0.1, 0.05);
+            r.spec["fidelity"] = json!(fidelity);
+            r.spec["phase"] = json!(phase);
+            r
+        };
+        let mut pending = at("fine", 0, 1.0);
+        pending.output = None;
+        let rows = vec![
+            at("draft", 0, 1.0),
+            at("draft", 1, 1.0),
+            at("standard", 0, 1.0),
+            pending,
+            at("draft", 0, 2.0),
+            at("draft", 1, 2.0),
+        ];
+        let kept: Vec<(String, u64, f64)> = top_tier(rows)
+            .iter()
+            .map(|r| {
+                (
+                    r.spec["fidelity"].as_str().unwrap().to_string(),
+                    r.spec["phase"].as_u64().unwrap(),
+                    r.spec["dz"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            kept,
+            [
+                ("standard".to_string(), 0, 1.0),
+                ("draft".to_string(), 0, 2.0),
+                ("draft".to_string(), 1, 2.0)
+            ]
+        );
     }
 
     fn row(spec: Value, output: Value) -> ResultRow {
