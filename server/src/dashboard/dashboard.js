@@ -215,6 +215,24 @@ function summaries(list) {
   return table(head, rows, "No hematocrit solved.");
 }
 
+// An adaptive study's rounds: the widest interval after each, and what it promoted.
+function refinement(a) {
+  const t = a.target || {};
+  const end = a.stopped ? ` — ${a.stopped}` : "";
+  const promoted = (r) => (r.promoted || []).map((p) =>
+    `${p.input} → ${p.spec.fidelity}${p.spec.phase ? ` phase ${p.spec.phase}` : ""}`).join("; ");
+  const rows = (a.rounds || []).map((r) => el("tr", { "data-round": r.round },
+    el("td", { class: "num" }, r.round),
+    el("td", { class: "num" }, r.jobs),
+    el("td", { class: "num" }, num(r.core_hours, 2)),
+    el("td", { class: "num" }, num(r.half_width, 3)),
+    el("td", { class: "num" }, r.evaluated_at_ht == null ? "–" : `${Math.round(r.evaluated_at_ht * 1000) / 10} %`),
+    el("td", { class: "message" }, promoted(r))));
+  return [el("h2", {}, `Refinement: ${t.quantity} to ± ${t.tolerance}${end}`),
+    table(["round", "jobs", "core-hours", "widest 90 % half-width", "at Ht", "promoted"], rows,
+      "No round has ended yet: the grid's jobs are running.")];
+}
+
 function tablePairs(request) {
   const species = request.trace && request.trace.species;
   if (species === "platelet") return ["cc", "cp", "pc", "pp"];
@@ -280,6 +298,7 @@ function study(s) {
   actions,
   el("h2", {}, "Sweeps"),
   table(["role", "sweep", "progress", "running", "queued", "failed"], sweepRows, "No sweep."));
+  if (s.adaptive) view.append(...refinement(s.adaptive));
   if (s.summaries) {
     view.append(el("h2", {}, `Profiles (lift law ξ = ${num(s.lift && s.lift.xi, 4)}, α = ${num(s.lift && s.lift.alpha, 3)}; 1 a = ${UM_PER_A} µm)`),
       summaries(s.summaries));
