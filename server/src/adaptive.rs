@@ -1,7 +1,9 @@
 //! Adaptive studies: a study with a `target` spends simulation time where its prediction needs it
 //! (docs/api.md "Adaptive studies").
 //!
-//! A round ends when every job of the study so far is done. The coordinator then assembles the
+//! A round is taken once the study's grid is in, and again whenever one of its promoted jobs ends
+//! while fewer than `per_round` of them are open (so a promotion that finishes early frees its
+//! place at once, [`due`]). The coordinator then assembles the
 //! input from the best result of each input (the highest tier that ran, [`crate::studies::top_tier`]),
 //! solves it with the study's draws and reads the 90 % interval of the target quantity at each
 //! hematocrit. The study is done when the widest interval's half-width is within the tolerance, when
@@ -9,7 +11,7 @@
 //! their share of the uncertainty at the widest hematocrit — the lift law by √(gᵀ C g) (g the
 //! adjoint derivatives with respect to (ln ξ, α), C the law's stated covariance), each cc entry by
 //! √(c_nc² + c_nw²) with c_b = |Σ_nodes ∂Q/∂node · ∂node/∂Δ_b| σ_b (the regridding's weights, σ_b
-//! the entry's stated standard deviation) — and promotes the top `per_round` of them: the same job
+//! the entry's stated standard deviation) — and promotes the top ones, up to `per_round` open at a time: the same job
 //! at the next tier (`"promote": "tier"`), or the entry's next release phase at its tier
 //! (`"promote": "phases"`; a lift has no phases and is left as it is). Cell–platelet and
 //! platelet–platelet entries do not reach the RBC quantities a target names and are never promoted.
@@ -27,7 +29,7 @@ use hemoflux_core::theory::{PreparedTheory, TheoryInput};
 use hemoflux_jobs::field::FieldError;
 use hemoflux_jobs::spec::{Axis, CollisionSweep, Fidelity, JobSpec, LiftSweep, SweepRequest};
 
-use crate::store::{ResultRow, Store};
+use crate::store::{ResultRow, Store, SweepCounts};
 use crate::studies::{self, StudyRequest};
 
 /// The most promotion jobs a study may ask for.
@@ -399,6 +401,41 @@ pub enum Next {
     Stop(Value),
 }
 
+/// Whether a running adaptive study with jobs still open takes a round now: its grid is in, fewer
+/// than `per_round` promoted jobs are open, the budget is not spent, and a job has ended since the
+/// last round (so a promotion that finishes early frees its place at once, and a check that finds
+/// nothing new does nothing).
+///
+/// # Errors
+/// The store's.
+pub async fn due(store: &Store, id: i64, counts: &SweepCounts) -> anyhow::Result<bool> {
+    let Some(row) = store.study(id).await? else {
+        return Ok(false);
+    };
+    let Some(target) = row
+        .request
+        .get("target")
+        .and_then(|t| serde_json::from_value::<StudyTarget>(t.clone()).ok())
+    else {
+        return Ok(false);
+    };
+    let in_flight = store.refinement_in_flight(id).await?;
+    if counts.queued + counts.leased > in_flight || in_flight >= i64::from(target.per_round) {
+        return Ok(false);
+    }
+    let rounds = store.study_rounds(id).await?;
+    let Some(last) = rounds.last() else {
+        return Ok(false);
+    };
+    let promoted: usize = rounds.iter().map(promotions).sum();
+    let ended = counts.done + counts.failed;
+    Ok(promoted < target.budget_jobs as usize && Some(ended) > last["ended"].as_i64())
+}
+
+fn promotions(report: &Value) -> usize {
+    report["promoted"].as_array().map_or(0, Vec::len)
+}
+
 /// The study's CPU time so far, in core-hours, and its jobs.
 fn spent(results: &[(String, Vec<ResultRow>)]) -> (f64, usize) {
     let rows = results.iter().flat_map(|(_, r)| r);
@@ -423,15 +460,20 @@ pub async fn next(
     let started = std::time::Instant::now();
     let rounds = store.study_rounds(id).await?;
     let round = rounds.len() as i64;
-    let promoted_so_far: usize = rounds
+    let promoted_so_far: usize = rounds.iter().map(promotions).sum();
+    let in_flight = store.refinement_in_flight(id).await? as usize;
+    let ended = results
         .iter()
-        .map(|r| r["promoted"].as_array().map_or(0, Vec::len))
-        .sum();
+        .flat_map(|(_, rows)| rows)
+        .filter(|r| r.state == "done" || r.state == "failed")
+        .count();
     let found = intervals(profile, target.quantity);
     let (core_hours, jobs) = spent(results);
     let mut report = json!({
         "round": round,
         "jobs": jobs,
+        "ended": ended,
+        "in_flight": in_flight,
         "core_hours": core_hours,
         "quantity": target.quantity.key(),
         "intervals": found,
@@ -457,8 +499,10 @@ pub async fn next(
     if half_width <= target.tolerance {
         return Ok(stop(report, "tolerance reached", true));
     }
-    let left = (target.budget_jobs as usize).saturating_sub(promoted_so_far);
-    if left == 0 {
+    let left = (target.budget_jobs as usize)
+        .saturating_sub(promoted_so_far)
+        .min((target.per_round as usize).saturating_sub(in_flight));
+    if left == 0 && in_flight == 0 {
         return Ok(stop(report, "budget spent", false));
     }
     let (r, t, res, inp) = (
@@ -485,7 +529,7 @@ pub async fn next(
     let mut chosen = Vec::new();
     let mut promoted = Vec::new();
     for c in &ranking {
-        if chosen.len() >= left.min(target.per_round as usize) {
+        if chosen.len() >= left {
             break;
         }
         let Some(job) = refinement(c, target.promote) else {
@@ -511,7 +555,7 @@ pub async fn next(
     report["evaluated_at_ht"] = json!(ht);
     report["ranked"] = json!(ranking.iter().take(REPORTED).collect::<Vec<_>>());
     report["promoted"] = json!(promoted);
-    if chosen.is_empty() {
+    if chosen.is_empty() && in_flight == 0 {
         return Ok(stop(report, "nothing left to promote", false));
     }
     report["seconds"] = json!(started.elapsed().as_secs_f64());

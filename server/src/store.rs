@@ -590,6 +590,19 @@ impl Store {
             .collect()
     }
 
+    /// An adaptive study's promoted jobs not yet ended (queued or leased, in rounds ≥ 1).
+    pub async fn refinement_in_flight(&self, id: i64) -> anyhow::Result<i64> {
+        Ok(sqlx::query(
+            "SELECT COUNT(DISTINCT j.id) FROM study_sweeps ss JOIN sweep_jobs sj ON sj.sweep_id = ss.sweep_id
+             JOIN jobs j ON j.id = sj.job_id
+             WHERE ss.study_id = ? AND ss.round > 0 AND j.state IN ('queued', 'leased')",
+        )
+        .bind(id)
+        .fetch_one(&self.pool)
+        .await?
+        .get(0))
+    }
+
     /// Ends round `round` of a running adaptive study: its report and the next round's sweeps and
     /// jobs in one transaction. Nothing changes, and `false` is returned, when the study is no
     /// longer running, has a job cancelled, or the round was ended already (a second coordinator

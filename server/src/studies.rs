@@ -1020,7 +1020,11 @@ async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
         .iter()
         .find(|(_, (failed, total))| *total > 0 && failed == total)
         .map(|(role, _)| role.to_string());
-    if counts.queued + counts.leased > 0 && counts.cancelled == 0 && exhausted.is_none() {
+    if counts.queued + counts.leased > 0
+        && counts.cancelled == 0
+        && exhausted.is_none()
+        && !adaptive::due(store, id, &counts).await?
+    {
         return Ok(None);
     }
     let mut results = Vec::with_capacity(sweeps.len());
@@ -1453,6 +1457,117 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// A synthetic result: a standard pass's Δ is the draft's moved by a tenth, its late change a
+    /// tenth as large.
+    fn synthetic(spec: &JobSpec) -> Value {
+        let spec = serde_json::to_value(spec).unwrap();
+        let tier = if spec["fidelity"] == "standard" {
+            0.1
+        } else {
+            1.0
+        };
+        match spec["kind"].as_str() {
+            Some("lift") => json!({ "xi": 0.085, "alpha": 1.36 }),
+            _ => {
+                let (z0, dz) = (spec["z0"].as_f64().unwrap(), spec["dz"].as_f64().unwrap());
+                json!({
+                    "z_final_near_center": z0, "z_final_near_wall": z0 - dz,
+                    "delta_near_center": 0.3 / dz * (1.1 - tier / 10.0),
+                    "delta_near_wall": -0.1 / dz,
+                    "delta_change_late": [0.02 * tier * z0, 0.01 * tier],
+                })
+            }
+        }
+    }
+
+    /// With the real store: with two promotions open at a time, one that ends frees its place at
+    /// once (a round is taken with the other still open); a check that finds nothing new takes no
+    /// round; with the budget of three spent the study waits for the open jobs, then ends.
+    #[tokio::test]
+    async fn an_adaptive_round_is_taken_as_soon_as_a_promotion_ends() {
+        let dir = std::env::temp_dir().join(format!("hemoflux-study-roll-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let mut r = request(None);
+        r.d_bar = 0.014;
+        r.uncertainty = Some(StudyUncertainty { draws: 20, seed: 5 });
+        r.grid = GridRequest {
+            z0: Some(Axis::List(vec![3.0, 4.5])),
+            dy: Some(Axis::List(vec![0.0])),
+            dz: Some(Axis::List(vec![1.0, 2.0])),
+            ..GridRequest::default()
+        };
+        r.target = Some(
+            serde_json::from_value(json!({
+                "quantity": "cfl_thickness_a", "tolerance": 1e-9, "budget_jobs": 3, "per_round": 2
+            }))
+            .unwrap(),
+        );
+        let plan = r.plan().unwrap();
+        let (id, _) = store
+            .submit_study(&serde_json::to_value(&r).unwrap(), &plan.sweeps)
+            .await
+            .unwrap();
+        let prov = Provenance {
+            worker: "w".into(),
+            host: "h".into(),
+            started_ms: 0,
+            ended_ms: 1,
+            cpu_seconds: 1.0,
+        };
+        let run_one = || async {
+            let lease = store.lease("w", "h", 60_000).await.unwrap().unwrap();
+            let output = synthetic(&lease.spec);
+            store
+                .complete(&lease.job_id, &lease.lease_token, &output, &prov)
+                .await
+                .unwrap();
+            advance(&store).await.unwrap();
+        };
+        for _ in plan.sweeps.iter().flat_map(|s| &s.2) {
+            run_one().await;
+        }
+        let rounds = store.study_rounds(id).await.unwrap();
+        assert_eq!(rounds.len(), 1);
+        assert_eq!(rounds[0]["promoted"].as_array().unwrap().len(), 2);
+        assert_eq!(store.refinement_in_flight(id).await.unwrap(), 2);
+        run_one().await;
+        let rounds = store.study_rounds(id).await.unwrap();
+        assert_eq!(rounds.len(), 2, "{rounds:?}");
+        let promoted = rounds[1]["promoted"].as_array().map(Vec::len);
+        assert_eq!(
+            (rounds[1]["in_flight"].as_i64(), promoted),
+            (Some(1), Some(1))
+        );
+        advance(&store).await.unwrap();
+        assert_eq!(
+            store.study_rounds(id).await.unwrap().len(),
+            2,
+            "nothing new, no round"
+        );
+        run_one().await;
+        assert_eq!(
+            store.study_rounds(id).await.unwrap().len(),
+            2,
+            "budget spent: it waits"
+        );
+        assert_eq!(store.study(id).await.unwrap().unwrap().state, "running");
+        run_one().await;
+        let row = store.study(id).await.unwrap().unwrap();
+        assert_eq!(
+            (row.state.as_str(), row.solves),
+            ("done", 1),
+            "{:?}",
+            row.error
+        );
+        let adaptive = &row.profile.unwrap()["adaptive"];
+        assert_eq!(adaptive["stopped"], "budget spent");
+        assert_eq!(adaptive["promoted_jobs"], 3);
+        assert_eq!(adaptive["rounds"].as_array().unwrap().len(), 3);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// With the real store: an adaptive study runs its grid, then rounds of one promotion each (the
     /// largest contribution's job one tier up) until its budget of two is spent; every round's
     /// report is stored once, the promoted entries replace their draft rows in the assembly, and
@@ -1494,25 +1609,7 @@ mod tests {
         let mut ran = Vec::new();
         for _ in 0..20 {
             while let Some(lease) = store.lease("w", "h", 60_000).await.unwrap() {
-                let spec = serde_json::to_value(&lease.spec).unwrap();
-                // A standard pass: the draft Δ moved by a tenth, its late change a tenth as large.
-                let tier = if spec["fidelity"] == "standard" {
-                    0.1
-                } else {
-                    1.0
-                };
-                let output = match spec["kind"].as_str() {
-                    Some("lift") => json!({ "xi": 0.085, "alpha": 1.36 }),
-                    _ => {
-                        let (z0, dz) = (spec["z0"].as_f64().unwrap(), spec["dz"].as_f64().unwrap());
-                        json!({
-                            "z_final_near_center": z0, "z_final_near_wall": z0 - dz,
-                            "delta_near_center": 0.3 / dz * (1.1 - tier / 10.0),
-                            "delta_near_wall": -0.1 / dz,
-                            "delta_change_late": [0.02 * tier * z0, 0.01 * tier],
-                        })
-                    }
-                };
+                let output = synthetic(&lease.spec);
                 ran.push(lease.job_id.clone());
                 store
                     .complete(&lease.job_id, &lease.lease_token, &output, &prov)
