@@ -37,8 +37,8 @@ pub enum Pair {
     Sc,
 }
 
-/// Fidelity tier of a simulation job.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// Fidelity tier of a simulation job, coarsest first (the order compares tiers).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Fidelity {
     /// Coarsest meshes and loosest tolerances.

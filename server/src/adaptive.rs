@@ -101,6 +101,14 @@ pub struct StudyTarget {
     /// How an input is refined (default `tier`).
     #[serde(default)]
     pub promote: Promote,
+    /// The highest tier a promotion reaches (default standard: the fine tier is the reference
+    /// tier, at many times the cost).
+    #[serde(default = "default_top")]
+    pub max_fidelity: Fidelity,
+}
+
+fn default_top() -> Fidelity {
+    Fidelity::Standard
 }
 
 fn default_budget() -> u32 {
@@ -314,7 +322,7 @@ fn candidate(input: String, role: &str, row: &ResultRow, phases: Vec<u32>, c: f6
 }
 
 /// The job that refines `c`, if any (module documentation).
-fn refinement(c: &Candidate, promote: Promote) -> Option<JobSpec> {
+fn refinement(c: &Candidate, promote: Promote, top: Fidelity) -> Option<JobSpec> {
     let mut job: JobSpec = serde_json::from_value(c.spec.clone()).ok()?;
     let next = |f: Fidelity| match f {
         Fidelity::Draft => Some(Fidelity::Standard),
@@ -323,7 +331,7 @@ fn refinement(c: &Candidate, promote: Promote) -> Option<JobSpec> {
     };
     match (&mut job, promote) {
         (JobSpec::Lift { fidelity, .. } | JobSpec::Collision { fidelity, .. }, Promote::Tier) => {
-            *fidelity = next(*fidelity)?;
+            *fidelity = next(*fidelity).filter(|f| *f <= top)?;
         }
         (JobSpec::Collision { phase, .. }, Promote::Phases) => {
             let top = c.phases.iter().copied().max().unwrap_or(0);
@@ -526,13 +534,40 @@ pub async fn next(
         .iter()
         .flat_map(|(_, rows)| rows.iter().map(|r| r.job_id.as_str()))
         .collect();
+    // A tier promotion that did not halve its input's contribution shows that the spread is not
+    // the tier's (the lift law's fit windows disagree at every tier): that input is not promoted
+    // again.
+    let earlier: Vec<(String, String, f64)> = rounds
+        .iter()
+        .flat_map(|r| r["promoted"].as_array().cloned().unwrap_or_default())
+        .filter_map(|p| {
+            Some((
+                p["input"].as_str()?.to_string(),
+                p["spec"]["fidelity"].as_str()?.to_string(),
+                p["contribution"].as_f64()?,
+            ))
+        })
+        .collect();
+    let settled_by_tier = |c: &Candidate| {
+        target.promote == Promote::Tier
+            && earlier.iter().any(|(input, fidelity, before)| {
+                *input == c.input && *fidelity == c.fidelity && c.contribution > 0.5 * before
+            })
+    };
     let mut chosen = Vec::new();
     let mut promoted = Vec::new();
+    let mut kept = Vec::new();
     for c in &ranking {
         if chosen.len() >= left {
             break;
         }
-        let Some(job) = refinement(c, target.promote) else {
+        if settled_by_tier(c) {
+            kept.push(
+                json!({ "input": c.input, "fidelity": c.fidelity, "contribution": c.contribution }),
+            );
+            continue;
+        }
+        let Some(job) = refinement(c, target.promote, target.max_fidelity) else {
             continue;
         };
         let job_id = job.id();
@@ -555,6 +590,7 @@ pub async fn next(
     report["evaluated_at_ht"] = json!(ht);
     report["ranked"] = json!(ranking.iter().take(REPORTED).collect::<Vec<_>>());
     report["promoted"] = json!(promoted);
+    report["not_promoted_again"] = json!(kept);
     if chosen.is_empty() && in_flight == 0 {
         return Ok(stop(report, "nothing left to promote", false));
     }
@@ -622,7 +658,12 @@ mod tests {
             contribution: 1.0,
             spec,
         };
-        let up = refinement(&c(collision.clone(), vec![0]), Promote::Tier).unwrap();
+        let up = refinement(
+            &c(collision.clone(), vec![0]),
+            Promote::Tier,
+            Fidelity::Fine,
+        )
+        .unwrap();
         let JobSpec::Collision {
             fidelity, phase, ..
         } = up
@@ -632,8 +673,19 @@ mod tests {
         assert_eq!((fidelity, phase), (Fidelity::Standard, 0));
         let mut fine = collision.clone();
         fine["fidelity"] = json!("fine");
-        assert!(refinement(&c(fine, vec![0]), Promote::Tier).is_none());
-        let more = refinement(&c(collision.clone(), vec![0, 1]), Promote::Phases).unwrap();
+        assert!(refinement(&c(fine, vec![0]), Promote::Tier, Fidelity::Fine).is_none());
+        let mut standard = collision.clone();
+        standard["fidelity"] = json!("standard");
+        assert!(
+            refinement(&c(standard, vec![0]), Promote::Tier, Fidelity::Standard).is_none(),
+            "no promotion above max_fidelity"
+        );
+        let more = refinement(
+            &c(collision.clone(), vec![0, 1]),
+            Promote::Phases,
+            Fidelity::Standard,
+        )
+        .unwrap();
         let JobSpec::Collision {
             fidelity, phase, ..
         } = more
@@ -642,9 +694,9 @@ mod tests {
         };
         assert_eq!((fidelity, phase), (Fidelity::Draft, 2));
         let lift = json!({"kind": "lift", "lz": 12.0, "ca": 1.0, "z0": 2.0, "fidelity": "draft"});
-        assert!(refinement(&c(lift.clone(), vec![]), Promote::Phases).is_none());
+        assert!(refinement(&c(lift.clone(), vec![]), Promote::Phases, Fidelity::Fine).is_none());
         assert!(matches!(
-            refinement(&c(lift, vec![]), Promote::Tier),
+            refinement(&c(lift, vec![]), Promote::Tier, Fidelity::Standard),
             Some(JobSpec::Lift {
                 fidelity: Fidelity::Standard,
                 ..
