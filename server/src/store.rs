@@ -590,6 +590,20 @@ impl Store {
             .collect()
     }
 
+    /// Whether a sweep of the study was cancelled (and not retried since): the study was cancelled,
+    /// even when no queued job was left to cancel.
+    pub async fn study_cancel_requested(&self, id: i64) -> anyhow::Result<bool> {
+        let n: i64 = sqlx::query(
+            "SELECT COUNT(*) FROM study_sweeps ss JOIN sweeps w ON w.id = ss.sweep_id
+             WHERE ss.study_id = ? AND w.cancelled = 1",
+        )
+        .bind(id)
+        .fetch_one(&self.pool)
+        .await?
+        .get(0);
+        Ok(n > 0)
+    }
+
     /// An adaptive study's promoted jobs not yet ended (queued or leased, in rounds ≥ 1).
     pub async fn refinement_in_flight(&self, id: i64) -> anyhow::Result<i64> {
         Ok(sqlx::query(
@@ -605,7 +619,7 @@ impl Store {
 
     /// Ends round `round` of a running adaptive study: its report and the next round's sweeps and
     /// jobs in one transaction. Nothing changes, and `false` is returned, when the study is no
-    /// longer running, has a job cancelled, or the round was ended already (a second coordinator
+    /// longer running, has a job or a sweep cancelled, or the round was ended already (a second coordinator
     /// check, or one after a restart that finds it written).
     pub async fn advance_round(
         &self,
@@ -620,7 +634,9 @@ impl Store {
             "SELECT COUNT(*) FROM studies s WHERE s.id = ? AND s.state = 'running'
                AND NOT EXISTS (SELECT 1 FROM study_sweeps ss JOIN sweep_jobs sj ON sj.sweep_id = ss.sweep_id
                                JOIN jobs j ON j.id = sj.job_id
-                               WHERE ss.study_id = s.id AND j.state = 'cancelled')",
+                               WHERE ss.study_id = s.id AND j.state = 'cancelled')
+               AND NOT EXISTS (SELECT 1 FROM study_sweeps ss JOIN sweeps w ON w.id = ss.sweep_id
+                               WHERE ss.study_id = s.id AND w.cancelled = 1)",
         )
         .bind(id)
         .fetch_one(&mut *tx)

@@ -1020,8 +1020,10 @@ async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
         .iter()
         .find(|(_, (failed, total))| *total > 0 && failed == total)
         .map(|(role, _)| role.to_string());
+    // A cancelled study whose jobs were all running already has no cancelled job; its sweeps say.
+    let cancelled = counts.cancelled > 0 || store.study_cancel_requested(id).await?;
     if counts.queued + counts.leased > 0
-        && counts.cancelled == 0
+        && !cancelled
         && exhausted.is_none()
         && !adaptive::due(store, id, &counts).await?
     {
@@ -1061,9 +1063,12 @@ async fn check(store: &Store, id: i64) -> anyhow::Result<Option<StudyEnd>> {
             })
         })
         .collect();
-    if counts.cancelled > 0 {
+    if cancelled {
         return Ok(Some(StudyEnd::Cancelled {
-            reason: format!("{} of its jobs were cancelled", counts.cancelled),
+            reason: match counts.cancelled {
+                0 => "cancelled while its jobs were running".to_string(),
+                n => format!("{n} of its jobs were cancelled"),
+            },
         }));
     }
     let Some(row) = store.study(id).await? else {
@@ -1454,6 +1459,43 @@ mod tests {
             .unwrap()
             .contains("overlap at step 7"));
         assert_eq!(profile["summaries"].as_array().unwrap().len(), 2);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// With the real store: a study cancelled while every job of it runs (nothing queued to
+    /// cancel) ends cancelled at its next check, and takes no adaptive round after.
+    #[tokio::test]
+    async fn a_study_cancelled_with_every_job_running_ends_cancelled() {
+        let dir = std::env::temp_dir().join(format!("hemoflux-study-cxl-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let mut r = request(None);
+        r.grid = GridRequest {
+            z0: Some(Axis::List(vec![4.0])),
+            dy: Some(Axis::List(vec![0.0])),
+            dz: Some(Axis::List(vec![2.5])),
+            ..GridRequest::default()
+        };
+        r.target = Some(
+            serde_json::from_value(json!({"quantity": "cfl_thickness_a", "tolerance": 1e-9}))
+                .unwrap(),
+        );
+        let plan = r.plan().unwrap();
+        let (id, _) = store
+            .submit_study(&serde_json::to_value(&r).unwrap(), &plan.sweeps)
+            .await
+            .unwrap();
+        while store.lease("w", "h", 60_000).await.unwrap().is_some() {}
+        let mut cancelled = 0;
+        for (_, sweep) in store.study_sweeps(id).await.unwrap() {
+            cancelled += store.cancel_sweep(sweep).await.unwrap();
+        }
+        assert_eq!(cancelled, 0, "every job was running");
+        advance(&store).await.unwrap();
+        let row = store.study(id).await.unwrap().unwrap();
+        assert_eq!((row.state.as_str(), row.solves), ("cancelled", 0));
+        assert!(!store.advance_round(id, 0, &json!({}), &[]).await.unwrap());
         let _ = std::fs::remove_dir_all(&dir);
     }
 
