@@ -1186,6 +1186,23 @@ fn an_adaptive_study_survives_a_coordinator_kill_mid_refinement() {
                 "{j}"
             );
         }
+        // `hemoflux watch --out` keeps the rounds beside the profiles.
+        let watched = dir.join("watched");
+        cli(
+            &[
+                "watch",
+                &id.to_string(),
+                "--out",
+                watched.to_str().unwrap(),
+                "--server",
+                &url,
+            ],
+            0,
+        );
+        let summary: Value =
+            serde_json::from_str(&std::fs::read_to_string(watched.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(summary["adaptive"]["rounds"], adaptive["rounds"]);
         // Restarted once more, nothing is solved or run again.
         drop(_c2);
         let (_c3, _) = coordinator(&db, port, &["--lease-seconds", "2"]);

@@ -1116,6 +1116,7 @@ async fn study_profile(
             "summaries": profile.get("summaries"),
             "failed": profile.get("failed"),
             "left_out": profile.get("left_out"),
+            "adaptive": profile.get("adaptive"),
             "curves": curves,
         }))
         .into_response()),

@@ -793,8 +793,23 @@ async fn watch_study(
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut last: Option<(u64, u64)> = None;
+    let mut rounds_told = 0;
     loop {
         let v = get_json(server, &format!("/v1/studies/{id}")).await?;
+        // An adaptive study's rounds, one line each as they end.
+        let rounds = v["adaptive"]["rounds"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default();
+        for r in rounds.iter().skip(rounds_told) {
+            // A hidden bar prints nothing of its own.
+            if bar.is_hidden() {
+                eprintln!("{}", round_line(r));
+            } else {
+                bar.println(round_line(r));
+            }
+        }
+        rounds_told = rounds_told.max(rounds.len());
         let counts = &v["counts"];
         let n = |k: &str| counts[k].as_u64().unwrap_or(0);
         bar.set_length(v["total"].as_u64().unwrap_or(0));
@@ -835,6 +850,39 @@ async fn watch_study(
     }
 }
 
+/// One adaptive round in a line: its widest interval and what it promoted.
+fn round_line(r: &Value) -> String {
+    let width = r["half_width"]
+        .as_f64()
+        .map_or_else(|| "none".to_string(), |w| format!("± {w:.4}"));
+    let promoted: Vec<String> = r["promoted"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .map(|p| {
+                    format!(
+                        "{} → {}",
+                        p["input"].as_str().unwrap_or("?"),
+                        p["spec"]["fidelity"].as_str().unwrap_or("?")
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    format!(
+        "round {}: {} {width} (widest, {} jobs, {:.2} core-hours){}",
+        r["round"],
+        r["quantity"].as_str().unwrap_or(""),
+        r["jobs"],
+        r["core_hours"].as_f64().unwrap_or(0.0),
+        if promoted.is_empty() {
+            String::new()
+        } else {
+            format!("; promoted {}", promoted.join(", "))
+        }
+    )
+}
+
 /// Writes a finished study's files into `out`: profile.csv, profile.svg, summary.json (the lift
 /// law and one summary per hematocrit) and theory-input.json (the assembled input, which
 /// `hemoflux profile` reads), all or none.
@@ -849,6 +897,7 @@ async fn write_study(server: &ServerArgs, id: i64, out: &Path) -> Result<Value, 
         "summaries": profile["summaries"],
         "failed": profile["failed"],
         "left_out": profile["left_out"],
+        "adaptive": profile["adaptive"],
     });
     let pretty = |v: &Value| serde_json::to_string_pretty(v).unwrap_or_default() + "\n";
     let mut files = vec![
