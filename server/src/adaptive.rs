@@ -148,6 +148,8 @@ impl StudyTarget {
 pub struct HtInterval {
     /// Hematocrit.
     pub ht: f64,
+    /// The quantity of the solve itself (the inputs as assembled, no draw).
+    pub value: Option<f64>,
     /// 5 %, 50 % and 95 % quantiles over the solved draws (`None` when none solved).
     pub low: Option<f64>,
     /// Median.
@@ -169,6 +171,7 @@ pub fn intervals(profile: &Value, quantity: TargetQuantity) -> Vec<HtInterval> {
             let (low, median, high) = (q["low"].as_f64(), q["median"].as_f64(), q["high"].as_f64());
             Some(HtInterval {
                 ht,
+                value: s[quantity.key()].as_f64(),
                 low,
                 median,
                 high,

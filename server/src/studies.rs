@@ -245,14 +245,77 @@ pub fn cached_sigmas(
     lz: f64,
     rows: &[ResultRow],
     near_wall_rows: Option<&[ResultRow]>,
+    tier: Option<&TierError>,
 ) -> Result<EntrySigmas, String> {
     let t = regridded(lz, rows, near_wall_rows, |e| {
-        [0, 1].map(|k| e.standard_error[k].hypot(e.late_change[k]))
+        let extra = match tier {
+            Some(t) if e.fidelity != t.top => t.rms,
+            _ => [0.0; 2],
+        };
+        [0, 1].map(|k| e.standard_error[k].hypot(e.late_change[k]).hypot(extra[k]))
     })?;
     Ok(EntrySigmas {
         near_center: t.near_center,
         near_wall: t.near_wall,
     })
+}
+
+/// The tier error measured where an input ran at two tiers: over the inputs whose highest tier
+/// is `top` and that also ran one tier below it, the root mean square of the difference of each
+/// body's |Δ| (means over the phases) between the two. An entry still below `top` takes it as one
+/// more standard deviation, in quadrature (docs/api.md "Adaptive studies").
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TierError {
+    /// The highest tier among the results.
+    pub top: String,
+    /// The root mean square difference, near-center and near-wall body, in a.
+    pub rms: [f64; 2],
+    /// The inputs it was measured on.
+    pub pairs: usize,
+}
+
+fn tier_rank(fidelity: &str) -> i32 {
+    match fidelity {
+        "fine" => 2,
+        "standard" => 1,
+        _ => 0,
+    }
+}
+
+/// [`TierError`] of a collision role's rows (every tier of them), or `None` where no input ran at
+/// two tiers.
+pub fn tier_error(rows: &[ResultRow]) -> Result<Option<TierError>, String> {
+    let all = entries(rows)?;
+    let top = all.iter().map(|e| tier_rank(&e.fidelity)).max();
+    let Some(top) = top.filter(|&t| t > 0) else {
+        return Ok(None);
+    };
+    let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+    let mut sum = [0.0; 2];
+    let mut pairs = 0;
+    for hi in all.iter().filter(|e| tier_rank(&e.fidelity) == top) {
+        let below = all.iter().find(|lo| {
+            tier_rank(&lo.fidelity) == top - 1
+                && same(lo.z0, hi.z0)
+                && same(lo.dy, hi.dy)
+                && same(lo.dz, hi.dz)
+        });
+        if let Some(lo) = below {
+            for (k, s) in sum.iter_mut().enumerate() {
+                *s += (hi.delta[k].abs() - lo.delta[k].abs()).powi(2);
+            }
+            pairs += 1;
+        }
+    }
+    if pairs == 0 {
+        return Ok(None);
+    }
+    let name = ["draft", "standard", "fine"][top as usize].to_string();
+    Ok(Some(TierError {
+        top: name,
+        rms: sum.map(|s| (s / pairs as f64).sqrt()),
+        pairs,
+    }))
 }
 
 /// The table of `value` of each entry ([`entries`]), regridded onto the axes of the results.
@@ -641,7 +704,7 @@ fn number(v: &Value, key: &str, what: &str) -> Result<f64, String> {
 }
 
 /// What a study's `uncertainty` section states, in its own words.
-pub const UNCERTAINTY_SOURCE: &str = "lift_covariance: the spread of (ln ξ, α) over the fit windows of the lift run whose α > 0 (of ten) plus the whole fit's formal covariance; tables: each entry's √(standard error over its release phases² + late change²), regridded as the entries are; the tier error is not included";
+pub const UNCERTAINTY_SOURCE: &str = "lift_covariance: the spread of (ln ξ, α) over the fit windows of the lift run whose α > 0 (of ten) plus the whole fit's formal covariance; tables: each entry's √(standard error over its release phases² + late change²), regridded as the entries are; the tier error only where entries ran at two tiers (noted after this)";
 
 /// The lift law from the lift sweep's results.
 ///
@@ -694,6 +757,8 @@ pub struct Entry {
     pub largest_late_change: [f64; 2],
     /// The mean final heights.
     pub z_final: [f64; 2],
+    /// The tier of its passes (the spec's `fidelity`; an entry's passes share it).
+    pub fidelity: String,
 }
 
 /// The entries of a collision sweep's results: the rows whose specs agree but for `phase` are one
@@ -704,7 +769,7 @@ pub struct Entry {
 pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
     // Each entry's rows: (z0, dy, dz), phase, Δ, late change, final heights.
     type Pass = (u32, [f64; 2], [f64; 2], [f64; 2]);
-    let mut groups: Vec<([f64; 3], Vec<Pass>)> = Vec::new();
+    let mut groups: Vec<([f64; 3], String, Vec<Pass>)> = Vec::new();
     let mut index: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     for r in rows {
         let Some(out) = &r.output else { continue };
@@ -733,21 +798,22 @@ pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
             ],
         );
         match index.get(&key) {
-            Some(&g) => groups[g].1.push(pass),
+            Some(&g) => groups[g].2.push(pass),
             None => {
                 let start = [
                     number(&r.spec, "z0", &what)?,
                     number(&r.spec, "dy", &what)?,
                     number(&r.spec, "dz", &what)?,
                 ];
+                let fidelity = r.spec["fidelity"].as_str().unwrap_or("draft").to_string();
                 index.insert(key, groups.len());
-                groups.push((start, vec![pass]));
+                groups.push((start, fidelity, vec![pass]));
             }
         }
     }
     Ok(groups
         .into_iter()
-        .map(|([z0, dy, dz], mut passes)| {
+        .map(|([z0, dy, dz], fidelity, mut passes)| {
             passes.sort_by_key(|p| p.0);
             let n = passes.len() as f64;
             let mean = |f: &dyn Fn(&Pass) -> f64| passes.iter().map(f).sum::<f64>() / n;
@@ -772,6 +838,7 @@ pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
                 largest_late_change: [0, 1]
                     .map(|k| passes.iter().map(|p| p.2[k].abs()).fold(0.0, f64::max)),
                 z_final: [0, 1].map(|k| mean(&|p| p.3[k])),
+                fidelity,
             }
         })
         .collect())
@@ -827,12 +894,31 @@ pub fn assemble(
             cached_table(request.lz, &of(role), None).map_err(|e| format!("{role}: {e}"))?
         ))
     };
+    // Every tier of a role's rows, for the tier error where an input ran at two.
+    let every = |role: &str| -> Vec<ResultRow> {
+        results
+            .iter()
+            .filter(|(r, _)| r == role)
+            .flat_map(|(_, rows)| rows.iter().filter(|r| r.output.is_some()).cloned())
+            .collect()
+    };
+    let tier_notes = std::cell::RefCell::new(Vec::<String>::new());
     let sigmas = |center: &str, wall: Option<&str>| -> Result<Value, String> {
         let wall_rows = wall.map(of);
+        let mut measured = every(center);
+        measured.extend(wall.map(every).unwrap_or_default());
+        let tier = tier_error(&measured).map_err(|e| format!("{center}: {e}"))?;
+        if let Some(t) = &tier {
+            tier_notes.borrow_mut().push(format!(
+                "{center}: the tier error, measured on {} entries that ran at {} and below (rms {:.4} a near the center, {:.4} a near the wall), added to every entry below {}",
+                t.pairs, t.top, t.rms[0], t.rms[1], t.top
+            ));
+        }
         Ok(json!(cached_sigmas(
             request.lz,
             &of(center),
-            wall_rows.as_deref()
+            wall_rows.as_deref(),
+            tier.as_ref(),
         )
         .map_err(|e| format!("{center}: {e}"))?))
     };
@@ -880,9 +966,15 @@ pub fn assemble(
     if !trace.is_null() {
         input["trace"] = trace;
     }
+    let notes = tier_notes.into_inner();
+    let source = if notes.is_empty() {
+        UNCERTAINTY_SOURCE.to_string()
+    } else {
+        format!("{UNCERTAINTY_SOURCE}; {}", notes.join("; "))
+    };
     let mut uncertainty = json!({
         "tables": table_sigmas,
-        "source": UNCERTAINTY_SOURCE,
+        "source": source,
     });
     if let Some(c) = lift.covariance {
         uncertainty["lift_covariance"] = json!(c);
@@ -1716,6 +1808,45 @@ mod tests {
             "a done study takes no round"
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Where an entry ran at two tiers, their difference is the tier error: every entry still below
+    /// the top tier takes it in quadrature, the promoted one does not; without two tiers nothing is
+    /// added.
+    #[test]
+    fn entries_below_the_top_tier_carry_the_measured_tier_error() {
+        let at = |fidelity: &str, dz: f64, center: f64, late: f64| {
+            let mut r = collision(3.0, dz, center, 0.05);
+            r.spec["fidelity"] = json!(fidelity);
+            r.output.as_mut().unwrap()["delta_change_late"] = json!([late, 0.0]);
+            r
+        };
+        let rows = vec![
+            at("draft", 1.0, 0.10, 0.003),
+            at("standard", 1.0, 0.14, 0.001),
+            at("draft", 2.0, 0.20, 0.004),
+        ];
+        let t = tier_error(&rows).unwrap().unwrap();
+        assert_eq!((t.top.as_str(), t.pairs), ("standard", 1));
+        assert!(
+            (t.rms[0] - 0.04).abs() < 1e-15 && t.rms[1].abs() < 1e-15,
+            "{t:?}"
+        );
+        let kept = top_tier(rows.clone());
+        let s = cached_sigmas(12.0, &kept, None, Some(&t)).unwrap();
+        let k = 5; // z = 3
+        assert!(
+            (s.near_center[k][0][0] - 0.001).abs() < 1e-15,
+            "the promoted entry's own"
+        );
+        assert!(
+            (s.near_center[k][0][1] - 0.004f64.hypot(0.04)).abs() < 1e-15,
+            "{:?}",
+            s.near_center[k]
+        );
+        assert!(tier_error(&[rows[0].clone(), rows[2].clone()])
+            .unwrap()
+            .is_none());
     }
 
     /// Of each input the done rows of the highest tier that ran are kept, every phase of it.
