@@ -644,6 +644,15 @@ mod tests {
         );
     }
 
+    fn tier_and_phase(job: &JobSpec) -> (Fidelity, u32) {
+        match job {
+            JobSpec::Collision {
+                fidelity, phase, ..
+            } => (*fidelity, *phase),
+            other => panic!("not a collision: {other:?}"),
+        }
+    }
+
     /// A tier promotion is the same job one tier up, and none above fine; a phase promotion is the
     /// entry's next phase at its tier, and a lift has none.
     #[test]
@@ -667,13 +676,7 @@ mod tests {
             Fidelity::Fine,
         )
         .unwrap();
-        let JobSpec::Collision {
-            fidelity, phase, ..
-        } = up
-        else {
-            panic!()
-        };
-        assert_eq!((fidelity, phase), (Fidelity::Standard, 0));
+        assert_eq!(tier_and_phase(&up), (Fidelity::Standard, 0));
         let mut fine = collision.clone();
         fine["fidelity"] = json!("fine");
         assert!(refinement(&c(fine, vec![0]), Promote::Tier, Fidelity::Fine).is_none());
@@ -689,13 +692,7 @@ mod tests {
             Fidelity::Standard,
         )
         .unwrap();
-        let JobSpec::Collision {
-            fidelity, phase, ..
-        } = more
-        else {
-            panic!()
-        };
-        assert_eq!((fidelity, phase), (Fidelity::Draft, 2));
+        assert_eq!(tier_and_phase(&more), (Fidelity::Draft, 2));
         let lift = json!({"kind": "lift", "lz": 12.0, "ca": 1.0, "z0": 2.0, "fidelity": "draft"});
         assert!(refinement(&c(lift.clone(), vec![]), Promote::Phases, Fidelity::Fine).is_none());
         assert!(matches!(

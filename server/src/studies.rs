@@ -1591,6 +1591,53 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// A store in a fresh directory with a small adaptive study submitted (starts z0 = 3, 4.5, δy = 0,
+    /// δz = 1, 2; D̄ = 0.014; l in a to 1e-9, never reached), with its plan and id.
+    async fn small_adaptive_study(
+        tag: &str,
+        draws: usize,
+        seed: u64,
+        budget: u32,
+        per_round: u32,
+    ) -> (std::path::PathBuf, Store, StudyPlan, i64) {
+        let dir = std::env::temp_dir().join(format!("hemoflux-study-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let mut r = request(None);
+        r.d_bar = 0.014;
+        r.uncertainty = Some(StudyUncertainty { draws, seed });
+        r.grid = GridRequest {
+            z0: Some(Axis::List(vec![3.0, 4.5])),
+            dy: Some(Axis::List(vec![0.0])),
+            dz: Some(Axis::List(vec![1.0, 2.0])),
+            ..GridRequest::default()
+        };
+        r.target = Some(
+            serde_json::from_value(json!({
+                "quantity": "cfl_thickness_a", "tolerance": 1e-9, "budget_jobs": budget,
+                "per_round": per_round
+            }))
+            .unwrap(),
+        );
+        let plan = r.plan().unwrap();
+        let (id, _) = store
+            .submit_study(&serde_json::to_value(&r).unwrap(), &plan.sweeps)
+            .await
+            .unwrap();
+        (dir, store, plan, id)
+    }
+
+    fn provenance() -> Provenance {
+        Provenance {
+            worker: "w".into(),
+            host: "h".into(),
+            started_ms: 0,
+            ended_ms: 1,
+            cpu_seconds: 1.0,
+        }
+    }
+
     /// A synthetic result: a standard pass's Δ is the draft's moved by a tenth, its late change a
     /// tenth as large.
     fn synthetic(spec: &JobSpec) -> Value {
@@ -1619,37 +1666,8 @@ mod tests {
     /// round; with the budget of three spent the study waits for the open jobs, then ends.
     #[tokio::test]
     async fn an_adaptive_round_is_taken_as_soon_as_a_promotion_ends() {
-        let dir = std::env::temp_dir().join(format!("hemoflux-study-roll-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
-        let mut r = request(None);
-        r.d_bar = 0.014;
-        r.uncertainty = Some(StudyUncertainty { draws: 20, seed: 5 });
-        r.grid = GridRequest {
-            z0: Some(Axis::List(vec![3.0, 4.5])),
-            dy: Some(Axis::List(vec![0.0])),
-            dz: Some(Axis::List(vec![1.0, 2.0])),
-            ..GridRequest::default()
-        };
-        r.target = Some(
-            serde_json::from_value(json!({
-                "quantity": "cfl_thickness_a", "tolerance": 1e-9, "budget_jobs": 3, "per_round": 2
-            }))
-            .unwrap(),
-        );
-        let plan = r.plan().unwrap();
-        let (id, _) = store
-            .submit_study(&serde_json::to_value(&r).unwrap(), &plan.sweeps)
-            .await
-            .unwrap();
-        let prov = Provenance {
-            worker: "w".into(),
-            host: "h".into(),
-            started_ms: 0,
-            ended_ms: 1,
-            cpu_seconds: 1.0,
-        };
+        let (dir, store, plan, id) = small_adaptive_study("roll", 20, 5, 3, 2).await;
+        let prov = provenance();
         let run_one = || async {
             let lease = store.lease("w", "h", 60_000).await.unwrap().unwrap();
             let output = synthetic(&lease.spec);
@@ -1708,38 +1726,9 @@ mod tests {
     /// the study is solved once.
     #[tokio::test]
     async fn an_adaptive_study_promotes_round_by_round_until_its_budget_is_spent() {
-        let dir = std::env::temp_dir().join(format!("hemoflux-study-adapt-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
-        let mut r = request(None);
-        r.d_bar = 0.014;
-        r.uncertainty = Some(StudyUncertainty { draws: 40, seed: 3 });
-        r.grid = GridRequest {
-            z0: Some(Axis::List(vec![3.0, 4.5])),
-            dy: Some(Axis::List(vec![0.0])),
-            dz: Some(Axis::List(vec![1.0, 2.0])),
-            ..GridRequest::default()
-        };
-        r.target = Some(
-            serde_json::from_value(json!({
-                "quantity": "cfl_thickness_a", "tolerance": 1e-9, "budget_jobs": 2, "per_round": 1
-            }))
-            .unwrap(),
-        );
-        let plan = r.plan().unwrap();
+        let (dir, store, plan, id) = small_adaptive_study("adapt", 40, 3, 2, 1).await;
         let grid_jobs: usize = plan.sweeps.iter().map(|s| s.2.len()).sum();
-        let (id, _) = store
-            .submit_study(&serde_json::to_value(&r).unwrap(), &plan.sweeps)
-            .await
-            .unwrap();
-        let prov = Provenance {
-            worker: "w".into(),
-            host: "h".into(),
-            started_ms: 0,
-            ended_ms: 1,
-            cpu_seconds: 1.0,
-        };
+        let prov = provenance();
         let mut ran = Vec::new();
         for _ in 0..20 {
             while let Some(lease) = store.lease("w", "h", 60_000).await.unwrap() {
