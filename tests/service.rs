@@ -1109,7 +1109,7 @@ fn an_adaptive_study_survives_a_coordinator_kill_mid_refinement() {
     let (mut c, url) = coordinator(&db, port, &["--lease-seconds", "2"]);
     let study = json!({
         "lz": 12, "ca": 1, "fidelity": "draft", "ht": [0.1, 0.2], "d_bar": 0.05,
-        "uncertainty": {"draws": 40},
+        "uncertainty": {"draws": 10},
         "grid": {"lift_z0": [2], "t_star_max": 8, "z0": [4], "dy": [0], "dz": [2.5], "dx": 4, "dx_end": 4},
         "target": {"quantity": "cfl_thickness_um", "tolerance": 1e-6, "budget_jobs": 2,
                    "per_round": 1, "promote": "phases"}

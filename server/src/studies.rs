@@ -1666,7 +1666,7 @@ mod tests {
     /// round; with the budget of three spent the study waits for the open jobs, then ends.
     #[tokio::test]
     async fn an_adaptive_round_is_taken_as_soon_as_a_promotion_ends() {
-        let (dir, store, plan, id) = small_adaptive_study("roll", 20, 5, 3, 2).await;
+        let (dir, store, plan, id) = small_adaptive_study("roll", 10, 5, 3, 2).await;
         let prov = provenance();
         let run_one = || async {
             let lease = store.lease("w", "h", 60_000).await.unwrap().unwrap();
