@@ -151,9 +151,10 @@ fn host_name() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-/// CPU seconds of the calling thread (Linux), or `None`.
-fn thread_cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+/// CPU seconds of the worker process, every thread of it (Linux), or `None`: a job's numerics run on
+/// `--threads` threads, and the heartbeat beside them costs next to nothing.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
     let rest = &stat[stat.rfind(')')? + 2..];
     let fields: Vec<&str> = rest.split_whitespace().collect();
     let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
@@ -338,10 +339,10 @@ async fn run_one(
     let started_ms = now_ms();
     let spec = lease.spec.clone();
     let job = tokio::task::spawn_blocking(move || {
-        let cpu0 = thread_cpu_seconds();
+        let cpu0 = process_cpu_seconds();
         let t0 = Instant::now();
         let out = jobs::execute(&spec);
-        let cpu = match (cpu0, thread_cpu_seconds()) {
+        let cpu = match (cpu0, process_cpu_seconds()) {
             (Some(a), Some(b)) => b - a,
             _ => t0.elapsed().as_secs_f64(),
         };
