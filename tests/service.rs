@@ -1203,6 +1203,11 @@ fn an_adaptive_study_survives_a_coordinator_kill_mid_refinement() {
             serde_json::from_str(&std::fs::read_to_string(watched.join("summary.json")).unwrap())
                 .unwrap();
         assert_eq!(summary["adaptive"]["rounds"], adaptive["rounds"]);
+        let svg = std::fs::read_to_string(watched.join("profile.svg")).unwrap();
+        assert!(
+            svg.contains("draft tier, inputs promoted where its target needs"),
+            "{svg}"
+        );
         // Restarted once more, nothing is solved or run again.
         drop(_c2);
         let (_c3, _) = coordinator(&db, port, &["--lease-seconds", "2"]);

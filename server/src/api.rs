@@ -824,8 +824,14 @@ fn svg_response(svg: String) -> Response {
 
 /// A study's channel and tier in the words of its figures' titles.
 fn study_about(request: &Value) -> String {
+    // An adaptive study's inputs may be of higher tiers than its grid's.
+    let promoted = if request["target"].is_object() {
+        ", inputs promoted where its target needs"
+    } else {
+        ""
+    };
     format!(
-        "L_z = {} a, Ca = {}, {} tier",
+        "L_z = {} a, Ca = {}, {} tier{promoted}",
         request["lz"],
         request["ca"],
         request["fidelity"].as_str().unwrap_or("?")
