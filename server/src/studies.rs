@@ -1418,15 +1418,21 @@ mod tests {
         assert!(unknown.field.starts_with("grid"), "{unknown:?}");
     }
 
+    /// A store on a fresh database in its own directory.
+    async fn fresh_store(tag: &str) -> (std::path::PathBuf, Store) {
+        let dir = std::env::temp_dir().join(format!("hemoflux-study-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        (dir, store)
+    }
+
     /// With the real store: a study waits while its jobs are queued; a job that fails for good fails
     /// the study naming its role and the job's message, once; a retry queues the job again and sets
     /// the study running; a study whose job failed earlier fails as soon as it is checked.
     #[tokio::test]
     async fn a_failed_job_fails_its_study_once_and_a_retry_runs_it_again() {
-        let dir = std::env::temp_dir().join(format!("hemoflux-study-fail-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let (dir, store) = fresh_store("fail").await;
         let mut r = request(None);
         r.grid = GridRequest {
             z0: Some(Axis::List(vec![4.0])),
@@ -1481,10 +1487,7 @@ mod tests {
     /// outcomes; the study waits for them and solves without it, naming it in `left_out`.
     #[tokio::test]
     async fn a_failed_collision_is_left_out_and_the_study_solves_without_it() {
-        let dir = std::env::temp_dir().join(format!("hemoflux-study-left-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let (dir, store) = fresh_store("left").await;
         let mut r = request(None);
         r.d_bar = 0.014;
         r.grid = GridRequest {
@@ -1558,10 +1561,7 @@ mod tests {
     /// cancel) ends cancelled at its next check, and takes no adaptive round after.
     #[tokio::test]
     async fn a_study_cancelled_with_every_job_running_ends_cancelled() {
-        let dir = std::env::temp_dir().join(format!("hemoflux-study-cxl-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let (dir, store) = fresh_store("cxl").await;
         let mut r = request(None);
         r.grid = GridRequest {
             z0: Some(Axis::List(vec![4.0])),
@@ -1600,10 +1600,7 @@ mod tests {
         budget: u32,
         per_round: u32,
     ) -> (std::path::PathBuf, Store, StudyPlan, i64) {
-        let dir = std::env::temp_dir().join(format!("hemoflux-study-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let store = Store::open(&dir.join("db.sqlite")).await.unwrap();
+        let (dir, store) = fresh_store(tag).await;
         let mut r = request(None);
         r.d_bar = 0.014;
         r.uncertainty = Some(StudyUncertainty { draws, seed });
