@@ -232,15 +232,7 @@ pub fn ranked(
             .find(|p| p.parameter == name)
             .map_or(0.0, |p| p.derivative[q] * scale)
     };
-    let of = |role: &str| -> Vec<ResultRow> {
-        studies::top_tier(
-            results
-                .iter()
-                .filter(|(r, _)| r == role)
-                .flat_map(|(_, rows)| rows.iter().cloned())
-                .collect(),
-        )
-    };
+    let of = |role: &str| studies::role_rows(results, role);
     let mut out = Vec::new();
     // The lift law: its run of the lowest start, as the assembly takes it.
     let lift_rows = of("lift");

@@ -848,11 +848,7 @@ pub fn entries(rows: &[ResultRow]) -> Result<Vec<Entry>, String> {
 /// for `fidelity` and `phase`), the done rows of the highest tier that ran. A study that runs one
 /// tier keeps every done row; an adaptive study's promoted entry replaces its lower tier's rows.
 pub fn top_tier(rows: Vec<ResultRow>) -> Vec<ResultRow> {
-    let rank = |r: &ResultRow| match r.spec.get("fidelity").and_then(Value::as_str) {
-        Some("fine") => 2,
-        Some("standard") => 1,
-        _ => 0,
-    };
+    let rank = |r: &ResultRow| tier_rank(r.spec["fidelity"].as_str().unwrap_or("draft"));
     let key = |r: &ResultRow| {
         let mut k = r.spec.clone();
         if let Some(o) = k.as_object_mut() {
@@ -871,6 +867,17 @@ pub fn top_tier(rows: Vec<ResultRow>) -> Vec<ResultRow> {
         .collect()
 }
 
+/// The rows of one role of a study's results that its assembly takes ([`top_tier`]).
+pub fn role_rows(results: &[(String, Vec<ResultRow>)], role: &str) -> Vec<ResultRow> {
+    top_tier(
+        results
+            .iter()
+            .filter(|(r, _)| r == role)
+            .flat_map(|(_, rows)| rows.iter().cloned())
+            .collect(),
+    )
+}
+
 /// The theory input of a study from its results, by role (module documentation).
 ///
 /// # Errors
@@ -879,15 +886,7 @@ pub fn assemble(
     request: &StudyRequest,
     results: &[(String, Vec<ResultRow>)],
 ) -> Result<(Value, LiftLaw), String> {
-    let of = |role: &str| -> Vec<ResultRow> {
-        top_tier(
-            results
-                .iter()
-                .filter(|(r, _)| r == role)
-                .flat_map(|(_, rows)| rows.iter().cloned())
-                .collect(),
-        )
-    };
+    let of = |role: &str| role_rows(results, role);
     let lift = lift_law(&of("lift"))?;
     let table = |role: &str| -> Result<Value, String> {
         Ok(json!(
