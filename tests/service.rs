@@ -126,7 +126,9 @@ fn the_demo_answers_from_the_shipped_results_beside_its_live_study_and_reuses_bo
         let band = &s["uncertainty"]["quantities"]["cfl_thickness_um"];
         let [low, median, high] = ["low", "median", "high"].map(|k| band[k].as_f64().unwrap());
         assert!(
-            0.0 < low && low < median && median < high && s["uncertainty"]["draws"] == 200,
+            // l is the first peak less the cell's half extent: a draw whose first peak lies
+            // at the wall has l ≤ 0 (docs/theory.md "Error bars": at Ht 30 % many do).
+            low.is_finite() && low < median && median < high && s["uncertainty"]["draws"] == 200,
             "an interval of l from the 200 draws: {s}"
         );
     }

@@ -254,9 +254,15 @@ pub fn ranked(
             ));
         }
     }
-    // The cc entries, through the regridding's weights on the table's nodes.
+    // The cc entries, through the regridding's weights on the table's nodes. A tier promotion
+    // removes an entry's tier error as well as its own spread, so with `tier` its σ carries the
+    // tier error the assembly gave it; more phases leave the tier error where it is.
     let cc = of("cc");
     let entries = studies::entries(&cc)?;
+    let tier_error = match target.promote {
+        Promote::Tier => studies::role_tier_error(results, &["cc"])?,
+        Promote::Phases => None,
+    };
     let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
     for e in &entries {
         let is = |x: &studies::Entry| same(x.z0, e.z0) && same(x.dy, e.dy) && same(x.dz, e.dz);
@@ -283,7 +289,11 @@ pub fn ranked(
                 }
             }
         }
-        let sigma = [0, 1].map(|k| e.standard_error[k].hypot(e.late_change[k]));
+        let tier = match &tier_error {
+            Some(t) if studies::tier_rank(&e.fidelity) < studies::tier_rank(&t.top) => t.rms,
+            _ => [0.0; 2],
+        };
+        let sigma = [0, 1].map(|k| e.standard_error[k].hypot(e.late_change[k]).hypot(tier[k]));
         let contribution = (sum[0].abs() * sigma[0]).hypot(sum[1].abs() * sigma[1]);
         let Some(row) = cc
             .iter()

@@ -249,7 +249,7 @@ pub fn cached_sigmas(
 ) -> Result<EntrySigmas, String> {
     let t = regridded(lz, rows, near_wall_rows, |e| {
         let extra = match tier {
-            Some(t) if e.fidelity != t.top => t.rms,
+            Some(t) if tier_rank(&e.fidelity) < tier_rank(&t.top) => t.rms,
             _ => [0.0; 2],
         };
         [0, 1].map(|k| e.standard_error[k].hypot(e.late_change[k]).hypot(extra[k]))
@@ -262,19 +262,91 @@ pub fn cached_sigmas(
 
 /// The tier error measured where an input ran at two tiers: over the inputs whose highest tier
 /// is `top` and that also ran one tier below it, the root mean square of the difference of each
-/// body's |Δ| (means over the phases) between the two. An entry still below `top` takes it as one
-/// more standard deviation, in quadrature (docs/api.md "Adaptive studies").
+/// body's |Δ| (means over the phases) between the two. An entry below `top` takes it as one
+/// more standard deviation, in quadrature (docs/api.md "Adaptive studies"). For cell–cell entries
+/// below standard it is pooled with [`DRAFT_CC_TIER_PRIOR`] ([`cc_tier_error`]).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TierError {
-    /// The highest tier among the results.
+    /// The tier the error is measured against: entries below it carry it.
     pub top: String,
     /// The root mean square difference, near-center and near-wall body, in a.
     pub rms: [f64; 2],
-    /// The inputs it was measured on.
+    /// The study's inputs it was measured on.
     pub pairs: usize,
+    /// The entries of [`DRAFT_CC_TIER_PRIOR`] pooled with them (0 where it is not).
+    pub prior_pairs: usize,
 }
 
-fn tier_rank(fidelity: &str) -> i32 {
+/// The draft tier's error against the standard tier on settled cell–cell entries, in a (near-center
+/// body, near-wall body): the root mean square difference of |Δ| between the two tiers over the δz
+/// series at z0 = 4.5, δy = 0, δz = 1.5, 2, 2.5, 3 (L_z = 12, Ca = 1, δx = 8, δx_end = 14,
+/// `settle_time` 110, numerics revision 3), the one place where whole settled passes ran on both
+/// tiers before any study promoted an entry (`data/collisions/lz12-ca1-draft-continued-numerics3/`
+/// and `…-standard-continued-numerics3/`, docs/collision.md "Continuing a pass"; the test
+/// `the_draft_tier_prior_is_the_shipped_series_rms` recomputes it from those files). Without it a
+/// draft study's σ holds only how far each entry is from settled, which says nothing of its tier
+/// (docs/theory.md "Error bars": one promoted entry moved ten of its σ).
+pub const DRAFT_CC_TIER_PRIOR: [f64; 2] = [0.011_066, 0.021_566];
+
+/// The entries [`DRAFT_CC_TIER_PRIOR`] was measured on.
+pub const DRAFT_CC_TIER_PRIOR_PAIRS: usize = 4;
+
+/// The tier error of the cell–cell entries: where a study's inputs ran at draft and standard (its
+/// `measured`, [`tier_error`]), pooled with [`DRAFT_CC_TIER_PRIOR`] as the mean square over both
+/// sets of pairs; where none did, the prior alone, against standard. Measured against the fine
+/// tier, it is left as measured (the prior is draft against standard).
+pub fn cc_tier_error(measured: Option<TierError>) -> TierError {
+    let prior = DRAFT_CC_TIER_PRIOR_PAIRS;
+    match measured {
+        Some(t) if t.top != "standard" => t,
+        Some(t) => {
+            let n = (t.pairs + prior) as f64;
+            let rms = [0, 1].map(|k| {
+                ((t.pairs as f64 * t.rms[k].powi(2)
+                    + prior as f64 * DRAFT_CC_TIER_PRIOR[k].powi(2))
+                    / n)
+                    .sqrt()
+            });
+            TierError {
+                rms,
+                prior_pairs: prior,
+                ..t
+            }
+        }
+        None => TierError {
+            top: "standard".into(),
+            rms: DRAFT_CC_TIER_PRIOR,
+            pairs: 0,
+            prior_pairs: prior,
+        },
+    }
+}
+
+/// The tier error a study's `roles` carry ([`tier_error`] over every tier of their rows; for the
+/// cell–cell role pooled with the prior, [`cc_tier_error`]). `None` for a trace's roles where none
+/// of their inputs ran at two tiers: no tier error is known for them.
+///
+/// # Errors
+/// A row lacks a number.
+pub fn role_tier_error(
+    results: &[(String, Vec<ResultRow>)],
+    roles: &[&str],
+) -> Result<Option<TierError>, String> {
+    let every: Vec<ResultRow> = results
+        .iter()
+        .filter(|(r, _)| roles.contains(&r.as_str()))
+        .flat_map(|(_, rows)| rows.iter().filter(|r| r.output.is_some()).cloned())
+        .collect();
+    let measured = tier_error(&every)?;
+    Ok(if roles == ["cc"] {
+        Some(cc_tier_error(measured))
+    } else {
+        measured
+    })
+}
+
+/// The order of the tiers: draft 0, standard 1, fine 2.
+pub fn tier_rank(fidelity: &str) -> i32 {
     match fidelity {
         "fine" => 2,
         "standard" => 1,
@@ -315,6 +387,7 @@ pub fn tier_error(rows: &[ResultRow]) -> Result<Option<TierError>, String> {
         top: name,
         rms: sum.map(|s| (s / pairs as f64).sqrt()),
         pairs,
+        prior_pairs: 0,
     }))
 }
 
@@ -704,7 +777,27 @@ fn number(v: &Value, key: &str, what: &str) -> Result<f64, String> {
 }
 
 /// What a study's `uncertainty` section states, in its own words.
-pub const UNCERTAINTY_SOURCE: &str = "lift_covariance: the spread of (ln ξ, α) over the fit windows of the lift run whose α > 0 (of ten) plus the whole fit's formal covariance; tables: each entry's √(standard error over its release phases² + late change²), regridded as the entries are; the tier error only where entries ran at two tiers (noted after this)";
+pub const UNCERTAINTY_SOURCE: &str = "lift_covariance: the spread of (ln ξ, α) over the fit windows of the lift run whose α > 0 (of ten) plus the whole fit's formal covariance; tables: each entry's √(standard error over its release phases² + late change²), regridded as the entries are; each role's tier error as noted after this (for cc always: the draft tier's against standard; for a trace's roles only where their entries ran at two tiers)";
+
+/// How a role's tier error was obtained, for the input's `uncertainty.source`.
+fn tier_note(role: &str, t: &TierError) -> String {
+    let rms = format!(
+        "rms {:.4} a near the center, {:.4} a near the wall",
+        t.rms[0], t.rms[1]
+    );
+    let top = &t.top;
+    match (t.pairs, t.prior_pairs) {
+        (0, p) => format!(
+            "{role}: the draft tier's error against standard ({rms}, over the {p} settled entries of studies::DRAFT_CC_TIER_PRIOR), added to every entry below {top}"
+        ),
+        (n, 0) => format!(
+            "{role}: the tier error, measured on {n} entries that ran at {top} and below ({rms}), added to every entry below {top}"
+        ),
+        (n, p) => format!(
+            "{role}: the tier error, measured on {n} entries that ran at {top} and below and pooled with the {p} of studies::DRAFT_CC_TIER_PRIOR ({rms}), added to every entry below {top}"
+        ),
+    }
+}
 
 /// The lift law from the lift sweep's results.
 ///
@@ -893,25 +986,13 @@ pub fn assemble(
             cached_table(request.lz, &of(role), None).map_err(|e| format!("{role}: {e}"))?
         ))
     };
-    // Every tier of a role's rows, for the tier error where an input ran at two.
-    let every = |role: &str| -> Vec<ResultRow> {
-        results
-            .iter()
-            .filter(|(r, _)| r == role)
-            .flat_map(|(_, rows)| rows.iter().filter(|r| r.output.is_some()).cloned())
-            .collect()
-    };
     let tier_notes = std::cell::RefCell::new(Vec::<String>::new());
     let sigmas = |center: &str, wall: Option<&str>| -> Result<Value, String> {
         let wall_rows = wall.map(of);
-        let mut measured = every(center);
-        measured.extend(wall.map(every).unwrap_or_default());
-        let tier = tier_error(&measured).map_err(|e| format!("{center}: {e}"))?;
+        let roles: Vec<&str> = std::iter::once(center).chain(wall).collect();
+        let tier = role_tier_error(results, &roles).map_err(|e| format!("{center}: {e}"))?;
         if let Some(t) = &tier {
-            tier_notes.borrow_mut().push(format!(
-                "{center}: the tier error, measured on {} entries that ran at {} and below (rms {:.4} a near the center, {:.4} a near the wall), added to every entry below {}",
-                t.pairs, t.top, t.rms[0], t.rms[1], t.top
-            ));
+            tier_notes.borrow_mut().push(tier_note(center, t));
         }
         Ok(json!(cached_sigmas(
             request.lz,
@@ -1832,6 +1913,87 @@ mod tests {
         assert!(tier_error(&[rows[0].clone(), rows[2].clone()])
             .unwrap()
             .is_none());
+    }
+
+    /// The prior is what the shipped draft and standard passes of the δz series say (their
+    /// `summary.json`, written by `hemoflux run collision --out`), to the constant's digits.
+    #[test]
+    fn the_draft_tier_prior_is_the_shipped_series_rms() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/collisions");
+        let delta = |tier: &str, dz: &str| -> [f64; 2] {
+            let path = root.join(format!(
+                "lz12-ca1-{tier}-continued-numerics3/dz{dz}/summary.json"
+            ));
+            let v: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            assert_eq!(v["inputs"]["settle_time"], json!(110.0), "{path:?}");
+            assert_eq!(v["outcome"]["kind"], json!("settled"), "{path:?}");
+            ["delta_near_center", "delta_near_wall"].map(|k| v[k].as_f64().unwrap())
+        };
+        let dzs = ["1.5", "2", "2.5", "3"];
+        let mut sum = [0.0; 2];
+        for dz in dzs {
+            let (lo, hi) = (delta("draft", dz), delta("standard", dz));
+            for k in 0..2 {
+                sum[k] += (hi[k].abs() - lo[k].abs()).powi(2);
+            }
+        }
+        assert_eq!(dzs.len(), DRAFT_CC_TIER_PRIOR_PAIRS);
+        for k in 0..2 {
+            let rms = (sum[k] / dzs.len() as f64).sqrt();
+            assert!(
+                (rms - DRAFT_CC_TIER_PRIOR[k]).abs() < 1e-6,
+                "body {k}: {rms} against {}",
+                DRAFT_CC_TIER_PRIOR[k]
+            );
+        }
+    }
+
+    /// A cell–cell role all at draft carries the prior against standard; measured pairs are pooled
+    /// with it; a trace's role without two tiers carries none; an error measured against the fine
+    /// tier is left as measured, and never reaches an entry at the top tier.
+    #[test]
+    fn cell_entries_carry_the_draft_prior_pooled_with_what_a_study_measured() {
+        let at = |fidelity: &str, dz: f64, center: f64| {
+            let mut r = collision(3.0, dz, center, 0.05);
+            r.spec["fidelity"] = json!(fidelity);
+            r.output.as_mut().unwrap()["delta_change_late"] = json!([0.0, 0.0]);
+            r
+        };
+        let drafts = vec![at("draft", 1.0, 0.10), at("draft", 2.0, 0.20)];
+        let results = vec![
+            ("cc".to_string(), drafts.clone()),
+            ("pp".to_string(), drafts.clone()),
+        ];
+        let t = role_tier_error(&results, &["cc"]).unwrap().unwrap();
+        assert_eq!(
+            (t.top.as_str(), t.rms, t.pairs, t.prior_pairs),
+            ("standard", DRAFT_CC_TIER_PRIOR, 0, 4)
+        );
+        assert!(role_tier_error(&results, &["pp"]).unwrap().is_none());
+        let s = cached_sigmas(12.0, &drafts, None, Some(&t)).unwrap();
+        let k = 5; // z = 3, δz = 1
+        assert!((s.near_center[k][0][1] - DRAFT_CC_TIER_PRIOR[0]).abs() < 1e-15);
+        assert!((s.near_wall[k][0][1] - DRAFT_CC_TIER_PRIOR[1]).abs() < 1e-15);
+
+        let mut measured = drafts.clone();
+        measured.push(at("standard", 1.0, 0.14));
+        let results = vec![("cc".to_string(), measured)];
+        let t = role_tier_error(&results, &["cc"]).unwrap().unwrap();
+        let want = ((0.04f64.powi(2) + 4.0 * DRAFT_CC_TIER_PRIOR[0].powi(2)) / 5.0).sqrt();
+        assert!((t.rms[0] - want).abs() < 1e-15, "{t:?}");
+        assert_eq!((t.pairs, t.prior_pairs), (1, 4));
+
+        let fine = vec![at("standard", 1.0, 0.10), at("fine", 1.0, 0.13)];
+        let t = role_tier_error(&[("cc".to_string(), fine.clone())], &["cc"])
+            .unwrap()
+            .unwrap();
+        assert_eq!((t.top.as_str(), t.prior_pairs), ("fine", 0));
+        assert!((t.rms[0] - 0.03).abs() < 1e-15);
+        let s = cached_sigmas(12.0, &top_tier(fine), None, Some(&t)).unwrap();
+        assert!(
+            s.near_center[k][0][0].abs() < 1e-15,
+            "the fine entry's own σ"
+        );
     }
 
     /// Of each input the done rows of the highest tier that ran are kept, every phase of it.
