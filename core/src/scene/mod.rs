@@ -8,9 +8,11 @@
 
 mod cells;
 pub mod collision;
+pub mod contact;
 pub mod lift;
 pub mod lift_cache;
 mod rigid;
+pub mod sphere_pair;
 pub mod table;
 
 use crate::bim::cell::{BendingMethod, Integrator, DEFAULT_CFL, ROS2_MOBILITY};
