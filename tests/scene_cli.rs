@@ -493,6 +493,18 @@ fn run_collision_refuses_bad_input_naming_the_field_and_skips_pairs_beyond_the_c
         ("--pair sc --z0 4 --dy 0 --dz 3.8", "dz"),
         ("--pair pp --z0 4.5 --dy 0 --dz 1 --phase 64", "phase"),
         ("--pair cc --z0 4 --dy 0 --dz 1 --dx 10 --phase 3", "phase"),
+        (
+            "--pair pp --z0 4.5 --dy 0 --dz 1 --roughness 0",
+            "roughness",
+        ),
+        (
+            "--pair pp --z0 4.5 --dy 0 --dz 1 --roughness 0.3",
+            "roughness",
+        ),
+        (
+            "--pair cc --z0 4 --dy 0 --dz 1 --roughness 0.02",
+            "roughness",
+        ),
     ] {
         let o = run(&format!(
             "run collision {base} {args} --out {}",

@@ -121,6 +121,11 @@ pub enum JobSpec {
         /// δx_end, the identity jobs had before continuation existed).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         settle_time: Option<f64>,
+        /// Rough contact between two rigid bodies, the roughness height in a
+        /// (`hemoflux_core::scene::collision::CollisionRun::roughness`; absent: smooth bodies, the
+        /// identity jobs had before rough contact existed).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        roughness: Option<f64>,
     },
 }
 
@@ -356,6 +361,10 @@ pub struct CollisionSweep {
     /// 1000; absent or 0: every run stops at δx_end). Pairs with a platelet or a sphere refuse it.
     #[serde(default)]
     pub settle_time: Option<f64>,
+    /// Rough contact between the two platelets of a `pp` sweep: the roughness height in a, in
+    /// (0, 0.1] (docs/collision.md "Rough contact"; absent: smooth). Other pairs refuse it.
+    #[serde(default)]
+    pub roughness: Option<f64>,
     /// A label for people (shown by `hemoflux list` and the dashboard), at most
     /// [`MAX_NAME_CHARS`] characters, no control characters. Not part of any job's identity.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -588,6 +597,7 @@ impl CollisionSweep {
             orientation,
             phases,
             settle_time,
+            roughness,
             ..
         } = self;
         positive("lz", *lz)?;
@@ -641,6 +651,7 @@ impl CollisionSweep {
             orientation,
             phase,
             settle_time,
+            roughness: *roughness,
         };
         check_scene_rules(&job, [&cas, &z0s, &dys, &dzs], *phases)?;
         check_count(cas.len() * z0s.len() * dys.len() * dzs.len() * *phases as usize)?;
@@ -830,6 +841,7 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         orientation,
         phase,
         settle_time,
+        roughness,
     } = spec
     else {
         return None;
@@ -852,6 +864,7 @@ pub fn collision_run(spec: &JobSpec) -> Option<hemoflux_core::scene::collision::
         orientation: *orientation,
         phase: *phase,
         settle_time: settle_time.unwrap_or(0.0),
+        roughness: *roughness,
         ..defaults
     })
 }
@@ -1154,6 +1167,32 @@ mod tests {
         ] {
             let e = sweep(pair, extra).unwrap_err();
             assert_eq!(e.field, "settle_time", "{pair} {extra}: {e:?}");
+        }
+    }
+
+    /// A platelet pair's roughness is part of its job: absent keeps the identity of the smooth job,
+    /// a height is another job and reaches the scene; out of (0, 0.1] a, or on a pair with a cell,
+    /// it is refused at expansion naming `roughness`, before anything is stored.
+    #[test]
+    fn a_roughness_is_part_of_a_platelet_pairs_identity() {
+        let sweep = |pair: &str, extra: &str| {
+            collision_sweep(pair, r#""z0": [4.5], "dy": [0]"#, extra).expand()
+        };
+        let smooth = sweep("pp", "").unwrap();
+        let rough = sweep("pp", r#", "roughness": 0.02"#).unwrap();
+        assert!(!smooth[0].canonical_json().contains("roughness"));
+        assert_ne!(rough[0].id(), smooth[0].id());
+        assert_eq!(collision_run(&rough[0]).unwrap().roughness, Some(0.02));
+        assert_eq!(collision_run(&smooth[0]).unwrap().roughness, None);
+        for (pair, extra) in [
+            ("pp", r#", "roughness": 0"#),
+            ("pp", r#", "roughness": -0.01"#),
+            ("pp", r#", "roughness": 0.5"#),
+            ("cc", r#", "roughness": 0.02"#),
+            ("cp", r#", "roughness": 0.02"#),
+        ] {
+            let e = sweep(pair, extra).unwrap_err();
+            assert_eq!(e.field, "roughness", "{pair} {extra}: {e:?}");
         }
     }
 

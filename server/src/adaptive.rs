@@ -384,6 +384,7 @@ fn sweep_of(job: &JobSpec, priority: i64) -> Option<SweepRequest> {
             orientation,
             phase,
             settle_time,
+            roughness,
         } => SweepRequest::Collision(CollisionSweep {
             pair,
             lz,
@@ -398,6 +399,7 @@ fn sweep_of(job: &JobSpec, priority: i64) -> Option<SweepRequest> {
             orientation,
             phases: phase + 1,
             settle_time,
+            roughness,
             name: None,
             priority,
         }),

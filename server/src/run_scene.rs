@@ -281,6 +281,11 @@ pub(crate) struct CollisionArgs {
     /// (dx + dx_end)/δu₀; docs/collision.md, "Outcomes of a pass").
     #[arg(long)]
     time_limit: Option<f64>,
+    /// Rough contact between the two platelets of a pp pair: the roughness height in a, in
+    /// (0, 0.1], at which their surfaces are held apart instead of the repulsion's push (default:
+    /// smooth; docs/collision.md, "Rough contact").
+    #[arg(long)]
+    roughness: Option<f64>,
     /// Directory keeping the single-cell lift trajectories subtracted, for the next run to reuse.
     #[arg(long)]
     cache_dir: Option<std::path::PathBuf>,
@@ -307,6 +312,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         settle_time: a.settle_time,
         settle_window: a.settle_window,
         time_limit: a.time_limit,
+        roughness: a.roughness,
         tier,
         ..CollisionRun::new(pair, a.lz, a.ca, a.z0, a.dy, a.dz, fidelity)
     };
@@ -357,7 +363,7 @@ pub(crate) fn collision(a: CollisionArgs, out: Option<&Path>, json: bool) -> Res
         "dx": run.dx, "dx_end": end, "orientation": run.orientation, "fidelity": a.tier.fidelity,
         "sphere_diameter_um": a.sphere_diameter_um, "phase": run.phase, "release": report.release,
         "settle_time": run.settle_time, "settle_window": run.settle_window,
-        "time_limit": run.time_limit,
+        "time_limit": run.time_limit, "roughness": run.roughness,
     });
     if write_outputs(out, header, rows, &report, inputs, json, None)? {
         return Ok(());

@@ -89,6 +89,10 @@ pub struct GridRequest {
     /// (0 to 1000; default 0: stop at δx_end). Pairs with a platelet or a sphere are not continued.
     #[serde(default)]
     pub settle_time: Option<f64>,
+    /// Rough contact between the platelets of the pp passes: the roughness height in a, in
+    /// (0, 0.1] (docs/collision.md "Rough contact"; default none: smooth platelets).
+    #[serde(default)]
+    pub roughness: Option<f64>,
 }
 
 /// `POST /v1/studies`.
@@ -178,6 +182,8 @@ pub struct StudyGrid {
     pub phases: u32,
     /// The cell–cell passes' continuation budget (0: none).
     pub settle_time: f64,
+    /// The pp passes' roughness height (`None`: smooth).
+    pub roughness: Option<f64>,
 }
 
 impl StudyGrid {
@@ -202,6 +208,7 @@ impl StudyGrid {
             orientation: Orientation::default(),
             phases: hemoflux_jobs::spec::DEFAULT_PHASES,
             settle_time: 0.0,
+            roughness: None,
         }
     }
 }
@@ -606,7 +613,18 @@ impl StudyRequest {
             orientation: g.orientation.unwrap_or(d.orientation),
             phases: g.phases.unwrap_or(d.phases),
             settle_time: g.settle_time.unwrap_or(d.settle_time),
+            roughness: g.roughness.or(d.roughness),
         };
+        let most = hemoflux_core::scene::collision::MAX_ROUGHNESS;
+        if let Some(r) = grid
+            .roughness
+            .filter(|r| !(r.is_finite() && *r > 0.0 && *r <= most))
+        {
+            return Err(FieldError::new(
+                "grid.roughness",
+                format!("must lie in (0, {most}] a, got {r}"),
+            ));
+        }
         let max = hemoflux_core::scene::collision::MAX_PHASES;
         if !(1..=max).contains(&grid.phases) {
             return Err(FieldError::new(
@@ -733,6 +751,7 @@ impl StudyRequest {
             orientation: grid.orientation,
             phases: grid.phases,
             settle_time: (pair == Pair::Cc).then_some(grid.settle_time),
+            roughness: grid.roughness.filter(|_| pair == Pair::Pp),
             name: None,
             priority: self.priority,
         }
@@ -1430,6 +1449,36 @@ mod tests {
         let mut bad = request(None);
         bad.grid.settle_time = Some(-5.0);
         assert_eq!(bad.plan().unwrap_err().field, "grid.settle_time");
+    }
+
+    /// `grid.roughness` makes the platelet–platelet passes rough: every pp job carries it, the
+    /// lift and the other pairs keep the jobs they had; out of (0, 0.1] it is refused naming
+    /// `grid.roughness`.
+    #[test]
+    fn a_studys_roughness_reaches_the_platelet_pairs_only() {
+        let mut rough = request(Some(TraceSpecies::Platelet));
+        rough.grid.roughness = Some(0.02);
+        let plan = rough.plan().unwrap();
+        let plain = request(Some(TraceSpecies::Platelet)).plan().unwrap();
+        let mut seen = false;
+        for ((role, _, jobs), (_, _, before)) in plan.sweeps.iter().zip(&plain.sweeps) {
+            if *role == "pp" {
+                seen = true;
+                assert!(jobs.iter().all(|j| matches!(
+                    j,
+                    JobSpec::Collision { roughness: Some(r), .. } if *r == 0.02
+                )));
+                assert_eq!(jobs.len(), before.len());
+            } else {
+                assert_eq!(jobs, before, "{role}");
+            }
+        }
+        assert!(seen);
+        for r in [0.0, -0.01, 0.2, f64::NAN] {
+            let mut bad = request(Some(TraceSpecies::Platelet));
+            bad.grid.roughness = Some(r);
+            assert_eq!(bad.plan().unwrap_err().field, "grid.roughness", "{r}");
+        }
     }
 
     /// The demo's study (`hemoflux demo`, README): a lift and the three cc starts its grid allows.

@@ -71,6 +71,10 @@ pub const DEFAULT_DX_END: f64 = 14.0;
 /// with [`PassOutcome::NotPassed`] (unless [`CollisionRun::time_limit`] says otherwise).
 pub const PASSING_TIME_FACTOR: f64 = 4.0;
 
+/// The largest roughness height accepted, in a: below the platelet's half-thickness (0.124 a), so
+/// that a held gap stays small beside the bodies it separates.
+pub const MAX_ROUGHNESS: f64 = 0.1;
+
 /// The contact repulsion's strength ε unless told otherwise, in µγ̇c ([`Repulsion`]).
 pub const DEFAULT_REPULSION_STRENGTH: f64 = 10.0;
 
@@ -280,6 +284,22 @@ pub struct CollisionRun {
     /// The time by which the bodies must have separated to δx_end, in 1/γ̇c; `None` (the default):
     /// [`PASSING_TIME_FACTOR`] times the undisturbed passing time (δx + δx_end)/δu₀.
     pub time_limit: Option<f64>,
+    /// Rough contact between two rigid bodies (pair `pp`): the roughness height ε_r, in a, at which
+    /// their surfaces are held apart by a normal contact force instead of the repulsion
+    /// ([`super::contact`], docs/collision.md "Rough contact"); `None` (the default): smooth bodies
+    /// and the repulsion.
+    pub roughness: Option<f64>,
+}
+
+/// The contact of a rough pair over its run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ContactSummary {
+    /// The roughness height, in a.
+    pub roughness: f64,
+    /// Time with the contact held, in 1/γ̇c.
+    pub time: f64,
+    /// The largest contact force, in µγ̇c a² units.
+    pub max_force: f64,
 }
 
 impl CollisionRun {
@@ -314,6 +334,7 @@ impl CollisionRun {
             settle_time: 0.0,
             settle_window: DEFAULT_SETTLE_WINDOW,
             time_limit: None,
+            roughness: None,
         }
     }
 
@@ -571,6 +592,9 @@ pub struct CollisionReport {
     pub wall_nodes: usize,
     /// How the pass was released (its phase).
     pub release: Release,
+    /// Rough contact, when the run had it ([`CollisionRun::roughness`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub contact: Option<ContactSummary>,
     /// The sampled trajectory.
     pub trajectory: Vec<CollisionSample>,
 }
@@ -659,6 +683,26 @@ impl CollisionRun {
                     self.settle_window
                 ),
             ));
+        }
+        if let Some(eps) = self.roughness {
+            if self.pair != Pair::Pp {
+                return Err(Self::bad(
+                    "roughness",
+                    "rough contact is modelled between two rigid bodies (pair pp) only",
+                ));
+            }
+            let thinnest = crate::geometry::platelet_semi_axes()
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min);
+            if !(eps.is_finite() && eps > 0.0 && eps <= MAX_ROUGHNESS) {
+                return Err(Self::bad(
+                    "roughness",
+                    format!(
+                        "{eps} must lie in (0, {MAX_ROUGHNESS}] a (the platelet's half-thickness is {thinnest:.3} a)"
+                    ),
+                ));
+            }
         }
         if self.time_limit.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
             return Err(Self::bad("time_limit", "must be a positive number (1/γ̇c)"));
@@ -1019,6 +1063,14 @@ impl CollisionRun {
             vertices: rests[0].n_vertices(),
             wall_nodes: wall.nodes().len(),
             release,
+            contact: match (&cells, self.roughness) {
+                (Dynamics::Rigid(r), Some(roughness)) => Some(ContactSummary {
+                    roughness,
+                    time: r.contact_time,
+                    max_force: r.max_contact_force,
+                }),
+                _ => None,
+            },
             trajectory,
         })
     }
@@ -1045,9 +1097,13 @@ impl CollisionRun {
                 0,
                 repulsion,
             )?),
-            [a, b] if a != Kind::Rbc && b != Kind::Rbc => {
-                Dynamics::Rigid(RigidInChannel::new(wall.clone(), &tier, meshes, repulsion)?)
-            }
+            [a, b] if a != Kind::Rbc && b != Kind::Rbc => Dynamics::Rigid(match self.roughness {
+                // Rough bodies are held apart by their contact, not pushed by the repulsion.
+                Some(eps) => {
+                    RigidInChannel::new(wall.clone(), &tier, meshes, None)?.with_roughness(eps)
+                }
+                None => RigidInChannel::new(wall.clone(), &tier, meshes, repulsion)?,
+            }),
             [a, _] => {
                 let (ci, bi) = if a == Kind::Rbc { (0, 1) } else { (1, 0) };
                 let cells = CellsInChannel::new(
@@ -1256,6 +1312,7 @@ impl CollisionRun {
             vertices: rest.n_vertices(),
             wall_nodes: 0,
             release: self.release(),
+            contact: None,
             trajectory: Vec::new(),
         }
     }
@@ -1727,6 +1784,27 @@ mod tests {
                     ..run(3.0, 0.0, 0.5)
                 },
                 "settle_time",
+            ),
+            (
+                CollisionRun {
+                    roughness: Some(0.02),
+                    ..run(3.0, 0.0, 0.5)
+                },
+                "roughness",
+            ),
+            (
+                CollisionRun {
+                    roughness: Some(0.0),
+                    ..CollisionRun::new(Pair::Pp, 12.0, 1.0, 3.0, 0.0, 0.5, Fidelity::Draft)
+                },
+                "roughness",
+            ),
+            (
+                CollisionRun {
+                    roughness: Some(0.2),
+                    ..CollisionRun::new(Pair::Pp, 12.0, 1.0, 3.0, 0.0, 0.5, Fidelity::Draft)
+                },
+                "roughness",
             ),
             (
                 CollisionRun {

@@ -33,6 +33,7 @@ use crate::geometry::vec3::{add, cross, norm, scale, sub, Vec3};
 use crate::stokes::{DirectEwald, EwaldParams, StokesError};
 
 use super::cells::{Repulsion, StepControl, STEP_TOLERANCE};
+use super::contact::{closest, hold, unit_loads, Closest};
 use super::Tier;
 
 /// The Ewald splitting parameter of the rigid bodies' sums, in 1/a. At 0.35 a two-platelet solve in
@@ -85,8 +86,9 @@ fn compose(a: &Rotation, b: &Rotation) -> Rotation {
     std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
 }
 
-/// One mobility solve: every body's (U, Ω), the density, the GMRES iterations.
-type Solved = (Vec<(Vec3, Vec3)>, Vec<Vec3>, usize);
+/// One mobility solve: every body's (U, Ω), the density, the GMRES iterations, and the largest
+/// contact force held (0 without one).
+type Solved = (Vec<(Vec3, Vec3)>, Vec<Vec3>, usize, f64);
 
 /// Why a step of rigid bodies failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -164,6 +166,12 @@ pub(crate) struct RigidInChannel {
     /// (built at the first solve).
     own: std::sync::OnceLock<Result<OwnBlocks, RigidError>>,
     repulsion: Option<Repulsion>,
+    /// The roughness height ε_r of rough contact between the bodies ([`super::contact`]), in a.
+    roughness: Option<f64>,
+    /// Time with a contact held, in 1/γ̇c.
+    pub contact_time: f64,
+    /// The largest contact force held, in µγ̇c a² units.
+    pub max_contact_force: f64,
     /// The last solve's density, the next solve's start.
     guess: Option<Vec<Vec3>>,
     /// The shortest edge of any body.
@@ -206,12 +214,35 @@ impl RigidInChannel {
             own: std::sync::OnceLock::new(),
             reference,
             repulsion,
+            roughness: None,
+            contact_time: 0.0,
+            max_contact_force: 0.0,
             guess: None,
             h_min,
             control: StepControl::new(dt_max, dt_max),
             solves: 0,
             iterations: 0,
         })
+    }
+
+    /// The same with rough contact of height `roughness` between the bodies: surfaces that close
+    /// to it are held there ([`super::contact::hold`]), one more solve per held contact.
+    pub fn with_roughness(mut self, roughness: f64) -> Self {
+        self.roughness = Some(roughness);
+        self
+    }
+
+    /// The gaps between every pair of bodies at the poses `meshes` (each at the nearest lateral
+    /// image), with where they are closest.
+    fn closest_pairs(&self, meshes: &[TriMesh]) -> Vec<Closest> {
+        let l = self.wall.periodic_box().lengths();
+        let mut out = Vec::new();
+        for a in 0..meshes.len() {
+            for b in a + 1..meshes.len() {
+                out.push(closest([a, b], &meshes[a], &meshes[b], Some([l[0], l[1]])));
+            }
+        }
+        out
     }
 
     /// The mesh of body `k` with centroid `center` and rotation `rotation`.
@@ -256,19 +287,44 @@ impl RigidInChannel {
                     .map(|x| [x[2] * (lz - x[2]) / lz, 0.0, 0.0])
             })
             .collect();
+        let own = match rotations {
+            Some(r) => Some((self.own_blocks()?, r)),
+            None => None,
+        };
         let motion = system.mobility_preconditioned(
             &forces,
             &torques,
             &incident,
             guess,
             RIGID_SOLVE_TOLERANCE,
-            match rotations {
-                Some(r) => Some((self.own_blocks()?, r)),
-                None => None,
-            },
+            own,
         )?;
-        if let Some(index) = motion
-            .bodies
+        let mut iterations = motion.iterations;
+        let mut bodies = motion.bodies;
+        let mut force = 0.0;
+        if let Some(eps) = self.roughness {
+            let held: Vec<Closest> = self
+                .closest_pairs(meshes)
+                .into_iter()
+                .filter(|c| c.gap <= eps)
+                .collect();
+            if !held.is_empty() {
+                let centers: Vec<Vec3> = system.bodies().iter().map(|b| b.center).collect();
+                let at_rest = vec![[0.0; 3]; incident.len()];
+                let (v, h) = hold(&held, &centers, &bodies, |c| {
+                    let (f, t) = unit_loads(c, &centers, centers.len());
+                    system
+                        .mobility_preconditioned(&f, &t, &at_rest, None, RIGID_SOLVE_TOLERANCE, own)
+                        .map(|m| {
+                            iterations += m.iterations;
+                            m.bodies
+                        })
+                })?;
+                bodies = v;
+                force = h.forces.iter().copied().fold(0.0, f64::max);
+            }
+        }
+        if let Some(index) = bodies
             .iter()
             .position(|(u, w)| u.iter().chain(w).any(|c| !c.is_finite()))
         {
@@ -278,7 +334,7 @@ impl RigidInChannel {
             }
             .into());
         }
-        Ok((motion.bodies, motion.density, motion.iterations))
+        Ok((bodies, motion.density, iterations, force))
     }
 
     /// The assembled mobility problem of the bodies at the poses `meshes` (torques about their
@@ -321,7 +377,7 @@ impl RigidInChannel {
     /// Each body's (U, Ω) about its centroid at the poses `meshes`, any of the bodies (a fresh
     /// solve, not preconditioned).
     pub fn velocities(&self, meshes: &[TriMesh]) -> Result<Vec<(Vec3, Vec3)>, RigidError> {
-        self.solve(meshes, None, None).map(|(v, _, _)| v)
+        self.solve(meshes, None, None).map(|(v, _, _, _)| v)
     }
 
     /// The repulsion's total force and torque (about the centroid) on every body, at the nearest
@@ -363,9 +419,13 @@ impl RigidInChannel {
     ) -> Result<f64, RigidFailure> {
         let (step, time) = (self.control.steps, self.control.t);
         let failed = |source| RigidFailure::Solve { step, time, source };
-        let (v1, q1, it) = self
+        let (v1, q1, it, f1) = self
             .solve(meshes, Some(&self.rotations), self.guess.as_deref())
             .map_err(failed)?;
+        let gaps_before: Vec<f64> = match self.roughness {
+            Some(_) => self.closest_pairs(meshes).iter().map(|c| c.gap).collect(),
+            None => Vec::new(),
+        };
         self.solves += 1;
         self.iterations += it;
         let centers: Vec<Vec3> = meshes.iter().map(TriMesh::centroid).collect();
@@ -377,7 +437,7 @@ impl RigidInChannel {
             let euler: Vec<TriMesh> = (0..meshes.len())
                 .map(|k| self.posed(k, add(centers[k], scale(dt, v1[k].0)), &turned[k]))
                 .collect();
-            let (v2, _, it) = self
+            let (v2, _, it, f2) = self
                 .solve(&euler, Some(&turned), Some(&q1))
                 .map_err(failed)?;
             self.solves += 1;
@@ -405,7 +465,16 @@ impl RigidInChannel {
                     .find(|&(_, z)| z <= 0.0 || z >= self.lz)
                     .map(|(vertex, z)| (body, vertex, z))
             });
-            let retry = estimate > STEP_TOLERANCE || in_wall.is_some();
+            // With rough contact, a step may not close a gap to below half of the smaller of
+            // the roughness and the gap it started from: the contact's onset falls near a step's
+            // end, not deep inside one.
+            let closed = self.roughness.is_some_and(|eps| {
+                self.closest_pairs(&heun)
+                    .iter()
+                    .zip(&gaps_before)
+                    .any(|(c, g0)| c.gap < 0.5 * eps.min(*g0))
+            });
+            let retry = estimate > STEP_TOLERANCE || in_wall.is_some() || closed;
             if retry && self.control.retry(dt) {
                 continue;
             }
@@ -419,6 +488,10 @@ impl RigidInChannel {
                 });
             }
             self.control.accept(dt, estimate);
+            if f1 > 0.0 || f2 > 0.0 {
+                self.contact_time += dt;
+                self.max_contact_force = self.max_contact_force.max(f1).max(f2);
+            }
             for (m, n) in meshes.iter_mut().zip(heun) {
                 *m = n;
             }
@@ -435,7 +508,57 @@ mod tests {
     use super::*;
     use crate::bim::wall::WallCache;
     use crate::geometry::shapes::platelet;
+    use crate::scene::contact::closing_rate;
     use crate::stokes::PeriodicBox;
+
+    /// Two flat platelets, the upper one upstream and overlapping the lower by a fifth of their
+    /// diameter, 0.02 a apart at their centres' heights: the faster upper one rides onto the lower
+    /// one and the gap closes. With a roughness above that gap the contact is held: the closing
+    /// rate at the closest points vanishes (to the solves' tolerance), the force pushes, and the
+    /// bodies still slide past each other.
+    #[test]
+    fn rough_platelets_in_the_channel_are_held_at_their_contact() {
+        let walls = WallCache::new();
+        let bx = PeriodicBox::new([32.0, 9.0, 12.0]).unwrap();
+        let tier = crate::scene::Fidelity::Draft.tier();
+        let wall = walls.get(bx, tier.wall_spacing, 1e-6).unwrap();
+        let p = platelet(tier.level).unwrap();
+        let thick = 2.0 * crate::geometry::platelet_semi_axes()[2];
+        let meshes = vec![
+            p.translated([15.4, 4.5, 4.5 + thick + 0.02]),
+            p.translated([16.0, 4.5, 4.5]),
+        ];
+        let smooth = RigidInChannel::new(wall.clone(), &tier, &meshes, None).unwrap();
+        let rough = RigidInChannel::new(wall, &tier, &meshes, None)
+            .unwrap()
+            .with_roughness(0.1);
+        let contact = rough.closest_pairs(&meshes)[0];
+        let centers: Vec<Vec3> = meshes.iter().map(TriMesh::centroid).collect();
+        let (v_s, v_r) = (
+            smooth.velocities(&meshes).unwrap(),
+            rough.velocities(&meshes).unwrap(),
+        );
+        let (w_s, w_r) = (
+            closing_rate(&contact, &centers, &v_s),
+            closing_rate(&contact, &centers, &v_r),
+        );
+        eprintln!(
+            "gap {:.4}: closing rate smooth {w_s:.3e}, rough {w_r:.3e}",
+            contact.gap
+        );
+        assert!(
+            contact.gap < 0.1 && w_s < 0.0,
+            "the smooth pair closes: {w_s}"
+        );
+        assert!(w_r.abs() < 1e-3 * w_s.abs(), "{w_r} against {w_s}");
+        let slide = |v: &[(Vec3, Vec3)]| v[0].0[0] - v[1].0[0];
+        assert!(
+            slide(&v_r) > 0.5 * slide(&v_s),
+            "{} against {}",
+            slide(&v_r),
+            slide(&v_s)
+        );
+    }
 
     /// A lone platelet lying flat at z0 = 4.5 in the L_z = 12 channel (nine of its radii from the
     /// wall) turns at Jeffery's rate for an oblate spheroid with its axis along the gradient,
