@@ -101,19 +101,37 @@ fn to_radius(m: &TriMesh) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Where the surfaces of `a` and `b` (at the lateral image of `b` nearest `a` when `lateral` gives
-/// the box's periods in x and y) are closest: every vertex of each against every triangle of the
-/// other. The gap is that of the meshes, not of the smooth surfaces they approximate.
-pub fn closest(bodies: [usize; 2], a: &TriMesh, b: &TriMesh, lateral: Option<[f64; 2]>) -> Closest {
+/// The lateral period that brings `b` nearest `a`.
+fn image_shift(a: &TriMesh, b: &TriMesh, lateral: Option<[f64; 2]>) -> Vec3 {
     let d = sub(a.centroid(), b.centroid());
-    let shift = match lateral {
+    match lateral {
         Some(l) => [
             l[0] * (d[0] / l[0]).round(),
             l[1] * (d[1] / l[1]).round(),
             0.0,
         ],
         None => [0.0; 3],
+    }
+}
+
+/// Whether a vertex of either mesh lies inside the other (`b` at its lateral image nearest `a`):
+/// a pass through the surface within one step, which the gap at the step's end does not show.
+pub fn interpenetrate(a: &TriMesh, b: &TriMesh, lateral: Option<[f64; 2]>) -> bool {
+    let shift = image_shift(a, b, lateral);
+    let inside = |from: &TriMesh, to: &TriMesh, by: Vec3| {
+        let (c, reach) = (add(to.centroid(), by), to_radius(to));
+        from.vertices()
+            .iter()
+            .any(|x| norm(sub(*x, c)) < reach && to.winding_number(sub(*x, by)) > 0.5)
     };
+    inside(a, b, shift) || inside(b, a, scale(-1.0, shift))
+}
+
+/// Where the surfaces of `a` and `b` (at the lateral image of `b` nearest `a` when `lateral` gives
+/// the box's periods in x and y) are closest: every vertex of each against every triangle of the
+/// other. The gap is that of the meshes, not of the smooth surfaces they approximate.
+pub fn closest(bodies: [usize; 2], a: &TriMesh, b: &TriMesh, lateral: Option<[f64; 2]>) -> Closest {
+    let shift = image_shift(a, b, lateral);
     let back = scale(-1.0, shift);
     let (d_ab, p_ab, q_ab) = vertices_to_surface(a, b, shift);
     let (d_ba, p_ba, q_ba) = vertices_to_surface(b, a, back);
@@ -324,6 +342,25 @@ mod tests {
             let c = closest([0, 1], &s, &far, Some([10.0, 10.0]));
             assert!((c.gap - g).abs() < 1e-9, "{c:?}");
         }
+    }
+
+    /// A vertex inside the other sphere is seen wherever the gap test would not: two spheres
+    /// overlapping by 0.3 (their nearest vertices 0.3 inside), at the image across the period too.
+    #[test]
+    fn interpenetrating_meshes_are_seen() {
+        let s = icosphere(2).unwrap();
+        assert!(!interpenetrate(&s, &s.translated([2.05, 0.0, 0.0]), None));
+        assert!(interpenetrate(&s, &s.translated([1.7, 0.0, 0.0]), None));
+        assert!(interpenetrate(
+            &s,
+            &s.translated([1.7 - 10.0, 0.0, 0.0]),
+            Some([10.0, 10.0])
+        ));
+        assert!(!interpenetrate(
+            &s,
+            &s.translated([5.0 - 10.0, 0.0, 0.0]),
+            Some([10.0, 10.0])
+        ));
     }
 
     /// Holding a contact: the closing rate of the corrected velocities is zero, the force pushes;

@@ -33,7 +33,7 @@ use crate::geometry::vec3::{add, cross, norm, scale, sub, Vec3};
 use crate::stokes::{DirectEwald, EwaldParams, StokesError};
 
 use super::cells::{Repulsion, StepControl, STEP_TOLERANCE};
-use super::contact::{closest, hold, unit_loads, Closest};
+use super::contact::{closest, hold, interpenetrate, unit_loads, Closest};
 use super::Tier;
 
 /// The Ewald splitting parameter of the rigid bodies' sums, in 1/a. At 0.35 a two-platelet solve in
@@ -469,10 +469,15 @@ impl RigidInChannel {
             // the roughness and the gap it started from: the contact's onset falls near a step's
             // end, not deep inside one.
             let closed = self.roughness.is_some_and(|eps| {
+                let l = self.wall.periodic_box().lengths();
                 self.closest_pairs(&heun)
                     .iter()
                     .zip(&gaps_before)
-                    .any(|(c, g0)| c.gap < 0.5 * eps.min(*g0))
+                    .any(|(c, g0)| {
+                        let [a, b] = c.bodies;
+                        c.gap < 0.5 * eps.min(*g0)
+                            || interpenetrate(&heun[a], &heun[b], Some([l[0], l[1]]))
+                    })
             });
             let retry = estimate > STEP_TOLERANCE || in_wall.is_some() || closed;
             if retry && self.control.retry(dt) {
