@@ -158,6 +158,71 @@ pub fn closest(bodies: [usize; 2], a: &TriMesh, b: &TriMesh, lateral: Option<[f6
     }
 }
 
+/// Every separate place where the surfaces of `a` and `b` (at `b`'s lateral image nearest `a`)
+/// come within `within`: of the vertices of each within that distance of the other's surface, the
+/// closest first, then each next one at least `spacing` from every contact taken (so one patch of
+/// near points is one contact, and a rim touching at two places is two). At most `most` contacts.
+pub fn contacts_within(
+    bodies: [usize; 2],
+    a: &TriMesh,
+    b: &TriMesh,
+    lateral: Option<[f64; 2]>,
+    within: f64,
+    spacing: f64,
+    most: usize,
+) -> Vec<Closest> {
+    let shift = image_shift(a, b, lateral);
+    let mut near: Vec<Closest> = Vec::new();
+    // (vertex mesh, surface mesh, shift of the surface, vertex on a?)
+    for (from, to, by, on_a) in [(a, b, shift, true), (b, a, scale(-1.0, shift), false)] {
+        let xs = to.vertices();
+        let (c, reach) = (add(to.centroid(), by), to_radius(to));
+        for &p in from.vertices() {
+            if norm(sub(p, c)) - reach > within {
+                continue;
+            }
+            let mut best = (f64::INFINITY, [0.0; 3]);
+            for t in to.triangles() {
+                let [x, y, z] = t.map(|i| add(xs[i], by));
+                let q = closest_on_triangle(p, x, y, z);
+                let d = norm(sub(p, q));
+                if d < best.0 {
+                    best = (d, q);
+                }
+            }
+            if best.0 <= within && best.0 > 0.0 {
+                // Points on a, then on b's image nearest a.
+                let (pa, pb) = if on_a {
+                    (p, best.1)
+                } else {
+                    (add(best.1, shift), add(p, shift))
+                };
+                near.push(Closest {
+                    bodies,
+                    points: [pa, pb],
+                    gap: best.0,
+                    normal: scale(1.0 / best.0, sub(pa, pb)),
+                    shift,
+                });
+            }
+        }
+    }
+    near.sort_by(|x, y| x.gap.total_cmp(&y.gap));
+    let mut taken: Vec<Closest> = Vec::new();
+    for c in near {
+        if taken.len() >= most {
+            break;
+        }
+        if taken
+            .iter()
+            .all(|t| norm(sub(t.points[0], c.points[0])) >= spacing)
+        {
+            taken.push(c);
+        }
+    }
+    taken
+}
+
 /// The rate at which contact `c` closes under the velocities `v` (bodies' centers `centers`):
 /// n · (v_a(p_a) − v_b(p_b)), negative while the gap closes.
 pub fn closing_rate(c: &Closest, centers: &[Vec3], v: &[Rigid]) -> f64 {
@@ -342,6 +407,41 @@ mod tests {
             let c = closest([0, 1], &s, &far, Some([10.0, 10.0]));
             assert!((c.gap - g).abs() < 1e-9, "{c:?}");
         }
+    }
+
+    /// Two places within reach are two contacts, one patch of near vertices is one: a sphere
+    /// between two others, 0.05 from each; and a single neighbour gives one contact, the closest.
+    #[test]
+    fn separate_places_within_reach_are_separate_contacts() {
+        let s = icosphere(2).unwrap();
+        let (left, right) = (
+            s.translated([-2.05, 0.0, 0.0]),
+            s.translated([2.05, 0.0, 0.0]),
+        );
+        let n = left.n_vertices();
+        let pair = TriMesh::new(
+            [left.vertices(), right.vertices()].concat(),
+            left.triangles()
+                .iter()
+                .copied()
+                .chain(right.triangles().iter().map(|t| t.map(|i| i + n)))
+                .collect(),
+        )
+        .unwrap();
+        let c = contacts_within([0, 1], &s, &pair, None, 0.1, 0.5, 4);
+        assert_eq!(c.len(), 2, "{c:?}");
+        assert!(c.iter().all(|c| (c.gap - 0.05).abs() < 1e-9));
+        let one = contacts_within(
+            [0, 1],
+            &s,
+            &s.translated([2.05, 0.0, 0.0]),
+            None,
+            0.1,
+            0.5,
+            4,
+        );
+        assert_eq!(one.len(), 1, "{one:?}");
+        assert!((one[0].gap - 0.05).abs() < 1e-9);
     }
 
     /// A vertex inside the other sphere is seen wherever the gap test would not: two spheres

@@ -33,7 +33,7 @@ use crate::geometry::vec3::{add, cross, norm, scale, sub, Vec3};
 use crate::stokes::{DirectEwald, EwaldParams, StokesError};
 
 use super::cells::{Repulsion, StepControl, STEP_TOLERANCE};
-use super::contact::{closest, hold, interpenetrate, unit_loads, Closest};
+use super::contact::{closest, contacts_within, hold, interpenetrate, unit_loads, Closest};
 use super::Tier;
 
 /// The Ewald splitting parameter of the rigid bodies' sums, in 1/a. At 0.35 a two-platelet solve in
@@ -43,6 +43,14 @@ pub const RIGID_XI: f64 = 0.35;
 
 /// The relative residual of each mobility solve.
 pub const RIGID_SOLVE_TOLERANCE: f64 = 1e-7;
+
+/// Rough contacts of one pair of bodies closer together than this (in a, half a platelet's radius)
+/// are one contact ([`super::contact::contacts_within`]): a rim touching a face at two places is
+/// held at both, a patch of near vertices at its closest.
+pub const CONTACT_SPACING: f64 = 0.25;
+
+/// The most contacts held between one pair of bodies (each one more solve).
+pub const MAX_CONTACTS: usize = 4;
 
 /// The rigid bodies' largest step is this many times the tier's membrane step: nothing is stiff, and
 /// the error control sets the step.
@@ -303,11 +311,21 @@ impl RigidInChannel {
         let mut bodies = motion.bodies;
         let mut force = 0.0;
         if let Some(eps) = self.roughness {
-            let held: Vec<Closest> = self
-                .closest_pairs(meshes)
-                .into_iter()
-                .filter(|c| c.gap <= eps)
-                .collect();
+            let l = self.wall.periodic_box().lengths();
+            let mut held: Vec<Closest> = Vec::new();
+            for a in 0..meshes.len() {
+                for b in a + 1..meshes.len() {
+                    held.extend(contacts_within(
+                        [a, b],
+                        &meshes[a],
+                        &meshes[b],
+                        Some([l[0], l[1]]),
+                        eps,
+                        CONTACT_SPACING,
+                        MAX_CONTACTS,
+                    ));
+                }
+            }
             if !held.is_empty() {
                 let centers: Vec<Vec3> = system.bodies().iter().map(|b| b.center).collect();
                 let at_rest = vec![[0.0; 3]; incident.len()];
