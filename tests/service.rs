@@ -2240,8 +2240,9 @@ fn reads_without_the_token_share_the_read_budget() {
 /// Reads have connections of their own beside the one writer, so a large submission being written
 /// holds none of them (hardening item 8: with one connection a 20 000-job POST held `/metrics` for
 /// 2–4 s). A first 20 000-job submission measures how long one takes; during a second, reads
-/// issued from a third of that time on (the write under way) are answered before it returns, and
-/// show the state from before it (WAL: the readers see the last commit).
+/// issued from a tenth of that time on (the write under way; the second can take half as long as
+/// the first, which a third left too little of) are answered before it returns, and show the
+/// state from before it (WAL: the readers see the last commit).
 #[test]
 fn reads_are_answered_while_a_large_submission_is_written() {
     let dir = scratch("reads-beside-writes");
@@ -2263,7 +2264,7 @@ fn reads_are_answered_while_a_large_submission_is_written() {
             })
         };
         let t1 = Instant::now();
-        tokio::time::sleep(took / 3).await;
+        tokio::time::sleep(took / 10).await;
         let mut answered = Vec::new();
         while !second.is_finished() {
             let asked = Instant::now();
