@@ -71,7 +71,6 @@ pub fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
 /// The smallest distance from the vertices of `from` to the triangles of `to` (shifted by `shift`):
 /// (distance, the vertex, the point on `to`).
 fn vertices_to_surface(from: &TriMesh, to: &TriMesh, shift: Vec3) -> (f64, Vec3, Vec3) {
-    let xs = to.vertices();
     let mut best = (f64::INFINITY, [0.0; 3], [0.0; 3]);
     let reach = to_radius(to);
     let center = add(to.centroid(), shift);
@@ -80,13 +79,24 @@ fn vertices_to_surface(from: &TriMesh, to: &TriMesh, shift: Vec3) -> (f64, Vec3,
         if norm(sub(p, center)) - reach > best.0 {
             continue;
         }
-        for t in to.triangles() {
-            let [a, b, c] = t.map(|i| add(xs[i], shift));
-            let q = closest_on_triangle(p, a, b, c);
-            let d = norm(sub(p, q));
-            if d < best.0 {
-                best = (d, p, q);
-            }
+        let (d, q) = nearest_on(to, p, shift);
+        if d < best.0 {
+            best = (d, p, q);
+        }
+    }
+    best
+}
+
+/// The point of `to` (shifted by `shift`) nearest `p`, and its distance.
+fn nearest_on(to: &TriMesh, p: Vec3, shift: Vec3) -> (f64, Vec3) {
+    let xs = to.vertices();
+    let mut best = (f64::INFINITY, [0.0; 3]);
+    for t in to.triangles() {
+        let [a, b, c] = t.map(|i| add(xs[i], shift));
+        let q = closest_on_triangle(p, a, b, c);
+        let d = norm(sub(p, q));
+        if d < best.0 {
+            best = (d, q);
         }
     }
     best
@@ -175,21 +185,12 @@ pub fn contacts_within(
     let mut near: Vec<Closest> = Vec::new();
     // (vertex mesh, surface mesh, shift of the surface, vertex on a?)
     for (from, to, by, on_a) in [(a, b, shift, true), (b, a, scale(-1.0, shift), false)] {
-        let xs = to.vertices();
         let (c, reach) = (add(to.centroid(), by), to_radius(to));
         for &p in from.vertices() {
             if norm(sub(p, c)) - reach > within {
                 continue;
             }
-            let mut best = (f64::INFINITY, [0.0; 3]);
-            for t in to.triangles() {
-                let [x, y, z] = t.map(|i| add(xs[i], by));
-                let q = closest_on_triangle(p, x, y, z);
-                let d = norm(sub(p, q));
-                if d < best.0 {
-                    best = (d, q);
-                }
-            }
+            let best = nearest_on(to, p, by);
             if best.0 <= within && best.0 > 0.0 {
                 // Points on a, then on b's image nearest a.
                 let (pa, pb) = if on_a {
