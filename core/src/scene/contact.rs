@@ -68,6 +68,137 @@ pub fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
     add(a, add(scale(vb * denom, ab), scale(vc * denom, ac)))
 }
 
+/// The closest points of the segments [p0, p1] and [q0, q1] (one on each): the unconstrained
+/// closest points of the two lines, clamped to the segments one parameter at a time.
+pub fn closest_on_segments(p0: Vec3, p1: Vec3, q0: Vec3, q1: Vec3) -> (Vec3, Vec3) {
+    let (d1, d2, r) = (sub(p1, p0), sub(q1, q0), sub(p0, q0));
+    let (a, e) = (dot(d1, d1), dot(d2, d2));
+    let (b, c, f) = (dot(d1, d2), dot(d1, r), dot(d2, r));
+    let clamp = |x: f64| x.clamp(0.0, 1.0);
+    let denom = a * e - b * b;
+    // Parallel segments (or a point): any s; take the start of [p0, p1].
+    let mut s = if denom > 1e-14 * a * e {
+        clamp((b * f - c * e) / denom)
+    } else {
+        0.0
+    };
+    let mut t = if e > 0.0 { (b * s + f) / e } else { 0.0 };
+    if t < 0.0 {
+        t = 0.0;
+        s = if a > 0.0 { clamp(-c / a) } else { 0.0 };
+    } else if t > 1.0 {
+        t = 1.0;
+        s = if a > 0.0 { clamp((b - c) / a) } else { 0.0 };
+    }
+    (add(p0, scale(s, d1)), add(q0, scale(t, d2)))
+}
+
+/// Whether the segment [p, q] meets the triangle (a, b, c) (its closed surface, not its plane).
+fn segment_meets_triangle(p: Vec3, q: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bool {
+    let n = cross(sub(b, a), sub(c, a));
+    let (sp, sq) = (dot(n, sub(p, a)), dot(n, sub(q, a)));
+    if (sp > 0.0 && sq > 0.0) || (sp < 0.0 && sq < 0.0) || sp == sq {
+        return false;
+    }
+    let x = add(p, scale(sp / (sp - sq), sub(q, p)));
+    // Inside when x is on the inner side of every edge.
+    let side = |u: Vec3, v: Vec3| dot(n, cross(sub(v, u), sub(x, u)));
+    side(a, b) >= 0.0 && side(b, c) >= 0.0 && side(c, a) >= 0.0
+}
+
+/// Each edge of `m` once, its vertices' indices in increasing order.
+fn edges(m: &TriMesh) -> Vec<[usize; 2]> {
+    let mut e: Vec<[usize; 2]> = m
+        .triangles()
+        .iter()
+        .flat_map(|t| [[t[0], t[1]], [t[1], t[2]], [t[2], t[0]]])
+        .map(|[i, j]| [i.min(j), i.max(j)])
+        .collect();
+    e.sort_unstable();
+    e.dedup();
+    e
+}
+
+/// The edges of `m` (moved by `shift`) that may come within `reach` of the ball around `center`
+/// of radius `radius`: each as its end points, its midpoint and half its length.
+fn edges_near(
+    m: &TriMesh,
+    shift: Vec3,
+    center: Vec3,
+    radius: f64,
+    reach: f64,
+) -> Vec<(Vec3, Vec3, Vec3, f64)> {
+    let xs = m.vertices();
+    edges(m)
+        .into_iter()
+        .filter_map(|[i, j]| {
+            let (p, q) = (add(xs[i], shift), add(xs[j], shift));
+            let mid = scale(0.5, add(p, q));
+            let half = 0.5 * norm(sub(q, p));
+            (norm(sub(mid, center)) - half - radius <= reach).then_some((p, q, mid, half))
+        })
+        .collect()
+}
+
+/// Every pair of an edge of `a` and an edge of `b` (shifted by `shift`) whose closest points are
+/// at most `within` apart, with those points (on `a`, on `b`'s image) and their distance. Where
+/// two meshes touch edge to edge (two rims crossing), no vertex is near the other's surface and
+/// only these pairs see the gap.
+fn edge_pairs_within(a: &TriMesh, b: &TriMesh, shift: Vec3, within: f64) -> Vec<(f64, Vec3, Vec3)> {
+    let mut out = Vec::new();
+    edge_pairs(a, b, shift, within, |d, x, y| {
+        out.push((d, x, y));
+        within
+    });
+    out
+}
+
+/// The nearest pair of an edge of `a` and an edge of `b` (shifted by `shift`) if nearer than
+/// `bound`: (distance, point on `a`, point on `b`'s image).
+fn nearest_edge_pair(
+    a: &TriMesh,
+    b: &TriMesh,
+    shift: Vec3,
+    bound: f64,
+) -> Option<(f64, Vec3, Vec3)> {
+    let mut best = None;
+    edge_pairs(a, b, shift, bound, |d, x, y| {
+        if best.is_none_or(|(e, _, _)| d < e) {
+            best = Some((d, x, y));
+        }
+        d
+    });
+    best
+}
+
+/// Visits the pairs of an edge of `a` and an edge of `b` (shifted by `shift`) whose closest
+/// points are at most `within` apart; `visit` gets their distance and points and returns the
+/// reach for the pairs after it (the nearest so far, for a search of the nearest).
+fn edge_pairs(
+    a: &TriMesh,
+    b: &TriMesh,
+    shift: Vec3,
+    within: f64,
+    mut visit: impl FnMut(f64, Vec3, Vec3) -> f64,
+) {
+    let (ca, cb) = (a.centroid(), add(b.centroid(), shift));
+    let ea = edges_near(a, [0.0; 3], cb, to_radius(b), within);
+    let eb = edges_near(b, shift, ca, to_radius(a), within);
+    let mut reach = within;
+    for &(p0, p1, pm, ph) in &ea {
+        for &(q0, q1, qm, qh) in &eb {
+            if norm(sub(pm, qm)) - ph - qh > reach {
+                continue;
+            }
+            let (x, y) = closest_on_segments(p0, p1, q0, q1);
+            let d = norm(sub(x, y));
+            if d <= reach {
+                reach = visit(d, x, y).min(within);
+            }
+        }
+    }
+}
+
 /// The smallest distance from the vertices of `from` to the triangles of `to` (shifted by `shift`):
 /// (distance, the vertex, the point on `to`).
 fn vertices_to_surface(from: &TriMesh, to: &TriMesh, shift: Vec3) -> (f64, Vec3, Vec3) {
@@ -124,8 +255,9 @@ fn image_shift(a: &TriMesh, b: &TriMesh, lateral: Option<[f64; 2]>) -> Vec3 {
     }
 }
 
-/// Whether a vertex of either mesh lies inside the other (`b` at its lateral image nearest `a`):
-/// a pass through the surface within one step, which the gap at the step's end does not show.
+/// Whether a vertex of either mesh lies inside the other, or an edge of either passes through a
+/// face of the other (`b` at its lateral image nearest `a`): a pass through the surface within one
+/// step, which the gap at the step's end does not show.
 pub fn interpenetrate(a: &TriMesh, b: &TriMesh, lateral: Option<[f64; 2]>) -> bool {
     let shift = image_shift(a, b, lateral);
     let inside = |from: &TriMesh, to: &TriMesh, by: Vec3| {
@@ -134,23 +266,54 @@ pub fn interpenetrate(a: &TriMesh, b: &TriMesh, lateral: Option<[f64; 2]>) -> bo
             .iter()
             .any(|x| norm(sub(*x, c)) < reach && to.winding_number(sub(*x, by)) > 0.5)
     };
-    inside(a, b, shift) || inside(b, a, scale(-1.0, shift))
+    // An edge of one through a face of the other: the surfaces cross with no vertex inside (two
+    // rims cut through each other edge to edge).
+    let crossing = |from: &TriMesh, to: &TriMesh, by: Vec3| {
+        let (c, reach) = (add(to.centroid(), by), to_radius(to));
+        let es = edges_near(from, [0.0; 3], c, reach, 0.0);
+        if es.is_empty() {
+            return false;
+        }
+        let (cf, rf) = (from.centroid(), to_radius(from));
+        let xs = to.vertices();
+        to.triangles().iter().any(|t| {
+            let [p, q, w] = t.map(|i| add(xs[i], by));
+            let mid = scale(1.0 / 3.0, add(p, add(q, w)));
+            let size = [p, q, w]
+                .iter()
+                .map(|x| norm(sub(*x, mid)))
+                .fold(0.0, f64::max);
+            norm(sub(mid, cf)) - size <= rf
+                && es
+                    .iter()
+                    .any(|&(e0, e1, _, _)| segment_meets_triangle(e0, e1, p, q, w))
+        })
+    };
+    let back = scale(-1.0, shift);
+    inside(a, b, shift) || inside(b, a, back) || crossing(a, b, shift) || crossing(b, a, back)
 }
 
 /// Where the surfaces of `a` and `b` (at the lateral image of `b` nearest `a` when `lateral` gives
 /// the box's periods in x and y) are closest: every vertex of each against every triangle of the
-/// other. The gap is that of the meshes, not of the smooth surfaces they approximate.
+/// other, and every edge of each against every edge of the other. The gap is that of the meshes,
+/// not of the smooth surfaces they approximate.
 pub fn closest(bodies: [usize; 2], a: &TriMesh, b: &TriMesh, lateral: Option<[f64; 2]>) -> Closest {
     let shift = image_shift(a, b, lateral);
     let back = scale(-1.0, shift);
     let (d_ab, p_ab, q_ab) = vertices_to_surface(a, b, shift);
     let (d_ba, p_ba, q_ba) = vertices_to_surface(b, a, back);
     // The points: on a, then on b's image nearest a.
-    let (gap, pa, pb) = if d_ab <= d_ba {
+    let (mut gap, mut pa, mut pb) = if d_ab <= d_ba {
         (d_ab, p_ab, q_ab)
     } else {
         (d_ba, add(q_ba, shift), add(p_ba, shift))
     };
+    // Edge against edge, where two rims cross closer than any vertex comes to a face.
+    if let Some((d, x, y)) = nearest_edge_pair(a, b, shift, gap) {
+        if d < gap {
+            (gap, pa, pb) = (d, x, y);
+        }
+    }
     let along = sub(pa, pb);
     let normal = if gap > 0.0 {
         scale(1.0 / gap, along)
@@ -169,8 +332,8 @@ pub fn closest(bodies: [usize; 2], a: &TriMesh, b: &TriMesh, lateral: Option<[f6
 }
 
 /// Every separate place where the surfaces of `a` and `b` (at `b`'s lateral image nearest `a`)
-/// come within `within`: of the vertices of each within that distance of the other's surface, the
-/// closest first, then each next one at least `spacing` from every contact taken (so one patch of
+/// come within `within`: of the vertices of each within that distance of the other's surface and
+/// the pairs of edges within it of each other, the closest first, then each next one at least `spacing` from every contact taken (so one patch of
 /// near points is one contact, and a rim touching at two places is two). At most `most` contacts.
 pub fn contacts_within(
     bodies: [usize; 2],
@@ -206,6 +369,17 @@ pub fn contacts_within(
                     shift,
                 });
             }
+        }
+    }
+    for (d, x, y) in edge_pairs_within(a, b, shift, within) {
+        if d > 0.0 {
+            near.push(Closest {
+                bodies,
+                points: [x, y],
+                gap: d,
+                normal: scale(1.0 / d, sub(x, y)),
+                shift,
+            });
         }
     }
     near.sort_by(|x, y| x.gap.total_cmp(&y.gap));
@@ -251,6 +425,10 @@ pub fn unit_loads(c: &Closest, centers: &[Vec3], n_bodies: usize) -> (Vec<Vec3>,
     (f, t)
 }
 
+/// A contact not held closes when its rate under the held velocities is below this times the
+/// largest closing or opening rate without contact forces (the unit solves' tolerance is 1e-6).
+const HOLD_TOLERANCE: f64 = 1e-6;
+
 /// What holding the contacts did.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Held {
@@ -261,8 +439,8 @@ pub struct Held {
 }
 
 /// The velocities `v0` (no contact force) corrected by the contact forces that hold every contact
-/// of `contacts` that would close ([`closing_rate`] < 0) at a zero closing rate, never pulling
-/// (module documentation). `unit` gives the bodies' velocities under a contact's unit force pair
+/// of `contacts` that would close ([`closing_rate`] < 0), and every one that the forces holding
+/// those would close, at a zero closing rate, never pulling (module documentation). `unit` gives the bodies' velocities under a contact's unit force pair
 /// in fluid otherwise at rest (one mobility solve).
 ///
 /// # Errors
@@ -284,6 +462,13 @@ pub fn hold<E>(
         return Ok((v0.to_vec(), held));
     }
     let mut responses: Vec<Option<Vec<Rigid>>> = vec![None; contacts.len()];
+    // The closing rates' scale, for what counts as still closing; and the contacts added because
+    // the forces closed them (each once, so the loop ends).
+    let scale_w = contacts
+        .iter()
+        .map(|c| closing_rate(c, centers, v0).abs())
+        .fold(0.0, f64::max);
+    let mut tried: Vec<usize> = Vec::new();
     loop {
         for &k in &active {
             if responses[k].is_none() {
@@ -314,14 +499,31 @@ pub fn hold<E>(
             None => {
                 let mut v = v0.to_vec();
                 for (&c, &fc) in active.iter().zip(&f) {
-                    held.forces[c] = fc;
                     let r = responses[c].as_ref().expect("solved above");
                     for (vk, rk) in v.iter_mut().zip(r) {
                         vk.0 = add(vk.0, scale(fc, rk.0));
                         vk.1 = add(vk.1, scale(fc, rk.1));
                     }
                 }
-                return Ok((v, held));
+                // The forces may turn a contact that was opening into one that closes (a push at
+                // one end of a rim tips the other end down): hold it too, and solve again.
+                let closing = (0..contacts.len()).find(|k| {
+                    !active.contains(k)
+                        && !tried.contains(k)
+                        && closing_rate(&contacts[*k], centers, &v) < -HOLD_TOLERANCE * scale_w
+                });
+                match closing {
+                    Some(k) => {
+                        active.push(k);
+                        tried.push(k);
+                    }
+                    None => {
+                        for (&c, &fc) in active.iter().zip(&f) {
+                            held.forces[c] = fc;
+                        }
+                        return Ok((v, held));
+                    }
+                }
             }
         }
     }
@@ -392,6 +594,191 @@ mod tests {
                 "{p:?}: {d} against {best}"
             );
         }
+    }
+
+    /// The closest points of two segments against a brute-force search over both parameters, for
+    /// skew, crossing, parallel and end-to-end pairs.
+    #[test]
+    fn the_closest_points_of_two_segments_are_the_nearest_pair() {
+        let n = 600;
+        for (p0, p1, q0, q1) in [
+            (
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.5, -1.0, 0.2],
+                [0.5, 1.0, 0.2],
+            ),
+            (
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [1.5, -1.0, 0.3],
+                [1.6, 1.0, -0.1],
+            ),
+            (
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.3, 0.4, 0.0],
+                [1.8, 0.4, 0.0],
+            ),
+            (
+                [0.0, 0.0, 0.0],
+                [1.0, 0.2, 0.0],
+                [-0.9, -0.5, 0.4],
+                [-0.2, -0.3, 0.1],
+            ),
+            (
+                [0.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.2, 0.1, 1.7],
+                [-0.3, 0.6, 2.4],
+            ),
+        ] {
+            let (x, y) = closest_on_segments(p0, p1, q0, q1);
+            let d = norm(sub(x, y));
+            let at = |a: Vec3, b: Vec3, s: f64| add(a, scale(s, sub(b, a)));
+            let mut best = f64::INFINITY;
+            for i in 0..=n {
+                for j in 0..=n {
+                    let (s, t) = (i as f64 / n as f64, j as f64 / n as f64);
+                    best = best.min(norm(sub(at(p0, p1, s), at(q0, q1, t))));
+                }
+            }
+            assert!(
+                d <= best + 1e-12 && d > best - 5e-3,
+                "{p0:?}–{p1:?} against {q0:?}–{q1:?}: {d} against {best}"
+            );
+        }
+    }
+
+    /// Two platelets in random poses, rim to rim: the gap `closest` reports is the smallest over
+    /// every vertex–triangle and every edge–edge pair counted without any culling, and in some
+    /// poses the closest pair is edge against edge, nearer than any vertex comes to the other's
+    /// surface. Pushed into each other, some poses cut through before any vertex of either enters
+    /// the other, and `interpenetrate` sees them from the first crossing.
+    #[test]
+    fn rims_crossing_edge_to_edge_are_closest_there_and_seen_cutting_through() {
+        let flat = crate::geometry::shapes::platelet(2).unwrap();
+        let mut seed = 12345u64;
+        let mut uniform = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let all_edges = |a: &TriMesh, b: &TriMesh| {
+            let (xa, xb) = (a.vertices(), b.vertices());
+            let mut best = f64::INFINITY;
+            for [i, j] in edges(a) {
+                for [k, l] in edges(b) {
+                    let (x, y) = closest_on_segments(xa[i], xa[j], xb[k], xb[l]);
+                    best = best.min(norm(sub(x, y)));
+                }
+            }
+            best
+        };
+        let vertex_inside =
+            |p: &TriMesh, q: &TriMesh| p.vertices().iter().any(|x| q.winding_number(*x) > 0.5);
+        let (mut edge_closer, mut largest, mut cut_without_vertex, mut deepest) =
+            (0, 0.0f64, 0, 0.0f64);
+        for _ in 0..40 {
+            let angles = [uniform(), uniform(), uniform()].map(|u| u * std::f64::consts::TAU);
+            let turned = flat
+                .mapped(|[x, y, z]| {
+                    let (c, s) = (angles[0].cos(), angles[0].sin());
+                    let (x, y) = (c * x - s * y, s * x + c * y);
+                    let (c, s) = (angles[1].cos(), angles[1].sin());
+                    let (y, z) = (c * y - s * z, s * y + c * z);
+                    let (c, s) = (angles[2].cos(), angles[2].sin());
+                    [c * x - s * y, s * x + c * y, z]
+                })
+                .unwrap();
+            let (dy, dz) = (uniform() - 0.5, 0.3 * (uniform() - 0.5));
+            // Rim to rim: the nearest along x that the two are 0.02 apart, then 0.03 beyond
+            // that, or 0.02 inside it.
+            let at = |x: f64| turned.translated([x, dy, dz]);
+            let mut x = 0.0;
+            while closest([0, 1], &flat, &at(x), None).gap < 0.02
+                || interpenetrate(&flat, &at(x), None)
+            {
+                x += 0.01;
+            }
+            let b = at(x + 0.03);
+            let c = closest([0, 1], &flat, &b, None);
+            let vertices = vertices_to_surface(&flat, &b, [0.0; 3])
+                .0
+                .min(vertices_to_surface(&b, &flat, [0.0; 3]).0);
+            let brute = vertices.min(all_edges(&flat, &b));
+            assert!((c.gap - brute).abs() < 1e-12, "{c:?} against {brute}");
+            largest = largest.max(vertices - c.gap);
+            if c.gap < vertices - 1e-3 {
+                edge_closer += 1;
+            }
+            // In steps of 0.005 a: where the surfaces first cross, and where a vertex first enters.
+            let mut y = x;
+            while !interpenetrate(&flat, &at(y), None) {
+                y -= 0.005;
+            }
+            let mut v = y;
+            while !vertex_inside(&flat, &at(v)) && !vertex_inside(&at(v), &flat) {
+                v -= 0.005;
+            }
+            if v < y - 1e-9 {
+                cut_without_vertex += 1;
+                deepest = deepest.max(y - v);
+            }
+        }
+        eprintln!(
+            "edge to edge closest in {edge_closer} of 40 poses (at most {largest:.4} nearer than \
+             the vertices); cut through with no vertex inside in {cut_without_vertex} (up to \
+             {deepest:.3} deep)"
+        );
+        assert!(
+            edge_closer >= 3 && largest > 2e-3,
+            "{edge_closer}, {largest}"
+        );
+        assert!(
+            cut_without_vertex >= 3 && deepest >= 0.01,
+            "{cut_without_vertex}, {deepest}"
+        );
+    }
+
+    /// A rod lying on a fixed plane, touching it at both ends, its right end closing and its left
+    /// end opening: the push that holds the right end tips the rod so that the left end closes
+    /// (here the rod turns three times as easily as it translates), and both are held, at the
+    /// forces of the 2 × 2 system (1/12 and 5/12), with no pull.
+    #[test]
+    fn a_contact_that_the_held_ones_would_close_is_held_too() {
+        let centers = [[0.0, 0.0, 0.0], [0.0, 0.0, -5.0]];
+        let contact = |x: f64| Closest {
+            bodies: [0, 1],
+            points: [[x, 0.0, 0.0], [x, 0.0, -0.01]],
+            gap: 0.01,
+            normal: [0.0, 0.0, 1.0],
+            shift: [0.0; 3],
+        };
+        let contacts = [contact(-1.0), contact(1.0)];
+        let v0: Vec<Rigid> = vec![([0.0, 0.0, -0.5], [0.0, 1.0, 0.0]), ([0.0; 3], [0.0; 3])];
+        assert!(closing_rate(&contacts[0], &centers, &v0) > 0.0);
+        assert!(closing_rate(&contacts[1], &centers, &v0) < 0.0);
+        let unit = |c: &Closest| -> Result<Vec<Rigid>, ()> {
+            let (f, t) = unit_loads(c, &centers, 2);
+            Ok(vec![(f[0], scale(3.0, t[0])), ([0.0; 3], [0.0; 3])])
+        };
+        let (v, held) = hold(&contacts, &centers, &v0, unit).unwrap();
+        for c in &contacts {
+            let w = closing_rate(c, &centers, &v);
+            assert!(w.abs() < 1e-12, "{w}");
+        }
+        assert!(
+            (held.forces[0] - 1.0 / 12.0).abs() < 1e-12,
+            "{:?}",
+            held.forces
+        );
+        assert!(
+            (held.forces[1] - 5.0 / 12.0).abs() < 1e-12,
+            "{:?}",
+            held.forces
+        );
     }
 
     /// Two icospheres a gap g apart along x: the mesh gap is g (vertex to vertex at the poles), the
