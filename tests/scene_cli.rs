@@ -576,6 +576,7 @@ fn run_table_builds_a_small_table_in_the_theory_format() {
         ("--z0 4 --dy 0 --dz 1,1", "dz"),
         ("--z0 4 --dy 0 --dz 3", "dz"),
         ("--z0 4 --dy 0 --dz 1 --orientation sideways", "orientation"),
+        ("--z0 4 --dy 0 --dz 1 --roughness 0.02", "roughness"),
     ] {
         let fresh = dir.join("bad.json");
         let o = run(&format!("{base} {args} --out {}", fresh.display()));

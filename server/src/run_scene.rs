@@ -455,6 +455,10 @@ pub(crate) struct TableArgs {
     /// wall-normal (lying flat); the lone lifts subtracted are released the same way.
     #[arg(long, default_value = "vorticity")]
     orientation: String,
+    /// Rough contact between the two platelets of every pp pass: the roughness height in a, in
+    /// (0, 0.1] (default: smooth; docs/collision.md, "Rough contact").
+    #[arg(long)]
+    roughness: Option<f64>,
     /// Directory keeping the single-cell lift trajectories, for the next table to reuse.
     #[arg(long)]
     cache_dir: Option<std::path::PathBuf>,
@@ -487,6 +491,7 @@ pub(crate) fn table(
         dx_end: a.dx_end,
         sphere_radius: Some(sphere_radius(a.sphere_diameter_um)),
         orientation: orientation(&a.orientation)?,
+        roughness: a.roughness,
     };
     let input = |e: &TableError| {
         matches!(

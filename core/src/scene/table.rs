@@ -47,6 +47,9 @@ pub struct TableRun {
     pub sphere_radius: Option<f64>,
     /// Each red blood cell's orientation at release, and its lone lift's.
     pub orientation: Orientation,
+    /// Rough contact of a pp pair's platelets, the roughness height in a (`None`: smooth;
+    /// [`CollisionRun::roughness`]).
+    pub roughness: Option<f64>,
 }
 
 /// Why a table was not built.
@@ -111,6 +114,7 @@ impl TableRun {
             run.sphere_radius = r;
         }
         run.orientation = self.orientation;
+        run.roughness = self.roughness;
         run
     }
 
@@ -358,6 +362,7 @@ mod tests {
             dx_end: None,
             sphere_radius: None,
             orientation: Orientation::Vorticity,
+            roughness: None,
         };
         let walls = WallCache::new();
         let lifts = LiftCache::new();
@@ -403,6 +408,23 @@ mod tests {
                 assert_eq!((z0, field), (5.0, "dz"));
             }
             other => panic!("{other:?}"),
+        }
+        // A roughness is checked as each run's is: refused for a pair with a cell and out of
+        // (0, 0.1] for platelets, naming the field, before anything runs.
+        for (pair, roughness) in [(Pair::Cc, 0.05), (Pair::Pp, 0.0), (Pair::Pp, 0.2)] {
+            match (TableRun {
+                pair,
+                roughness: Some(roughness),
+                ..base.clone()
+            })
+            .run(&walls, &lifts, &|_, _| {})
+            {
+                Err(TableError::Run {
+                    source: CollisionError::Input { field, .. },
+                    ..
+                }) => assert_eq!(field, "roughness", "{pair:?} at {roughness}"),
+                other => panic!("{pair:?} at {roughness}: {other:?}"),
+            }
         }
         let calls = std::cell::Cell::new(0);
         let report = base
