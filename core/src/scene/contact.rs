@@ -331,10 +331,23 @@ pub fn closest(bodies: [usize; 2], a: &TriMesh, b: &TriMesh, lateral: Option<[f6
     }
 }
 
+/// The contact at the points `points` (on `a`, on `b`'s image) a positive `gap` apart, its normal
+/// from `b`'s point to `a`'s.
+fn apart(bodies: [usize; 2], points: [Vec3; 2], gap: f64, shift: Vec3) -> Closest {
+    Closest {
+        bodies,
+        points,
+        gap,
+        normal: scale(1.0 / gap, sub(points[0], points[1])),
+        shift,
+    }
+}
+
 /// Every separate place where the surfaces of `a` and `b` (at `b`'s lateral image nearest `a`)
 /// come within `within`: of the vertices of each within that distance of the other's surface and
-/// the pairs of edges within it of each other, the closest first, then each next one at least `spacing` from every contact taken (so one patch of
-/// near points is one contact, and a rim touching at two places is two). At most `most` contacts.
+/// the pairs of edges within it of each other, the closest first, then each next one at least
+/// `spacing` from every contact taken (so one patch of near points is one contact, and a rim
+/// touching at two places is two). At most `most` contacts.
 pub fn contacts_within(
     bodies: [usize; 2],
     a: &TriMesh,
@@ -361,25 +374,13 @@ pub fn contacts_within(
                 } else {
                     (add(best.1, shift), add(p, shift))
                 };
-                near.push(Closest {
-                    bodies,
-                    points: [pa, pb],
-                    gap: best.0,
-                    normal: scale(1.0 / best.0, sub(pa, pb)),
-                    shift,
-                });
+                near.push(apart(bodies, [pa, pb], best.0, shift));
             }
         }
     }
     for (d, x, y) in edge_pairs_within(a, b, shift, within) {
         if d > 0.0 {
-            near.push(Closest {
-                bodies,
-                points: [x, y],
-                gap: d,
-                normal: scale(1.0 / d, sub(x, y)),
-                shift,
-            });
+            near.push(apart(bodies, [x, y], d, shift));
         }
     }
     near.sort_by(|x, y| x.gap.total_cmp(&y.gap));
@@ -440,8 +441,9 @@ pub struct Held {
 
 /// The velocities `v0` (no contact force) corrected by the contact forces that hold every contact
 /// of `contacts` that would close ([`closing_rate`] < 0), and every one that the forces holding
-/// those would close, at a zero closing rate, never pulling (module documentation). `unit` gives the bodies' velocities under a contact's unit force pair
-/// in fluid otherwise at rest (one mobility solve).
+/// those would close, at a zero closing rate, never pulling (module documentation). `unit` gives
+/// the bodies' velocities under a contact's unit force pair in fluid otherwise at rest (one
+/// mobility solve).
 ///
 /// # Errors
 /// `unit`'s.
